@@ -1,0 +1,118 @@
+"""Training sources as torch datasets, and their weighted mix.
+
+A source is named on the command line as `KIND[:PATH][@WEIGHT]`, e.g. `synthetic@3`,
+`sceneflow:/data/sceneflow@1`, `kitti2015:/data/kitti15/training`.  Every item is a crop of
+the training size; item i of the mix is a deterministic function of (seed, i).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from export.data.augment import AugmentConfig, chromatic, random_crop_zoom
+from export.data.kitti import kitti_pairs, read_kitti
+from export.data.middlebury import middlebury_scenes, read_middlebury
+from export.data.sample import StereoSample
+from export.data.sceneflow import read_sceneflow, sceneflow_pairs
+from export.data.synthetic import SceneConfig, render_scene
+
+KINDS = ("synthetic", "sceneflow", "kitti2015", "kitti2012", "middlebury")
+
+
+@dataclass(frozen=True)
+class SourceSpec:
+    kind: str
+    path: str | None
+    weight: float
+
+
+def parse_source(text: str) -> SourceSpec:
+    """'kind[:path][@weight]' -> SourceSpec; raises ValueError on an unknown kind."""
+    body, _, weight = text.partition("@")
+    kind, _, path = body.partition(":")
+    if kind not in KINDS:
+        raise ValueError(f"unknown data source {kind!r}; choose from {', '.join(KINDS)}")
+    if kind != "synthetic" and not path:
+        raise ValueError(f"data source {kind} needs a path: {kind}:/path/to/data")
+    return SourceSpec(kind, path or None, float(weight) if weight else 1.0)
+
+
+class FileSource:
+    """A list of real samples on disk, read and zoom-cropped at random."""
+
+    def __init__(self, spec: SourceSpec, crop_hw: tuple[int, int]):
+        self.crop_hw = crop_hw
+        if spec.kind == "sceneflow":
+            self.items, self.read = sceneflow_pairs(spec.path, split="TRAIN") or \
+                sceneflow_pairs(spec.path), read_sceneflow
+        elif spec.kind in ("kitti2015", "kitti2012"):
+            self.items, self.read = kitti_pairs(spec.path, spec.kind[-4:]), read_kitti
+        else:
+            self.items, self.read = [(s,) for s in middlebury_scenes(spec.path)], read_middlebury
+        if not self.items:
+            raise FileNotFoundError(f"no {spec.kind} pairs found under {spec.path}")
+
+    def sample(self, rng: np.random.Generator) -> StereoSample:
+        item = self.items[int(rng.integers(len(self.items)))]
+        return random_crop_zoom(self.read(*item), self.crop_hw, rng)
+
+
+class SyntheticSource:
+    """Scenes of our synthetic world rendered straight at the crop size."""
+
+    def __init__(self, crop_hw: tuple[int, int], max_disparity_px: float = 192.0):
+        self.config = SceneConfig(height=crop_hw[0], width=crop_hw[1],
+                                  max_disparity_px=max_disparity_px)
+
+    def sample(self, rng: np.random.Generator) -> StereoSample:
+        return render_scene(int(rng.integers(2 ** 62)), self.config)
+
+
+def sample_to_tensors(sample: StereoSample) -> dict[str, torch.Tensor]:
+    """StereoSample -> {'left', 'right': (3, H, W), 'disparity': (1, H, W) NaN = invalid}."""
+    def chw(image: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1)))
+    return {"left": chw(sample.left), "right": chw(sample.right),
+            "disparity": torch.from_numpy(np.ascontiguousarray(sample.disparity_px))[None]}
+
+
+class MixedStereo(Dataset):
+    """Weighted mix of sources; item i draws its source and content from seed + i."""
+
+    def __init__(self, specs: list[SourceSpec], crop_hw: tuple[int, int], seed: int = 0,
+                 length: int = 10 ** 9, augment: AugmentConfig | None = AugmentConfig()):
+        self.sources = [SyntheticSource(crop_hw) if s.kind == "synthetic"
+                        else FileSource(s, crop_hw) for s in specs]
+        weights = np.array([s.weight for s in specs], dtype=np.float64)
+        self.probabilities = weights / weights.sum()
+        self.seed, self.length, self.augment = seed, length, augment
+
+    def __len__(self) -> int:
+        return self.length
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        rng = np.random.default_rng([self.seed, index])
+        source = self.sources[int(rng.choice(len(self.sources), p=self.probabilities))]
+        sample = source.sample(rng)
+        if self.augment is not None:
+            sample = chromatic(sample, rng, self.augment)
+        return sample_to_tensors(sample)
+
+
+class SyntheticValidation(Dataset):
+    """A fixed synthetic validation set: scenes from seeds no training draw uses."""
+
+    SEED_OFFSET = 7_000_000_000_000_000_000
+
+    def __init__(self, count: int, crop_hw: tuple[int, int]):
+        self.count = count
+        self.config = SceneConfig(height=crop_hw[0], width=crop_hw[1])
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        return sample_to_tensors(render_scene(self.SEED_OFFSET + index, self.config))

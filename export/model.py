@@ -1,0 +1,261 @@
+"""iResNet (Liang et al., CVPR 2018): Stem, DES-net, DRS-net, and presets of feature widths.
+
+The module mirrors the layer table in shared/spec/iresnet.md.  Every disparity the network
+predicts, at every scale, is in full-resolution pixels of the network input.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import asdict, dataclass
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from export.ops import correlation_1d, downsample_disparity, warp_right_to_left
+
+# Per-channel mean of the input after /255 (RGB), as DispNet-family models subtract it.
+INPUT_MEAN_RGB = (0.411, 0.432, 0.450)
+# Input height and width must be multiples of this (six stride-2 stages).
+SIZE_MULTIPLE = 64
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A network configuration: one multiplier on every feature width; correlation ranges fixed."""
+
+    name: str
+    width: float
+    corr_range: int = 40  # DES-net correlation, at 1/4 scale
+    refine_corr_range: int = 20  # DRS-net correlation, at 1/2 scale
+
+    def channels(self, paper_channels: int) -> int:
+        """Width of a layer that has `paper_channels` in the paper's network."""
+        return max(4, int(round(paper_channels * self.width)))
+
+
+PRESETS = {
+    p.name: p
+    for p in (
+        Preset("paper", 1.0),
+        Preset("half", 0.5),
+        Preset("quarter", 0.25),
+        Preset("eighth", 0.125),
+    )
+}
+
+
+def conv(in_ch: int, out_ch: int, kernel: int, stride: int = 1, leaky: bool = True) -> nn.Module:
+    """Conv with 'same'-style padding, followed by LeakyReLU(0.1) when `leaky`."""
+    layer = nn.Conv2d(in_ch, out_ch, kernel, stride, padding=(kernel - 1) // 2, bias=True)
+    return nn.Sequential(layer, nn.LeakyReLU(0.1)) if leaky else layer
+
+
+def deconv(in_ch: int, out_ch: int, kernel: int = 4, stride: int = 2, padding: int = 1,
+           leaky: bool = True) -> nn.Module:
+    """Transposed conv without bias (the release's decoder deconvs have none)."""
+    layer = nn.ConvTranspose2d(in_ch, out_ch, kernel, stride, padding, bias=False)
+    return nn.Sequential(layer, nn.LeakyReLU(0.1)) if leaky else layer
+
+
+def disparity_upsampler() -> nn.ConvTranspose2d:
+    """Learned 1->1 deconv 4/2/1 carrying a prediction to the next scale; starts bilinear."""
+    layer = nn.ConvTranspose2d(1, 1, 4, 2, 1, bias=False)
+    taps = torch.tensor([0.25, 0.75, 0.75, 0.25])
+    with torch.no_grad():
+        layer.weight.copy_((taps[:, None] * taps[None, :]).view(1, 1, 4, 4))
+    return layer
+
+
+class Stem(nn.Module):
+    """Shared multi-scale features of both images; the final 1x1 fusion is separate per side."""
+
+    def __init__(self, p: Preset):
+        super().__init__()
+        self.conv1 = conv(3, p.channels(64), 7, 2)
+        self.conv2 = conv(p.channels(64), p.channels(128), 5, 2)
+        self.up_1 = deconv(p.channels(64), p.channels(32), 4, 2, 1)
+        self.up_2 = deconv(p.channels(128), p.channels(32), 8, 4, 2)
+        self.up_12a = conv(2 * p.channels(32), p.channels(32), 1)
+        self.up_12b = conv(2 * p.channels(32), p.channels(32), 1)
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor) -> dict[str, torch.Tensor]:
+        both = torch.cat((left, right), dim=0)  # one pass for the siamese part
+        conv1 = self.conv1(both)
+        conv2 = self.conv2(conv1)
+        up = torch.cat((self.up_1(conv1), self.up_2(conv2)), dim=1)
+        n = left.shape[0]
+        conv1a, conv1b = conv1[:n], conv1[n:]
+        conv2a, conv2b = conv2[:n], conv2[n:]
+        return {
+            "conv1a": conv1a, "conv1b": conv1b, "conv2a": conv2a, "conv2b": conv2b,
+            "up_12a": self.up_12a(up[:n]), "up_12b": self.up_12b(up[n:]),
+        }
+
+
+class DESNet(nn.Module):
+    """Disparity estimation: correlation of 1/4-scale features, encoder-decoder to full scale."""
+
+    def __init__(self, p: Preset):
+        super().__init__()
+        c = p.channels
+        self.corr_range = p.corr_range
+        corr_ch = 2 * p.corr_range + 1
+        self.conv_redir = conv(c(128), c(64), 1)
+        self.conv3 = conv(corr_ch + c(64), c(256), 5, 2)
+        self.conv3_1 = conv(c(256), c(256), 3)
+        self.conv4 = conv(c(256), c(512), 3, 2)
+        self.conv4_1 = conv(c(512), c(512), 3)
+        self.conv5 = conv(c(512), c(512), 3, 2)
+        self.conv5_1 = conv(c(512), c(512), 3)
+        self.conv6 = conv(c(512), c(1024), 3, 2)
+        self.conv6_1 = conv(c(1024), c(1024), 3)
+        self.disp6 = conv(c(1024), 1, 3, leaky=False)
+        # Decoder: (upconv input, upconv output, skip channels) from 1/32 down to full scale.
+        decoder = [(c(1024), c(512), c(512)), (c(512), c(256), c(512)), (c(256), c(128), c(256)),
+                   (c(128), c(64), c(128)), (c(64), c(32), c(64)), (c(32), c(32), c(32))]
+        self.uconv = nn.ModuleList(deconv(i, o) for i, o, _ in decoder)
+        self.iconv = nn.ModuleList(conv(s + o + 1, o, 3, leaky=False) for _, o, s in decoder)
+        self.disp = nn.ModuleList(conv(o, 1, 3, leaky=False) for _, o, _ in decoder)
+        self.up_disp = nn.ModuleList(disparity_upsampler() for _ in decoder)
+
+    def forward(self, stem: dict[str, torch.Tensor]) -> list[torch.Tensor]:
+        """Returns disparities [disp0 (full), disp1 (1/2), ..., disp6 (1/64)], (N, 1, h, w) px."""
+        corr = correlation_1d(stem["conv2a"], stem["conv2b"], self.corr_range)
+        conv3 = self.conv3(torch.cat((corr, self.conv_redir(stem["conv2a"])), dim=1))
+        conv3_1 = self.conv3_1(conv3)
+        conv4_1 = self.conv4_1(self.conv4(conv3_1))
+        conv5_1 = self.conv5_1(self.conv5(conv4_1))
+        features = self.conv6_1(self.conv6(conv5_1))
+        skips = [conv5_1, conv4_1, conv3_1, stem["conv2a"], stem["conv1a"], stem["up_12a"]]
+        disparity = self.disp6(features)
+        coarse_to_fine = [disparity]
+        for uconv, iconv, disp, up_disp, skip in zip(self.uconv, self.iconv, self.disp,
+                                                     self.up_disp, skips):
+            features = iconv(torch.cat((skip, uconv(features), up_disp(disparity)), dim=1))
+            disparity = disp(features)
+            coarse_to_fine.append(disparity)
+        return coarse_to_fine[::-1]
+
+
+class DRSNet(nn.Module):
+    """Disparity refinement from feature constancy; its weights are shared across iterations."""
+
+    def __init__(self, p: Preset):
+        super().__init__()
+        c = p.channels
+        self.refine_corr_range = p.refine_corr_range
+        corr_ch = 2 * p.refine_corr_range + 1
+        self.c_conv1 = conv(c(64), c(16), 3)
+        self.r_conv0 = conv(2 * c(32) + 1, c(32), 3)
+        self.r_conv1 = conv(c(32), c(64), 3, 2)
+        self.r_conv1_1 = conv(corr_ch + c(64), c(64), 3)
+        self.r_conv2 = conv(c(64), c(128), 3, 2)
+        self.r_conv2_1 = conv(c(128), c(128), 3)
+        self.r_res2 = conv(c(128), 1, 3, leaky=False)
+        self.r_uconv1 = deconv(c(128), c(64))
+        self.up_res2 = disparity_upsampler()
+        self.r_iconv1 = conv(2 * c(64) + 1, c(64), 3, leaky=False)
+        self.r_res1 = conv(c(64), 1, 3, leaky=False)
+        self.r_uconv0 = deconv(c(64), c(32))
+        self.up_res1 = disparity_upsampler()
+        self.r_iconv0 = conv(2 * c(32) + 1, c(32), 3, leaky=False)
+        self.r_res0 = conv(c(32), 1, 3, leaky=False)
+
+    def feature_correlation(self, stem: dict[str, torch.Tensor]) -> torch.Tensor:
+        """r_corr: computed once per pair, reused by every iteration."""
+        n = stem["conv1a"].shape[0]
+        c_conv1 = self.c_conv1(torch.cat((stem["conv1a"], stem["conv1b"]), dim=0))
+        return correlation_1d(c_conv1[:n], c_conv1[n:], self.refine_corr_range)
+
+    def forward(self, stem: dict[str, torch.Tensor], r_corr: torch.Tensor,
+                disparity: torch.Tensor) -> list[torch.Tensor]:
+        """One refinement of `disparity` (N, 1, H, W) px.
+
+        Returns refined disparities [full, 1/2, 1/4]; only the full one is clamped at 0.
+        """
+        warped_right = warp_right_to_left(stem["up_12b"], disparity)
+        reconstruction_error = torch.abs(stem["up_12a"] - warped_right)
+        r_conv0 = self.r_conv0(torch.cat((stem["up_12a"], disparity, reconstruction_error), 1))
+        r_conv1_1 = self.r_conv1_1(torch.cat((r_corr, self.r_conv1(r_conv0)), dim=1))
+        r_conv2_1 = self.r_conv2_1(self.r_conv2(r_conv1_1))
+        r_res2 = self.r_res2(r_conv2_1)
+        r_iconv1 = self.r_iconv1(
+            torch.cat((r_conv1_1, self.r_uconv1(r_conv2_1), self.up_res2(r_res2)), dim=1))
+        r_res1 = self.r_res1(r_iconv1)
+        r_iconv0 = self.r_iconv0(
+            torch.cat((r_conv0, self.r_uconv0(r_iconv1), self.up_res1(r_res1)), dim=1))
+        r_res0 = self.r_res0(r_iconv0)
+        initial = disparity.detach()
+        return [
+            torch.clamp(disparity + r_res0, min=0.0),
+            downsample_disparity(initial, 2) + r_res1,
+            downsample_disparity(initial, 4) + r_res2,
+        ]
+
+
+class IResNet(nn.Module):
+    """The whole network.  Inputs are RGB in 0..255, (N, 3, H, W) with H, W multiples of 64."""
+
+    def __init__(self, preset: Preset | str = "paper"):
+        super().__init__()
+        self.preset = PRESETS[preset] if isinstance(preset, str) else preset
+        self.stem = Stem(self.preset)
+        self.des_net = DESNet(self.preset)
+        self.drs_net = DRSNet(self.preset)
+        mean = torch.tensor(INPUT_MEAN_RGB).view(1, 3, 1, 1)
+        self.register_buffer("input_mean", mean, persistent=False)
+
+    def normalise(self, image: torch.Tensor) -> torch.Tensor:
+        """0..255 RGB -> /255 minus the per-channel mean."""
+        return image / 255.0 - self.input_mean
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor, iterations: int = 1
+                ) -> dict[str, list[torch.Tensor]]:
+        """Returns {'initial': DES-net disparities fine to coarse, 'refined': one list
+        [full, 1/2, 1/4] per DRS iteration}; the answer is out['refined'][-1][0]."""
+        stem = self.stem(self.normalise(left), self.normalise(right))
+        initial = self.des_net(stem)
+        r_corr = self.drs_net.feature_correlation(stem)
+        disparity = torch.clamp(initial[0], min=0.0)
+        refined = []
+        for _ in range(iterations):
+            scales = self.drs_net(stem, r_corr, disparity)
+            refined.append(scales)
+            disparity = scales[0]
+        return {"initial": initial, "refined": refined}
+
+    def disparity(self, left: torch.Tensor, right: torch.Tensor, iterations: int = 2
+                  ) -> torch.Tensor:
+        """Final disparity (N, 1, H, W) px, >= 0; DES-net's alone when iterations == 0."""
+        out = self.forward(left, right, iterations)
+        if iterations == 0:
+            return torch.clamp(out["initial"][0], min=0.0)
+        return out["refined"][-1][0]
+
+
+def count_parameters(model: IResNet) -> dict[str, int]:
+    """Parameter counts: stem + DES-net ('des_net'), DRS-net ('drs_net') and 'total'."""
+    def count(module: nn.Module) -> int:
+        return sum(t.numel() for t in module.parameters())
+    des = count(model.stem) + count(model.des_net)
+    drs = count(model.drs_net)
+    return {"des_net": des, "drs_net": drs, "total": des + drs}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description="Build an iResNet preset and count its parameters.")
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="paper")
+    parser.add_argument("--json", action="store_true", help="print the counts as JSON")
+    args = parser.parse_args()
+    counts = count_parameters(IResNet(args.preset))
+    if args.json:
+        print(json.dumps({"preset": asdict(PRESETS[args.preset]), **counts}))
+    else:
+        for key, value in counts.items():
+            print(f"{key:8s} {value / 1e6:8.3f} M")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,256 @@
+"""Train iResNet: `python -m export.train --preset eighth --data synthetic --minutes 90`.
+
+L1 losses at the spec's scales, Adam (0.9, 0.999), multi-step learning rate, mixed datasets
+with weights, periodic checkpoints, --resume, a time budget, validation on a fixed synthetic
+set, and a CSV log.  Runs on CUDA when present, and under torchrun with
+DistributedDataParallel (gloo on CPU, nccl on CUDA).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.distributed as dist
+from torch.utils.data import DataLoader, Sampler
+
+from export.data.sources import MixedStereo, SyntheticValidation, parse_source
+from export.losses import iresnet_loss
+from export.model import PRESETS, IResNet
+from stereo_cli.metrics import endpoint_metrics
+
+PAPER_SCHEDULE = {"lr": 1e-4, "milestones": [20000, 35000, 50000], "steps": 65000}
+
+
+@dataclass
+class Recipe:
+    """Everything that defines a training run; stored in every checkpoint."""
+
+    preset: str = "eighth"
+    data: list[str] = field(default_factory=lambda: ["synthetic"])
+    crop: tuple[int, int] = (192, 384)  # H, W; multiples of 64
+    batch: int = 4  # per process
+    lr: float = 2e-4
+    milestones: list[int] = field(default_factory=lambda: [60000, 80000, 90000])
+    steps: int = 100000
+    weight_decay: float = 0.0
+    adam_eps: float = 1e-8
+    refine_iterations: int = 1  # DRS passes in training (the release uses one)
+    seed: int = 0
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--preset", choices=sorted(PRESETS), default="eighth")
+    parser.add_argument("--data", nargs="+", default=["synthetic"],
+                        help="sources KIND[:PATH][@WEIGHT]; kinds: synthetic, sceneflow, "
+                             "kitti2015, kitti2012, middlebury")
+    parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=None)
+    parser.add_argument("--batch", type=int, default=None, help="per process")
+    parser.add_argument("--lr", type=float, default=None)
+    parser.add_argument("--milestones", type=int, nargs="*", default=None,
+                        help="steps at which the learning rate halves")
+    parser.add_argument("--steps", type=int, default=None, help="stop after this many steps")
+    parser.add_argument("--weight-decay", type=float, default=0.0)
+    parser.add_argument("--minutes", type=float, default=None, help="time budget of this run")
+    parser.add_argument("--checkpoint", default="runs/latest.pt", help="where to save")
+    parser.add_argument("--resume", default=None, help="checkpoint to continue from")
+    parser.add_argument("--init", default=None,
+                        help="start from these weights with a fresh optimiser and step count")
+    parser.add_argument("--save-minutes", type=float, default=5.0)
+    parser.add_argument("--val-every", type=int, default=500)
+    parser.add_argument("--val-count", type=int, default=32)
+    parser.add_argument("--log", default=None, help="CSV log (default: next to --checkpoint)")
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-progress", action="store_true")
+    return parser.parse_args(argv)
+
+
+def recipe_from_args(args: argparse.Namespace) -> Recipe:
+    """Defaults: the paper's schedule for `paper` (crop 256x576, batch 4), ours otherwise."""
+    recipe = Recipe(preset=args.preset, data=list(args.data), seed=args.seed,
+                    weight_decay=args.weight_decay)
+    if args.preset == "paper":
+        recipe.lr, recipe.milestones = PAPER_SCHEDULE["lr"], list(PAPER_SCHEDULE["milestones"])
+        recipe.steps, recipe.crop, recipe.adam_eps = PAPER_SCHEDULE["steps"], (256, 576), 1e-4
+    if args.crop:
+        recipe.crop = tuple(args.crop)
+    for name in ("batch", "lr", "milestones", "steps"):
+        if getattr(args, name) is not None:
+            setattr(recipe, name, getattr(args, name))
+    if any(side % 64 for side in recipe.crop):
+        raise SystemExit("--crop H W must be multiples of 64")
+    return recipe
+
+
+class StreamSampler(Sampler):
+    """Indices start, start+1, ... split across ranks: resuming continues the same stream."""
+
+    def __init__(self, start: int, rank: int, world: int):
+        self.start, self.rank, self.world = start, rank, world
+
+    def __iter__(self):
+        index = self.start + self.rank
+        while True:
+            yield index
+            index += self.world
+
+
+def learning_rate(recipe: Recipe, step: int) -> float:
+    """Multi-step schedule: halve at each milestone passed."""
+    return recipe.lr * 0.5 ** sum(step >= m for m in recipe.milestones)
+
+
+def validate(model: torch.nn.Module, loader: DataLoader, device: torch.device,
+             iterations: int) -> dict[str, float]:
+    """EPE, >1 px and >3 px (%) of the final output over the fixed synthetic set."""
+    model.eval()
+    predictions, truths = [], []
+    with torch.no_grad():
+        for batch in loader:
+            out = model.disparity(batch["left"].to(device), batch["right"].to(device), iterations)
+            predictions.append(out.cpu().numpy())
+            truths.append(batch["disparity"].numpy())
+    model.train()
+    return endpoint_metrics(np.concatenate(predictions), np.concatenate(truths))
+
+
+def save_checkpoint(path: Path, model: IResNet, optimizer: torch.optim.Optimizer,
+                    recipe: Recipe, state: dict) -> None:
+    """Write the checkpoint atomically (a crash mid-save keeps the previous one)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_suffix(path.suffix + ".tmp")
+    torch.save({"model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                "recipe": asdict(recipe), **state}, temporary)
+    os.replace(temporary, path)
+
+
+def train(argv: list[str] | None = None) -> dict:
+    """Run training; returns the final state (step, wall time, last validation)."""
+    args = parse_args(argv)
+    distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
+    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if distributed:
+        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+        rank, world = dist.get_rank(), dist.get_world_size()
+        if device.type == "cuda":
+            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+            torch.cuda.set_device(device)
+    else:
+        rank, world = 0, 1
+    if args.threads:
+        torch.set_num_threads(args.threads)
+
+    resume = torch.load(args.resume, map_location="cpu", weights_only=False) \
+        if args.resume else None
+    recipe = Recipe(**{**resume["recipe"], "crop": tuple(resume["recipe"]["crop"])}) \
+        if resume else recipe_from_args(args)
+    if resume and args.steps:
+        recipe.steps = args.steps  # a resumed run may be extended
+    torch.manual_seed(recipe.seed)
+    model = IResNet(recipe.preset).to(device)
+    if args.init:
+        model.load_state_dict(torch.load(args.init, map_location="cpu",
+                                         weights_only=False)["model"])
+    encoder = [p for n, p in model.named_parameters()
+               if n.startswith("des_net.conv") and n.endswith("weight")]
+    encoder_ids = {id(p) for p in encoder}
+    others = [p for p in model.parameters() if id(p) not in encoder_ids]
+    optimizer = torch.optim.Adam(
+        [{"params": encoder, "weight_decay": recipe.weight_decay},
+         {"params": others, "weight_decay": 0.0}],
+        lr=recipe.lr, betas=(0.9, 0.999), eps=recipe.adam_eps)
+    state = {"step": 0, "wall_seconds": 0.0, "validation": None, "history": []}
+    if resume:
+        model.load_state_dict(resume["model"])
+        optimizer.load_state_dict(resume["optimizer"])
+        state = {k: resume[k] for k in state}
+    net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
+
+    dataset = MixedStereo([parse_source(s) for s in recipe.data], recipe.crop, recipe.seed)
+    loader = DataLoader(dataset, batch_size=recipe.batch,
+                        sampler=StreamSampler(state["step"] * recipe.batch * world, rank, world),
+                        num_workers=args.workers, persistent_workers=args.workers > 0,
+                        prefetch_factor=4 if args.workers > 0 else None)
+    val_loader = DataLoader(SyntheticValidation(args.val_count, recipe.crop), batch_size=4)
+    checkpoint = Path(args.checkpoint)
+    log_path = Path(args.log) if args.log else checkpoint.with_suffix(".csv")
+    log_file = None
+    if rank == 0:
+        log_path.parent.mkdir(parents=True, exist_ok=True)
+        new_log = not log_path.exists()
+        log_file = open(log_path, "a", newline="", buffering=1)  # line-buffered: readable while running
+        log = csv.writer(log_file)
+        if new_log:
+            log.writerow(["step", "wall_seconds", "lr", "loss", "initial_l1", "refined_l1",
+                          "val_epe", "val_bad1", "val_bad3"])
+
+    progress = None
+    if rank == 0 and not args.no_progress:
+        from tqdm import tqdm
+        progress = tqdm(total=recipe.steps, initial=state["step"], dynamic_ncols=True)
+    started = time.time()
+    wall_at_start = state["wall_seconds"]
+    last_save = started
+    net.train()
+    for batch in loader:
+        step = state["step"]
+        if step >= recipe.steps:
+            break
+        elapsed_min = (time.time() - started) / 60
+        if args.minutes is not None and elapsed_min >= args.minutes:
+            break
+        lr = learning_rate(recipe, step)
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        left, right = batch["left"].to(device), batch["right"].to(device)
+        disparity = batch["disparity"].to(device)
+        outputs = net(left, right, recipe.refine_iterations)
+        loss, parts = iresnet_loss(outputs, disparity, step / recipe.steps)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)
+        optimizer.step()
+        state["step"] = step + 1
+        state["wall_seconds"] = wall_at_start + time.time() - started
+
+        if rank != 0:
+            continue
+        validation = None
+        if state["step"] % args.val_every == 0 or state["step"] == recipe.steps:
+            validation = validate(model, val_loader, device, recipe.refine_iterations)
+            state["validation"] = validation
+            state["history"].append({"step": state["step"], **validation})
+        log.writerow([state["step"], round(state["wall_seconds"], 1), lr, float(loss.detach()),
+                      parts.get("initial"), parts.get("refined"),
+                      *(validation[k] if validation else "" for k in ("epe", "bad1", "bad3"))])
+        if progress is not None:
+            postfix = {"loss": f"{float(loss.detach()):.2f}", "epe": f"{parts.get('refined', 0):.2f}"}
+            if state["validation"]:
+                postfix["val_epe"] = f"{state['validation']['epe']:.2f}"
+            progress.set_postfix(postfix)
+            progress.update(1)
+        if time.time() - last_save >= args.save_minutes * 60:
+            log_file.flush()
+            save_checkpoint(checkpoint, model, optimizer, recipe, state)
+            last_save = time.time()
+    if rank == 0:
+        save_checkpoint(checkpoint, model, optimizer, recipe, state)
+        log_file.close()
+        if progress is not None:
+            progress.close()
+    if distributed:
+        dist.barrier()
+        dist.destroy_process_group()
+    return state
+
+
+if __name__ == "__main__":
+    train()

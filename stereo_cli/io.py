@@ -1,0 +1,155 @@
+"""Reading images and writing disparity files: the KITTI 16-bit PNG, PFM and NPY codecs.
+
+Every writer goes through `atomic_write`, so an interrupted run never leaves half a file.
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+KITTI_SCALE = 256.0  # a KITTI disparity PNG stores d * 256; 0 = invalid
+
+
+class ImageError(ValueError):
+    """An input file that is missing, unreadable or not an image of a usable kind."""
+
+
+def read_image_rgb(path: str | os.PathLike) -> np.ndarray:
+    """Read a PNG/JPEG (8- or 16-bit; grey, RGB or RGBA) as (H, W, 3) float32 RGB in 0..255."""
+    path = Path(path)
+    if not path.is_file():
+        raise ImageError(f"{path}: no such file")
+    data = np.fromfile(str(path), dtype=np.uint8)
+    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    if image is None:
+        raise ImageError(f"{path}: not a readable image")
+    return to_rgb_float(image, bgr=True)
+
+
+def to_rgb_float(image: np.ndarray, bgr: bool = False) -> np.ndarray:
+    """Any (H, W), (H, W, 1|3|4) uint8/uint16/float image -> (H, W, 3) float32 RGB 0..255."""
+    image = np.asarray(image)
+    if image.dtype == np.uint16:
+        image = image.astype(np.float32) / 257.0
+    elif image.dtype == np.uint8:
+        image = image.astype(np.float32)
+    elif np.issubdtype(image.dtype, np.floating):
+        image = image.astype(np.float32)
+    else:
+        raise ImageError(f"unsupported pixel type {image.dtype}")
+    if image.ndim == 2:
+        image = image[:, :, None]
+    if image.ndim != 3 or image.shape[2] not in (1, 3, 4):
+        raise ImageError(f"unsupported image shape {image.shape}")
+    if image.shape[2] == 1:
+        return np.repeat(image, 3, axis=2)
+    image = image[:, :, :3]
+    return image[:, :, ::-1].copy() if bgr else image
+
+
+@contextmanager
+def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path next to `path`; rename it into place only if the block succeeds."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise OSError(f"{folder}: output folder does not exist")
+    handle, temporary = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix or ".tmp",
+                                         dir=folder)
+    os.close(handle)
+    try:
+        yield Path(temporary)
+        os.replace(temporary, path)
+    finally:
+        if os.path.exists(temporary):
+            os.remove(temporary)
+
+
+def encode_kitti_png(disparity_px: np.ndarray) -> np.ndarray:
+    """(H, W) float px -> (H, W) uint16 as the devkit writes: invalid (NaN, inf, < 0) -> 0,
+    else clamp(floor(d * 256), 1, 65535).  So 0 px stays valid (code 1)."""
+    d = np.asarray(disparity_px, dtype=np.float64)
+    valid = np.isfinite(d) & (d >= 0)
+    codes = np.clip(np.floor(np.where(valid, d, 0.0) * KITTI_SCALE), 1, 65535)
+    return np.where(valid, codes, 0).astype(np.uint16)
+
+
+def decode_kitti_png(codes: np.ndarray) -> np.ndarray:
+    """(H, W) uint16 codes -> (H, W) float32 px with NaN where the code is 0."""
+    codes = np.asarray(codes)
+    disparity = codes.astype(np.float32) / KITTI_SCALE
+    disparity[codes == 0] = np.nan
+    return disparity
+
+
+def write_kitti_png(path: str | os.PathLike, disparity_px: np.ndarray) -> None:
+    """Write a KITTI 16-bit grey disparity PNG, atomically."""
+    codes = encode_kitti_png(disparity_px)
+    with atomic_write(path) as temporary:
+        if not cv2.imwrite(str(temporary), codes):
+            raise OSError(f"{path}: could not write PNG")
+
+
+def read_kitti_png(path: str | os.PathLike) -> np.ndarray:
+    """Read a KITTI disparity PNG -> (H, W) float32 px, NaN = invalid."""
+    codes = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if codes is None:
+        raise ImageError(f"{path}: not a readable PNG")
+    if codes.dtype != np.uint16 or codes.ndim != 2:
+        raise ImageError(f"{path}: not a 16-bit grey KITTI disparity PNG")
+    return decode_kitti_png(codes)
+
+
+def write_pfm(path: str | os.PathLike, image: np.ndarray) -> None:
+    """Write (H, W) or (H, W, 3) float32 as PFM the way Middlebury does: little-endian
+    (scale -1), bottom row first; NaN is written as inf (Middlebury's 'invalid')."""
+    data = np.asarray(image, dtype=np.float32)
+    data = np.where(np.isnan(data), np.float32(np.inf), data)
+    header = "Pf" if data.ndim == 2 else "PF"
+    if data.ndim == 3 and data.shape[2] != 3:
+        raise ValueError("PFM holds 1 or 3 channels")
+    height, width = data.shape[:2]
+    with atomic_write(path) as temporary:
+        with open(temporary, "wb") as handle:
+            handle.write(f"{header}\n{width} {height}\n-1\n".encode("ascii"))
+            handle.write(np.ascontiguousarray(data[::-1]).astype("<f4").tobytes())
+
+
+def read_pfm(path: str | os.PathLike) -> np.ndarray:
+    """Read a PFM -> (H, W) or (H, W, 3) float32, top row first, inf kept as inf."""
+    with open(path, "rb") as handle:
+        header = handle.readline().strip()
+        if header not in (b"Pf", b"PF"):
+            raise ImageError(f"{path}: not a PFM file")
+        dims = handle.readline().split()
+        while len(dims) < 2:  # width and height may be split over lines
+            dims += handle.readline().split()
+        width, height = int(dims[0]), int(dims[1])
+        scale = float(handle.readline().strip())
+        dtype = "<f4" if scale < 0 else ">f4"
+        channels = 1 if header == b"Pf" else 3
+        data = np.frombuffer(handle.read(width * height * channels * 4), dtype=dtype)
+    if data.size != width * height * channels:
+        raise ImageError(f"{path}: truncated PFM")
+    shape = (height, width) if channels == 1 else (height, width, 3)
+    return data.reshape(shape)[::-1].astype(np.float32)
+
+
+def write_npy(path: str | os.PathLike, disparity_px: np.ndarray) -> None:
+    """Write (H, W) float32 px as .npy, atomically."""
+    with atomic_write(path) as temporary:
+        with open(temporary, "wb") as handle:
+            np.save(handle, np.asarray(disparity_px, dtype=np.float32))
+
+
+def write_rgb_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
+    """Write an (H, W, 3) uint8 RGB image, atomically."""
+    with atomic_write(path) as temporary:
+        if not cv2.imwrite(str(temporary), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
+            raise OSError(f"{path}: could not write image")
