@@ -1,0 +1,30 @@
+"""stereo-disp: disparity from rectified stereo pairs on the CPU (iResNet in onnxruntime).
+
+    from stereo_cli import predict
+    disparity_px = predict("left.png", "right.png")   # (H, W) float32, pixels
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from stereo_cli.io import read_image_rgb, to_rgb_float
+from stereo_cli.session import DEFAULT_ITERATIONS, StereoModel, cached_model
+
+__all__ = ["predict", "StereoModel"]
+
+
+def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None = None,
+            threads: int | None = None, max_disp: float | None = None) -> np.ndarray:
+    """Disparity (H, W) float32 px of a rectified pair.
+
+    left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255.
+    The onnxruntime session is created once per (model, iterations, threads) and reused.
+    """
+    def load(image):
+        if isinstance(image, (str, os.PathLike)):
+            return read_image_rgb(image)
+        return to_rgb_float(image)
+    session = cached_model(str(model) if model else None, iterations, threads)
+    return session.predict(load(left), load(right), max_disp)

@@ -153,3 +153,39 @@ def write_rgb_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
     with atomic_write(path) as temporary:
         if not cv2.imwrite(str(temporary), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
             raise OSError(f"{path}: could not write image")
+
+
+DISPARITY_FORMATS = ("png", "pfm", "npy")
+
+
+def write_disparity(path: str | os.PathLike, disparity_px: np.ndarray, fmt: str) -> None:
+    """Write a disparity map as KITTI PNG, PFM or NPY (atomically)."""
+    writers = {"png": write_kitti_png, "pfm": write_pfm, "npy": write_npy}
+    if fmt not in writers:
+        raise ValueError(f"unknown disparity format {fmt!r}")
+    writers[fmt](path, disparity_px)
+
+
+def read_disparity(path: str | os.PathLike) -> np.ndarray:
+    """Read a disparity file by its suffix -> (H, W) float32 px, NaN = invalid.
+
+    .png: KITTI 16-bit (0 = invalid); .pfm: inf = invalid; .npy: float array as stored.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ImageError(f"{path}: no such file")
+    suffix = path.suffix.lower()
+    if suffix == ".png":
+        return read_kitti_png(path)
+    if suffix == ".pfm":
+        data = read_pfm(path)
+    elif suffix == ".npy":
+        try:
+            data = np.load(path, allow_pickle=False).astype(np.float32)
+        except ValueError as error:
+            raise ImageError(f"{path}: not a readable .npy ({error})") from None
+    else:
+        raise ImageError(f"{path}: unknown disparity file type (use .png, .pfm or .npy)")
+    if data.ndim != 2:
+        raise ImageError(f"{path}: expected a single-channel disparity map")
+    return np.where(np.isfinite(data), data, np.nan).astype(np.float32)

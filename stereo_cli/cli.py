@@ -1,0 +1,37 @@
+"""The `stereo-disp` command: a pair by default, plus batch, kitti and eval subcommands."""
+from __future__ import annotations
+
+import click
+
+from stereo_cli.commands.batch_command import batch_command
+from stereo_cli.commands.eval_command import eval_command
+from stereo_cli.commands.kitti_command import kitti_command
+from stereo_cli.commands.predict_command import predict_command
+
+
+class PairByDefault(click.Group):
+    """`stereo-disp LEFT RIGHT ...` means `stereo-disp predict LEFT RIGHT ...`."""
+
+    def parse_args(self, ctx, args):
+        if args and args[0] not in self.commands and not args[0].startswith("-"):
+            args = ["predict", *args]
+        return super().parse_args(ctx, args)
+
+
+@click.group(cls=PairByDefault, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="stereo-disp")
+def main():
+    """Disparity maps from rectified stereo pairs, on the CPU (iResNet, CVPR 2018).
+
+    \b
+      stereo-disp LEFT RIGHT -o disp.png       one pair (+ disp_color.png)
+      stereo-disp batch FOLDER -o OUT_DIR      every pair in a folder tree
+      stereo-disp kitti TESTING -o sub.zip     a KITTI submission
+      stereo-disp eval PRED GT --benchmark B   devkit metrics
+    """
+
+
+main.add_command(predict_command)
+main.add_command(batch_command)
+main.add_command(kitti_command)
+main.add_command(eval_command)

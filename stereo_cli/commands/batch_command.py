@@ -1,0 +1,82 @@
+"""`stereo-disp batch INPUT -o OUT_DIR`: every pair in a folder tree, one session."""
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import click
+
+from stereo_cli.colormap import disparity_to_colour
+from stereo_cli.commands.common import (USER_ERRORS, friendly_errors, load_model, model_options,
+                                        one_line)
+from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, write_rgb_png
+from stereo_cli.pairs import Pair, find_pairs
+
+
+def read_pair(pair: Pair):
+    """(left, right) arrays, or the exception that reading raised (reported, not fatal)."""
+    try:
+        return read_image_rgb(pair.left), read_image_rgb(pair.right)
+    except USER_ERRORS as error:
+        return error
+
+
+@click.command("batch")
+@click.argument("input_dir", metavar="INPUT", type=click.Path())
+@click.option("-o", "--output", "output_dir", type=click.Path(file_okay=False), required=True,
+              help="Output folder; the input's relative paths are mirrored under it.")
+@click.option("--format", "fmt", type=click.Choice(DISPARITY_FORMATS), default="png",
+              show_default=True)
+@click.option("--no-color", "no_colour", is_flag=True, help="Skip the *_color.png images.")
+@click.option("--overwrite", is_flag=True, help="Redo pairs whose output exists.")
+@model_options
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
+@friendly_errors
+def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, iterations, model_path,
+                  threads, max_disp, quiet):
+    """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
+    Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders.
+
+    OUT_DIR/<relative path>.png (and _color.png) per pair; existing outputs are skipped;
+    a bad pair is reported and skipped, and the exit code is 1 if any failed.
+    """
+    pairs = find_pairs(input_dir)
+    if not pairs:
+        raise click.ClickException(f"{input_dir}: no stereo pairs found")
+    output_dir = Path(output_dir)
+    todo = [p for p in pairs if overwrite or not (output_dir / f"{p.key}.{fmt}").exists()]
+    skipped = len(pairs) - len(todo)
+    model = load_model(model_path, iterations, threads) if todo else None
+    failures: list[tuple[str, str]] = []
+    started = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=1) as reader, click.progressbar(
+            length=len(todo), label="pairs", show_eta=True, show_pos=True,
+            hidden=quiet, file=click.get_text_stream("stderr")) as bar:
+        pending = reader.submit(read_pair, todo[0]) if todo else None
+        for index, pair in enumerate(todo):
+            images = pending.result()
+            if index + 1 < len(todo):  # read the next pair while this one runs
+                pending = reader.submit(read_pair, todo[index + 1])
+            try:
+                if isinstance(images, Exception):
+                    raise images
+                disparity = model.predict(*images, max_disp)
+                target = output_dir / f"{pair.key}.{fmt}"
+                target.parent.mkdir(parents=True, exist_ok=True)
+                write_disparity(target, disparity, fmt)
+                if not no_colour:
+                    write_rgb_png(output_dir / f"{pair.key}_color.png",
+                                  disparity_to_colour(disparity))
+            except USER_ERRORS as error:
+                failures.append((pair.key, one_line(error)))
+            bar.update(1)
+    seconds = time.perf_counter() - started
+    done = len(todo) - len(failures)
+    rate = f", {done / seconds:.2f} pairs/s" if done and seconds > 0 else ""
+    for key, reason in failures:
+        click.echo(f"failed {key}: {reason}", err=True)
+    click.echo(f"{len(pairs)} pairs: {done} written, {skipped} skipped (output exists), "
+               f"{len(failures)} failed{rate}" + (f"  [{model.describe()}]" if model else ""))
+    if failures:
+        raise SystemExit(1)

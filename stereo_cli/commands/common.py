@@ -1,0 +1,72 @@
+"""What the commands share: model options, loading, and turning errors into one line."""
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import click
+
+from stereo_cli.evaluate import EvaluationError
+from stereo_cli.io import ImageError
+from stereo_cli.kitti import SubmissionError
+from stereo_cli.session import InputError, ModelError, StereoModel
+
+# Exceptions a user can cause; each becomes one line and exit code 1, never a traceback.
+USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, OSError, ValueError)
+
+
+def model_options(command):
+    """--iters, --model, --threads, --max-disp."""
+    options = [
+        click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]), default="2",
+                     show_default=True, help="DRS-net refinements (iResNet-i1/i2/i3)."),
+        click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
+                     help="An ONNX graph exported by export.onnx_export (default: shipped)."),
+        click.option("--threads", type=click.IntRange(min=1), default=None,
+                     help="CPU threads (default: physical cores)."),
+        click.option("--max-disp", type=click.FloatRange(min=1), default=None,
+                     help="Largest disparity expected, px; above the network's range (160) "
+                          "the pair is downscaled, run, and the result scaled back."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def load_model(model_path: str | None, iterations: str, threads: int | None) -> StereoModel:
+    """Load once per command run."""
+    return StereoModel(model_path, int(iterations), threads)
+
+
+def friendly_errors(command):
+    """Turn the errors a user can cause into click's one-line 'Error: ...' and exit 1."""
+    @functools.wraps(command)
+    def wrapper(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except USER_ERRORS as error:
+            raise click.ClickException(one_line(error)) from None
+        except KeyboardInterrupt:
+            click.echo("interrupted; no partial file was left", err=True)
+            raise SystemExit(130) from None
+    return wrapper
+
+
+def one_line(error: BaseException) -> str:
+    if isinstance(error, OSError) and error.filename and error.strerror:
+        return f"{error.filename}: {error.strerror}"
+    text = str(error).strip().splitlines()
+    return text[0] if text else type(error).__name__
+
+
+def colour_path_for(output: Path) -> Path:
+    """Where the colour image of `output` goes by default: OUT_color.png beside it."""
+    return output.with_name(output.stem + "_color.png")
+
+
+def format_for(output: Path, fmt: str | None) -> str:
+    """--format, else the output's suffix, else png."""
+    if fmt:
+        return fmt
+    suffix = output.suffix.lower().lstrip(".")
+    return suffix if suffix in ("png", "pfm", "npy") else "png"

@@ -1,0 +1,50 @@
+"""`stereo-disp kitti TESTING_DIR -o submission.zip --benchmark 2015|2012`."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from stereo_cli.commands.common import friendly_errors, load_model, model_options
+from stereo_cli.io import read_image_rgb
+from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submission, sizes_of,
+                              testing_frames, write_submission)
+
+
+@click.command("kitti")
+@click.argument("testing_dir", required=False, type=click.Path())
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="The submission zip to write.")
+@click.option("--benchmark", type=click.Choice(["2015", "2012"]), required=True)
+@click.option("--check", "check_zip", type=click.Path(dir_okay=False), default=None,
+              help="Validate this existing zip instead (sizes too, if TESTING_DIR is given).")
+@model_options
+@click.option("-q", "--quiet", is_flag=True)
+@friendly_errors
+def kitti_command(testing_dir, output, benchmark, check_zip, iterations, model_path, threads,
+                  max_disp, quiet):
+    """Run every _10 pair of a KITTI testing folder and write the zip the server expects:
+    2015: disp_0/000000_10.png ... 000199_10.png; 2012: 000000_10.png ... 000194_10.png at
+    the root.  Checked before writing: count, names, sizes, 16-bit grey."""
+    if check_zip:
+        sizes = sizes_of(testing_frames(testing_dir, benchmark)) if testing_dir else None
+        check_entries(read_submission(check_zip), benchmark, sizes)
+        click.echo(f"{check_zip}: a valid KITTI {benchmark} submission"
+                   + ("" if sizes else " (sizes not checked: give TESTING_DIR)"))
+        return
+    if not testing_dir or not output:
+        raise click.UsageError("give TESTING_DIR and -o submission.zip (or --check ZIP)")
+    frames = testing_frames(testing_dir, benchmark)
+    model = load_model(model_path, iterations, threads)
+    entries = {}
+    with click.progressbar(frames, label="frames", show_eta=True, hidden=quiet,
+                           file=click.get_text_stream("stderr")) as bar:
+        for frame in bar:
+            disparity = model.predict(read_image_rgb(frame.left), read_image_rgb(frame.right),
+                                      max_disp)
+            entries[entry_name(frame, benchmark)] = png_bytes(disparity)
+    write_submission(output, entries, benchmark, sizes_of(frames))
+    if not quiet:
+        size_mb = Path(output).stat().st_size / 1e6
+        click.echo(f"{output}: {len(entries)} disparity maps, {size_mb:.1f} MB, checked  "
+                   f"[{model.describe()}]")

@@ -1,0 +1,53 @@
+"""`stereo-disp LEFT RIGHT -o OUT.png`: one pair."""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+
+from stereo_cli.colormap import disparity_to_colour
+from stereo_cli.commands.common import (colour_path_for, format_for, friendly_errors,
+                                        load_model, model_options)
+from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, write_rgb_png
+
+
+@click.command("predict")
+@click.argument("left", type=click.Path())
+@click.argument("right", type=click.Path())
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="Disparity file (default: LEFT's name + _disp, in the current folder).")
+@click.option("--format", "fmt", type=click.Choice(DISPARITY_FORMATS), default=None,
+              help="png: KITTI 16-bit (d*256, 0 = invalid); pfm: Middlebury float; "
+                   "npy: float32.  Default: from OUTPUT's suffix, else png.")
+@click.option("--color", "colour_path", type=click.Path(dir_okay=False), default=None,
+              help="Colour image path (default: OUTPUT's name + _color.png beside it).")
+@click.option("--no-color", "no_colour", is_flag=True, help="Do not write the colour image.")
+@model_options
+@click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
+@friendly_errors
+def predict_command(left, right, output, fmt, colour_path, no_colour, iterations, model_path,
+                    threads, max_disp, quiet):
+    """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA).
+
+    Writes the disparity (KITTI 16-bit PNG by default) and a colour image with the KITTI
+    devkit colormap, scaled to the map's own maximum.
+    """
+    left_path = Path(left)
+    output = Path(output) if output else Path(f"{left_path.stem}_disp.{fmt or 'png'}")
+    fmt = format_for(output, fmt)
+    left_image, right_image = read_image_rgb(left), read_image_rgb(right)
+    model = load_model(model_path, iterations, threads)
+    started = time.perf_counter()
+    disparity = model.predict(left_image, right_image, max_disp)
+    seconds = time.perf_counter() - started
+    write_disparity(output, disparity, fmt)
+    written = [str(output)]
+    if not no_colour:
+        colour = Path(colour_path) if colour_path else colour_path_for(output)
+        write_rgb_png(colour, disparity_to_colour(disparity))
+        written.append(str(colour))
+    if not quiet:
+        height, width = disparity.shape
+        click.echo(f"{left_path.name} {width}x{height}  {model.describe()}  "
+                   f"{seconds:.2f} s  -> {', '.join(written)}")

@@ -1,0 +1,170 @@
+"""Matching predictions with ground truth on disk, and scoring them per benchmark."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from stereo_cli import metrics
+from stereo_cli.colormap import error_image
+from stereo_cli.io import ImageError, decode_kitti_png, read_disparity, write_rgb_png
+from stereo_cli.kitti import read_submission
+
+BENCHMARKS = ("2015", "2012", "middlebury", "sceneflow")
+# KITTI benchmark -> (all-pixels GT folder, non-occluded GT folder)
+KITTI_GT = {"2015": ("disp_occ_0", "disp_noc_0"), "2012": ("disp_occ", "disp_noc")}
+DISPARITY_SUFFIXES = (".png", ".pfm", ".npy")
+
+
+class EvaluationError(ValueError):
+    """Predictions and ground truth that cannot be matched."""
+
+
+def kitti_predictions(pred: Path):
+    """name -> loader of a KITTI prediction, from a folder (or its disp_0/) or a zip."""
+    if pred.is_file() and pred.suffix.lower() == ".zip":
+        entries = read_submission(pred)
+
+        def load(member):
+            codes = cv2.imdecode(np.frombuffer(entries[member], np.uint8), cv2.IMREAD_UNCHANGED)
+            if codes is None or codes.dtype != np.uint16:
+                raise ImageError(f"{pred}:{member}: not a 16-bit PNG")
+            return decode_kitti_png(codes)
+        return {Path(m).name: (lambda m=m: load(m)) for m in entries}
+    if not pred.is_dir():
+        raise EvaluationError(f"{pred}: not a folder or zip of predictions")
+    folder = pred / "disp_0" if (pred / "disp_0").is_dir() else pred
+    return {p.name: (lambda p=p: read_disparity(p)) for p in folder.glob("*.png")}
+
+
+def evaluate_kitti(pred: Path, gt: Path, benchmark: str, errors_dir: Path | None) -> dict:
+    """KITTI 2015 (D1, counts summed over images) or 2012 (Out/Avg, averaged per image)."""
+    occ_name, noc_name = KITTI_GT[benchmark]
+    if not (gt / occ_name).is_dir():
+        raise EvaluationError(f"{gt}: no {occ_name}/ folder (give the KITTI training folder)")
+    names = sorted(p.name for p in (gt / occ_name).glob("*.png"))
+    predictions = kitti_predictions(pred)
+    missing = [n for n in names if n not in predictions]
+    if missing:
+        raise EvaluationError(f"{len(missing)} of {len(names)} predictions missing "
+                              f"(first: {missing[0]})")
+    per_image = {"noc": [], "all": []}
+    for name in names:
+        estimate = predictions[name]()
+        truth = {"all": read_disparity(gt / occ_name / name),
+                 "noc": read_disparity(gt / noc_name / name)}
+        if estimate.shape != truth["all"].shape:
+            raise EvaluationError(f"{name}: prediction is {estimate.shape[1]}x"
+                                  f"{estimate.shape[0]}, GT is {truth['all'].shape[1]}x"
+                                  f"{truth['all'].shape[0]}")
+        object_map = None
+        if benchmark == "2015" and (gt / "obj_map" / name).is_file():
+            object_map = cv2.imread(str(gt / "obj_map" / name), cv2.IMREAD_UNCHANGED)
+        for region in ("noc", "all"):
+            if benchmark == "2015":
+                per_image[region].append(metrics.kitti2015_counts(estimate, truth[region],
+                                                                  object_map))
+            else:
+                per_image[region].append(metrics.kitti2012_image(estimate, truth[region]))
+        if errors_dir is not None:
+            filled = metrics.filled_estimate(estimate)
+            write_rgb_png(errors_dir / name, error_image(filled, truth["all"], truth["noc"]))
+    summarise = metrics.kitti2015_summary if benchmark == "2015" else metrics.kitti2012_summary
+    return {region: summarise(rows) for region, rows in per_image.items()} | {
+        "images": len(names)}
+
+
+def find_disparity(folder: Path, stem: str) -> Path | None:
+    for suffix in DISPARITY_SUFFIXES:
+        if (folder / (stem + suffix)).is_file():
+            return folder / (stem + suffix)
+    return None
+
+
+def middlebury_items(pred: Path, gt: Path) -> list[tuple[str, Path, Path, Path | None]]:
+    """(name, prediction, disp0GT.pfm, mask0nocc.png or None) per scene."""
+    if gt.is_file():
+        if not pred.is_file():
+            raise EvaluationError(f"{gt} is a file, so the prediction must be one too")
+        mask = gt.parent / "mask0nocc.png"
+        return [(gt.parent.name or gt.stem, pred, gt, mask if mask.is_file() else None)]
+    items = []
+    for truth in sorted(gt.rglob("disp0GT.pfm")):
+        scene = truth.parent.relative_to(gt)
+        candidates = [pred / scene / "disp0.pfm", *sorted((pred / scene).glob("disp0*.pfm")),
+                      *sorted((pred / scene).glob("disp0*.png")), pred / f"{scene}.pfm",
+                      pred / f"{scene}.png", pred / scene.as_posix() / "disp0.png"]
+        found = next((c for c in candidates if c.is_file()), None)
+        if found is None:
+            raise EvaluationError(f"no prediction for scene {scene} under {pred}")
+        mask = truth.parent / "mask0nocc.png"
+        items.append((str(scene), found, truth, mask if mask.is_file() else None))
+    if not items:
+        raise EvaluationError(f"{gt}: no disp0GT.pfm found")
+    return items
+
+
+def evaluate_middlebury(pred: Path, gt: Path, errors_dir: Path | None) -> dict:
+    """bad 0.5/1/2/4, avgerr, rms, A50-A99 over all valid GT and non-occluded; scene mean."""
+    rows = {"all": [], "noc": []}
+    for name, prediction, truth_path, mask_path in middlebury_items(pred, gt):
+        estimate, truth = read_disparity(prediction), read_disparity(truth_path)
+        if estimate.shape != truth.shape:
+            raise EvaluationError(f"{name}: prediction and GT sizes differ")
+        rows["all"].append(metrics.middlebury_metrics(estimate, truth))
+        if mask_path is not None:
+            non_occluded = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE) == 255
+            rows["noc"].append(metrics.middlebury_metrics(
+                estimate, np.where(non_occluded, truth, np.nan)))
+        if errors_dir is not None:
+            target = errors_dir / f"{name.replace('/', '_')}.png"
+            write_rgb_png(target, error_image(metrics.filled_estimate(estimate), truth))
+    result = {region: {k: float(np.mean([r[k] for r in values])) for k in values[0]}
+              for region, values in rows.items() if values}
+    return result | {"images": len(rows["all"])}
+
+
+def evaluate_sceneflow(pred: Path, gt: Path, errors_dir: Path | None) -> dict:
+    """EPE, >1/3/5 px over every valid GT pixel of every image (pixel-weighted)."""
+    if gt.is_file():
+        pairs = [(gt.stem, pred, gt)]
+    else:
+        pairs = []
+        for truth in sorted(gt.rglob("*.pfm")):
+            relative = truth.relative_to(gt).with_suffix("")
+            found = find_disparity(pred / relative.parent, relative.name)
+            if found is None:
+                raise EvaluationError(f"no prediction for {relative} under {pred}")
+            pairs.append((relative.as_posix(), found, truth))
+    if not pairs:
+        raise EvaluationError(f"{gt}: no .pfm ground truth found")
+    estimates, truths = [], []
+    for name, prediction, truth_path in pairs:
+        estimate, truth = read_disparity(prediction), np.abs(read_disparity(truth_path))
+        if estimate.shape != truth.shape:
+            raise EvaluationError(f"{name}: prediction and GT sizes differ")
+        estimates.append(metrics.filled_estimate(estimate).ravel())
+        truths.append(truth.ravel())
+        if errors_dir is not None:
+            target = errors_dir / f"{name.replace('/', '_')}.png"
+            write_rgb_png(target, error_image(metrics.filled_estimate(estimate), truth))
+    return {"all": metrics.endpoint_metrics(np.concatenate(estimates), np.concatenate(truths)),
+            "images": len(pairs)}
+
+
+def evaluate(pred: str | Path, gt: str | Path, benchmark: str,
+             errors_dir: str | Path | None = None) -> dict:
+    """Score predictions against ground truth; {'noc'|'all': {metric: value}, 'images': n}."""
+    pred, gt = Path(pred), Path(gt)
+    for path in (pred, gt):
+        if not path.exists():
+            raise EvaluationError(f"{path}: no such file or folder")
+    errors_dir = Path(errors_dir) if errors_dir else None
+    if errors_dir is not None:
+        errors_dir.mkdir(parents=True, exist_ok=True)
+    if benchmark in KITTI_GT:
+        return evaluate_kitti(pred, gt, benchmark, errors_dir)
+    if benchmark == "middlebury":
+        return evaluate_middlebury(pred, gt, errors_dir)
+    return evaluate_sceneflow(pred, gt, errors_dir)

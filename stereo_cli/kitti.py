@@ -1,0 +1,130 @@
+"""KITTI stereo submissions: which frames, the zip's exact layout, and its checks."""
+from __future__ import annotations
+
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from stereo_cli.io import atomic_write, encode_kitti_png
+
+# benchmark -> (frame count, folder inside the zip, candidate (left, right) image folders)
+BENCHMARKS = {
+    "2015": (200, "disp_0/", (("image_2", "image_3"),)),
+    "2012": (195, "", (("colored_0", "colored_1"), ("image_0", "image_1"))),
+}
+
+
+class SubmissionError(ValueError):
+    """A testing folder or submission that the KITTI server would not accept."""
+
+
+@dataclass(frozen=True)
+class Frame:
+    name: str  # '000000_10.png'
+    left: Path
+    right: Path
+    size: tuple[int, int]  # (width, height) of the left test image
+
+
+def expected_names(benchmark: str) -> list[str]:
+    count = BENCHMARKS[benchmark][0]
+    return [f"{i:06d}_10.png" for i in range(count)]
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """(width, height) of an image file."""
+    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise SubmissionError(f"{path}: not a readable image")
+    return image.shape[1], image.shape[0]
+
+
+def testing_frames(testing_dir: str | Path, benchmark: str) -> list[Frame]:
+    """Every `_10` frame of a KITTI testing folder; refuses an incomplete folder."""
+    testing_dir = Path(testing_dir)
+    if not testing_dir.is_dir():
+        raise SubmissionError(f"{testing_dir}: not a folder")
+    _, _, folders = BENCHMARKS[benchmark]
+    for left_name, right_name in folders:
+        left_dir, right_dir = testing_dir / left_name, testing_dir / right_name
+        if left_dir.is_dir() and right_dir.is_dir():
+            break
+    else:
+        wanted = " or ".join(f"{l}/ and {r}/" for l, r in folders)
+        raise SubmissionError(f"{testing_dir}: no {wanted} for KITTI {benchmark}")
+    missing = [n for n in expected_names(benchmark)
+               if not (left_dir / n).is_file() or not (right_dir / n).is_file()]
+    if missing:
+        raise SubmissionError(f"{testing_dir}: {len(missing)} of {len(expected_names(benchmark))}"
+                              f" test pairs missing (first: {missing[0]})")
+    return [Frame(n, left_dir / n, right_dir / n, image_size(left_dir / n))
+            for n in expected_names(benchmark)]
+
+
+def png_bytes(disparity_px: np.ndarray) -> bytes:
+    """The KITTI 16-bit PNG of a disparity map, in memory."""
+    ok, data = cv2.imencode(".png", encode_kitti_png(disparity_px))
+    if not ok:
+        raise SubmissionError("could not encode PNG")
+    return data.tobytes()
+
+
+def check_entries(entries: dict[str, bytes], benchmark: str,
+                  sizes: dict[str, tuple[int, int]] | None = None) -> None:
+    """Raise SubmissionError unless `entries` (zip member name -> PNG bytes) is exactly
+    what the server wants: every name, nothing else, 16-bit grey, sizes of the test images."""
+    prefix = BENCHMARKS[benchmark][1]
+    wanted = [prefix + n for n in expected_names(benchmark)]
+    missing = [n for n in wanted if n not in entries]
+    if missing:
+        raise SubmissionError(f"{len(missing)} of {len(wanted)} files missing "
+                              f"(first: {missing[0]})")
+    extra = sorted(set(entries) - set(wanted))
+    if extra:
+        raise SubmissionError(f"unexpected entries in the submission (first: {extra[0]})")
+    for member in wanted:
+        image = cv2.imdecode(np.frombuffer(entries[member], np.uint8), cv2.IMREAD_UNCHANGED)
+        if image is None:
+            raise SubmissionError(f"{member}: not a PNG")
+        if image.dtype != np.uint16 or image.ndim != 2:
+            raise SubmissionError(f"{member}: must be 16-bit greyscale, is "
+                                  f"{image.dtype} with {1 if image.ndim == 2 else image.shape[2]}"
+                                  f" channels")
+        name = member[len(prefix):]
+        if sizes is not None and (image.shape[1], image.shape[0]) != sizes[name]:
+            raise SubmissionError(f"{member}: is {image.shape[1]}x{image.shape[0]}, its test "
+                                  f"image is {sizes[name][0]}x{sizes[name][1]}")
+
+
+def write_submission(path: str | Path, entries: dict[str, bytes], benchmark: str,
+                     sizes: dict[str, tuple[int, int]]) -> None:
+    """Check, then write the zip atomically (no wrapper folder)."""
+    check_entries(entries, benchmark, sizes)
+    with atomic_write(path) as temporary:
+        with zipfile.ZipFile(temporary, "w", zipfile.ZIP_DEFLATED) as archive:
+            for member in sorted(entries):
+                archive.writestr(member, entries[member])
+
+
+def read_submission(path: str | Path) -> dict[str, bytes]:
+    """Zip member name -> bytes (folders left out)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return {i.filename: archive.read(i) for i in archive.infolist() if not i.is_dir()}
+    except (zipfile.BadZipFile, OSError) as error:
+        raise SubmissionError(f"{path}: not a readable zip ({error})") from None
+
+
+def entry_name(frame: Frame, benchmark: str) -> str:
+    return BENCHMARKS[benchmark][1] + frame.name
+
+
+def sizes_of(frames: list[Frame]) -> dict[str, tuple[int, int]]:
+    return {f.name: f.size for f in frames}
+
+
+__all__ = ["SubmissionError", "Frame", "testing_frames", "png_bytes", "check_entries",
+           "write_submission", "read_submission", "entry_name", "sizes_of", "BENCHMARKS"]

@@ -1,0 +1,141 @@
+"""The ONNX model: find it, load it once in onnxruntime (CPU), run it on a pair."""
+from __future__ import annotations
+
+import json
+import os
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+DEFAULT_ITERATIONS = 2
+DEFAULT_PRESET = "eighth"  # the preset of the graphs shipped in models/
+
+
+class ModelError(ValueError):
+    """A model file that is missing, not ONNX, or not a stereo-disp graph."""
+
+
+class InputError(ValueError):
+    """A pair the model cannot take (sizes differ, too small...)."""
+
+
+def bundled_models_dir() -> Path:
+    """The folder of shipped graphs: stereo_cli/models in an installed wheel, else the
+    repository's models/ (a source checkout or an editable install)."""
+    try:
+        return Path(str(resources.files("stereo_cli.models")))
+    except ModuleNotFoundError:
+        return Path(__file__).resolve().parent.parent / "models"
+
+
+def bundled_model_path(iterations: int = DEFAULT_ITERATIONS, precision: str = "fp32") -> Path:
+    """Path of the shipped graph with `iterations` refinements."""
+    suffix = "" if precision == "fp32" else f"-{precision}"
+    path = bundled_models_dir() / f"iresnet-{DEFAULT_PRESET}-i{iterations}{suffix}.onnx"
+    if not path.is_file():
+        raise ModelError(f"no shipped model for {iterations} iterations ({precision}) at {path}")
+    return path
+
+
+def physical_cores() -> int:
+    """Cores this process may use, counting hyper-threads once where Linux tells."""
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    try:
+        siblings = Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list").read_text()
+        per_core = len([part for part in siblings.strip().split(",") if part])
+        if "-" in siblings:
+            low, high = siblings.strip().split("-")
+            per_core = int(high) - int(low) + 1
+        return max(1, usable // max(per_core, 1))
+    except (OSError, ValueError):
+        return max(1, usable or 1)
+
+
+class StereoModel:
+    """One onnxruntime session over a stereo-disp graph; create once, call many times."""
+
+    def __init__(self, path: str | os.PathLike | None = None,
+                 iterations: int = DEFAULT_ITERATIONS, threads: int | None = None):
+        import onnxruntime as ort
+
+        self.path = Path(path) if path else bundled_model_path(iterations)
+        if not self.path.is_file():
+            raise ModelError(f"{self.path}: no such model file")
+        options = ort.SessionOptions()
+        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        options.intra_op_num_threads = threads or physical_cores()
+        options.inter_op_num_threads = 1
+        options.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(self.path), options,
+                                                providers=["CPUExecutionProvider"])
+        except Exception as error:  # onnxruntime raises several types for a bad file
+            raise ModelError(f"{self.path}: not a loadable ONNX model "
+                             f"({str(error).splitlines()[0][:120]})") from None
+        self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
+        inputs = [i.name for i in self.session.get_inputs()]
+        if "stereo_disp.format" not in self.metadata or inputs != ["left", "right"]:
+            raise ModelError(f"{self.path}: an ONNX graph, but not a stereo-disp model")
+
+    @property
+    def iterations(self) -> int:
+        return int(self.metadata.get("stereo_disp.iterations", 0))
+
+    @property
+    def max_disparity_px(self) -> float:
+        """The largest disparity the network's correlation can see, in input pixels."""
+        return float(self.metadata.get("stereo_disp.max_disparity_px", 160))
+
+    @property
+    def min_size(self) -> int:
+        return int(self.metadata.get("stereo_disp.min_size", 16))
+
+    def describe(self) -> str:
+        """Short name for logs: 'iresnet-eighth-i2.onnx (eighth, i2)'."""
+        return (f"{self.path.name} ({self.metadata.get('stereo_disp.preset', '?')}, "
+                f"i{self.iterations})")
+
+    def training_recipe(self) -> dict:
+        return json.loads(self.metadata.get("stereo_disp.recipe", "{}") or "{}")
+
+    def run(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """left, right: (H, W, 3) float32 RGB 0..255 -> (H, W) float32 disparity px."""
+        if left.shape != right.shape:
+            raise InputError(f"left is {left.shape[1]}x{left.shape[0]} but right is "
+                             f"{right.shape[1]}x{right.shape[0]}: a rectified pair has one size")
+        height, width = left.shape[:2]
+        if min(height, width) < self.min_size:
+            raise InputError(f"image is {width}x{height}; the model needs at least "
+                             f"{self.min_size}x{self.min_size}")
+        feed = {"left": to_nchw(left), "right": to_nchw(right)}
+        return self.session.run(["disparity"], feed)[0][0, 0]
+
+    def predict(self, left: np.ndarray, right: np.ndarray,
+                max_disp: float | None = None) -> np.ndarray:
+        """Disparity (H, W) float32 px of a pair.  With max_disp above the network's range,
+        the pair is downscaled so that max_disp fits, and the result scaled back."""
+        if not max_disp or max_disp <= self.max_disparity_px:
+            return self.run(left, right)
+        scale = self.max_disparity_px / float(max_disp)
+        height, width = left.shape[:2]
+        small = (max(1, int(round(width * scale))), max(1, int(round(height * scale))))
+        if left.shape != right.shape:
+            self.run(left, right)  # raises the size message
+        disparity = self.run(cv2.resize(left, small, interpolation=cv2.INTER_AREA),
+                             cv2.resize(right, small, interpolation=cv2.INTER_AREA))
+        upscaled = cv2.resize(disparity, (width, height), interpolation=cv2.INTER_LINEAR)
+        return upscaled * np.float32(width / small[0])
+
+
+def to_nchw(image: np.ndarray) -> np.ndarray:
+    """(H, W, 3) -> (1, 3, H, W) contiguous float32."""
+    return np.ascontiguousarray(image.transpose(2, 0, 1)[None], dtype=np.float32)
+
+
+@lru_cache(maxsize=4)
+def cached_model(path: str | None, iterations: int, threads: int | None) -> StereoModel:
+    """Sessions are expensive to create: the Python API reuses one per configuration."""
+    return StereoModel(path, iterations, threads)

@@ -1,0 +1,38 @@
+"""Shared fixtures: a small randomly initialised model and its exported graphs."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+SAMPLE_LEFT = REPO / "examples" / "desk_left.png"
+SAMPLE_RIGHT = REPO / "examples" / "desk_right.png"
+
+
+def offset_model(preset: str = "eighth", seed: int = 0):
+    """A random model whose output is a non-trivial field around 20 px (not all clamped)."""
+    import torch
+    from export.model import IResNet
+
+    torch.manual_seed(seed)
+    model = IResNet(preset).eval()
+    with torch.no_grad():
+        model.des_net.disp[-1].bias += 20.0
+    return model
+
+
+@pytest.fixture(scope="session")
+def small_model():
+    return offset_model()
+
+
+@pytest.fixture(scope="session")
+def exported_graphs(small_model, tmp_path_factory):
+    """{iterations: path} of i1, i2, i3 graphs of the small model."""
+    from export.onnx_export import export_graph, graph_metadata
+
+    folder = tmp_path_factory.mktemp("graphs")
+    info = {"recipe": {"preset": "eighth", "data": ["synthetic"]}, "step": 0}
+    return {it: export_graph(small_model, it, folder / f"iresnet-eighth-i{it}.onnx",
+                             graph_metadata(small_model, it, info)) for it in (1, 2, 3)}

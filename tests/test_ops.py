@@ -1,0 +1,55 @@
+import numpy as np
+import torch
+
+from export.ops import correlation_1d, downsample_disparity, warp_right_to_left
+
+
+def test_shift_of_k_pixels_peaks_in_channel_d_minus_k():
+    torch.manual_seed(0)
+    # Unit-norm features: a pixel's product with itself beats any other (Cauchy-Schwarz).
+    left = torch.nn.functional.normalize(torch.randn(1, 8, 6, 40), dim=1)
+    for k in (0, 3, 7):
+        right = torch.zeros_like(left)
+        right[..., : 40 - k] = left[..., k:]  # right(x - k) = left(x)
+        corr = correlation_1d(left, right, max_disp=10)
+        assert corr.shape == (1, 21, 6, 40)
+        peak = corr[0, :, :, 15:].argmax(dim=0)  # columns x >= k
+        assert (peak == 10 - k).all()
+
+
+def test_correlation_value_is_the_channel_mean_of_products():
+    left = torch.tensor([[[[1.0, 2.0]], [[3.0, 4.0]]]])  # (1, 2, 1, 2)
+    right = torch.tensor([[[[5.0, 6.0]], [[7.0, 8.0]]]])
+    corr = correlation_1d(left, right, max_disp=1)
+    # channel 1 (shift 0) at x=0: (1*5 + 3*7) / 2 = 13; channel 2 (x+1) at x=0: (1*6+3*8)/2 = 15
+    assert corr[0, 1, 0, 0].item() == 13.0
+    assert corr[0, 2, 0, 0].item() == 15.0
+    assert corr[0, 2, 0, 1].item() == 0.0  # x + 1 falls in the zero padding
+    assert corr[0, 0, 0, 0].item() == 0.0
+
+
+def test_warp_by_true_disparity_reproduces_left_away_from_borders():
+    height, width, d = 8, 32, 5.0
+    xs = torch.arange(width, dtype=torch.float32)
+    right = torch.sin(xs / 3.0).expand(1, 1, height, width).clone()
+    left = torch.sin((xs - d) / 3.0).expand(1, 1, height, width)  # left(x) = right(x - d)
+    warped = warp_right_to_left(right, torch.full((1, 1, height, width), d))
+    assert torch.allclose(warped[..., 6:], left[..., 6:], atol=1e-5)
+
+
+def test_warp_fractional_disparity_interpolates_linearly():
+    right = torch.arange(10, dtype=torch.float32).view(1, 1, 1, 10).repeat(1, 1, 3, 1)
+    warped = warp_right_to_left(right, torch.full((1, 1, 3, 10), 2.5))
+    assert torch.allclose(warped[0, 0, 1, 5:], torch.arange(5, dtype=torch.float32) + 2.5)
+
+
+def test_samples_from_outside_the_image_are_zero():
+    right = torch.ones(1, 2, 4, 16)
+    warped = warp_right_to_left(right, torch.full((1, 1, 4, 16), 6.0))
+    assert (warped[..., :5] == 0).all()  # x - 6 < -1: wholly outside
+    assert (warped[..., 6:] == 1).all()
+
+
+def test_downsample_disparity_keeps_units():
+    d = torch.arange(16, dtype=torch.float32).view(1, 1, 4, 4)
+    assert np.allclose(downsample_disparity(d, 2)[0, 0].numpy(), [[2.5, 4.5], [10.5, 12.5]])
