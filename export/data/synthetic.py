@@ -277,7 +277,7 @@ def visible_in_right(left_disparity: np.ndarray, right_disparity: np.ndarray) ->
     inside = (x_right >= 0) & (x_right <= width - 1)
     rows = np.arange(height)[:, None]
     floor = np.clip(np.floor(x_right).astype(np.int64), 0, width - 1)
-    ceil = np.clip(floor + 1, 0, width - 1)
+    ceil = np.clip(np.ceil(x_right).astype(np.int64), 0, width - 1)  # == floor on a pixel
     same_floor = np.abs(right_disparity[rows, floor] - left_disparity) <= 0.5
     same_ceil = np.abs(right_disparity[rows, ceil] - left_disparity) <= 0.5
     return inside & same_floor & same_ceil

@@ -1,0 +1,59 @@
+import json
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import pytest
+import torch
+
+from export.onnx_export import PaddedIResNet, max_parity_error
+
+
+@pytest.mark.parametrize("iterations", [1, 3])
+@pytest.mark.parametrize("size", [(375, 1242), (100, 203), (64, 64)])
+def test_onnxruntime_matches_pytorch(small_model, exported_graphs, iterations, size):
+    assert max_parity_error(small_model, iterations, exported_graphs[iterations], *size) <= 1e-3
+
+
+def test_output_is_nontrivial_and_repeatable(exported_graphs):
+    session = ort.InferenceSession(str(exported_graphs[2]), providers=["CPUExecutionProvider"])
+    rng = np.random.default_rng(0)
+    left = (rng.random((1, 3, 101, 203)) * 255).astype(np.float32)
+    right = np.roll(left, -4, axis=3)
+    first = session.run(None, {"left": left, "right": right})[0]
+    second = session.run(None, {"left": left, "right": right})[0]
+    assert first.shape == (1, 1, 101, 203)
+    assert np.array_equal(first, second)
+    assert first.min() >= 0 and first.std() > 0.01
+
+
+@pytest.mark.parametrize("size", [(16, 16), (17, 31), (101, 203)])
+def test_any_size_and_batch_gives_the_input_size(exported_graphs, size):
+    session = ort.InferenceSession(str(exported_graphs[1]), providers=["CPUExecutionProvider"])
+    left = np.full((2, 3, *size), 128, np.float32)
+    out = session.run(None, {"left": left, "right": left})[0]
+    assert out.shape == (2, 1, *size)
+
+
+def test_graph_describes_itself(exported_graphs):
+    graph = onnx.load(str(exported_graphs[3]))
+    meta = {p.key: p.value for p in graph.metadata_props}
+    assert meta["stereo_disp.preset"] == "eighth"
+    assert meta["stereo_disp.iterations"] == "3"
+    assert json.loads(meta["stereo_disp.recipe"])["data"] == ["synthetic"]
+    assert "0..255" in meta["stereo_disp.input"]
+    assert graph.opset_import[0].version >= 17
+    names = [i.name for i in graph.graph.input]
+    assert names == ["left", "right"] and graph.graph.output[0].name == "disparity"
+
+
+def test_refinement_weights_are_stored_once(exported_graphs):
+    i2, i3 = (exported_graphs[k].stat().st_size for k in (2, 3))
+    assert abs(i3 - i2) / i2 < 0.05
+
+
+def test_padding_wrapper_crops_back(small_model):
+    left = torch.rand(1, 3, 70, 90) * 255
+    with torch.no_grad():
+        out = PaddedIResNet(small_model, 1)(left, left)
+    assert out.shape == (1, 1, 70, 90)

@@ -1,0 +1,65 @@
+"""Short real training runs on a small preset (a few seconds each on two cores)."""
+import csv
+import os
+import subprocess
+import sys
+
+import torch
+
+from export.train import train
+from tests.conftest import REPO
+
+SMALL = ["--preset", "eighth", "--crop", "64", "128", "--batch", "2", "--workers", "0",
+         "--val-count", "4", "--no-progress", "--seed", "1", "--lr", "1e-3"]
+
+
+def read_log(path):
+    with open(path) as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_twenty_steps_lower_the_loss(tmp_path):
+    checkpoint = tmp_path / "run.pt"
+    state = train([*SMALL, "--steps", "20", "--val-every", "20", "--checkpoint",
+                   str(checkpoint)])
+    assert state["step"] == 20 and checkpoint.is_file()
+    rows = read_log(tmp_path / "run.csv")
+    assert len(rows) == 20
+    losses = [float(r["loss"]) for r in rows]
+    assert sum(losses[-5:]) / 5 < sum(losses[:5]) / 5
+    assert rows[-1]["val_epe"] != ""
+
+
+def test_resume_continues_the_step_count_and_log(tmp_path):
+    checkpoint = tmp_path / "run.pt"
+    train([*SMALL, "--steps", "3", "--val-every", "100", "--checkpoint", str(checkpoint)])
+    first = torch.load(checkpoint, weights_only=False)
+    state = train([*SMALL, "--steps", "5", "--val-every", "100", "--checkpoint",
+                   str(checkpoint), "--resume", str(checkpoint)])
+    assert state["step"] == 5
+    assert [int(r["step"]) for r in read_log(tmp_path / "run.csv")] == [1, 2, 3, 4, 5]
+    resumed = torch.load(checkpoint, weights_only=False)
+    assert resumed["recipe"]["steps"] == 5  # a resumed run may be extended
+    assert {**resumed["recipe"], "steps": 3} == first["recipe"]
+    assert not torch.equal(resumed["model"]["des_net.conv3.0.weight"],
+                           first["model"]["des_net.conv3.0.weight"])
+
+
+def test_time_budget_stops_the_run(tmp_path):
+    state = train([*SMALL, "--steps", "100000", "--minutes", "0.05", "--val-every", "100000",
+                   "--checkpoint", str(tmp_path / "run.pt")])
+    assert 0 < state["step"] < 100000
+
+
+def test_two_processes_with_distributed_data_parallel(tmp_path):
+    checkpoint = tmp_path / "ddp.pt"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    command = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2",
+               "--master_port", "29531", "-m", "export.train", *SMALL, "--batch", "1",
+               "--steps", "3", "--val-every", "100", "--checkpoint", str(checkpoint)]
+    result = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True,
+                            timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    saved = torch.load(checkpoint, weights_only=False)
+    assert saved["step"] == 3
+    assert "module." not in next(iter(saved["model"]))  # plain weights, loadable anywhere
