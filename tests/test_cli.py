@@ -1,0 +1,156 @@
+"""The command as a user runs it: the installed `stereo-disp` and its errors."""
+import shutil
+import subprocess
+
+import cv2
+import numpy as np
+import onnx
+import pytest
+from click.testing import CliRunner
+from onnx import TensorProto, helper
+
+from stereo_cli import predict
+from stereo_cli.cli import main
+from stereo_cli.io import read_disparity, read_pfm
+from stereo_cli.session import cached_model
+from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
+
+
+def run(args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_installed_command_on_the_sample_pair(tmp_path):
+    exe = shutil.which("stereo-disp")
+    assert exe, "stereo-disp is not installed (pip install -e .)"
+    out = tmp_path / "disp.png"
+    result = subprocess.run([exe, SAMPLE_LEFT, SAMPLE_RIGHT, "-o", out], capture_output=True,
+                            text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.strip().splitlines()
+    assert len(lines) == 1 and "640x480" in lines[0] and "i2" in lines[0]
+    codes = cv2.imread(str(out), cv2.IMREAD_UNCHANGED)
+    assert codes.dtype == np.uint16 and codes.shape == (480, 640)
+    colour = cv2.imread(str(tmp_path / "disp_color.png"), cv2.IMREAD_UNCHANGED)
+    assert colour.dtype == np.uint8 and colour.shape == (480, 640, 3)
+    disparity = read_disparity(out)
+    assert np.isfinite(disparity).all() and disparity.std() > 0.1  # a real, varied map
+
+
+def test_formats_iterations_and_quiet(tmp_path):
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.pfm", "--iters", "3",
+                  "--no-color", "--quiet", "--threads", "1"])
+    assert result.exit_code == 0 and result.output == ""
+    pfm = read_pfm(tmp_path / "d.pfm")
+    assert pfm.shape == (480, 640) and not (tmp_path / "d_color.png").exists()
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d", "--format", "npy",
+                  "--color", tmp_path / "c.png", "--iters", "1"])
+    assert result.exit_code == 0 and "i1" in result.output
+    assert np.load(tmp_path / "d").shape == (480, 640) and (tmp_path / "c.png").is_file()
+
+
+def test_max_disp_runs_downscaled_and_scales_back(tmp_path):
+    left = cv2.imread(str(SAMPLE_LEFT)).astype(np.float32)
+    right = cv2.imread(str(SAMPLE_RIGHT)).astype(np.float32)
+    full = predict(left, right)
+    half = predict(left, right, max_disp=320)  # twice the network's 160 px range
+    assert half.shape == full.shape == (480, 640)
+    small = predict(cv2.resize(left, (320, 240), interpolation=cv2.INTER_AREA),
+                    cv2.resize(right, (320, 240), interpolation=cv2.INTER_AREA))
+    expected = cv2.resize(small, (640, 480), interpolation=cv2.INTER_LINEAR) * 2
+    assert np.allclose(half, expected, atol=1e-3)
+
+
+def test_python_api_takes_paths_or_arrays_and_reuses_the_session():
+    from_paths = predict(SAMPLE_LEFT, SAMPLE_RIGHT)
+    grey_left = cv2.imread(str(SAMPLE_LEFT), cv2.IMREAD_GRAYSCALE)
+    grey_right = cv2.imread(str(SAMPLE_RIGHT), cv2.IMREAD_GRAYSCALE)
+    from_arrays = predict(grey_left, grey_right)
+    assert from_paths.dtype == np.float32 and from_paths.shape == (480, 640)
+    assert np.array_equal(from_paths, from_arrays)
+    assert cached_model(None, 2, None) is cached_model(None, 2, None)
+
+
+def not_our_onnx(path):
+    graph = helper.make_graph([helper.make_node("Identity", ["x"], ["y"])], "g",
+                              [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])],
+                              [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1])])
+    onnx.save(helper.make_model(graph), str(path))
+    return path
+
+
+@pytest.fixture
+def bad_inputs(tmp_path):
+    (tmp_path / "text.png").write_text("hello")
+    cv2.imwrite(str(tmp_path / "small.png"), np.zeros((8, 8), np.uint8))
+    cv2.imwrite(str(tmp_path / "other_size.png"), np.zeros((100, 120), np.uint8))
+    (tmp_path / "model.onnx").write_text("not a model")
+    return tmp_path
+
+
+@pytest.mark.parametrize("case,message", [
+    (lambda d: [d / "missing.png", SAMPLE_RIGHT], "no such file"),
+    (lambda d: [d / "text.png", SAMPLE_RIGHT], "not a readable image"),
+    (lambda d: [SAMPLE_LEFT, d / "other_size.png"], "a rectified pair has one size"),
+    (lambda d: [d / "small.png", d / "small.png"], "needs at least 16x16"),
+    (lambda d: [SAMPLE_LEFT, SAMPLE_RIGHT, "--model", d / "model.onnx"], "not a loadable ONNX"),
+    (lambda d: [SAMPLE_LEFT, SAMPLE_RIGHT, "--model", not_our_onnx(d / "id.onnx")],
+     "not a stereo-disp model"),
+    (lambda d: [SAMPLE_LEFT, SAMPLE_RIGHT, "--model", d / "none.onnx"], "no such model file"),
+])
+def test_bad_input_is_one_clear_line(bad_inputs, case, message):
+    args = case(bad_inputs)
+    if "-o" not in args:
+        args += ["-o", bad_inputs / "out.png"]
+    result = run(args)
+    assert result.exit_code == 1
+    assert message in result.output, result.output
+    assert len(result.output.strip().splitlines()) == 1 and "Traceback" not in result.output
+    assert not (bad_inputs / "out.png").exists()
+
+
+def test_unwritable_output_is_one_line_and_leaves_nothing(tmp_path):
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "no" / "such" / "dir.png"])
+    assert result.exit_code == 1 and "does not exist" in result.output
+    assert len(result.output.strip().splitlines()) == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def make_batch_folder(root):
+    left, right = cv2.imread(str(SAMPLE_LEFT)), cv2.imread(str(SAMPLE_RIGHT))
+    small_l, small_r = cv2.resize(left, (160, 120)), cv2.resize(right, (160, 120))
+    for scene in ("a", "b"):  # same file names in two folders: outputs must not collide
+        (root / scene).mkdir(parents=True)
+        cv2.imwrite(str(root / scene / "desk_left.png"), small_l)
+        cv2.imwrite(str(root / scene / "desk_right.png"), small_r)
+    (root / "broken").mkdir()
+    (root / "broken" / "x_left.png").write_bytes(b"\x89PNG corrupt")
+    cv2.imwrite(str(root / "broken" / "x_right.png"), small_r)
+    cv2.imwrite(str(root / "broken" / "y_left.png"), small_l)
+    cv2.imwrite(str(root / "broken" / "y_right.png"), cv2.resize(right, (150, 120)))
+
+
+def test_batch_carries_on_past_bad_pairs_and_skips_done_ones(tmp_path):
+    make_batch_folder(tmp_path / "in")
+    out = tmp_path / "out"
+    result = run(["batch", tmp_path / "in", "-o", out, "--quiet"])
+    assert result.exit_code == 1
+    assert "failed broken/x: " in result.output and "not a readable image" in result.output
+    assert "failed broken/y: " in result.output and "one size" in result.output
+    assert "4 pairs: 2 written, 0 skipped (output exists), 2 failed" in result.output
+    for scene in ("a", "b"):
+        assert cv2.imread(str(out / scene / "desk.png"), cv2.IMREAD_UNCHANGED).shape == (120, 160)
+        assert (out / scene / "desk_color.png").is_file()
+    assert not (out / "broken").exists() or not any((out / "broken").glob("*.png"))
+    leftovers = [p for p in out.rglob("*") if p.name.startswith(".")]
+    assert leftovers == []
+    again = run(["batch", tmp_path / "in", "-o", out, "--quiet"])
+    assert "2 skipped" in again.output and "0 written" in again.output
+    redo = run(["batch", tmp_path / "in", "-o", out, "--quiet", "--overwrite", "--format", "pfm"])
+    assert "2 written" in redo.output and (out / "a" / "desk.pfm").is_file()
+
+
+def test_batch_on_a_folder_without_pairs(tmp_path):
+    (tmp_path / "empty").mkdir()
+    result = run(["batch", tmp_path / "empty", "-o", tmp_path / "out"])
+    assert result.exit_code == 1 and "no stereo pairs found" in result.output

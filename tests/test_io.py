@@ -1,0 +1,91 @@
+import struct
+
+import cv2
+import numpy as np
+import pytest
+
+from stereo_cli.io import (ImageError, atomic_write, decode_kitti_png, encode_kitti_png,
+                           read_disparity, read_image_rgb, read_kitti_png, read_pfm,
+                           write_kitti_png, write_npy, write_pfm)
+
+
+def test_kitti_codec_follows_the_devkit():
+    d = np.array([[0.0, 1.0, 2.5, 255.996, 300.0, -1.0, np.nan, np.inf, 0.001]])
+    codes = encode_kitti_png(d)
+    assert codes.dtype == np.uint16
+    # 0 px stays valid (code 1); floor(d*256); clamp at 65535; invalid -> 0
+    assert codes.tolist() == [[1, 256, 640, 65534, 65535, 0, 0, 0, 1]]
+    back = decode_kitti_png(codes)
+    assert back[0, 1] == 1.0 and back[0, 2] == 2.5 and np.isnan(back[0, 5])
+
+
+def test_kitti_png_round_trip_is_16_bit_grey(tmp_path):
+    d = np.array([[1.5, np.nan], [100.25, 7.0]], np.float32)
+    write_kitti_png(tmp_path / "d.png", d)
+    raw = cv2.imread(str(tmp_path / "d.png"), cv2.IMREAD_UNCHANGED)
+    assert raw.dtype == np.uint16 and raw.ndim == 2
+    assert np.array_equal(read_kitti_png(tmp_path / "d.png"), d, equal_nan=True)
+
+
+def test_pfm_is_little_endian_bottom_row_first(tmp_path):
+    d = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, np.nan]], np.float32)
+    write_pfm(tmp_path / "d.pfm", d)
+    data = (tmp_path / "d.pfm").read_bytes()
+    assert data.startswith(b"Pf\n3 2\n-1\n")
+    body = struct.unpack("<6f", data[len(b"Pf\n3 2\n-1\n"):])
+    assert body[:3] == (4.0, 5.0, float("inf"))  # bottom row first, NaN written as inf
+    assert body[3:] == (1.0, 2.0, 3.0)
+    back = read_pfm(tmp_path / "d.pfm")
+    assert back[0].tolist() == [1.0, 2.0, 3.0] and np.isinf(back[1, 2])
+
+
+def test_big_endian_pfm_reads(tmp_path):
+    path = tmp_path / "be.pfm"
+    path.write_bytes(b"Pf\n2 1\n1.0\n" + struct.pack(">2f", 7.0, 8.0))
+    assert read_pfm(path).tolist() == [[7.0, 8.0]]
+
+
+def test_read_disparity_by_suffix(tmp_path):
+    d = np.array([[1.0, np.nan]], np.float32)
+    write_npy(tmp_path / "d.npy", d)
+    write_pfm(tmp_path / "d.pfm", d)
+    for name in ("d.npy", "d.pfm"):
+        assert np.array_equal(read_disparity(tmp_path / name), d, equal_nan=True)
+    with pytest.raises(ImageError):
+        read_disparity(tmp_path / "missing.png")
+
+
+@pytest.mark.parametrize("make", [
+    lambda: np.full((4, 5), 200, np.uint8),  # grey
+    lambda: np.full((4, 5), 200 * 257, np.uint16),  # 16-bit grey
+    lambda: np.dstack([np.full((4, 5), v, np.uint8) for v in (10, 20, 200, 255)]),  # BGRA
+    lambda: np.dstack([np.full((4, 5), v * 257, np.uint16) for v in (10, 20, 200)]),
+])
+def test_any_png_becomes_rgb_float_0_255(tmp_path, make):
+    cv2.imwrite(str(tmp_path / "i.png"), make())
+    rgb = read_image_rgb(tmp_path / "i.png")
+    assert rgb.shape == (4, 5, 3) and rgb.dtype == np.float32
+    assert np.isclose(rgb[0, 0, 0], 200.0)  # R: cv2 stores BGR, so R is the third plane
+    assert rgb.max() <= 255.0
+
+
+def test_jpeg_and_bad_files(tmp_path):
+    cv2.imwrite(str(tmp_path / "i.jpg"), np.full((8, 8, 3), 100, np.uint8))
+    assert read_image_rgb(tmp_path / "i.jpg").shape == (8, 8, 3)
+    (tmp_path / "bad.png").write_bytes(b"not an image")
+    with pytest.raises(ImageError, match="not a readable image"):
+        read_image_rgb(tmp_path / "bad.png")
+    with pytest.raises(ImageError, match="no such file"):
+        read_image_rgb(tmp_path / "nope.png")
+
+
+def test_atomic_write_leaves_nothing_when_interrupted(tmp_path):
+    target = tmp_path / "out.png"
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_write(target) as temporary:
+            temporary.write_bytes(b"half")
+            raise KeyboardInterrupt
+    assert list(tmp_path.iterdir()) == []
+    with atomic_write(target) as temporary:
+        temporary.write_bytes(b"whole")
+    assert target.read_bytes() == b"whole" and len(list(tmp_path.iterdir())) == 1

@@ -1,0 +1,97 @@
+import zipfile
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from stereo_cli.cli import main
+from stereo_cli.kitti import SubmissionError, check_entries, png_bytes, read_submission
+
+
+def fake_testing_tree(root, benchmark):
+    """A KITTI testing folder of tiny frames, in two sizes (as real ones vary)."""
+    count, folders = (200, ("image_2", "image_3")) if benchmark == "2015" else \
+        (195, ("colored_0", "colored_1"))
+    rng = np.random.default_rng(0)
+    for folder in folders:
+        (root / folder).mkdir(parents=True)
+    for i in range(count):
+        size = (20, 36) if i % 2 else (18, 40)
+        image = rng.integers(0, 255, (*size, 3), dtype=np.uint8)
+        for folder in folders:
+            cv2.imwrite(str(root / folder / f"{i:06d}_10.png"), image)
+        cv2.imwrite(str(root / folders[0] / f"{i:06d}_11.png"), image)  # not stereo: ignored
+    return root
+
+
+@pytest.mark.parametrize("kind,count,prefix", [("2015", 200, "disp_0/"), ("2012", 195, "")])
+def test_submission_zip_has_the_exact_structure(tmp_path, kind, count, prefix):
+    testing = fake_testing_tree(tmp_path / "testing", kind)
+    target = tmp_path / "submission.zip"
+    result = CliRunner().invoke(main, ["kitti", str(testing), "-o", str(target), "--benchmark",
+                                       kind, "--quiet"])
+    assert result.exit_code == 0, result.output
+    with zipfile.ZipFile(target) as archive:
+        names = sorted(archive.namelist())
+        assert names == [f"{prefix}{i:06d}_10.png" for i in range(count)]
+        for i in (0, 1, count - 1):
+            png = cv2.imdecode(np.frombuffer(archive.read(f"{prefix}{i:06d}_10.png"), np.uint8),
+                               cv2.IMREAD_UNCHANGED)
+            assert png.dtype == np.uint16 and png.ndim == 2
+            assert png.shape == ((20, 36) if i % 2 else (18, 40))
+    check = CliRunner().invoke(main, ["kitti", str(testing), "--check", str(target),
+                                      "--benchmark", kind])
+    assert check.exit_code == 0 and "valid" in check.output
+
+
+def write_zip(path, entries):
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, data in entries.items():
+            archive.writestr(name, data)
+
+
+def test_check_catches_a_missing_file_and_a_wrong_size(tmp_path):
+    testing = fake_testing_tree(tmp_path / "testing", "2015")
+    good = {f"disp_0/{i:06d}_10.png": png_bytes(np.ones((20, 36) if i % 2 else (18, 40)))
+            for i in range(200)}
+    missing = dict(good)
+    del missing["disp_0/000123_10.png"]
+    write_zip(tmp_path / "missing.zip", missing)
+    result = CliRunner().invoke(main, ["kitti", "--check", str(tmp_path / "missing.zip"),
+                                       "--benchmark", "2015"])
+    assert result.exit_code == 1 and "1 of 200 files missing (first: disp_0/000123_10.png)" \
+        in result.output
+    wrong = dict(good)
+    wrong["disp_0/000007_10.png"] = png_bytes(np.ones((18, 40)))
+    write_zip(tmp_path / "wrong.zip", wrong)
+    result = CliRunner().invoke(main, ["kitti", str(testing), "--check",
+                                       str(tmp_path / "wrong.zip"), "--benchmark", "2015"])
+    assert result.exit_code == 1 and "000007_10.png: is 40x18, its test image is 36x20" \
+        in result.output
+    assert "Traceback" not in result.output
+
+
+def test_check_rejects_8_bit_files_and_a_wrapper_folder(tmp_path):
+    entries = {f"{i:06d}_10.png": png_bytes(np.ones((4, 4))) for i in range(195)}
+    entries["000010_10.png"] = cv2.imencode(".png", np.ones((4, 4), np.uint8))[1].tobytes()
+    with pytest.raises(SubmissionError, match="16-bit"):
+        check_entries(entries, "2012")
+    wrapped = {f"results/{k}": v for k, v in entries.items()}
+    with pytest.raises(SubmissionError, match="missing"):
+        check_entries(wrapped, "2012")
+
+
+def test_incomplete_testing_folder_is_refused_before_any_work(tmp_path):
+    testing = fake_testing_tree(tmp_path / "testing", "2015")
+    (testing / "image_3" / "000050_10.png").unlink()
+    result = CliRunner().invoke(main, ["kitti", str(testing), "-o", str(tmp_path / "s.zip"),
+                                       "--benchmark", "2015"])
+    assert result.exit_code == 1 and "1 of 200 test pairs missing" in result.output
+    assert not (tmp_path / "s.zip").exists()
+
+
+def test_read_submission_refuses_a_non_zip(tmp_path):
+    (tmp_path / "x.zip").write_text("no")
+    with pytest.raises(SubmissionError, match="not a readable zip"):
+        read_submission(tmp_path / "x.zip")
