@@ -216,8 +216,9 @@ def train(argv: list[str] | None = None) -> dict:
         loss, parts = iresnet_loss(outputs, disparity, step / recipe.steps)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)
-        optimizer.step()
+        gradient_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)
+        if torch.isfinite(gradient_norm):  # a non-finite batch is skipped, not learned
+            optimizer.step()
         state["step"] = step + 1
         state["wall_seconds"] = wall_at_start + time.time() - started
 

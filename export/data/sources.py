@@ -17,7 +17,7 @@ from export.data.kitti import kitti_pairs, read_kitti
 from export.data.middlebury import middlebury_scenes, read_middlebury
 from export.data.sample import StereoSample
 from export.data.sceneflow import read_sceneflow, sceneflow_pairs
-from export.data.synthetic import SceneConfig, render_scene
+from export.data.synthetic import SceneConfig, render_scene, validation_scene
 
 KINDS = ("synthetic", "sceneflow", "kitti2015", "kitti2012", "middlebury")
 
@@ -105,8 +105,6 @@ class MixedStereo(Dataset):
 class SyntheticValidation(Dataset):
     """A fixed synthetic validation set: scenes from seeds no training draw uses."""
 
-    SEED_OFFSET = 7_000_000_000_000_000_000
-
     def __init__(self, count: int, crop_hw: tuple[int, int]):
         self.count = count
         self.config = SceneConfig(height=crop_hw[0], width=crop_hw[1])
@@ -115,4 +113,4 @@ class SyntheticValidation(Dataset):
         return self.count
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
-        return sample_to_tensors(render_scene(self.SEED_OFFSET + index, self.config))
+        return sample_to_tensors(validation_scene(index, self.config))

@@ -24,6 +24,8 @@ PHOTO_TEXTURES = ("astronaut.png", "brick.png", "camera.png", "chelsea.png", "co
                   "coins.png", "grass.png", "gravel.png", "hubble_deep_field.jpg", "moon.png",
                   "page.png", "retina.jpg", "rocket.jpg", "text.png", "color.png", "ihc.png",
                   "cell.png", "microaneurysms.png", "clock_motion.png", "logo.png")
+# Validation scenes use seeds above any training draw (those are below 2**62).
+VALIDATION_SEED_OFFSET = 7_000_000_000_000_000_000
 FIXED_POINT_STEPS = 8  # contraction 0.3 per step for |dd/dx| <= 0.3: error < 1e-4 px
 
 
@@ -264,6 +266,11 @@ def render_scene(seed: int, config: SceneConfig = SceneConfig()) -> StereoSample
         right = right.mean(axis=2, keepdims=True).repeat(3, axis=2)
     return StereoSample(left=(left * 255).astype(np.float32), right=(right * 255).astype(np.float32),
                         disparity_px=disparity.astype(np.float32), non_occluded=non_occluded)
+
+
+def validation_scene(index: int, config: SceneConfig = SceneConfig()) -> StereoSample:
+    """Scene `index` of the fixed synthetic validation set."""
+    return render_scene(VALIDATION_SEED_OFFSET + index, config)
 
 
 def visible_in_right(left_disparity: np.ndarray, right_disparity: np.ndarray) -> np.ndarray:

@@ -1,0 +1,94 @@
+"""Accuracy table: the shipped graphs against OpenCV SGBM.
+
+    python bench/accuracy.py [--models models/*.onnx] [--json]
+
+Rows: each graph and SGBM (the issue's parameters, holes filled as the KITTI devkit fills
+them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384) EPE,
+>1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
+bad-3 over its valid ground truth.  The motorcycle pair is never used for training or tuning.
+"""
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+from bench.sgbm import sgbm_filled  # noqa: E402
+from export.data.synthetic import SceneConfig, validation_scene  # noqa: E402
+from stereo_cli.metrics import absolute_error  # noqa: E402
+from stereo_cli.session import StereoModel  # noqa: E402
+
+VALIDATION_CROP = (192, 384)  # the training recipe's crop: the same scenes as its validation
+
+
+def motorcycle():
+    """(left RGB uint8, right RGB uint8, GT px with NaN = invalid) from scikit-image."""
+    import skimage.data
+
+    left, right, disparity = skimage.data.stereo_motorcycle()
+    disparity = np.where(np.isfinite(disparity), disparity, np.nan).astype(np.float32)
+    return left, right, disparity
+
+
+def scores(estimate: np.ndarray, truth: np.ndarray, thresholds=(1, 2, 3)) -> dict[str, float]:
+    error = absolute_error(estimate, truth)
+    return {"epe": float(error.mean()),
+            **{f"bad{t}": float((error > t).mean() * 100) for t in thresholds}}
+
+
+def pooled(pairs, method) -> dict[str, float]:
+    """Scores over every valid pixel of several (left, right, truth) pairs."""
+    estimates, truths = zip(*[(method(l, r).ravel(), t.ravel()) for l, r, t in pairs])
+    return scores(np.concatenate(estimates), np.concatenate(truths), (1, 3))
+
+
+def accuracy_rows(model_paths: list[str], validation_count: int = 32) -> list[dict]:
+    config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
+    scenes = [validation_scene(i, config) for i in range(validation_count)]
+    synthetic = [(s.left, s.right, s.disparity_px) for s in scenes]
+    moto_left, moto_right, moto_truth = motorcycle()
+    rows = []
+    for path in model_paths:
+        model = StereoModel(path)
+        run = lambda l, r: model.predict(l.astype(np.float32), r.astype(np.float32))  # noqa
+        rows.append({"method": Path(path).name, "synthetic": pooled(synthetic, run),
+                     "motorcycle": scores(run(moto_left, moto_right), moto_truth)})
+
+    def sgbm(left, right):
+        return sgbm_filled(np.clip(left, 0, 255).astype(np.uint8),
+                           np.clip(right, 0, 255).astype(np.uint8), 80)
+    rows.append({"method": "OpenCV SGBM (3-way, 80 disp)", "synthetic": pooled(synthetic, sgbm),
+                 "motorcycle": scores(sgbm(moto_left, moto_right), moto_truth)})
+    return rows
+
+
+def markdown(rows: list[dict]) -> str:
+    lines = ["| method | synth EPE | synth >1px % | synth >3px % | moto EPE | moto bad-1 % "
+             "| moto bad-2 % | moto bad-3 % |", "|---|---|---|---|---|---|---|---|"]
+    for row in rows:
+        s, m = row["synthetic"], row["motorcycle"]
+        lines.append(f"| {row['method']} | {s['epe']:.2f} | {s['bad1']:.1f} | {s['bad3']:.1f} "
+                     f"| {m['epe']:.2f} | {m['bad1']:.1f} | {m['bad2']:.1f} | {m['bad3']:.1f} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--models", nargs="*", default=None,
+                        help="graphs to score (default: models/iresnet-*.onnx)")
+    parser.add_argument("--validation-count", type=int, default=32)
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args()
+    root = Path(__file__).resolve().parent.parent
+    paths = args.models or sorted(glob.glob(str(root / "models" / "iresnet-*.onnx")))
+    rows = accuracy_rows(paths, args.validation_count)
+    print(json.dumps(rows, indent=2) if args.json else markdown(rows))
+
+
+if __name__ == "__main__":
+    main()
