@@ -1,6 +1,7 @@
 """The command as a user runs it: the installed `stereo-disp` and its errors."""
 import shutil
 import subprocess
+import sys
 
 import cv2
 import numpy as np
@@ -154,3 +155,32 @@ def test_batch_on_a_folder_without_pairs(tmp_path):
     (tmp_path / "empty").mkdir()
     result = run(["batch", tmp_path / "empty", "-o", tmp_path / "out"])
     assert result.exit_code == 1 and "no stereo pairs found" in result.output
+
+
+def test_the_command_never_imports_torch(tmp_path):
+    code = ("import sys; from click.testing import CliRunner; from stereo_cli.cli import main; "
+            f"r = CliRunner().invoke(main, [{str(SAMPLE_LEFT)!r}, {str(SAMPLE_RIGHT)!r}, '-o', "
+            f"{str(tmp_path / 'd.png')!r}]); assert r.exit_code == 0, r.output; "
+            "assert 'torch' not in sys.modules, 'torch was imported'")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stderr[-1000:]
+
+
+def test_ctrl_c_in_a_batch_leaves_no_partial_file(tmp_path, monkeypatch):
+    from stereo_cli import session
+
+    make_batch_folder(tmp_path / "in")
+    calls = []
+
+    def interrupted(self, left, right, max_disp=None):
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return np.ones(left.shape[:2], np.float32)
+    monkeypatch.setattr(session.StereoModel, "predict", interrupted)
+    result = run(["batch", tmp_path / "in", "-o", tmp_path / "out", "--quiet"])
+    assert result.exit_code == 130 and "interrupted" in result.output
+    written = sorted(p.relative_to(tmp_path / "out").as_posix()
+                     for p in (tmp_path / "out").rglob("*") if p.is_file())
+    assert written == ["a/desk.png", "a/desk_color.png"]  # the first pair, whole; nothing else
