@@ -19,6 +19,10 @@ from export.ops import correlation_1d, downsample_disparity, warp_right_to_left
 INPUT_MEAN_RGB = (0.411, 0.432, 0.450)
 # Input height and width must be multiples of this (six stride-2 stages).
 SIZE_MULTIPLE = 64
+# Inside the network disparity maps carry d / DISPARITY_UNIT (FlowNet's "div_flow"), so that
+# the layers work with values near 1; every output is multiplied back to pixels.  This is a
+# fixed reparametrisation: no parameters, and the same function class as the paper's.
+DISPARITY_UNIT = 20.0
 
 
 @dataclass(frozen=True)
@@ -50,6 +54,20 @@ def conv(in_ch: int, out_ch: int, kernel: int, stride: int = 1, leaky: bool = Tr
     """Conv with 'same'-style padding, followed by LeakyReLU(0.1) when `leaky`."""
     layer = nn.Conv2d(in_ch, out_ch, kernel, stride, padding=(kernel - 1) // 2, bias=True)
     return nn.Sequential(layer, nn.LeakyReLU(0.1)) if leaky else layer
+
+
+def kaiming_init(module: nn.Module) -> None:
+    """He initialisation for LeakyReLU(0.1) layers, zero biases, prediction heads scaled
+    down; the learned disparity upsamplers (1 -> 1 channel) keep their bilinear start."""
+    for layer in module.modules():
+        if isinstance(layer, (nn.Conv2d, nn.ConvTranspose2d)):
+            if layer.in_channels == 1 and layer.out_channels == 1:
+                continue
+            nn.init.kaiming_normal_(layer.weight, a=0.1, nonlinearity="leaky_relu")
+            if layer.out_channels == 1:  # prediction heads start near zero
+                layer.weight.data.mul_(0.1)
+            if layer.bias is not None:
+                nn.init.zeros_(layer.bias)
 
 
 def deconv(in_ch: int, out_ch: int, kernel: int = 4, stride: int = 2, padding: int = 1,
@@ -129,13 +147,13 @@ class DESNet(nn.Module):
         conv5_1 = self.conv5_1(self.conv5(conv4_1))
         features = self.conv6_1(self.conv6(conv5_1))
         skips = [conv5_1, conv4_1, conv3_1, stem["conv2a"], stem["conv1a"], stem["up_12a"]]
-        disparity = self.disp6(features)
-        coarse_to_fine = [disparity]
+        disparity = self.disp6(features)  # in units of DISPARITY_UNIT px
+        coarse_to_fine = [disparity * DISPARITY_UNIT]
         for uconv, iconv, disp, up_disp, skip in zip(self.uconv, self.iconv, self.disp,
                                                      self.up_disp, skips):
             features = iconv(torch.cat((skip, uconv(features), up_disp(disparity)), dim=1))
             disparity = disp(features)
-            coarse_to_fine.append(disparity)
+            coarse_to_fine.append(disparity * DISPARITY_UNIT)
         return coarse_to_fine[::-1]
 
 
@@ -177,7 +195,8 @@ class DRSNet(nn.Module):
         """
         warped_right = warp_right_to_left(stem["up_12b"], disparity)
         reconstruction_error = torch.abs(stem["up_12a"] - warped_right)
-        r_conv0 = self.r_conv0(torch.cat((stem["up_12a"], disparity, reconstruction_error), 1))
+        r_conv0 = self.r_conv0(torch.cat(
+            (stem["up_12a"], disparity / DISPARITY_UNIT, reconstruction_error), dim=1))
         r_conv1_1 = self.r_conv1_1(torch.cat((r_corr, self.r_conv1(r_conv0)), dim=1))
         r_conv2_1 = self.r_conv2_1(self.r_conv2(r_conv1_1))
         r_res2 = self.r_res2(r_conv2_1)
@@ -189,9 +208,9 @@ class DRSNet(nn.Module):
         r_res0 = self.r_res0(r_iconv0)
         initial = disparity.detach()
         return [
-            torch.clamp(disparity + r_res0, min=0.0),
-            downsample_disparity(initial, 2) + r_res1,
-            downsample_disparity(initial, 4) + r_res2,
+            torch.clamp(disparity + r_res0 * DISPARITY_UNIT, min=0.0),
+            downsample_disparity(initial, 2) + r_res1 * DISPARITY_UNIT,
+            downsample_disparity(initial, 4) + r_res2 * DISPARITY_UNIT,
         ]
 
 
@@ -204,6 +223,7 @@ class IResNet(nn.Module):
         self.stem = Stem(self.preset)
         self.des_net = DESNet(self.preset)
         self.drs_net = DRSNet(self.preset)
+        kaiming_init(self)
         mean = torch.tensor(INPUT_MEAN_RGB).view(1, 3, 1, 1)
         self.register_buffer("input_mean", mean, persistent=False)
 

@@ -101,8 +101,8 @@ class StereoModel:
     def training_recipe(self) -> dict:
         return json.loads(self.metadata.get("stereo_disp.recipe", "{}") or "{}")
 
-    def run(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """left, right: (H, W, 3) float32 RGB 0..255 -> (H, W) float32 disparity px."""
+    def check_pair(self, left: np.ndarray, right: np.ndarray) -> None:
+        """Raise InputError unless left and right are one size the model accepts."""
         if left.shape != right.shape:
             raise InputError(f"left is {left.shape[1]}x{left.shape[0]} but right is "
                              f"{right.shape[1]}x{right.shape[0]}: a rectified pair has one size")
@@ -110,6 +110,10 @@ class StereoModel:
         if min(height, width) < self.min_size:
             raise InputError(f"image is {width}x{height}; the model needs at least "
                              f"{self.min_size}x{self.min_size}")
+
+    def run(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """left, right: (H, W, 3) float32 RGB 0..255 -> (H, W) float32 disparity px."""
+        self.check_pair(left, right)
         feed = {"left": to_nchw(left), "right": to_nchw(right)}
         return self.session.run(["disparity"], feed)[0][0, 0]
 
@@ -119,11 +123,10 @@ class StereoModel:
         the pair is downscaled so that max_disp fits, and the result scaled back."""
         if not max_disp or max_disp <= self.max_disparity_px:
             return self.run(left, right)
+        self.check_pair(left, right)
         scale = self.max_disparity_px / float(max_disp)
         height, width = left.shape[:2]
         small = (max(1, int(round(width * scale))), max(1, int(round(height * scale))))
-        if left.shape != right.shape:
-            self.run(left, right)  # raises the size message
         disparity = self.run(cv2.resize(left, small, interpolation=cv2.INTER_AREA),
                              cv2.resize(right, small, interpolation=cv2.INTER_AREA))
         upscaled = cv2.resize(disparity, (width, height), interpolation=cv2.INTER_LINEAR)

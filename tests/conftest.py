@@ -13,12 +13,12 @@ SAMPLE_RIGHT = REPO / "examples" / "desk_right.png"
 def offset_model(preset: str = "eighth", seed: int = 0):
     """A random model whose output is a non-trivial field around 20 px (not all clamped)."""
     import torch
-    from export.model import IResNet
+    from export.model import DISPARITY_UNIT, IResNet
 
     torch.manual_seed(seed)
     model = IResNet(preset).eval()
     with torch.no_grad():
-        model.des_net.disp[-1].bias += 20.0
+        model.des_net.disp[-1].bias += 20.0 / DISPARITY_UNIT
     return model
 
 

@@ -46,12 +46,14 @@ class FileSource:
     def __init__(self, spec: SourceSpec, crop_hw: tuple[int, int]):
         self.crop_hw = crop_hw
         if spec.kind == "sceneflow":
-            self.items, self.read = sceneflow_pairs(spec.path, split="TRAIN") or \
-                sceneflow_pairs(spec.path), read_sceneflow
+            # FlyingThings3D's TRAIN split where present; Driving and Monkaa have no split.
+            self.items = sceneflow_pairs(spec.path, split="TRAIN") or sceneflow_pairs(spec.path)
+            self.read = read_sceneflow
         elif spec.kind in ("kitti2015", "kitti2012"):
             self.items, self.read = kitti_pairs(spec.path, spec.kind[-4:]), read_kitti
         else:
-            self.items, self.read = [(s,) for s in middlebury_scenes(spec.path)], read_middlebury
+            self.items = [(scene,) for scene in middlebury_scenes(spec.path)]
+            self.read = read_middlebury
         if not self.items:
             raise FileNotFoundError(f"no {spec.kind} pairs found under {spec.path}")
 
@@ -93,10 +95,14 @@ class MixedStereo(Dataset):
     def __len__(self) -> int:
         return self.length
 
-    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+    def pick(self, index: int) -> tuple[int, np.random.Generator]:
+        """Which source item `index` comes from, and the generator that draws its content."""
         rng = np.random.default_rng([self.seed, index])
-        source = self.sources[int(rng.choice(len(self.sources), p=self.probabilities))]
-        sample = source.sample(rng)
+        return int(rng.choice(len(self.sources), p=self.probabilities)), rng
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        source_index, rng = self.pick(index)
+        sample = self.sources[source_index].sample(rng)
         if self.augment is not None:
             sample = chromatic(sample, rng, self.augment)
         return sample_to_tensors(sample)
