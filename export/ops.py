@@ -9,14 +9,29 @@ def correlation_1d(left: torch.Tensor, right: torch.Tensor, max_disp: int) -> to
     left, right: (N, C, H, W) features.  Returns (N, 2*max_disp+1, H, W) where channel i holds
     mean_c left(y, x) * right(y, x + i - max_disp); right is zero-padded on the width, so a
     true disparity d (right match at x - d) peaks in channel max_disp - d.
+
+    Computed as batched matrix products over tiles of `tile` columns (each tile against the
+    tile + 2*max_disp right columns it can see), then the band of valid shifts is cut out of
+    each product.  That is a few large ops instead of 2*max_disp+1 small ones, with memory
+    linear in the width.
     """
-    width = left.shape[3]
-    right_padded = F.pad(right, (max_disp, max_disp))
-    costs = [
-        (left * right_padded[:, :, :, i:i + width]).mean(dim=1, keepdim=True)
-        for i in range(2 * max_disp + 1)
-    ]
-    return torch.cat(costs, dim=1)
+    n, c, h, w = left.shape
+    span = 2 * max_disp
+    tile = max(16, -(-span // 16) * 16)  # >= span, so a tile's window ends in the next tile
+    pad_w = (tile - w % tile) % tile
+    tiles = (w + pad_w) // tile
+    width = tiles * tile
+    left_tiles = F.pad(left, (0, pad_w)).reshape(n, c, h, tiles, tile).permute(0, 2, 3, 4, 1)
+    right_padded = F.pad(right, (max_disp, max_disp + pad_w + tile))
+    this_tile = right_padded[:, :, :, :width].reshape(n, c, h, tiles, tile)
+    next_tile = right_padded[:, :, :, tile:width + tile].reshape(n, c, h, tiles, tile)
+    windows = torch.cat((this_tile, next_tile[..., :span]), dim=4).permute(0, 2, 3, 1, 4)
+    # products[..., x, j] = left(x) . right_padded(x0 + j) for j in 0..tile+span-1
+    products = torch.matmul(left_tiles, windows) / c
+    # Row x of a tile needs j = x + i (i = 0..span): read the rows with a stride one longer.
+    flat = F.pad(products.reshape(n, h, tiles, tile * (tile + span)), (0, tile))
+    band = flat.reshape(n, h, tiles, tile, tile + span + 1)[..., :span + 1]
+    return band.reshape(n, h, width, span + 1)[:, :, :w].permute(0, 3, 1, 2)
 
 
 def warp_right_to_left(right: torch.Tensor, disparity_px: torch.Tensor) -> torch.Tensor:

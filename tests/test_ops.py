@@ -1,7 +1,25 @@
 import numpy as np
+import pytest
 import torch
 
 from export.ops import correlation_1d, downsample_disparity, warp_right_to_left
+
+
+def correlation_by_definition(left, right, max_disp):
+    """The operator written out shift by shift: the oracle for the fast version."""
+    width = left.shape[3]
+    padded = torch.nn.functional.pad(right, (max_disp, max_disp))
+    return torch.cat([(left * padded[..., i:i + width]).mean(1, keepdim=True)
+                      for i in range(2 * max_disp + 1)], dim=1)
+
+
+@pytest.mark.parametrize("shape,max_disp", [((1, 16, 12, 80), 40), ((2, 4, 5, 67), 20),
+                                            ((1, 3, 2, 7), 4), ((1, 8, 3, 200), 40)])
+def test_fast_correlation_equals_the_definition(shape, max_disp):
+    torch.manual_seed(1)
+    left, right = torch.randn(shape), torch.randn(shape)
+    assert torch.allclose(correlation_1d(left, right, max_disp),
+                          correlation_by_definition(left, right, max_disp), atol=1e-5)
 
 
 def test_shift_of_k_pixels_peaks_in_channel_d_minus_k():
