@@ -122,6 +122,15 @@ def validate(model: torch.nn.Module, loader: DataLoader, device: torch.device,
     return endpoint_metrics(np.concatenate(predictions), np.concatenate(truths))
 
 
+def truncate_log(path: Path, last_step: int) -> None:
+    """Keep the header and the rows up to `last_step` of a CSV log."""
+    with open(path, newline="") as handle:
+        rows = list(csv.reader(handle))
+    kept = rows[:1] + [row for row in rows[1:] if row and int(row[0]) <= last_step]
+    with open(path, "w", newline="") as handle:
+        csv.writer(handle).writerows(kept)
+
+
 def save_checkpoint(path: Path, model: IResNet, optimizer: torch.optim.Optimizer,
                     recipe: Recipe, state: dict) -> None:
     """Write the checkpoint atomically (a crash mid-save keeps the previous one)."""
@@ -185,6 +194,8 @@ def train(argv: list[str] | None = None) -> dict:
     log_file = None
     if rank == 0:
         log_path.parent.mkdir(parents=True, exist_ok=True)
+        if resume and log_path.exists():
+            truncate_log(log_path, state["step"])  # rows past the checkpoint are redone
         new_log = not log_path.exists()
         log_file = open(log_path, "a", newline="", buffering=1)  # line-buffered: readable while running
         log = csv.writer(log_file)

@@ -45,3 +45,36 @@ def test_drs_weights_are_shared_across_iterations():
     with torch.no_grad():
         model(torch.rand(1, 3, 64, 64) * 255, torch.rand(1, 3, 64, 64) * 255, iterations=3)
     assert count_parameters(model)["total"] == before
+
+
+def has_leaky(module):
+    return isinstance(module, torch.nn.Sequential) and isinstance(module[-1], torch.nn.LeakyReLU) \
+        and module[-1].negative_slope == 0.1
+
+
+def test_activations_sit_where_the_layer_table_puts_them():
+    model = IResNet("eighth")
+    stem, des, drs = model.stem, model.des_net, model.drs_net
+    for layer in (stem.conv1, stem.conv2, stem.up_1, stem.up_2, stem.up_12a, stem.up_12b,
+                  des.conv_redir, des.conv3, des.conv3_1, des.conv6_1, *des.uconv,
+                  drs.c_conv1, drs.r_conv0, drs.r_conv1, drs.r_conv1_1, drs.r_conv2,
+                  drs.r_conv2_1, drs.r_uconv1, drs.r_uconv0):
+        assert has_leaky(layer)
+    for layer in (*des.iconv, *des.disp, des.disp6, drs.r_iconv1, drs.r_iconv0, drs.r_res2,
+                  drs.r_res1, drs.r_res0, *des.up_disp, drs.up_res2, drs.up_res1):
+        assert isinstance(layer, (torch.nn.Conv2d, torch.nn.ConvTranspose2d))
+    assert des.conv3[0].kernel_size == (5, 5) and des.conv3[0].stride == (2, 2)
+    assert all(u[0].bias is None for u in des.uconv)  # decoder deconvs have no bias
+    assert all(u.bias is None and u.weight.shape == (1, 1, 4, 4) for u in des.up_disp)
+    # The final 1x1 fusion is the only part of the stem with separate weights per side.
+    assert stem.up_12a[0].weight.data_ptr() != stem.up_12b[0].weight.data_ptr()
+
+
+def test_left_and_right_share_the_stem_but_not_the_fusion():
+    torch.manual_seed(0)
+    model = IResNet("eighth").eval()
+    image = torch.rand(1, 3, 64, 64) * 255
+    with torch.no_grad():
+        stem = model.stem(model.normalise(image), model.normalise(image))
+    assert torch.equal(stem["conv2a"], stem["conv2b"]) and torch.equal(stem["conv1a"], stem["conv1b"])
+    assert not torch.equal(stem["up_12a"], stem["up_12b"])

@@ -34,6 +34,8 @@ def test_resume_continues_the_step_count_and_log(tmp_path):
     checkpoint = tmp_path / "run.pt"
     train([*SMALL, "--steps", "3", "--val-every", "100", "--checkpoint", str(checkpoint)])
     first = torch.load(checkpoint, weights_only=False)
+    with open(tmp_path / "run.csv", "a") as log:  # a row the checkpoint never saw
+        log.write("4,0,0,0,0,0,,,\n")
     state = train([*SMALL, "--steps", "5", "--val-every", "100", "--checkpoint",
                    str(checkpoint), "--resume", str(checkpoint)])
     assert state["step"] == 5
