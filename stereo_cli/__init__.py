@@ -10,13 +10,14 @@ import os
 import numpy as np
 
 from stereo_cli.io import read_image_rgb, to_rgb_float
-from stereo_cli.session import DEFAULT_ITERATIONS, StereoModel, cached_model
+from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel, cached_model
 
 __all__ = ["predict", "StereoModel"]
 
 
 def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None = None,
-            threads: int | None = None, max_disp: float | None = None) -> np.ndarray:
+            threads: int | None = None, max_disp: float | None = None,
+            precision: str = DEFAULT_PRECISION) -> np.ndarray:
     """Disparity (H, W) float32 px of a rectified pair.
 
     left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255.
@@ -26,5 +27,5 @@ def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None
         if isinstance(image, (str, os.PathLike)):
             return read_image_rgb(image)
         return to_rgb_float(image)
-    session = cached_model(str(model) if model else None, iterations, threads)
+    session = cached_model(str(model) if model else None, iterations, threads, precision)
     return session.predict(load(left), load(right), max_disp)

@@ -12,6 +12,9 @@ import numpy as np
 
 DEFAULT_ITERATIONS = 2
 DEFAULT_PRESET = "eighth"  # the preset of the graphs shipped in models/
+PRECISIONS = ("fp32", "int8")
+# int8 becomes the default only when bench/accuracy.py shows it within 0.05 px EPE of fp32.
+DEFAULT_PRECISION = "fp32"
 
 
 class ModelError(ValueError):
@@ -31,8 +34,9 @@ def bundled_models_dir() -> Path:
         return Path(__file__).resolve().parent.parent / "models"
 
 
-def bundled_model_path(iterations: int = DEFAULT_ITERATIONS, precision: str = "fp32") -> Path:
-    """Path of the shipped graph with `iterations` refinements."""
+def bundled_model_path(iterations: int = DEFAULT_ITERATIONS,
+                       precision: str = DEFAULT_PRECISION) -> Path:
+    """Path of the shipped graph with `iterations` refinements at `precision`."""
     suffix = "" if precision == "fp32" else f"-{precision}"
     path = bundled_models_dir() / f"iresnet-{DEFAULT_PRESET}-i{iterations}{suffix}.onnx"
     if not path.is_file():
@@ -58,10 +62,11 @@ class StereoModel:
     """One onnxruntime session over a stereo-disp graph; create once, call many times."""
 
     def __init__(self, path: str | os.PathLike | None = None,
-                 iterations: int = DEFAULT_ITERATIONS, threads: int | None = None):
+                 iterations: int = DEFAULT_ITERATIONS, threads: int | None = None,
+                 precision: str = DEFAULT_PRECISION):
         import onnxruntime as ort
 
-        self.path = Path(path) if path else bundled_model_path(iterations)
+        self.path = Path(path) if path else bundled_model_path(iterations, precision)
         if not self.path.is_file():
             raise ModelError(f"{self.path}: no such model file")
         options = ort.SessionOptions()
@@ -96,7 +101,11 @@ class StereoModel:
     def describe(self) -> str:
         """Short name for logs: 'iresnet-eighth-i2.onnx (eighth, i2)'."""
         return (f"{self.path.name} ({self.metadata.get('stereo_disp.preset', '?')}, "
-                f"i{self.iterations})")
+                f"i{self.iterations}, {self.precision})")
+
+    @property
+    def precision(self) -> str:
+        return self.metadata.get("stereo_disp.precision", "fp32")
 
     def training_recipe(self) -> dict:
         return json.loads(self.metadata.get("stereo_disp.recipe", "{}") or "{}")
@@ -139,6 +148,7 @@ def to_nchw(image: np.ndarray) -> np.ndarray:
 
 
 @lru_cache(maxsize=4)
-def cached_model(path: str | None, iterations: int, threads: int | None) -> StereoModel:
+def cached_model(path: str | None, iterations: int, threads: int | None,
+                 precision: str = DEFAULT_PRECISION) -> StereoModel:
     """Sessions are expensive to create: the Python API reuses one per configuration."""
-    return StereoModel(path, iterations, threads)
+    return StereoModel(path, iterations, threads, precision)

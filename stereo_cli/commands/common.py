@@ -9,19 +9,23 @@ import click
 from stereo_cli.evaluate import EvaluationError
 from stereo_cli.io import ImageError
 from stereo_cli.kitti import SubmissionError
-from stereo_cli.session import InputError, ModelError, StereoModel
+from stereo_cli.session import (DEFAULT_PRECISION, PRECISIONS, InputError, ModelError,
+                                StereoModel)
 
 # Exceptions a user can cause; each becomes one line and exit code 1, never a traceback.
 USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, OSError, ValueError)
 
 
 def model_options(command):
-    """--iters, --model, --threads, --max-disp."""
+    """--iters, --model, --precision, --threads, --max-disp."""
     options = [
         click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]), default="2",
                      show_default=True, help="DRS-net refinements (iResNet-i1/i2/i3)."),
         click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
                      help="An ONNX graph exported by export.onnx_export (default: shipped)."),
+        click.option("--precision", type=click.Choice(PRECISIONS), default=DEFAULT_PRECISION,
+                     show_default=True,
+                     help="Shipped graph to use: float32, or INT8 (quantised convolutions)."),
         click.option("--threads", type=click.IntRange(min=1), default=None,
                      help="CPU threads (default: physical cores)."),
         click.option("--max-disp", type=click.FloatRange(min=1), default=None,
@@ -33,9 +37,10 @@ def model_options(command):
     return command
 
 
-def load_model(model_path: str | None, iterations: str, threads: int | None) -> StereoModel:
+def load_model(model_path: str | None, iterations: str, threads: int | None,
+               precision: str = DEFAULT_PRECISION) -> StereoModel:
     """Load once per command run."""
-    return StereoModel(model_path, int(iterations), threads)
+    return StereoModel(model_path, int(iterations), threads, precision)
 
 
 def friendly_errors(command):
