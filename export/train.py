@@ -48,8 +48,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="eighth")
     parser.add_argument("--data", nargs="+", default=["synthetic"],
-                        help="sources KIND[:PATH][@WEIGHT]; kinds: synthetic, sceneflow, "
-                             "kitti2015, kitti2012, middlebury")
+                        help="sources KIND[:PATH][@WEIGHT]; kinds: synthetic, photos (pairs "
+                             "from single photos; PATH: folders of photos, comma-separated), "
+                             "sceneflow, kitti2015, kitti2012, middlebury")
     parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=None)
     parser.add_argument("--batch", type=int, default=None, help="per process")
     parser.add_argument("--lr", type=float, default=None)

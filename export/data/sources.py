@@ -1,7 +1,8 @@
 """Training sources as torch datasets, and their weighted mix.
 
 A source is named on the command line as `KIND[:PATH][@WEIGHT]`, e.g. `synthetic@3`,
-`sceneflow:/data/sceneflow@1`, `kitti2015:/data/kitti15/training`.  Every item is a crop of
+`photos:/data/my_photos@1` (pairs made from single photos), `sceneflow:/data/sceneflow@1`,
+`kitti2015:/data/kitti15/training`.  Every item is a crop of
 the training size; item i of the mix is a deterministic function of (seed, i).
 """
 from __future__ import annotations
@@ -15,11 +16,12 @@ from torch.utils.data import Dataset
 from export.data.augment import AugmentConfig, chromatic, random_crop_zoom
 from export.data.kitti import kitti_pairs, read_kitti
 from export.data.middlebury import middlebury_scenes, read_middlebury
+from export.data.photo_scenes import render_photo_scene
 from export.data.sample import StereoSample
 from export.data.sceneflow import read_sceneflow, sceneflow_pairs
 from export.data.synthetic import SceneConfig, render_scene, validation_scene
 
-KINDS = ("synthetic", "sceneflow", "kitti2015", "kitti2012", "middlebury")
+KINDS = ("synthetic", "photos", "sceneflow", "kitti2015", "kitti2012", "middlebury")
 
 
 @dataclass(frozen=True)
@@ -35,7 +37,7 @@ def parse_source(text: str) -> SourceSpec:
     kind, _, path = body.partition(":")
     if kind not in KINDS:
         raise ValueError(f"unknown data source {kind!r}; choose from {', '.join(KINDS)}")
-    if kind != "synthetic" and not path:
+    if kind not in ("synthetic", "photos") and not path:
         raise ValueError(f"data source {kind} needs a path: {kind}:/path/to/data")
     return SourceSpec(kind, path or None, float(weight) if weight else 1.0)
 
@@ -62,6 +64,20 @@ class FileSource:
         return random_crop_zoom(self.read(*item), self.crop_hw, rng)
 
 
+class PhotoSceneSource:
+    """Pairs made from single photos (scikit-image's, plus those under the given folders,
+    separated by commas), rendered straight at the crop size."""
+
+    def __init__(self, crop_hw: tuple[int, int], folders: str | None = None,
+                 max_disparity_px: float = 192.0):
+        self.folders = tuple(f for f in (folders or "").split(",") if f)
+        self.config = SceneConfig(height=crop_hw[0], width=crop_hw[1],
+                                  max_disparity_px=max_disparity_px)
+
+    def sample(self, rng: np.random.Generator) -> StereoSample:
+        return render_photo_scene(int(rng.integers(2 ** 62)), self.config, self.folders)
+
+
 class SyntheticSource:
     """Scenes of our synthetic world rendered straight at the crop size."""
 
@@ -71,6 +87,15 @@ class SyntheticSource:
 
     def sample(self, rng: np.random.Generator) -> StereoSample:
         return render_scene(int(rng.integers(2 ** 62)), self.config)
+
+
+def make_source(spec: SourceSpec, crop_hw: tuple[int, int]):
+    """The source object for one spec."""
+    if spec.kind == "synthetic":
+        return SyntheticSource(crop_hw)
+    if spec.kind == "photos":
+        return PhotoSceneSource(crop_hw, spec.path)
+    return FileSource(spec, crop_hw)
 
 
 def sample_to_tensors(sample: StereoSample) -> dict[str, torch.Tensor]:
@@ -86,8 +111,7 @@ class MixedStereo(Dataset):
 
     def __init__(self, specs: list[SourceSpec], crop_hw: tuple[int, int], seed: int = 0,
                  length: int = 10 ** 9, augment: AugmentConfig | None = AugmentConfig()):
-        self.sources = [SyntheticSource(crop_hw) if s.kind == "synthetic"
-                        else FileSource(s, crop_hw) for s in specs]
+        self.sources = [make_source(s, crop_hw) for s in specs]
         weights = np.array([s.weight for s in specs], dtype=np.float64)
         self.probabilities = weights / weights.sum()
         self.seed, self.length, self.augment = seed, length, augment

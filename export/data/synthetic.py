@@ -216,19 +216,115 @@ def photometric_difference(rng: np.random.Generator, image: np.ndarray) -> np.nd
     return np.clip(image, 0.0, 1.0).astype(np.float32)
 
 
+@dataclass
+class Layer:
+    """One surface of a scene: disparity field, silhouette over the canvas, texture."""
+
+    surface: Surface
+    mask: np.ndarray  # (H, canvas_w): canvas x = left-image x; covered where > 0 (or == label)
+    texture: np.ndarray  # (H, canvas_w, 3) float32 0..1
+    box: tuple[int, int, int, int] | None = None  # rows y0:y1, columns x0:x1 of the mask
+    label: int | None = None  # with a label map shared by several layers: this layer's label
+
+    def covers(self, rows: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        values = self.mask[rows, columns]
+        return values == self.label if self.label is not None else values > 0
+
+    def bounding_box(self) -> tuple[int, int, int, int]:
+        if self.box is None:
+            covered = self.mask == self.label if self.label is not None else self.mask > 0
+            rows = np.flatnonzero(covered.any(axis=1))
+            cols = np.flatnonzero(covered.any(axis=0))
+            self.box = (int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1)
+        return self.box
+
+    def disparity_bounds(self) -> tuple[float, float]:
+        """Lower and upper bounds of d over the box: sampled every 8 px, widened by 3 px
+        (|grad d| < 0.4, so d moves less than that between samples)."""
+        y0, y1, x0, x1 = self.bounding_box()
+        gy, gx = np.meshgrid(np.append(np.arange(y0, y1, 8), y1 - 1),
+                             np.append(np.arange(x0, x1, 8), x1 - 1), indexing="ij")
+        d = self.surface.disparity(gx.astype(np.float32), gy.astype(np.float32))
+        return float(d.min()) - 3.0, float(d.max()) + 3.0
+
+
+def layer_window(layer: Layer, side: str, width: int) -> tuple[slice, slice] | None:
+    """The part of a view that a layer can reach: its box, shifted by its disparities in the
+    right view.  None when it lies outside the view."""
+    y0, y1, x0, x1 = layer.bounding_box()
+    if side == "right":
+        low, high = layer.disparity_bounds()
+        x0, x1 = int(np.floor(x0 - high)) - 1, int(np.ceil(x1 - low)) + 1
+    x0, x1 = max(x0, 0), min(x1, width)
+    return (slice(y0, y1), slice(x0, x1)) if x1 > x0 and y1 > y0 else None
+
+
+def render_views(layers: list[Layer], height: int, width: int
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(left, left disparity, right, right disparity): each view pixel shows the nearest layer
+    (largest disparity) whose silhouette covers the surface point seen there.  Each layer is
+    evaluated only over the window it can reach."""
+    ys_full = np.arange(height, dtype=np.float32)[:, None].repeat(width, 1)
+    xs_full = np.arange(width, dtype=np.float32)[None, :].repeat(height, 0)
+    views = []
+    for side in ("left", "right"):
+        best = np.full((height, width), -1.0, np.float32)
+        colour = np.zeros((height, width, 3), np.float32)
+        for layer in layers:
+            window = layer_window(layer, side, width)
+            if window is None:
+                continue
+            xs, ys = xs_full[window], ys_full[window]
+            canvas_w = layer.mask.shape[1]
+            x_source = xs if side == "left" else layer.surface.left_x_seen_from_right(xs, ys)
+            d = layer.surface.disparity(x_source, ys)
+            columns = np.clip(np.rint(x_source).astype(np.int64), 0, canvas_w - 1)
+            covered = layer.covers(ys.astype(np.int64), columns)
+            covered &= (x_source >= -0.5) & (x_source <= canvas_w - 0.5)
+            wins = covered & (d > best[window])
+            if not wins.any():
+                continue
+            sampled = cv2.remap(layer.texture, x_source, ys, cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_REFLECT_101)
+            np.copyto(best[window], d, where=wins)
+            np.copyto(colour[window], sampled, where=wins[:, :, None])
+        views.append((colour, best))
+    (left, disparity), (right, right_disparity) = views
+    return left, disparity, right, right_disparity
+
+
+def finish_sample(rng: np.random.Generator, config: SceneConfig,
+                  views: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]) -> StereoSample:
+    """Visibility mask, then the sensor differences and optional grey of `config`."""
+    left, disparity, right, right_disparity = views
+    non_occluded = visible_in_right(disparity, right_disparity)
+    if config.photometric:
+        left, right = photometric_difference(rng, left), photometric_difference(rng, right)
+    if rng.random() < config.grayscale_chance:
+        left = left.mean(axis=2, keepdims=True).repeat(3, axis=2)
+        right = right.mean(axis=2, keepdims=True).repeat(3, axis=2)
+    return StereoSample(left=(left * 255).astype(np.float32),
+                        right=(right * 255).astype(np.float32),
+                        disparity_px=disparity.astype(np.float32), non_occluded=non_occluded)
+
+
+def scene_range(rng: np.random.Generator, config: SceneConfig) -> tuple[float, int]:
+    """(largest disparity of the scene, canvas margin the right view needs beyond W)."""
+    scene_max = float(np.exp(rng.uniform(np.log(6.0), np.log(config.max_disparity_px))))
+    return scene_max, int(np.ceil(scene_max * 1.3)) + 4  # right view sees x_l up to x_r + d
+
+
 def render_scene(seed: int, config: SceneConfig = SceneConfig()) -> StereoSample:
-    """Render one random scene, deterministically from `seed`."""
+    """Render one random scene of layered objects, deterministically from `seed`."""
     rng = np.random.default_rng(seed)
     height, width = config.height, config.width
-    scene_max = float(np.exp(rng.uniform(np.log(6.0), np.log(config.max_disparity_px))))
-    margin = int(np.ceil(scene_max * 1.3)) + 4  # right view sees left x up to x_r + d
+    scene_max, margin = scene_range(rng, config)
     canvas_w = width + margin
-    ys = np.arange(height, dtype=np.float32)[:, None].repeat(width, 1)
-    xs = np.arange(width, dtype=np.float32)[None, :].repeat(height, 0)
-
     background_top = scene_max * rng.uniform(0.05, 0.5)
-    layers = [(random_surface(rng, 0.0, background_top, height, width, width / 2, height / 2),
-               np.ones((height, canvas_w), np.uint8), random_texture(rng, height, canvas_w))]
+    layers = [Layer(random_surface(rng, 0.0, background_top, height, width, width / 2,
+                                   height / 2),
+                    np.ones((height, canvas_w), np.uint8), random_texture(rng, height, canvas_w),
+                    box=(0, height, 0, canvas_w))]
     for _ in range(int(rng.integers(config.min_objects, config.max_objects + 1))):
         mask = random_silhouette(rng, height, canvas_w, (-0.1 * width, canvas_w))
         if not mask.any():
@@ -236,36 +332,8 @@ def render_scene(seed: int, config: SceneConfig = SceneConfig()) -> StereoSample
         my, mx = np.nonzero(mask)
         surface = random_surface(rng, background_top, scene_max, height, width,
                                  float(mx.mean()), float(my.mean()))
-        layers.append((surface, mask, random_texture(rng, height, canvas_w)))
-
-    views = []
-    for side in ("left", "right"):
-        best = np.full((height, width), -1.0, np.float32)
-        colour = np.zeros((height, width, 3), np.float32)
-        for surface, mask, texture in layers:
-            x_source = xs if side == "left" else surface.left_x_seen_from_right(xs, ys)
-            d = surface.disparity(x_source, ys)
-            columns = np.clip(np.rint(x_source).astype(np.int64), 0, canvas_w - 1)
-            covered = mask[np.arange(height)[:, None], columns] > 0
-            covered &= (x_source >= -0.5) & (x_source <= canvas_w - 0.5)
-            wins = covered & (d > best)
-            if not wins.any():
-                continue
-            sampled = cv2.remap(texture, x_source, ys, cv2.INTER_LINEAR,
-                                borderMode=cv2.BORDER_REFLECT_101)
-            np.copyto(best, d, where=wins)
-            np.copyto(colour, sampled, where=wins[:, :, None])
-        views.append((colour, best))
-    (left, disparity), (right, right_disparity) = views
-
-    non_occluded = visible_in_right(disparity, right_disparity)
-    if config.photometric:
-        left, right = photometric_difference(rng, left), photometric_difference(rng, right)
-    if rng.random() < config.grayscale_chance:
-        left = left.mean(axis=2, keepdims=True).repeat(3, axis=2)
-        right = right.mean(axis=2, keepdims=True).repeat(3, axis=2)
-    return StereoSample(left=(left * 255).astype(np.float32), right=(right * 255).astype(np.float32),
-                        disparity_px=disparity.astype(np.float32), non_occluded=non_occluded)
+        layers.append(Layer(surface, mask, random_texture(rng, height, canvas_w)))
+    return finish_sample(rng, config, render_views(layers, height, width))
 
 
 def validation_scene(index: int, config: SceneConfig = SceneConfig()) -> StereoSample:
