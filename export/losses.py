@@ -25,19 +25,24 @@ def masked_l1(prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return (prediction[valid] - target[valid]).abs().mean()
 
 
-def initial_scale_weights(progress: float, scales: int = 7) -> list[float]:
+def scale_weights(step: int, curriculum_steps: int, scales: int = 7) -> list[float]:
     """DispNet-style schedule for DES-net's outputs (full scale first in the list).
 
-    Full resolution always weighs 1; coarser scale s starts at 0.5**s and fades linearly to
-    zero by the middle of training, so the weight moves from coarse to fine.
+    The weight peaks at a focus scale that moves from 1/32 at step 0 to full resolution at
+    `curriculum_steps`, halving per scale away from it: the network first learns coarse
+    disparity from deep features, then each finer scale in turn.
     """
-    fade = max(0.0, 1.0 - 2.0 * progress)
-    return [1.0] + [0.5 ** s * fade for s in range(1, scales)]
+    focus = (scales - 2) * (1.0 - min(step / max(curriculum_steps, 1), 1.0))
+    return [0.5 ** abs(s - focus) for s in range(scales)]
 
 
-def iresnet_loss(outputs: dict[str, list], disparity_px: torch.Tensor, progress: float
-                 ) -> tuple[torch.Tensor, dict[str, float]]:
-    """Weighted sum of L1 terms; returns (loss, {'initial': full-res L1, 'refined': ...})."""
+def iresnet_loss(outputs: dict[str, list], disparity_px: torch.Tensor, step: int,
+                 curriculum_steps: int) -> tuple[torch.Tensor, dict[str, float]]:
+    """Weighted sum of L1 terms; returns (loss, {'initial': full-res L1, 'refined': ...}).
+
+    DES-net's scales follow `scale_weights`; the refinement terms (REFINED_WEIGHTS) are
+    scaled by the full-resolution weight, so they grow as the curriculum reaches full scale.
+    """
     targets = {}
 
     def target(scale: int) -> torch.Tensor:
@@ -45,19 +50,18 @@ def iresnet_loss(outputs: dict[str, list], disparity_px: torch.Tensor, progress:
             targets[scale] = downsample_ground_truth(disparity_px, 2 ** scale)
         return targets[scale]
 
+    weights = scale_weights(step, curriculum_steps, len(outputs["initial"]))
     loss = disparity_px.new_zeros(())
     parts = {}
-    for scale, (weight, prediction) in enumerate(zip(initial_scale_weights(progress),
-                                                     outputs["initial"])):
-        if weight > 0:
-            term = masked_l1(prediction, target(scale))
-            loss = loss + weight * term
-            if scale == 0:
-                parts["initial"] = float(term.detach())
+    for scale, (weight, prediction) in enumerate(zip(weights, outputs["initial"])):
+        term = masked_l1(prediction, target(scale))
+        loss = loss + weight * term
+        if scale == 0:
+            parts["initial"] = float(term.detach())
     for iteration in outputs["refined"]:
         for weight, prediction, scale in zip(REFINED_WEIGHTS, iteration, (0, 1, 2)):
             term = masked_l1(prediction, target(scale))
-            loss = loss + weight * term
+            loss = loss + weights[0] * weight * term
             if scale == 0:
                 parts["refined"] = float(term.detach())
     return loss, parts

@@ -224,6 +224,9 @@ class IResNet(nn.Module):
         self.des_net = DESNet(self.preset)
         self.drs_net = DRSNet(self.preset)
         kaiming_init(self)
+        with torch.no_grad():  # stem filters start zero-mean: texture, not brightness, matches
+            for layer in (self.stem.conv1[0], self.stem.conv2[0]):
+                layer.weight -= layer.weight.mean(dim=(2, 3), keepdim=True)
         mean = torch.tensor(INPUT_MEAN_RGB).view(1, 3, 1, 1)
         self.register_buffer("input_mean", mean, persistent=False)
 

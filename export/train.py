@@ -41,6 +41,7 @@ class Recipe:
     weight_decay: float = 0.0
     adam_eps: float = 1e-8
     refine_iterations: int = 1  # DRS passes in training (the release uses one)
+    curriculum_steps: int = 5000  # steps for the loss focus to move from 1/32 to full scale
     seed: int = 0
 
 
@@ -58,6 +59,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="steps at which the learning rate halves")
     parser.add_argument("--steps", type=int, default=None, help="stop after this many steps")
     parser.add_argument("--weight-decay", type=float, default=0.0)
+    parser.add_argument("--curriculum-steps", type=int, default=None,
+                        help="steps over which the loss moves from 1/32 to full scale")
     parser.add_argument("--minutes", type=float, default=None, help="time budget of this run")
     parser.add_argument("--checkpoint", default="runs/latest.pt", help="where to save")
     parser.add_argument("--resume", default=None, help="checkpoint to continue from")
@@ -81,9 +84,10 @@ def recipe_from_args(args: argparse.Namespace) -> Recipe:
     if args.preset == "paper":
         recipe.lr, recipe.milestones = PAPER_SCHEDULE["lr"], list(PAPER_SCHEDULE["milestones"])
         recipe.steps, recipe.crop, recipe.adam_eps = PAPER_SCHEDULE["steps"], (256, 576), 1e-4
+        recipe.curriculum_steps = 20000
     if args.crop:
         recipe.crop = tuple(args.crop)
-    for name in ("batch", "lr", "milestones", "steps"):
+    for name in ("batch", "lr", "milestones", "steps", "curriculum_steps"):
         if getattr(args, name) is not None:
             setattr(recipe, name, getattr(args, name))
     if any(side % 64 for side in recipe.crop):
@@ -225,7 +229,7 @@ def train(argv: list[str] | None = None) -> dict:
         left, right = batch["left"].to(device), batch["right"].to(device)
         disparity = batch["disparity"].to(device)
         outputs = net(left, right, recipe.refine_iterations)
-        loss, parts = iresnet_loss(outputs, disparity, step / recipe.steps)
+        loss, parts = iresnet_loss(outputs, disparity, step, recipe.curriculum_steps)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         gradient_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)

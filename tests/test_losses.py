@@ -2,7 +2,7 @@ import math
 
 import torch
 
-from export.losses import downsample_ground_truth, initial_scale_weights, masked_l1
+from export.losses import downsample_ground_truth, masked_l1, scale_weights
 
 
 def test_invalid_aware_downsampling_by_hand():
@@ -22,6 +22,7 @@ def test_masked_l1_ignores_invalid():
 
 
 def test_schedule_moves_weight_from_coarse_to_fine():
-    start, middle = initial_scale_weights(0.0), initial_scale_weights(0.6)
-    assert start[0] == 1.0 and start[1] == 0.5 and start[6] == 0.5 ** 6
-    assert middle[0] == 1.0 and all(w == 0 for w in middle[1:])
+    start, middle, end = (scale_weights(t, 1000) for t in (0, 500, 5000))
+    assert start[5] == 1.0 and start[6] == 0.5 and start[0] == 0.5 ** 5
+    assert middle[0] < middle[1] < middle[2] == middle[3] and abs(middle[2] - 0.5 ** 0.5) < 1e-9
+    assert end == [0.5 ** s for s in range(7)]

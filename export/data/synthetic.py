@@ -310,7 +310,7 @@ def finish_sample(rng: np.random.Generator, config: SceneConfig,
 
 def scene_range(rng: np.random.Generator, config: SceneConfig) -> tuple[float, int]:
     """(largest disparity of the scene, canvas margin the right view needs beyond W)."""
-    scene_max = float(np.exp(rng.uniform(np.log(6.0), np.log(config.max_disparity_px))))
+    scene_max = float(np.exp(rng.uniform(np.log(8.0), np.log(config.max_disparity_px))))
     return scene_max, int(np.ceil(scene_max * 1.3)) + 4  # right view sees x_l up to x_r + d
 
 
@@ -320,9 +320,12 @@ def render_scene(seed: int, config: SceneConfig = SceneConfig()) -> StereoSample
     height, width = config.height, config.width
     scene_max, margin = scene_range(rng, config)
     canvas_w = width + margin
-    background_top = scene_max * rng.uniform(0.05, 0.5)
-    layers = [Layer(random_surface(rng, 0.0, background_top, height, width, width / 2,
-                                   height / 2),
+    # Disparities spread over the scene's range: a background well above zero (real scenes
+    # rarely sit at infinity) and objects between it and the scene's maximum.
+    background_low = scene_max * rng.uniform(0.05, 0.3)
+    background_top = background_low + scene_max * rng.uniform(0.05, 0.3)
+    layers = [Layer(random_surface(rng, background_low, background_top, height, width,
+                                   width / 2, height / 2),
                     np.ones((height, canvas_w), np.uint8), random_texture(rng, height, canvas_w),
                     box=(0, height, 0, canvas_w))]
     for _ in range(int(rng.integers(config.min_objects, config.max_objects + 1))):
