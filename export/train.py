@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import signal
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -215,10 +216,13 @@ def train(argv: list[str] | None = None) -> dict:
     started = time.time()
     wall_at_start = state["wall_seconds"]
     last_save = started
+    stop_requested = []  # SIGTERM / SIGINT: finish the step, save, and leave
+    previous_handlers = {sig: signal.signal(sig, lambda *_: stop_requested.append(True))
+                         for sig in (signal.SIGTERM, signal.SIGINT)} if rank == 0 else {}
     net.train()
     for batch in loader:
         step = state["step"]
-        if step >= recipe.steps:
+        if step >= recipe.steps or stop_requested:
             break
         elapsed_min = (time.time() - started) / 60
         if args.minutes is not None and elapsed_min >= args.minutes:
@@ -258,6 +262,8 @@ def train(argv: list[str] | None = None) -> dict:
             log_file.flush()
             save_checkpoint(checkpoint, model, optimizer, recipe, state)
             last_save = time.time()
+    for sig, handler in previous_handlers.items():
+        signal.signal(sig, handler)
     if rank == 0:
         save_checkpoint(checkpoint, model, optimizer, recipe, state)
         log_file.close()

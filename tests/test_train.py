@@ -1,6 +1,8 @@
 """Short real training runs on a small preset (a few seconds each on two cores)."""
 import csv
 import os
+import signal
+import time
 import subprocess
 import sys
 
@@ -65,3 +67,20 @@ def test_two_processes_with_distributed_data_parallel(tmp_path):
     saved = torch.load(checkpoint, weights_only=False)
     assert saved["step"] == 3
     assert "module." not in next(iter(saved["model"]))  # plain weights, loadable anywhere
+
+
+def test_sigterm_saves_a_checkpoint_and_stops(tmp_path):
+    checkpoint = tmp_path / "run.pt"
+    command = [sys.executable, "-m", "export.train", *SMALL, "--steps", "100000",
+               "--val-every", "100000", "--checkpoint", str(checkpoint)]
+    process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)
+    log = tmp_path / "run.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not log.exists() or len(read_log(log)) < 2):
+        time.sleep(0.5)
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=120) == 0, process.stderr.read()[-2000:]
+    saved = torch.load(checkpoint, weights_only=False)
+    assert 2 <= saved["step"] < 100000
+    assert [int(r["step"]) for r in read_log(log)][-1] == saved["step"]
