@@ -202,8 +202,9 @@ def train(argv: list[str] | None = None) -> dict:
         log_path.parent.mkdir(parents=True, exist_ok=True)
         if resume and log_path.exists():
             truncate_log(log_path, state["step"])  # rows past the checkpoint are redone
-        new_log = not log_path.exists()
-        log_file = open(log_path, "a", newline="", buffering=1)  # line-buffered: readable while running
+        new_log = not (resume and log_path.exists())  # a fresh run starts a fresh log
+        # Line-buffered, so the log can be read while the run goes on.
+        log_file = open(log_path, "w" if new_log else "a", newline="", buffering=1)
         log = csv.writer(log_file)
         if new_log:
             log.writerow(["step", "wall_seconds", "lr", "loss", "initial_l1", "refined_l1",
