@@ -1,5 +1,6 @@
 """Short real training runs on a small preset (a few seconds each on two cores)."""
 import csv
+import math
 import os
 import signal
 import time
@@ -8,7 +9,11 @@ import sys
 
 import torch
 
-from export.train import train
+from torch.utils.data import DataLoader
+
+from export.data.sources import SyntheticValidation
+from export.model import IResNet
+from export.train import train, validate
 from tests.conftest import REPO
 
 SMALL = ["--preset", "eighth", "--crop", "64", "128", "--batch", "2", "--workers", "0",
@@ -22,14 +27,20 @@ def read_log(path):
 
 def test_twenty_steps_lower_the_loss(tmp_path):
     checkpoint = tmp_path / "run.pt"
-    state = train([*SMALL, "--steps", "20", "--val-every", "20", "--checkpoint",
-                   str(checkpoint)])
+    # No curriculum (full resolution from the start): the loss keeps one definition.
+    state = train([*SMALL, "--steps", "20", "--val-every", "20", "--curriculum-steps", "1",
+                   "--checkpoint", str(checkpoint)])
     assert state["step"] == 20 and checkpoint.is_file()
     rows = read_log(tmp_path / "run.csv")
-    assert len(rows) == 20
+    assert len(rows) == 20 and rows[-1]["val_epe"] != ""
+    # The same fixed validation scenes, scored by the untrained network (same seed, same init).
+    torch.manual_seed(1)
+    untrained = IResNet("eighth")
+    loader = DataLoader(SyntheticValidation(4, (64, 128)), batch_size=4)
+    before = validate(untrained, loader, torch.device("cpu"), 1)["epe"]
+    assert state["validation"]["epe"] < before
     losses = [float(r["loss"]) for r in rows]
-    assert sum(losses[-5:]) / 5 < sum(losses[:5]) / 5
-    assert rows[-1]["val_epe"] != ""
+    assert all(math.isfinite(x) for x in losses)  # per-batch losses are too noisy to rank
 
 
 def test_resume_continues_the_step_count_and_log(tmp_path):
