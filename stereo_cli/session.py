@@ -4,7 +4,6 @@ from __future__ import annotations
 import json
 import os
 from functools import lru_cache
-from importlib import resources
 from pathlib import Path
 
 import cv2
@@ -28,10 +27,8 @@ class InputError(ValueError):
 def bundled_models_dir() -> Path:
     """The folder of shipped graphs: stereo_cli/models in an installed wheel, else the
     repository's models/ (a source checkout or an editable install)."""
-    try:
-        return Path(str(resources.files("stereo_cli.models")))
-    except ModuleNotFoundError:
-        return Path(__file__).resolve().parent.parent / "models"
+    installed = Path(__file__).resolve().parent / "models"
+    return installed if installed.is_dir() else Path(__file__).resolve().parent.parent / "models"
 
 
 def bundled_model_path(iterations: int = DEFAULT_ITERATIONS,
