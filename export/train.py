@@ -92,7 +92,7 @@ def recipe_from_args(args: argparse.Namespace) -> Recipe:
         if getattr(args, name) is not None:
             setattr(recipe, name, getattr(args, name))
     if any(side % 64 for side in recipe.crop):
-        raise SystemExit("--crop H W must be multiples of 64")
+        raise ValueError("--crop H W must be multiples of 64")
     return recipe
 
 
