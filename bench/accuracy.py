@@ -20,7 +20,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.sgbm import sgbm_filled  # noqa: E402
 from export.data.synthetic import SceneConfig, validation_scene  # noqa: E402
-from stereo_cli.metrics import absolute_error  # noqa: E402
+from stereo_cli.metrics import endpoint_metrics  # noqa: E402
 from stereo_cli.session import StereoModel  # noqa: E402
 
 VALIDATION_CROP = (192, 384)  # the training recipe's crop: the same scenes as its validation
@@ -36,9 +36,7 @@ def motorcycle():
 
 
 def scores(estimate: np.ndarray, truth: np.ndarray, thresholds=(1, 2, 3)) -> dict[str, float]:
-    error = absolute_error(estimate, truth)
-    return {"epe": float(error.mean()),
-            **{f"bad{t}": float((error > t).mean() * 100) for t in thresholds}}
+    return endpoint_metrics(estimate, truth, thresholds)
 
 
 def pooled(pairs, method) -> dict[str, float]:

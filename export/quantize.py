@@ -13,12 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from export.data.synthetic import SceneConfig, render_scene
+from export.data.synthetic import CALIBRATION_SEED_OFFSET, SceneConfig, render_scene
 from stereo_cli.io import read_image_rgb
 from stereo_cli.pairs import find_pairs
 from stereo_cli.session import to_nchw
-
-CALIBRATION_SEED = 5_000_000_000_000_000_000  # not a training or validation seed
 
 
 def calibration_feeds(count_synthetic: int = 16, real_dirs: tuple[str, ...] = (),
@@ -30,7 +28,7 @@ def calibration_feeds(count_synthetic: int = 16, real_dirs: tuple[str, ...] = ()
     feeds = []
     config = SceneConfig(height=height, width=width)
     for index in range(count_synthetic):
-        scene = render_scene(CALIBRATION_SEED + index, config)
+        scene = render_scene(CALIBRATION_SEED_OFFSET + index, config)
         feeds.append({"left": to_nchw(scene.left), "right": to_nchw(scene.right)})
     for folder in real_dirs:
         for pair in find_pairs(folder):

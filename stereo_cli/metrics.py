@@ -49,13 +49,15 @@ def absolute_error(estimate_px: np.ndarray, truth_px: np.ndarray) -> np.ndarray:
     return np.abs(np.asarray(estimate_px, np.float64)[valid] - truth[valid])
 
 
-def endpoint_metrics(prediction_px: np.ndarray, truth_px: np.ndarray) -> dict[str, float]:
-    """Scene Flow style: EPE and >1/>3/>5 px (%) over pixels with finite GT."""
+def endpoint_metrics(prediction_px: np.ndarray, truth_px: np.ndarray,
+                     thresholds: tuple[float, ...] = (1, 3, 5)) -> dict[str, float]:
+    """Scene Flow style: EPE and >t px (%) for each threshold, over pixels with finite GT;
+    estimate holes (NaN) count as 0 px."""
     error = absolute_error(np.nan_to_num(prediction_px, nan=0.0), truth_px)
     if error.size == 0:
-        return {k: float("nan") for k in ("epe", "bad1", "bad3", "bad5")}
-    return {"epe": float(error.mean()), "bad1": float((error > 1).mean() * 100),
-            "bad3": float((error > 3).mean() * 100), "bad5": float((error > 5).mean() * 100)}
+        return {"epe": float("nan"), **{f"bad{t:g}": float("nan") for t in thresholds}}
+    return {"epe": float(error.mean()),
+            **{f"bad{t:g}": float((error > t).mean() * 100) for t in thresholds}}
 
 
 def d1_outliers(estimate_px: np.ndarray, truth_px: np.ndarray) -> np.ndarray:

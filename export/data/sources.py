@@ -19,7 +19,8 @@ from export.data.middlebury import middlebury_scenes, read_middlebury
 from export.data.photo_scenes import render_photo_scene
 from export.data.sample import StereoSample
 from export.data.sceneflow import read_sceneflow, sceneflow_pairs
-from export.data.synthetic import SceneConfig, render_scene, validation_scene
+from export.data.synthetic import (TRAINING_SEED_LIMIT, SceneConfig, render_scene,
+                                   validation_scene)
 
 KINDS = ("synthetic", "photos", "sceneflow", "kitti2015", "kitti2012", "middlebury")
 
@@ -75,7 +76,7 @@ class PhotoSceneSource:
                                   max_disparity_px=max_disparity_px)
 
     def sample(self, rng: np.random.Generator) -> StereoSample:
-        return render_photo_scene(int(rng.integers(2 ** 62)), self.config, self.folders)
+        return render_photo_scene(int(rng.integers(TRAINING_SEED_LIMIT)), self.config, self.folders)
 
 
 class SyntheticSource:
@@ -86,7 +87,7 @@ class SyntheticSource:
                                   max_disparity_px=max_disparity_px)
 
     def sample(self, rng: np.random.Generator) -> StereoSample:
-        return render_scene(int(rng.integers(2 ** 62)), self.config)
+        return render_scene(int(rng.integers(TRAINING_SEED_LIMIT)), self.config)
 
 
 def make_source(spec: SourceSpec, crop_hw: tuple[int, int]):

@@ -24,8 +24,11 @@ PHOTO_TEXTURES = ("astronaut.png", "brick.png", "camera.png", "chelsea.png", "co
                   "coins.png", "grass.png", "gravel.png", "hubble_deep_field.jpg", "moon.png",
                   "page.png", "retina.jpg", "rocket.jpg", "text.png", "color.png", "ihc.png",
                   "cell.png", "microaneurysms.png", "clock_motion.png", "logo.png")
-# Validation scenes use seeds above any training draw (those are below 2**62).
+# Training draws scene seeds below TRAINING_SEED_LIMIT; fixed sets (validation, calibration)
+# use seeds above it, so they are never trained on.
+TRAINING_SEED_LIMIT = 2 ** 62
 VALIDATION_SEED_OFFSET = 7_000_000_000_000_000_000
+CALIBRATION_SEED_OFFSET = 5_000_000_000_000_000_000
 FIXED_POINT_STEPS = 8  # contraction 0.3 per step for |dd/dx| <= 0.3: error < 1e-4 px
 
 
