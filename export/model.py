@@ -182,14 +182,23 @@ class DRSNet(nn.Module):
         self.r_res0 = conv(c(32), 1, 3, leaky=False)
 
     def feature_correlation(self, stem: dict[str, torch.Tensor]) -> torch.Tensor:
-        """r_corr: computed once per pair, reused by every iteration."""
+        """r_corr's share of r_conv1_1 (before its activation), once per pair.
+
+        r_conv1_1 is a convolution of concat(r_corr, r_conv1), hence the sum of one over
+        r_corr and one over r_conv1; r_corr is the same in every iteration, so its share is
+        computed here once and each iteration adds the other (the same function, fewer ops).
+        """
         n = stem["conv1a"].shape[0]
         c_conv1 = self.c_conv1(torch.cat((stem["conv1a"], stem["conv1b"]), dim=0))
-        return correlation_1d(c_conv1[:n], c_conv1[n:], self.refine_corr_range)
+        r_corr = correlation_1d(c_conv1[:n], c_conv1[n:], self.refine_corr_range)
+        layer = self.r_conv1_1[0]
+        return F.conv2d(r_corr, layer.weight[:, :r_corr.shape[1]], layer.bias,
+                        padding=layer.padding)
 
-    def forward(self, stem: dict[str, torch.Tensor], r_corr: torch.Tensor,
+    def forward(self, stem: dict[str, torch.Tensor], r_corr_share: torch.Tensor,
                 disparity: torch.Tensor) -> list[torch.Tensor]:
-        """One refinement of `disparity` (N, 1, H, W) px.
+        """One refinement of `disparity` (N, 1, H, W) px; `r_corr_share` from
+        feature_correlation.
 
         Returns refined disparities [full, 1/2, 1/4]; only the full one is clamped at 0.
         """
@@ -197,7 +206,10 @@ class DRSNet(nn.Module):
         reconstruction_error = torch.abs(stem["up_12a"] - warped_right)
         r_conv0 = self.r_conv0(torch.cat(
             (stem["up_12a"], disparity / DISPARITY_UNIT, reconstruction_error), dim=1))
-        r_conv1_1 = self.r_conv1_1(torch.cat((r_corr, self.r_conv1(r_conv0)), dim=1))
+        layer = self.r_conv1_1[0]
+        corr_channels = 2 * self.refine_corr_range + 1
+        r_conv1_1 = self.r_conv1_1[1](r_corr_share + F.conv2d(
+            self.r_conv1(r_conv0), layer.weight[:, corr_channels:], padding=layer.padding))
         r_conv2_1 = self.r_conv2_1(self.r_conv2(r_conv1_1))
         r_res2 = self.r_res2(r_conv2_1)
         r_iconv1 = self.r_iconv1(
@@ -240,11 +252,11 @@ class IResNet(nn.Module):
         [full, 1/2, 1/4] per DRS iteration}; the answer is out['refined'][-1][0]."""
         stem = self.stem(self.normalise(left), self.normalise(right))
         initial = self.des_net(stem)
-        r_corr = self.drs_net.feature_correlation(stem)
+        r_corr_share = self.drs_net.feature_correlation(stem)
         disparity = torch.clamp(initial[0], min=0.0)
         refined = []
         for _ in range(iterations):
-            scales = self.drs_net(stem, r_corr, disparity)
+            scales = self.drs_net(stem, r_corr_share, disparity)
             refined.append(scales)
             disparity = scales[0]
         return {"initial": initial, "refined": refined}

@@ -17,6 +17,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from export.deploy import deploy_form
 from export.model import SIZE_MULTIPLE, IResNet
 
 OPSET = 17
@@ -70,11 +71,12 @@ def graph_metadata(model: IResNet, iterations: int, info: dict) -> dict[str, str
 
 def export_graph(model: IResNet, iterations: int, path: str | Path, metadata: dict[str, str],
                  opset: int = OPSET) -> Path:
-    """Write one graph (TorchScript exporter: the parity test decided, see the spec)."""
+    """Write one graph of the deployment form (TorchScript exporter: the parity test decided,
+    see the spec)."""
     import onnx
 
     path = Path(path)
-    wrapper = PaddedIResNet(model, iterations).eval()
+    wrapper = PaddedIResNet(deploy_form(model), iterations).eval()
     example = torch.rand(1, 3, 64, 128) * 255
     temporary = path.with_suffix(".tmp.onnx")
     with torch.no_grad():
@@ -96,7 +98,8 @@ def export_graph(model: IResNet, iterations: int, path: str | Path, metadata: di
 
 def max_parity_error(model: IResNet, iterations: int, graph_path: str | Path,
                      height: int, width: int, seed: int = 0) -> float:
-    """max |ORT - PyTorch| in px on a random pair of the given size."""
+    """max |ORT - PyTorch| in px on a random pair of the given size (PyTorch: the trained
+    form, so the deployment rewrites are checked too)."""
     import onnxruntime as ort
 
     generator = torch.Generator().manual_seed(seed)

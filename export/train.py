@@ -49,8 +49,9 @@ class Recipe:
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="eighth")
-    parser.add_argument("--data", nargs="+", default=["synthetic"],
-                        help="sources KIND[:PATH][@WEIGHT]; kinds: synthetic, photos (pairs "
+    parser.add_argument("--data", nargs="+", default=None,
+                        help="sources KIND[:PATH][@WEIGHT] (default: synthetic; a resumed run "
+                             "keeps its own unless given); kinds: synthetic, photos (pairs "
                              "from single photos; PATH: folders of photos, comma-separated), "
                              "sceneflow, kitti2015, kitti2012, middlebury")
     parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=None)
@@ -80,7 +81,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def recipe_from_args(args: argparse.Namespace) -> Recipe:
     """Defaults: the paper's schedule for `paper` (crop 256x576, batch 4), ours otherwise."""
-    recipe = Recipe(preset=args.preset, data=list(args.data), seed=args.seed,
+    recipe = Recipe(preset=args.preset, data=list(args.data or ["synthetic"]), seed=args.seed,
                     weight_decay=args.weight_decay)
     if args.preset == "paper":
         recipe.lr, recipe.milestones = PAPER_SCHEDULE["lr"], list(PAPER_SCHEDULE["milestones"])
@@ -169,6 +170,8 @@ def train(argv: list[str] | None = None) -> dict:
         if resume else recipe_from_args(args)
     if resume and args.steps:
         recipe.steps = args.steps  # a resumed run may be extended
+    if resume and args.data:
+        recipe.data = list(args.data)  # ... or go on with another data mix
     torch.manual_seed(recipe.seed)
     model = IResNet(recipe.preset).to(device)
     if args.init:

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from export.model import PRESETS, IResNet, count_parameters
+from export.ops import correlation_1d
 from tests.conftest import REPO
 
 
@@ -78,3 +79,20 @@ def test_left_and_right_share_the_stem_but_not_the_fusion():
         stem = model.stem(model.normalise(image), model.normalise(image))
     assert torch.equal(stem["conv2a"], stem["conv2b"]) and torch.equal(stem["conv1a"], stem["conv1b"])
     assert not torch.equal(stem["up_12a"], stem["up_12b"])
+
+
+def test_r_conv1_1_split_equals_the_convolution_of_the_concatenation():
+    torch.manual_seed(0)
+    model = IResNet("eighth").eval()
+    drs = model.drs_net
+    left, right = torch.rand(1, 3, 64, 128) * 255, torch.rand(1, 3, 64, 128) * 255
+    with torch.no_grad():
+        stem = model.stem(model.normalise(left), model.normalise(right))
+        share = drs.feature_correlation(stem)
+        c_conv1 = drs.c_conv1(torch.cat((stem["conv1a"], stem["conv1b"])))
+        r_corr = correlation_1d(c_conv1[:1], c_conv1[1:], drs.refine_corr_range)
+        own = torch.rand(1, drs.r_conv1[0].out_channels, 32, 64)
+        layer = drs.r_conv1_1[0]
+        split = share + torch.nn.functional.conv2d(own, layer.weight[:, r_corr.shape[1]:],
+                                                   padding=1)
+        assert torch.allclose(split, layer(torch.cat((r_corr, own), dim=1)), atol=1e-5)

@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from export.ops import correlation_1d, downsample_disparity, warp_right_to_left
 
@@ -66,6 +67,33 @@ def test_samples_from_outside_the_image_are_zero():
     warped = warp_right_to_left(right, torch.full((1, 1, 4, 16), 6.0))
     assert (warped[..., :5] == 0).all()  # x - 6 < -1: wholly outside
     assert (warped[..., 6:] == 1).all()
+
+
+def test_warp_matches_grid_sample_with_zero_padding():
+    generator = torch.Generator().manual_seed(0)
+    right = torch.randn(2, 3, 5, 40, generator=generator, dtype=torch.float64)
+    # Disparities from "off the right edge" to "off the left edge", fractional.
+    disparity = torch.rand(2, 1, 5, 40, generator=generator, dtype=torch.float64) * 60 - 10
+    ys, xs = torch.meshgrid(torch.arange(5.0), torch.arange(40.0), indexing="ij")
+    grid_x = 2 * (xs - disparity[:, 0]) / 39 - 1
+    grid_y = (2 * ys / 4 - 1).expand_as(grid_x)
+    expected = F.grid_sample(right, torch.stack((grid_x, grid_y), dim=3), mode="bilinear",
+                             padding_mode="zeros", align_corners=True)
+    assert torch.allclose(warp_right_to_left(right, disparity), expected, atol=1e-9)
+
+
+def test_warp_half_a_pixel_outside_keeps_half_the_edge_pixel():
+    right = torch.full((1, 1, 1, 4), 8.0)
+    warped = warp_right_to_left(right, torch.full((1, 1, 1, 4), 0.5))
+    assert warped[0, 0, 0].tolist() == [4.0, 8.0, 8.0, 8.0]  # x=0 samples -0.5
+
+
+def test_warp_passes_gradients_to_the_features_only():
+    right = torch.rand(1, 2, 3, 8, requires_grad=True)
+    disparity = torch.full((1, 1, 3, 8), 1.5, requires_grad=True)
+    warp_right_to_left(right, disparity).sum().backward()
+    assert right.grad is not None and right.grad.abs().sum() > 0
+    assert disparity.grad is None
 
 
 def test_downsample_disparity_keeps_units():

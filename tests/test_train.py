@@ -60,6 +60,16 @@ def test_resume_continues_the_step_count_and_log(tmp_path):
                            first["model"]["des_net.conv3.0.weight"])
 
 
+def test_resume_may_change_the_data_mix(tmp_path):
+    checkpoint = tmp_path / "run.pt"
+    train([*SMALL, "--steps", "1", "--val-every", "100", "--checkpoint", str(checkpoint)])
+    assert torch.load(checkpoint, weights_only=False)["recipe"]["data"] == ["synthetic"]
+    state = train([*SMALL, "--steps", "2", "--val-every", "100", "--checkpoint", str(checkpoint),
+                   "--resume", str(checkpoint), "--data", "synthetic@3", "photos@1"])
+    resumed = torch.load(checkpoint, weights_only=False)
+    assert state["step"] == 2 and resumed["recipe"]["data"] == ["synthetic@3", "photos@1"]
+
+
 def test_time_budget_stops_the_run(tmp_path):
     state = train([*SMALL, "--steps", "100000", "--minutes", "0.05", "--val-every", "100000",
                    "--checkpoint", str(tmp_path / "run.pt")])
