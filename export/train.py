@@ -25,6 +25,8 @@ from export.losses import iresnet_loss
 from export.model import PRESETS, IResNet
 from stereo_cli.metrics import endpoint_metrics
 
+# Options a resumed run may change (extend it, decay it, move it to another data mix).
+RESUME_OVERRIDES = ("steps", "lr", "milestones", "data", "curriculum_steps")
 PAPER_SCHEDULE = {"lr": 1e-4, "milestones": [20000, 35000, 50000], "steps": 65000}
 
 
@@ -50,8 +52,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="eighth")
     parser.add_argument("--data", nargs="+", default=None,
-                        help="sources KIND[:PATH][@WEIGHT] (default: synthetic; a resumed run "
-                             "keeps its own unless given); kinds: synthetic, photos (pairs "
+                        help="sources KIND[:PATH][@WEIGHT] (default: synthetic); kinds: synthetic, photos (pairs "
                              "from single photos; PATH: folders of photos, comma-separated), "
                              "sceneflow, kitti2015, kitti2012, middlebury")
     parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=None)
@@ -65,7 +66,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="steps over which the loss moves from 1/32 to full scale")
     parser.add_argument("--minutes", type=float, default=None, help="time budget of this run")
     parser.add_argument("--checkpoint", default="runs/latest.pt", help="where to save")
-    parser.add_argument("--resume", default=None, help="checkpoint to continue from")
+    parser.add_argument("--resume", default=None,
+                        help="checkpoint to continue from, with its recipe; --steps, --lr, "
+                             "--milestones, --data and --curriculum-steps given here replace "
+                             "the stored ones")
     parser.add_argument("--init", default=None,
                         help="start from these weights with a fresh optimiser and step count")
     parser.add_argument("--save-minutes", type=float, default=5.0)
@@ -108,6 +112,13 @@ class StreamSampler(Sampler):
         while True:
             yield index
             index += self.world
+
+
+def leave_signals_to_the_trainer(_worker_id: int) -> None:
+    """Data workers ignore SIGTERM / SIGINT (Ctrl-C reaches the whole process group): the
+    training process catches them, saves, and shuts its workers down itself."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def learning_rate(recipe: Recipe, step: int) -> float:
@@ -168,10 +179,10 @@ def train(argv: list[str] | None = None) -> dict:
         if args.resume else None
     recipe = Recipe(**{**resume["recipe"], "crop": tuple(resume["recipe"]["crop"])}) \
         if resume else recipe_from_args(args)
-    if resume and args.steps:
-        recipe.steps = args.steps  # a resumed run may be extended
-    if resume and args.data:
-        recipe.data = list(args.data)  # ... or go on with another data mix
+    if resume:  # a resumed run keeps its recipe but for the schedule and data given
+        for name in RESUME_OVERRIDES:
+            if getattr(args, name) is not None:
+                setattr(recipe, name, getattr(args, name))
     torch.manual_seed(recipe.seed)
     model = IResNet(recipe.preset).to(device)
     if args.init:
@@ -196,6 +207,7 @@ def train(argv: list[str] | None = None) -> dict:
     loader = DataLoader(dataset, batch_size=recipe.batch,
                         sampler=StreamSampler(state["step"] * recipe.batch * world, rank, world),
                         num_workers=args.workers, persistent_workers=args.workers > 0,
+                        worker_init_fn=leave_signals_to_the_trainer,
                         prefetch_factor=4 if args.workers > 0 else None)
     val_loader = DataLoader(SyntheticValidation(args.val_count, recipe.crop), batch_size=4)
     checkpoint = Path(args.checkpoint)

@@ -7,6 +7,7 @@ import time
 import subprocess
 import sys
 
+import pytest
 import torch
 
 from torch.utils.data import DataLoader
@@ -60,14 +61,19 @@ def test_resume_continues_the_step_count_and_log(tmp_path):
                            first["model"]["des_net.conv3.0.weight"])
 
 
-def test_resume_may_change_the_data_mix(tmp_path):
+def test_resume_may_change_the_schedule_and_the_data_mix(tmp_path):
     checkpoint = tmp_path / "run.pt"
     train([*SMALL, "--steps", "1", "--val-every", "100", "--checkpoint", str(checkpoint)])
-    assert torch.load(checkpoint, weights_only=False)["recipe"]["data"] == ["synthetic"]
-    state = train([*SMALL, "--steps", "2", "--val-every", "100", "--checkpoint", str(checkpoint),
-                   "--resume", str(checkpoint), "--data", "synthetic@3", "photos@1"])
+    first = torch.load(checkpoint, weights_only=False)["recipe"]
+    assert first["data"] == ["synthetic"]
+    state = train(["--no-progress", "--workers", "0", "--val-count", "4", "--steps", "2",
+                   "--val-every", "100", "--checkpoint", str(checkpoint), "--resume",
+                   str(checkpoint), "--data", "synthetic@3", "photos@1", "--milestones", "1"])
     resumed = torch.load(checkpoint, weights_only=False)
-    assert state["step"] == 2 and resumed["recipe"]["data"] == ["synthetic@3", "photos@1"]
+    assert state["step"] == 2
+    assert resumed["recipe"] == {**first, "steps": 2, "milestones": [1],
+                                 "data": ["synthetic@3", "photos@1"]}
+    assert resumed["optimizer"]["param_groups"][0]["lr"] == first["lr"] / 2
 
 
 def test_time_budget_stops_the_run(tmp_path):
@@ -90,17 +96,22 @@ def test_two_processes_with_distributed_data_parallel(tmp_path):
     assert "module." not in next(iter(saved["model"]))  # plain weights, loadable anywhere
 
 
-def test_sigterm_saves_a_checkpoint_and_stops(tmp_path):
+@pytest.mark.parametrize("workers, to_group", [(0, False), (1, True)])
+def test_sigterm_saves_a_checkpoint_and_stops(tmp_path, workers, to_group):
+    # to_group: the signal reaches the data worker too, as Ctrl-C or `kill -- -PGID` does.
     checkpoint = tmp_path / "run.pt"
-    command = [sys.executable, "-m", "export.train", *SMALL, "--steps", "100000",
-               "--val-every", "100000", "--checkpoint", str(checkpoint)]
+    command = [sys.executable, "-m", "export.train", *SMALL, "--workers", str(workers),
+               "--steps", "100000", "--val-every", "100000", "--checkpoint", str(checkpoint)]
     process = subprocess.Popen(command, cwd=REPO, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
     log = tmp_path / "run.csv"
     deadline = time.time() + 120
     while time.time() < deadline and (not log.exists() or len(read_log(log)) < 2):
         time.sleep(0.5)
-    process.send_signal(signal.SIGTERM)
+    if to_group:
+        os.killpg(process.pid, signal.SIGTERM)
+    else:
+        process.send_signal(signal.SIGTERM)
     assert process.wait(timeout=120) == 0, process.stderr.read()[-2000:]
     saved = torch.load(checkpoint, weights_only=False)
     assert 2 <= saved["step"] < 100000
