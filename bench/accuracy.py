@@ -1,8 +1,8 @@
 """Accuracy table: the shipped graphs against OpenCV SGBM.
 
-    python bench/accuracy.py [--models models/*.onnx] [--json]
+    python bench/accuracy.py [--models models/*.onnx] [--no-int8] [--json]
 
-Rows: each graph and SGBM (the issue's parameters, holes filled as the KITTI devkit fills
+Rows: each shipped graph, INT8 versions of them made on the fly (`bench/variants.py`), and SGBM (the issue's parameters, holes filled as the KITTI devkit fills
 them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384) EPE,
 >1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
 bad-3 over its valid ground truth.  The motorcycle pair is never used for training or tuning.
@@ -10,15 +10,16 @@ bad-3 over its valid ground truth.  The motorcycle pair is never used for traini
 from __future__ import annotations
 
 import argparse
-import glob
 import json
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.sgbm import sgbm_filled  # noqa: E402
+from bench.variants import int8_graphs, shipped_graphs  # noqa: E402
 from export.data.synthetic import SceneConfig, validation_scene  # noqa: E402
 from stereo_cli.metrics import endpoint_metrics  # noqa: E402
 from stereo_cli.session import StereoModel  # noqa: E402
@@ -78,13 +79,17 @@ def markdown(rows: list[dict]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--models", nargs="*", default=None,
-                        help="graphs to score (default: models/iresnet-*.onnx)")
+                        help="graphs to score (default: models/iresnet-*.onnx plus INT8 "
+                             "versions)")
+    parser.add_argument("--no-int8", action="store_true", help="skip making INT8 graphs")
     parser.add_argument("--validation-count", type=int, default=32)
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
-    root = Path(__file__).resolve().parent.parent
-    paths = args.models or sorted(glob.glob(str(root / "models" / "iresnet-*.onnx")))
-    rows = accuracy_rows(paths, args.validation_count)
+    with tempfile.TemporaryDirectory() as folder:
+        paths = args.models if args.models is not None else shipped_graphs()
+        if args.models is None and not args.no_int8:
+            paths = paths + int8_graphs(paths, folder)
+        rows = accuracy_rows(paths, args.validation_count)
     print(json.dumps(rows, indent=2) if args.json else markdown(rows))
 
 

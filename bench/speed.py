@@ -1,9 +1,13 @@
-"""Speed table: latency and peak memory of the shipped graphs, OpenCV SGBM and PyTorch eager.
+"""Speed table: latency and peak memory of the shipped graphs (fp32 and INT8), OpenCV SGBM
+and PyTorch eager, then `stereo-disp batch` throughput.
 
-    python bench/speed.py [--repeats 10] [--sizes 375x1242 480x640 1110x1282] [--threads N]
+    python bench/speed.py [--repeats 10] [--rounds 3] [--sizes 375x1242 480x640 1110x1282]
 
-Every row runs in a fresh process (so its peak memory, max RSS, is its own), on the sample
-pair resized to each size, timed after warm-up runs; all rows come from the same run.
+Every measurement runs in a fresh process (so its peak memory, max RSS, is its own), on the
+sample pair resized to each size, timed after warm-up runs.  The whole set of rows is run
+`--rounds` times, interleaved, so that a slow spell of a shared machine spreads over all rows;
+each row's median and min are over all its runs.  INT8 graphs are made from the shipped ones
+at the start (`bench/variants.py`).  All rows come from the same run.
 """
 from __future__ import annotations
 
@@ -32,7 +36,7 @@ def sample_pair(height: int, width: int):
             for i in images]
 
 
-def time_it(run, repeats: int, warmup: int = 2) -> tuple[float, float]:
+def time_it(run, repeats: int, warmup: int = 2) -> list[float]:
     for _ in range(warmup):
         run()
     times = []
@@ -40,7 +44,7 @@ def time_it(run, repeats: int, warmup: int = 2) -> tuple[float, float]:
         started = time.perf_counter()
         run()
         times.append(time.perf_counter() - started)
-    return statistics.median(times), min(times)
+    return times
 
 
 def measure(kind: str, target: str, height: int, width: int, repeats: int,
@@ -54,7 +58,7 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
 
         model = StereoModel(target, threads=threads)
         lf, rf = left[:, :, ::-1].astype(np.float32), right[:, :, ::-1].astype(np.float32)
-        median, best = time_it(lambda: model.run(lf, rf), repeats)
+        times = time_it(lambda: model.run(lf, rf), repeats)
         name = Path(target).name
     elif kind == "sgbm":
         import cv2
@@ -64,7 +68,7 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
         if threads:
             cv2.setNumThreads(threads)
         matcher = sgbm_matcher(int(target))
-        median, best = time_it(lambda: matcher.compute(left, right), repeats)
+        times = time_it(lambda: matcher.compute(left, right), repeats)
         name = f"OpenCV SGBM 3-way, {target} disp"
     else:  # PyTorch eager on the checkpoint's weights
         import torch
@@ -81,39 +85,106 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
         def run():
             with torch.no_grad():
                 wrapper(lt, rt)
-        median, best = time_it(run, repeats)
+        times = time_it(run, repeats)
         name = f"PyTorch eager i2 ({Path(target).name})"
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    return {"method": name, "size": f"{height}x{width}", "median_s": median, "min_s": best,
-            "peak_mb": peak_mb}
+    return {"method": name, "size": f"{height}x{width}", "times": times, "peak_mb": peak_mb}
+
+
+def batch_throughput(pairs: int, height: int, width: int, threads: int | None) -> dict:
+    """`stereo-disp batch` over a folder of `pairs` PNG pairs (the sample pair at this size,
+    each shifted by a different amount): pairs per second as the command reports it (model
+    loading excluded; reading and writing PNGs included, reading overlapped with inference),
+    and the same pairs one `stereo-disp` process each, for comparison."""
+    import subprocess
+    import tempfile
+
+    import cv2
+    import numpy as np
+
+    left, right = sample_pair(height, width)
+    with tempfile.TemporaryDirectory() as folder:
+        inputs = Path(folder) / "in"
+        inputs.mkdir()
+        for index in range(pairs):
+            shifted = np.roll(right, index, axis=1)
+            cv2.imwrite(str(inputs / f"p{index:03d}_left.png"), left)
+            cv2.imwrite(str(inputs / f"p{index:03d}_right.png"), shifted)
+        command = [sys.executable, "-c", "from stereo_cli.cli import main; main()"]
+        extra = ["--threads", str(threads)] if threads else []
+        started = time.perf_counter()
+        result = subprocess.run([*command, "batch", str(inputs), "-o", str(Path(folder) / "out"),
+                                 "-q", "--no-color", *extra], capture_output=True, text=True,
+                                cwd=ROOT, check=True)
+        batch_wall = time.perf_counter() - started
+        reported = float(result.stdout.split(" pairs/s")[0].rsplit(", ", 1)[1])
+        started = time.perf_counter()
+        for index in range(pairs):
+            stem = inputs / f"p{index:03d}"
+            subprocess.run([*command, f"{stem}_left.png", f"{stem}_right.png", "-o",
+                            str(Path(folder) / f"single{index}.png"), "-q", "--no-color",
+                            *extra], capture_output=True, cwd=ROOT, check=True)
+        single_wall = time.perf_counter() - started
+    return {"pairs": pairs, "size": f"{height}x{width}", "batch_pairs_per_s": reported,
+            "batch_wall_s": batch_wall, "single_pairs_per_s": pairs / single_wall}
 
 
 def main() -> None:
+    import tempfile
+
+    from bench.variants import int8_graphs, shipped_graphs
+
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--repeats", type=int, default=10, help="timed runs per row and round")
+    parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--sizes", nargs="+", default=["375x1242", "480x640", "1110x1282"])
     parser.add_argument("--threads", type=int, default=None)
-    parser.add_argument("--models", nargs="*", default=None)
+    parser.add_argument("--models", nargs="*", default=None,
+                        help="graphs (default: the shipped ones, plus INT8 versions)")
+    parser.add_argument("--no-int8", action="store_true", help="skip making INT8 graphs")
     parser.add_argument("--no-torch", action="store_true", help="skip the PyTorch eager rows")
+    parser.add_argument("--batch-pairs", type=int, default=8,
+                        help="pairs for the `stereo-disp batch` throughput rows (0: none)")
     args = parser.parse_args()
-    models = args.models or sorted(glob.glob(str(ROOT / "models" / "iresnet-*.onnx")))
     checkpoints = sorted(glob.glob(str(ROOT / "models" / "*.pt")))
-    jobs = []
-    for size in args.sizes:
-        height, width = (int(v) for v in size.split("x"))
-        jobs += [("onnx", m, height, width) for m in models]
-        jobs += [("sgbm", d, height, width) for d in ("128", "192")]
-        if checkpoints and not args.no_torch:
-            jobs.append(("torch", checkpoints[0], height, width))
-    print(f"machine: {platform.processor() or platform.machine()}, "
-          f"{len(__import__('os').sched_getaffinity(0))} cores usable; repeats {args.repeats}")
+    with tempfile.TemporaryDirectory() as folder:
+        models = args.models if args.models is not None else shipped_graphs()
+        if not args.no_int8 and args.models is None:
+            # In a child process: this one must stay small, because a child's peak RSS
+            # starts from its parent's (Linux keeps ru_maxrss across fork and exec).
+            with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+                models = models + pool.submit(int8_graphs, models, folder).result()
+        jobs = []
+        for size in args.sizes:
+            height, width = (int(v) for v in size.split("x"))
+            jobs += [("onnx", m, height, width) for m in models]
+            jobs += [("sgbm", d, height, width) for d in ("128", "192")]
+            if checkpoints and not args.no_torch:
+                jobs.append(("torch", checkpoints[0], height, width))
+        print(f"machine: {platform.processor() or platform.machine()}, "
+              f"{len(__import__('os').sched_getaffinity(0))} cores usable; "
+              f"{args.rounds} rounds x {args.repeats} runs per row", flush=True)
+        rows: dict[tuple, dict] = {}
+        for _ in range(args.rounds):
+            for job in jobs:
+                with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
+                    row = pool.submit(measure, *job, args.repeats, args.threads).result()
+                kept = rows.setdefault(job, {**row, "times": []})
+                kept["times"] += row["times"]
+                kept["peak_mb"] = max(kept["peak_mb"], row["peak_mb"])
     print("| method | size (HxW) | median s | min s | peak MB |")
     print("|---|---|---|---|---|")
-    for job in jobs:
-        with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-            row = pool.submit(measure, *job, args.repeats, args.threads).result()
-        print(f"| {row['method']} | {row['size']} | {row['median_s']:.3f} | {row['min_s']:.3f} "
-              f"| {row['peak_mb']:.0f} |", flush=True)
+    for row in rows.values():
+        print(f"| {row['method']} | {row['size']} | {statistics.median(row['times']):.3f} "
+              f"| {min(row['times']):.3f} | {row['peak_mb']:.0f} |")
+    if args.batch_pairs:
+        height, width = (int(v) for v in args.sizes[0].split("x"))
+        result = batch_throughput(args.batch_pairs, height, width, args.threads)
+        print(f"\n| `stereo-disp` (default model), {result['pairs']} PNG pairs {result['size']} "
+              "| pairs/s |\n|---|---|")
+        print(f"| `batch` (one session, next pair read during inference) "
+              f"| {result['batch_pairs_per_s']:.2f} |")
+        print(f"| one process per pair | {result['single_pairs_per_s']:.2f} |")
 
 
 if __name__ == "__main__":

@@ -2,8 +2,9 @@
 
     python -m export.quantize models/iresnet-eighth-i2.onnx [--real ../shared/data/oakd]
 
-Only convolutions and deconvolutions are quantised (where the time goes and where VNNI
-helps); correlation, warping and the disparity arithmetic stay in float.  Calibration pairs:
+Only convolutions are quantised (where the time goes and where VNNI helps); correlation,
+warping, the disparity arithmetic and the one-hot transposed convolutions that interleave the
+sub-pixel outputs (export/deploy.py: exact copies, nothing to gain) stay in float.  Calibration pairs:
 synthetic scenes plus any real pairs found in --real folders.
 """
 from __future__ import annotations
@@ -62,7 +63,7 @@ def quantize_graph(source: str | Path, target: str | Path,
     quantize_static(str(source), str(temporary), FeedReader(feeds),
                     quant_format=QuantFormat.QDQ, per_channel=True,
                     activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
-                    op_types_to_quantize=["Conv", "ConvTranspose"],
+                    op_types_to_quantize=["Conv"],
                     calibrate_method=CalibrationMethod.MinMax)
     graph = onnx.load(str(temporary))
     original = onnx.load(str(source), load_external_data=False)

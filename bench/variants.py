@@ -1,0 +1,25 @@
+"""The graph variants the benches compare: the shipped fp32 graphs and INT8 versions of them
+made on the fly (static QDQ per channel, `export/quantize.py`), as a user would make them."""
+from __future__ import annotations
+
+import glob
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+# Real pairs for calibration where this checkout has them beside it (not in the repository).
+REAL_CALIBRATION = ROOT.parent / "shared" / "data" / "oakd"
+
+
+def shipped_graphs() -> list[str]:
+    return sorted(glob.glob(str(ROOT / "models" / "iresnet-*.onnx")))
+
+
+def int8_graphs(graphs: list[str], folder: str | Path) -> list[str]:
+    """INT8 versions of `graphs` written to `folder`, calibrated on 16 synthetic scenes plus the
+    OAK-D pairs when present."""
+    from export.quantize import calibration_feeds, quantize_graph
+
+    real = (str(REAL_CALIBRATION),) if REAL_CALIBRATION.is_dir() else ()
+    feeds = calibration_feeds(16, real)
+    return [str(quantize_graph(g, Path(folder) / (Path(g).stem + "-int8.onnx"), feeds))
+            for g in graphs if "int8" not in Path(g).name]
