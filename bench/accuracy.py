@@ -55,14 +55,59 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32) -> list[di
     for path in model_paths:
         model = StereoModel(path)
         run = lambda l, r: model.predict(l.astype(np.float32), r.astype(np.float32))  # noqa
+        moto = run(moto_left, moto_right)
         rows.append({"method": Path(path).name, "synthetic": pooled(synthetic, run),
-                     "motorcycle": scores(run(moto_left, moto_right), moto_truth)})
+                     "motorcycle": scores(moto, moto_truth), "moto_estimate": moto})
 
     def sgbm(left, right):
         return sgbm_filled(np.clip(left, 0, 255).astype(np.uint8),
                            np.clip(right, 0, 255).astype(np.uint8), 80)
+    moto = sgbm(moto_left, moto_right)
     rows.append({"method": "OpenCV SGBM (3-way, 80 disp)", "synthetic": pooled(synthetic, sgbm),
-                 "motorcycle": scores(sgbm(moto_left, moto_right), moto_truth)})
+                 "motorcycle": scores(moto, moto_truth), "moto_estimate": moto})
+    return rows
+
+
+def region_masks(left_rgb: np.ndarray, truth: np.ndarray) -> dict[str, np.ndarray]:
+    """Where stereo is hard, over the valid ground truth: 'depth edges' (within 3 px of a
+    jump of more than 2 px between neighbouring GT values), 'low texture' (the rest, where
+    the 7x7 standard deviation of the left grey image is under 4 of 255), 'textured' (the
+    rest)."""
+    import cv2
+
+    valid = np.isfinite(truth)
+    filled = np.where(valid, truth, 0).astype(np.float32)
+    jump = np.zeros(truth.shape, bool)
+    jump[:, 1:] |= np.abs(np.diff(filled, axis=1)) > 2
+    jump[1:, :] |= np.abs(np.diff(filled, axis=0)) > 2
+    edges = cv2.dilate(jump.astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
+    grey = cv2.cvtColor(left_rgb, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    mean = cv2.blur(grey, (7, 7))
+    std = np.sqrt(np.maximum(cv2.blur(grey * grey, (7, 7)) - mean * mean, 0))
+    low = (std < 4) & ~edges
+    return {"depth edges": valid & edges, "low texture": valid & low,
+            "textured": valid & ~edges & ~low}
+
+
+def error_report(name: str, estimate: np.ndarray, left_rgb: np.ndarray, truth: np.ndarray,
+                 folder: Path) -> list[str]:
+    """Write <name>_disparity.png and <name>_errors.png (devkit colours) of the motorcycle
+    pair; return markdown rows: per region, share of pixels, EPE, bad-2 and mean signed
+    error (estimate - truth)."""
+    from stereo_cli.colormap import disparity_to_colour, error_image
+    from stereo_cli.io import write_rgb_png
+
+    folder.mkdir(parents=True, exist_ok=True)
+    top = float(np.nanmax(truth))
+    write_rgb_png(folder / f"{name}_disparity.png", disparity_to_colour(estimate, top))
+    write_rgb_png(folder / f"{name}_errors.png", error_image(estimate, truth))
+    rows = []
+    valid = np.isfinite(truth)
+    for region, mask in {"all": valid, **region_masks(left_rgb, truth)}.items():
+        error = estimate[mask] - truth[mask]
+        rows.append(f"| {name} | {region} | {100 * mask.sum() / valid.sum():.1f} "
+                    f"| {np.abs(error).mean():.2f} | {100 * (np.abs(error) > 2).mean():.1f} "
+                    f"| {error.mean():+.2f} |")
     return rows
 
 
@@ -84,13 +129,24 @@ def main() -> None:
     parser.add_argument("--no-int8", action="store_true", help="skip making INT8 graphs")
     parser.add_argument("--validation-count", type=int, default=32)
     parser.add_argument("--json", action="store_true")
+    parser.add_argument("--errors", default=None, metavar="DIR",
+                        help="write the motorcycle disparity and error images of each method "
+                             "to DIR and print errors by region")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         paths = args.models if args.models is not None else shipped_graphs()
         if args.models is None and not args.no_int8:
             paths = paths + int8_graphs(paths, folder)
         rows = accuracy_rows(paths, args.validation_count)
+    estimates = {row["method"]: row.pop("moto_estimate") for row in rows}
     print(json.dumps(rows, indent=2) if args.json else markdown(rows))
+    if args.errors:
+        left, _, truth = motorcycle()
+        print("\n| method | motorcycle region | % of GT pixels | EPE | bad-2 % | mean signed "
+              "error px |\n|---|---|---|---|---|---|")
+        for method, estimate in estimates.items():
+            name = "sgbm" if method.startswith("OpenCV") else Path(method).stem
+            print("\n".join(error_report(name, estimate, left, truth, Path(args.errors))))
 
 
 if __name__ == "__main__":
