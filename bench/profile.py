@@ -50,7 +50,7 @@ def main() -> None:
     import onnxruntime as ort
 
     from bench.speed import sample_pair
-    from stereo_cli.session import physical_cores
+    from stereo_cli.session import physical_cores, session_options
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("model", nargs="?", default=str(ROOT / "models" / "iresnet-eighth-i2.onnx"))
@@ -62,10 +62,7 @@ def main() -> None:
     left, right = (i[:, :, ::-1].transpose(2, 0, 1)[None].astype(np.float32)
                    for i in sample_pair(height, width))
     with tempfile.TemporaryDirectory() as folder:
-        options = ort.SessionOptions()
-        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        options.intra_op_num_threads = physical_cores()
-        options.inter_op_num_threads = 1
+        options = session_options()
         options.enable_profiling = True
         options.profile_file_prefix = str(Path(folder) / "profile")
         session = ort.InferenceSession(args.model, options, providers=["CPUExecutionProvider"])

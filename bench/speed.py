@@ -77,6 +77,7 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
 
         if threads:
             torch.set_num_threads(threads)
+        torch.set_flush_denormal(True)  # as the ONNX sessions do
         model, _ = load_checkpoint(target)
         wrapper = PaddedIResNet(model, 2).eval()
         lt = torch.from_numpy(left[:, :, ::-1].copy()).permute(2, 0, 1)[None].float()

@@ -239,12 +239,12 @@ class IResNet(nn.Module):
         with torch.no_grad():  # stem filters start zero-mean: texture, not brightness, matches
             for layer in (self.stem.conv1[0], self.stem.conv2[0]):
                 layer.weight -= layer.weight.mean(dim=(2, 3), keepdim=True)
-        mean = torch.tensor(INPUT_MEAN_RGB).view(1, 3, 1, 1)
-        self.register_buffer("input_mean", mean, persistent=False)
+        # 1-D, so that a channels_last conversion leaves it alone (DDP broadcasts buffers).
+        self.register_buffer("input_mean", torch.tensor(INPUT_MEAN_RGB), persistent=False)
 
     def normalise(self, image: torch.Tensor) -> torch.Tensor:
         """0..255 RGB -> /255 minus the per-channel mean."""
-        return image / 255.0 - self.input_mean
+        return image / 255.0 - self.input_mean.view(1, 3, 1, 1)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, iterations: int = 1
                 ) -> dict[str, list[torch.Tensor]]:

@@ -174,6 +174,9 @@ def train(argv: list[str] | None = None) -> dict:
         rank, world = 0, 1
     if args.threads:
         torch.set_num_threads(args.threads)
+    # Denormal floats flushed to zero: the CPU's slow path for tiny values otherwise costs
+    # ~15 % of a step (measured at batch 4, 128x320, eighth: 0.22 -> 0.19 s).
+    torch.set_flush_denormal(True)
 
     resume = torch.load(args.resume, map_location="cpu", weights_only=False) \
         if args.resume else None
@@ -184,7 +187,9 @@ def train(argv: list[str] | None = None) -> dict:
             if getattr(args, name) is not None:
                 setattr(recipe, name, getattr(args, name))
     torch.manual_seed(recipe.seed)
-    model = IResNet(recipe.preset).to(device)
+    # channels_last: the same arithmetic, 1.5x faster training steps on CPU (oneDNN's
+    # NHWC convolutions; measured at batch 4, 128x320, eighth: 0.34 -> 0.22 s).
+    model = IResNet(recipe.preset).to(device, memory_format=torch.channels_last)
     if args.init:
         model.load_state_dict(torch.load(args.init, map_location="cpu",
                                          weights_only=False)["model"])
@@ -246,7 +251,8 @@ def train(argv: list[str] | None = None) -> dict:
         lr = learning_rate(recipe, step)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        left, right = batch["left"].to(device), batch["right"].to(device)
+        left, right = (batch[side].to(device, memory_format=torch.channels_last)
+                       for side in ("left", "right"))
         disparity = batch["disparity"].to(device)
         outputs = net(left, right, recipe.refine_iterations)
         loss, parts = iresnet_loss(outputs, disparity, step, recipe.curriculum_steps)

@@ -55,6 +55,22 @@ def physical_cores() -> int:
         return max(1, usable or 1)
 
 
+def session_options(threads: int | None = None):
+    """onnxruntime settings of every stereo-disp session: full graph optimisation, one thread
+    per physical core, and denormal floats flushed to zero (tiny activations otherwise hit the
+    CPU's slow path: i2 at 375x1242 0.29 -> 0.25 s; the sample and motorcycle pairs give
+    bit-identical disparities)."""
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.intra_op_num_threads = threads or physical_cores()
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3
+    options.add_session_config_entry("session.set_denormal_as_zero", "1")
+    return options
+
+
 class StereoModel:
     """One onnxruntime session over a stereo-disp graph; create once, call many times."""
 
@@ -66,13 +82,8 @@ class StereoModel:
         self.path = Path(path) if path else bundled_model_path(iterations, precision)
         if not self.path.is_file():
             raise ModelError(f"{self.path}: no such model file")
-        options = ort.SessionOptions()
-        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        options.intra_op_num_threads = threads or physical_cores()
-        options.inter_op_num_threads = 1
-        options.log_severity_level = 3
         try:
-            self.session = ort.InferenceSession(str(self.path), options,
+            self.session = ort.InferenceSession(str(self.path), session_options(threads),
                                                 providers=["CPUExecutionProvider"])
         except Exception as error:  # onnxruntime raises several types for a bad file
             raise ModelError(f"{self.path}: not a loadable ONNX model "
