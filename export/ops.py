@@ -35,17 +35,20 @@ def correlation_1d(left: torch.Tensor, right: torch.Tensor, max_disp: int) -> to
     return band.reshape(n, h, width, span + 1)[:, :, :w].permute(0, 3, 1, 2)
 
 
-def warp_right_to_left(right: torch.Tensor, disparity_px: torch.Tensor) -> torch.Tensor:
+def warp_right_to_left(right: torch.Tensor, disparity_px: torch.Tensor,
+                       through_disparity: bool = False) -> torch.Tensor:
     """Linearly sample right (N, C, H, W) at (x - d, y) for d = disparity_px (N, 1, H, W).
 
     Samples that fall outside the image are zero (grid_sample's bilinear "zeros" mode for a
     purely horizontal shift).  Built from two gathers along the width of the right features
     padded with one zero column on each side: every clamped index lands on real data or on a
     zero column, so no masks are needed, and onnxruntime runs it ~3x faster than GridSample.
-    No gradient flows through the disparity, as in the released model.
+    No gradient flows through the disparity, as in the released model, unless
+    `through_disparity` (the photometric training loss needs it).
     """
     n, c, height, width = right.shape
-    disparity_px = disparity_px.detach()
+    if not through_disparity:
+        disparity_px = disparity_px.detach()
     xs = torch.arange(1, width + 1, dtype=right.dtype, device=right.device).view(1, 1, 1, width)
     x_src = xs - disparity_px  # column in the padded frame
     x0 = torch.floor(x_src)

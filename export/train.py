@@ -21,12 +21,13 @@ import torch.distributed as dist
 from torch.utils.data import DataLoader, Sampler
 
 from export.data.sources import MixedStereo, SyntheticValidation, parse_source
-from export.losses import iresnet_loss
+from export.losses import iresnet_loss, self_supervised_loss
 from export.model import PRESETS, IResNet
 from stereo_cli.metrics import endpoint_metrics
 
 # Options a resumed run may change (extend it, decay it, move it to another data mix).
-RESUME_OVERRIDES = ("steps", "lr", "milestones", "data", "curriculum_steps")
+RESUME_OVERRIDES = ("steps", "lr", "milestones", "data", "curriculum_steps",
+                    "photometric_weight")
 PAPER_SCHEDULE = {"lr": 1e-4, "milestones": [20000, 35000, 50000], "steps": 65000}
 
 
@@ -45,6 +46,7 @@ class Recipe:
     adam_eps: float = 1e-8
     refine_iterations: int = 1  # DRS passes in training (the release uses one)
     curriculum_steps: int = 5000  # steps for the loss focus to move from 1/32 to full scale
+    photometric_weight: float = 0.0  # self-supervised loss on pairs without ground truth
     seed: int = 0
 
 
@@ -64,12 +66,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--weight-decay", type=float, default=0.0)
     parser.add_argument("--curriculum-steps", type=int, default=None,
                         help="steps over which the loss moves from 1/32 to full scale")
+    parser.add_argument("--photometric-weight", type=float, default=None,
+                        help="weight of the self-supervised photometric + smoothness loss on "
+                             "samples without ground truth (unlabelled:PATH sources)")
     parser.add_argument("--minutes", type=float, default=None, help="time budget of this run")
     parser.add_argument("--checkpoint", default="runs/latest.pt", help="where to save")
     parser.add_argument("--resume", default=None,
                         help="checkpoint to continue from, with its recipe; --steps, --lr, "
-                             "--milestones, --data and --curriculum-steps given here replace "
-                             "the stored ones")
+                             "--milestones, --data, --curriculum-steps and "
+                             "--photometric-weight given here replace the stored ones")
     parser.add_argument("--init", default=None,
                         help="start from these weights with a fresh optimiser and step count")
     parser.add_argument("--save-minutes", type=float, default=5.0)
@@ -93,7 +98,7 @@ def recipe_from_args(args: argparse.Namespace) -> Recipe:
         recipe.curriculum_steps = 20000
     if args.crop:
         recipe.crop = tuple(args.crop)
-    for name in ("batch", "lr", "milestones", "steps", "curriculum_steps"):
+    for name in ("batch", "lr", "milestones", "steps", "curriculum_steps", "photometric_weight"):
         if getattr(args, name) is not None:
             setattr(recipe, name, getattr(args, name))
     if any(side % 64 for side in recipe.crop):
@@ -256,6 +261,10 @@ def train(argv: list[str] | None = None) -> dict:
         disparity = batch["disparity"].to(device)
         outputs = net(left, right, recipe.refine_iterations)
         loss, parts = iresnet_loss(outputs, disparity, step, recipe.curriculum_steps)
+        if recipe.photometric_weight:
+            unlabelled = ~torch.isfinite(disparity).flatten(1).any(dim=1)
+            loss = loss + recipe.photometric_weight * self_supervised_loss(
+                outputs, left, right, unlabelled)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         gradient_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)

@@ -1,7 +1,8 @@
 """Training sources as torch datasets, and their weighted mix.
 
 A source is named on the command line as `KIND[:PATH][@WEIGHT]`, e.g. `synthetic@3`,
-`photos:/data/my_photos@1` (pairs made from single photos), `sceneflow:/data/sceneflow@1`,
+`photos:/data/my_photos@1` (pairs made from single photos), `unlabelled:/data/my_pairs@1`
+(rectified pairs without ground truth, for the photometric loss), `sceneflow:/data/sceneflow@1`,
 `kitti2015:/data/kitti15/training`.  Every item is a crop of
 the training size; item i of the mix is a deterministic function of (seed, i).
 """
@@ -22,7 +23,8 @@ from export.data.sceneflow import read_sceneflow, sceneflow_pairs
 from export.data.synthetic import (TRAINING_SEED_LIMIT, SceneConfig, render_scene,
                                    validation_scene)
 
-KINDS = ("synthetic", "photos", "sceneflow", "kitti2015", "kitti2012", "middlebury")
+KINDS = ("synthetic", "photos", "unlabelled", "sceneflow", "kitti2015", "kitti2012",
+         "middlebury")
 
 
 @dataclass(frozen=True)
@@ -65,6 +67,32 @@ class FileSource:
         return random_crop_zoom(self.read(*item), self.crop_hw, rng)
 
 
+class UnlabelledSource:
+    """Rectified real pairs without ground truth (any layout `stereo-disp batch` reads),
+    zoom-cropped at random; their disparity is all NaN, so only the photometric loss uses
+    them."""
+
+    def __init__(self, folder: str, crop_hw: tuple[int, int]):
+        from stereo_cli.pairs import find_pairs
+
+        self.crop_hw = crop_hw
+        self.pairs = find_pairs(folder)
+        if not self.pairs:
+            raise FileNotFoundError(f"no stereo pairs found under {folder}")
+        self.cache: dict[int, StereoSample] = {}
+
+    def sample(self, rng: np.random.Generator) -> StereoSample:
+        from stereo_cli.io import read_image_rgb
+
+        index = int(rng.integers(len(self.pairs)))
+        if index not in self.cache:
+            left, right = (read_image_rgb(p) for p in (self.pairs[index].left,
+                                                        self.pairs[index].right))
+            self.cache[index] = StereoSample(left, right, np.full(left.shape[:2], np.nan,
+                                                                  np.float32))
+        return random_crop_zoom(self.cache[index], self.crop_hw, rng)
+
+
 class PhotoSceneSource:
     """Pairs made from single photos (scikit-image's, plus those under the given folders,
     separated by commas), rendered straight at the crop size."""
@@ -96,6 +124,8 @@ def make_source(spec: SourceSpec, crop_hw: tuple[int, int]):
         return SyntheticSource(crop_hw)
     if spec.kind == "photos":
         return PhotoSceneSource(crop_hw, spec.path)
+    if spec.kind == "unlabelled":
+        return UnlabelledSource(spec.path, crop_hw)
     return FileSource(spec, crop_hw)
 
 
