@@ -164,19 +164,80 @@ def save_checkpoint(path: Path, model: IResNet, optimizer: torch.optim.Optimizer
     os.replace(temporary, path)
 
 
+def process_group() -> tuple[torch.device, int, int]:
+    """(device, rank, world size): CUDA when present; joins torchrun's process group."""
+    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if int(os.environ.get("WORLD_SIZE", "1")) <= 1:
+        return device, 0, 1
+    dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
+    if device.type == "cuda":
+        device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
+        torch.cuda.set_device(device)
+    return device, dist.get_rank(), dist.get_world_size()
+
+
+def resolve_recipe(args: argparse.Namespace, resume: dict | None) -> Recipe:
+    """The command line's recipe, or a resumed run's own with RESUME_OVERRIDES applied."""
+    if not resume:
+        return recipe_from_args(args)
+    recipe = Recipe(**{**resume["recipe"], "crop": tuple(resume["recipe"]["crop"])})
+    for name in RESUME_OVERRIDES:
+        if getattr(args, name) is not None:
+            setattr(recipe, name, getattr(args, name))
+    return recipe
+
+
+def make_optimizer(model: IResNet, recipe: Recipe) -> torch.optim.Optimizer:
+    """Adam; weight decay (when asked) on DES-net's encoder weights only."""
+    encoder = [p for n, p in model.named_parameters()
+               if n.startswith("des_net.conv") and n.endswith("weight")]
+    encoder_ids = {id(p) for p in encoder}
+    others = [p for p in model.parameters() if id(p) not in encoder_ids]
+    return torch.optim.Adam(
+        [{"params": encoder, "weight_decay": recipe.weight_decay},
+         {"params": others, "weight_decay": 0.0}],
+        lr=recipe.lr, betas=(0.9, 0.999), eps=recipe.adam_eps)
+
+
+LOG_COLUMNS = ["step", "wall_seconds", "lr", "loss", "initial_l1", "refined_l1", "val_epe",
+               "val_bad1", "val_bad3"]
+
+
+def open_log(path: Path, resumed_step: int | None):
+    """(file, csv writer), line-buffered so the log can be read while the run goes on.  A
+    resumed run appends after truncating rows past its checkpoint; a fresh one starts anew."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    append = resumed_step is not None and path.exists()
+    if append:
+        truncate_log(path, resumed_step)  # rows past the checkpoint are redone
+    log_file = open(path, "a" if append else "w", newline="", buffering=1)
+    log = csv.writer(log_file)
+    if not append:
+        log.writerow(LOG_COLUMNS)
+    return log_file, log
+
+
+def training_loss(net: torch.nn.Module, batch: dict, device: torch.device, recipe: Recipe,
+                  step: int) -> tuple[torch.Tensor, dict[str, float]]:
+    """The recipe's loss on one batch: supervised L1 and, when weighted, the photometric
+    loss of the samples without ground truth."""
+    left, right = (batch[side].to(device, memory_format=torch.channels_last)
+                   for side in ("left", "right"))
+    disparity = batch["disparity"].to(device)
+    outputs = net(left, right, recipe.refine_iterations)
+    loss, parts = iresnet_loss(outputs, disparity, step, recipe.curriculum_steps)
+    if recipe.photometric_weight:
+        unlabelled = ~torch.isfinite(disparity).flatten(1).any(dim=1)
+        loss = loss + recipe.photometric_weight * self_supervised_loss(
+            outputs, left, right, unlabelled)
+    return loss, parts
+
+
 def train(argv: list[str] | None = None) -> dict:
     """Run training; returns the final state (step, wall time, last validation)."""
     args = parse_args(argv)
-    distributed = int(os.environ.get("WORLD_SIZE", "1")) > 1
-    device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if distributed:
-        dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-        rank, world = dist.get_rank(), dist.get_world_size()
-        if device.type == "cuda":
-            device = torch.device("cuda", int(os.environ.get("LOCAL_RANK", 0)))
-            torch.cuda.set_device(device)
-    else:
-        rank, world = 0, 1
+    device, rank, world = process_group()
+    distributed = world > 1
     if args.threads:
         torch.set_num_threads(args.threads)
     # Denormal floats flushed to zero: the CPU's slow path for tiny values otherwise costs
@@ -185,12 +246,7 @@ def train(argv: list[str] | None = None) -> dict:
 
     resume = torch.load(args.resume, map_location="cpu", weights_only=False) \
         if args.resume else None
-    recipe = Recipe(**{**resume["recipe"], "crop": tuple(resume["recipe"]["crop"])}) \
-        if resume else recipe_from_args(args)
-    if resume:  # a resumed run keeps its recipe but for the schedule and data given
-        for name in RESUME_OVERRIDES:
-            if getattr(args, name) is not None:
-                setattr(recipe, name, getattr(args, name))
+    recipe = resolve_recipe(args, resume)
     torch.manual_seed(recipe.seed)
     # channels_last: the same arithmetic, 1.5x faster training steps on CPU (oneDNN's
     # NHWC convolutions; measured at batch 4, 128x320, eighth: 0.34 -> 0.22 s).
@@ -198,14 +254,7 @@ def train(argv: list[str] | None = None) -> dict:
     if args.init:
         model.load_state_dict(torch.load(args.init, map_location="cpu",
                                          weights_only=False)["model"])
-    encoder = [p for n, p in model.named_parameters()
-               if n.startswith("des_net.conv") and n.endswith("weight")]
-    encoder_ids = {id(p) for p in encoder}
-    others = [p for p in model.parameters() if id(p) not in encoder_ids]
-    optimizer = torch.optim.Adam(
-        [{"params": encoder, "weight_decay": recipe.weight_decay},
-         {"params": others, "weight_decay": 0.0}],
-        lr=recipe.lr, betas=(0.9, 0.999), eps=recipe.adam_eps)
+    optimizer = make_optimizer(model, recipe)
     state = {"step": 0, "wall_seconds": 0.0, "validation": None, "history": []}
     if resume:
         model.load_state_dict(resume["model"])
@@ -224,16 +273,7 @@ def train(argv: list[str] | None = None) -> dict:
     log_path = Path(args.log) if args.log else checkpoint.with_suffix(".csv")
     log_file = None
     if rank == 0:
-        log_path.parent.mkdir(parents=True, exist_ok=True)
-        if resume and log_path.exists():
-            truncate_log(log_path, state["step"])  # rows past the checkpoint are redone
-        new_log = not (resume and log_path.exists())  # a fresh run starts a fresh log
-        # Line-buffered, so the log can be read while the run goes on.
-        log_file = open(log_path, "w" if new_log else "a", newline="", buffering=1)
-        log = csv.writer(log_file)
-        if new_log:
-            log.writerow(["step", "wall_seconds", "lr", "loss", "initial_l1", "refined_l1",
-                          "val_epe", "val_bad1", "val_bad3"])
+        log_file, log = open_log(log_path, state["step"] if resume else None)
 
     progress = None
     if rank == 0 and not args.no_progress:
@@ -256,15 +296,7 @@ def train(argv: list[str] | None = None) -> dict:
         lr = learning_rate(recipe, step)
         for group in optimizer.param_groups:
             group["lr"] = lr
-        left, right = (batch[side].to(device, memory_format=torch.channels_last)
-                       for side in ("left", "right"))
-        disparity = batch["disparity"].to(device)
-        outputs = net(left, right, recipe.refine_iterations)
-        loss, parts = iresnet_loss(outputs, disparity, step, recipe.curriculum_steps)
-        if recipe.photometric_weight:
-            unlabelled = ~torch.isfinite(disparity).flatten(1).any(dim=1)
-            loss = loss + recipe.photometric_weight * self_supervised_loss(
-                outputs, left, right, unlabelled)
+        loss, parts = training_loss(net, batch, device, recipe, step)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         gradient_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)
