@@ -1,9 +1,11 @@
 """Accuracy table: the shipped graphs against OpenCV SGBM.
 
-    python bench/accuracy.py [--models models/*.onnx] [--no-int8] [--json]
+    python bench/accuracy.py [--models models/*.onnx] [--no-int8] [--scales 1 1.5] [--json]
+                             [--errors DIR]
 
-Rows: each shipped graph, INT8 versions of them made on the fly (`bench/variants.py`), and SGBM (the issue's parameters, holes filled as the KITTI devkit fills
-them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384) EPE,
+Rows: each shipped graph (with --scales, also run on the pair resized by each factor), INT8
+versions of them made on the fly (`bench/variants.py`), and SGBM (the issue's parameters,
+holes filled as the KITTI devkit fills them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384) EPE,
 >1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
 bad-3 over its valid ground truth.  The motorcycle pair is never used for training or tuning.
 """
@@ -46,7 +48,8 @@ def pooled(pairs, method) -> dict[str, float]:
     return scores(np.concatenate(estimates), np.concatenate(truths), (1, 3))
 
 
-def accuracy_rows(model_paths: list[str], validation_count: int = 32) -> list[dict]:
+def accuracy_rows(model_paths: list[str], validation_count: int = 32,
+                  scales: tuple[float, ...] = (1.0,)) -> list[dict]:
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
     scenes = [validation_scene(i, config) for i in range(validation_count)]
     synthetic = [(s.left, s.right, s.disparity_px) for s in scenes]
@@ -54,17 +57,24 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32) -> list[di
     rows = []
     for path in model_paths:
         model = StereoModel(path)
-        run = lambda l, r: model.predict(l.astype(np.float32), r.astype(np.float32))  # noqa
-        moto = run(moto_left, moto_right)
-        rows.append({"method": Path(path).name, "synthetic": pooled(synthetic, run),
-                     "motorcycle": scores(moto, moto_truth), "moto_estimate": moto})
+        for scale in scales:
+            def run(left, right, scale=scale):
+                return model.predict_at_scale(left.astype(np.float32),
+                                              right.astype(np.float32), scale)
+            moto = run(moto_left, moto_right)
+            name = Path(path).name + ("" if scale == 1 else f" at scale {scale:g}")
+            label = Path(path).stem + ("" if scale == 1 else f"_x{scale:g}")
+            rows.append({"method": name, "synthetic": pooled(synthetic, run),
+                         "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
+                         "label": label})
 
     def sgbm(left, right):
         return sgbm_filled(np.clip(left, 0, 255).astype(np.uint8),
                            np.clip(right, 0, 255).astype(np.uint8), 80)
     moto = sgbm(moto_left, moto_right)
     rows.append({"method": "OpenCV SGBM (3-way, 80 disp)", "synthetic": pooled(synthetic, sgbm),
-                 "motorcycle": scores(moto, moto_truth), "moto_estimate": moto})
+                 "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
+                 "label": "sgbm"})
     return rows
 
 
@@ -132,21 +142,23 @@ def main() -> None:
     parser.add_argument("--errors", default=None, metavar="DIR",
                         help="write the motorcycle disparity and error images of each method "
                              "to DIR and print errors by region")
+    parser.add_argument("--scales", nargs="+", type=float, default=[1.0],
+                        help="also run each graph on the pair resized by these factors "
+                             "(a test-time lever; the default runs the pair as it is)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         paths = args.models if args.models is not None else shipped_graphs()
         if args.models is None and not args.no_int8:
             paths = paths + int8_graphs(paths, folder)
-        rows = accuracy_rows(paths, args.validation_count)
-    estimates = {row["method"]: row.pop("moto_estimate") for row in rows}
+        rows = accuracy_rows(paths, args.validation_count, tuple(args.scales))
+    estimates = {row.pop("label"): row.pop("moto_estimate") for row in rows}
     print(json.dumps(rows, indent=2) if args.json else markdown(rows))
     if args.errors:
         left, _, truth = motorcycle()
         print("\n| method | motorcycle region | % of GT pixels | EPE | bad-2 % | mean signed "
               "error px |\n|---|---|---|---|---|---|")
-        for method, estimate in estimates.items():
-            name = "sgbm" if method.startswith("OpenCV") else Path(method).stem
-            print("\n".join(error_report(name, estimate, left, truth, Path(args.errors))))
+        for label, estimate in estimates.items():
+            print("\n".join(error_report(label, estimate, left, truth, Path(args.errors))))
 
 
 if __name__ == "__main__":

@@ -140,14 +140,25 @@ class StereoModel:
         the pair is downscaled so that max_disp fits, and the result scaled back."""
         if not max_disp or max_disp <= self.max_disparity_px:
             return self.run(left, right)
+        return self.predict_at_scale(left, right, self.max_disparity_px / float(max_disp))
+
+    def predict_at_scale(self, left: np.ndarray, right: np.ndarray,
+                         scale: float) -> np.ndarray:
+        """Run the pair resized by `scale` (area-averaged down, bilinear up) and return the
+        disparity at the input's size, in the input's pixels."""
         self.check_pair(left, right)
-        scale = self.max_disparity_px / float(max_disp)
+        if scale == 1:
+            return self.run(left, right)
         height, width = left.shape[:2]
-        small = (max(1, int(round(width * scale))), max(1, int(round(height * scale))))
-        disparity = self.run(cv2.resize(left, small, interpolation=cv2.INTER_AREA),
-                             cv2.resize(right, small, interpolation=cv2.INTER_AREA))
-        upscaled = cv2.resize(disparity, (width, height), interpolation=cv2.INTER_LINEAR)
-        return upscaled * np.float32(width / small[0])
+        resized = (max(1, int(round(width * scale))), max(1, int(round(height * scale))))
+        if min(resized) < self.min_size:
+            raise InputError(f"scale {scale} makes the {width}x{height} pair smaller than "
+                             f"{self.min_size}x{self.min_size}")
+        interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
+        disparity = self.run(cv2.resize(left, resized, interpolation=interpolation),
+                             cv2.resize(right, resized, interpolation=interpolation))
+        back = cv2.resize(disparity, (width, height), interpolation=cv2.INTER_LINEAR)
+        return back * np.float32(width / resized[0])
 
 
 def to_nchw(image: np.ndarray) -> np.ndarray:
