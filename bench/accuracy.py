@@ -1,9 +1,10 @@
 """Accuracy table: the shipped graphs against OpenCV SGBM.
 
-    python bench/accuracy.py [--models models/*.onnx] [--no-int8] [--scales 1 1.5] [--json]
-                             [--errors DIR]
+    python bench/accuracy.py [--models models/*.onnx] [--no-int8] [--scales 1 1.5] [--lr-check]
+                             [--json] [--errors DIR]
 
-Rows: each shipped graph (with --scales, also run on the pair resized by each factor), INT8
+Rows: each shipped graph (with --scales, also run on the pair resized by each factor; with
+--lr-check, also with the left-right consistency check), INT8
 versions of them made on the fly (`bench/variants.py`), and SGBM (the issue's parameters,
 holes filled as the KITTI devkit fills them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384) EPE,
 >1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
@@ -23,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.sgbm import sgbm_filled  # noqa: E402
 from bench.variants import int8_graphs, shipped_graphs  # noqa: E402
 from export.data.synthetic import SceneConfig, validation_scene  # noqa: E402
+from stereo_cli.consistency import left_right_checked  # noqa: E402
 from stereo_cli.metrics import endpoint_metrics  # noqa: E402
 from stereo_cli.session import StereoModel  # noqa: E402
 
@@ -49,7 +51,7 @@ def pooled(pairs, method) -> dict[str, float]:
 
 
 def accuracy_rows(model_paths: list[str], validation_count: int = 32,
-                  scales: tuple[float, ...] = (1.0,)) -> list[dict]:
+                  scales: tuple[float, ...] = (1.0,), lr_check: bool = False) -> list[dict]:
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
     scenes = [validation_scene(i, config) for i in range(validation_count)]
     synthetic = [(s.left, s.right, s.disparity_px) for s in scenes]
@@ -57,14 +59,19 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
     rows = []
     for path in model_paths:
         model = StereoModel(path)
-        for scale in scales:
-            def run(left, right, scale=scale):
-                return model.predict_at_scale(left.astype(np.float32),
-                                              right.astype(np.float32), scale)
+        variants = [(scale, False) for scale in scales] + ([(1.0, True)] if lr_check else [])
+        for scale, checked in variants:
+            def run(left, right, scale=scale, checked=checked):
+                def match(a, b):
+                    return model.predict_at_scale(a.astype(np.float32), b.astype(np.float32),
+                                                  scale)
+                return left_right_checked(match, left, right) if checked else match(left, right)
             moto = run(moto_left, moto_right)
-            name = Path(path).name + ("" if scale == 1 else f" at scale {scale:g}")
-            label = Path(path).stem + ("" if scale == 1 else f"_x{scale:g}")
-            rows.append({"method": name, "synthetic": pooled(synthetic, run),
+            suffix = (f" at scale {scale:g}" if scale != 1 else "") + \
+                (", left-right checked" if checked else "")
+            label = Path(path).stem + (f"_x{scale:g}" if scale != 1 else "") + \
+                ("_lr" if checked else "")
+            rows.append({"method": Path(path).name + suffix, "synthetic": pooled(synthetic, run),
                          "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
                          "label": label})
 
@@ -145,12 +152,14 @@ def main() -> None:
     parser.add_argument("--scales", nargs="+", type=float, default=[1.0],
                         help="also run each graph on the pair resized by these factors "
                              "(a test-time lever; the default runs the pair as it is)")
+    parser.add_argument("--lr-check", action="store_true",
+                        help="also run each graph with the left-right consistency check")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         paths = args.models if args.models is not None else shipped_graphs()
         if args.models is None and not args.no_int8:
             paths = paths + int8_graphs(paths, folder)
-        rows = accuracy_rows(paths, args.validation_count, tuple(args.scales))
+        rows = accuracy_rows(paths, args.validation_count, tuple(args.scales), args.lr_check)
     estimates = {row.pop("label"): row.pop("moto_estimate") for row in rows}
     print(json.dumps(rows, indent=2) if args.json else markdown(rows))
     if args.errors:

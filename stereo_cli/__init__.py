@@ -17,7 +17,7 @@ __all__ = ["predict", "StereoModel"]
 
 def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None = None,
             threads: int | None = None, max_disp: float | None = None,
-            precision: str = DEFAULT_PRECISION) -> np.ndarray:
+            precision: str = DEFAULT_PRECISION, lr_check: bool = False) -> np.ndarray:
     """Disparity (H, W) float32 px of a rectified pair.
 
     left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255.
@@ -28,4 +28,4 @@ def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None
             return read_image_rgb(image)
         return to_rgb_float(image)
     session = cached_model(str(model) if model else None, iterations, threads, precision)
-    return session.predict(load(left), load(right), max_disp)
+    return session.predict(load(left), load(right), max_disp, lr_check)

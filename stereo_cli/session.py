@@ -9,6 +9,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from stereo_cli.consistency import left_right_checked
+
 DEFAULT_ITERATIONS = 2
 DEFAULT_PRESET = "eighth"  # the preset of the graphs shipped in models/
 PRECISIONS = ("fp32", "int8")
@@ -134,13 +136,19 @@ class StereoModel:
         feed = {"left": to_nchw(left), "right": to_nchw(right)}
         return self.session.run(["disparity"], feed)[0][0, 0]
 
-    def predict(self, left: np.ndarray, right: np.ndarray,
-                max_disp: float | None = None) -> np.ndarray:
+    def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                lr_check: bool = False) -> np.ndarray:
         """Disparity (H, W) float32 px of a pair.  With max_disp above the network's range,
-        the pair is downscaled so that max_disp fits, and the result scaled back."""
-        if not max_disp or max_disp <= self.max_disparity_px:
-            return self.run(left, right)
-        return self.predict_at_scale(left, right, self.max_disparity_px / float(max_disp))
+        the pair is downscaled so that max_disp fits, and the result scaled back.  With
+        lr_check, the right view is matched too (twice the time) and the left disparities it
+        does not confirm are refilled from the background (`stereo_cli.consistency`)."""
+        scale = 1.0
+        if max_disp and max_disp > self.max_disparity_px:
+            scale = self.max_disparity_px / float(max_disp)
+
+        def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            return self.predict_at_scale(a, b, scale)
+        return left_right_checked(match, left, right) if lr_check else match(left, right)
 
     def predict_at_scale(self, left: np.ndarray, right: np.ndarray,
                          scale: float) -> np.ndarray:

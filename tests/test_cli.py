@@ -62,6 +62,22 @@ def test_max_disp_runs_downscaled_and_scales_back(tmp_path):
     assert np.allclose(half, expected, atol=1e-3)
 
 
+def test_lr_check_refills_what_the_right_view_does_not_confirm(tmp_path):
+    from stereo_cli.consistency import consistent_disparity, right_view_disparity
+    from stereo_cli.io import read_image_rgb
+
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.npy", "--lr-check",
+                  "--no-color", "--quiet"])
+    assert result.exit_code == 0, result.output
+    model = cached_model(None, 2, None)
+    left, right = read_image_rgb(SAMPLE_LEFT), read_image_rgb(SAMPLE_RIGHT)
+    plain = model.run(left, right)
+    expected = consistent_disparity(plain, right_view_disparity(model.run, left, right))
+    checked = np.load(tmp_path / "d.npy")
+    assert np.allclose(checked, expected, atol=1e-4)
+    assert 0 < np.mean(np.abs(checked - plain) > 1e-3) < 0.9  # some pixels refilled, not all
+
+
 def test_python_api_takes_paths_or_arrays_and_reuses_the_session():
     from_paths = predict(SAMPLE_LEFT, SAMPLE_RIGHT)
     grey_left = cv2.imread(str(SAMPLE_LEFT), cv2.IMREAD_GRAYSCALE)
@@ -173,7 +189,7 @@ def test_ctrl_c_in_a_batch_leaves_no_partial_file(tmp_path, monkeypatch):
     make_batch_folder(tmp_path / "in")
     calls = []
 
-    def interrupted(self, left, right, max_disp=None):
+    def interrupted(self, left, right, max_disp=None, lr_check=False):
         calls.append(1)
         if len(calls) == 2:
             raise KeyboardInterrupt

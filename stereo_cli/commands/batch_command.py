@@ -34,7 +34,7 @@ def read_pair(pair: Pair):
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
 @friendly_errors
 def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, iterations, model_path,
-                  precision, threads, max_disp, quiet):
+                  precision, threads, max_disp, lr_check, quiet):
     """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
     Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders.
 
@@ -61,7 +61,7 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, iterations, 
             try:
                 if isinstance(images, Exception):
                     raise images
-                disparity = model.predict(*images, max_disp)
+                disparity = model.predict(*images, max_disp, lr_check)
                 target = output_dir / f"{pair.key}.{fmt}"
                 target.parent.mkdir(parents=True, exist_ok=True)
                 write_disparity(target, disparity, fmt)

@@ -17,7 +17,7 @@ USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, OSError, Val
 
 
 def model_options(command):
-    """--iters, --model, --precision, --threads, --max-disp."""
+    """--iters, --model, --precision, --threads, --max-disp, --lr-check."""
     options = [
         click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]), default="2",
                      show_default=True, help="DRS-net refinements (iResNet-i1/i2/i3)."),
@@ -31,6 +31,9 @@ def model_options(command):
         click.option("--max-disp", type=click.FloatRange(min=1), default=None,
                      help="Largest disparity expected, px; above the network's range (160) "
                           "the pair is downscaled, run, and the result scaled back."),
+        click.option("--lr-check", is_flag=True,
+                     help="Match the right view too (twice the time) and refill from the "
+                          "background the disparities it does not confirm."),
     ]
     for option in reversed(options):
         command = option(command)

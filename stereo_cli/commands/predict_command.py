@@ -27,7 +27,7 @@ from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, wr
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
 @friendly_errors
 def predict_command(left, right, output, fmt, colour_path, no_colour, iterations, model_path,
-                    precision, threads, max_disp, quiet):
+                    precision, threads, max_disp, lr_check, quiet):
     """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA).
 
     Writes the disparity (KITTI 16-bit PNG by default) and a colour image with the KITTI
@@ -39,7 +39,7 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, iterations
     left_image, right_image = read_image_rgb(left), read_image_rgb(right)
     model = load_model(model_path, iterations, threads, precision)
     started = time.perf_counter()
-    disparity = model.predict(left_image, right_image, max_disp)
+    disparity = model.predict(left_image, right_image, max_disp, lr_check)
     seconds = time.perf_counter() - started
     write_disparity(output, disparity, fmt)
     written = [str(output)]
