@@ -58,14 +58,16 @@ def physical_cores() -> int:
 
 
 def session_options(threads: int | None = None):
-    """onnxruntime settings of every stereo-disp session: full graph optimisation, one thread
-    per physical core, and denormal floats flushed to zero (tiny activations otherwise hit the
-    CPU's slow path: i2 at 375x1242 0.29 -> 0.25 s; the sample and motorcycle pairs give
-    bit-identical disparities)."""
+    """onnxruntime settings of every stereo-disp session: graph optimisation without the NCHWc
+    layout pass (its reorders between blocked and plain layouts cost more than they save on
+    this network: i2 at 375x1242 0.348 -> 0.329 s median on an Intel Xeon, no change on an
+    AMD EPYC), one thread per physical core, and denormal floats flushed to zero (tiny
+    activations otherwise hit the CPU's slow path: 0.29 -> 0.25 s in one run; the sample and
+    motorcycle pairs give bit-identical disparities)."""
     import onnxruntime as ort
 
     options = ort.SessionOptions()
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED
     options.intra_op_num_threads = threads or physical_cores()
     options.inter_op_num_threads = 1
     options.log_severity_level = 3
