@@ -4,10 +4,10 @@
                              [--json] [--errors DIR]
 
 Rows: each shipped graph (with --scales, also run on the pair resized by each factor; with
---lr-check, also with the left-right consistency check), INT8
-versions of them made on the fly (`bench/variants.py`), and SGBM (the issue's parameters,
-holes filled as the KITTI devkit fills them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384) EPE,
->1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
+--lr-check, also with the left-right consistency check), INT8 versions of them made on the
+fly (`bench/variants.py`), and SGBM (the issue's parameters, holes filled as the KITTI devkit
+fills them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384)
+EPE, >1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
 bad-3 over its valid ground truth.  The motorcycle pair is never used for training or tuning.
 """
 from __future__ import annotations
@@ -16,6 +16,7 @@ import argparse
 import json
 import sys
 import tempfile
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,7 @@ from stereo_cli.session import StereoModel  # noqa: E402
 VALIDATION_CROP = (192, 384)  # the training recipe's crop: the same scenes as its validation
 
 
+@lru_cache(maxsize=1)
 def motorcycle():
     """(left RGB uint8, right RGB uint8, GT px with NaN = invalid) from scikit-image."""
     import skimage.data
@@ -50,6 +52,16 @@ def pooled(pairs, method) -> dict[str, float]:
     return scores(np.concatenate(estimates), np.concatenate(truths), (1, 3))
 
 
+def graph_method(model: StereoModel, scale: float = 1.0, checked: bool = False):
+    """The graph as a (left, right) -> disparity function: the pair resized by `scale`, and
+    left-right checked when `checked`."""
+    def match(left, right):
+        return model.predict_at_scale(left.astype(np.float32), right.astype(np.float32), scale)
+    if not checked:
+        return match
+    return lambda left, right: left_right_checked(match, left, right)
+
+
 def accuracy_rows(model_paths: list[str], validation_count: int = 32,
                   scales: tuple[float, ...] = (1.0,), lr_check: bool = False) -> list[dict]:
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
@@ -61,11 +73,7 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
         model = StereoModel(path)
         variants = [(scale, False) for scale in scales] + ([(1.0, True)] if lr_check else [])
         for scale, checked in variants:
-            def run(left, right, scale=scale, checked=checked):
-                def match(a, b):
-                    return model.predict_at_scale(a.astype(np.float32), b.astype(np.float32),
-                                                  scale)
-                return left_right_checked(match, left, right) if checked else match(left, right)
+            run = graph_method(model, scale, checked)
             moto = run(moto_left, moto_right)
             suffix = (f" at scale {scale:g}" if scale != 1 else "") + \
                 (", left-right checked" if checked else "")
@@ -106,11 +114,11 @@ def region_masks(left_rgb: np.ndarray, truth: np.ndarray) -> dict[str, np.ndarra
             "textured": valid & ~edges & ~low}
 
 
-def error_report(name: str, estimate: np.ndarray, left_rgb: np.ndarray, truth: np.ndarray,
-                 folder: Path) -> list[str]:
+def error_report(name: str, estimate: np.ndarray, truth: np.ndarray,
+                 regions: dict[str, np.ndarray], folder: Path) -> list[str]:
     """Write <name>_disparity.png and <name>_errors.png (devkit colours) of the motorcycle
-    pair; return markdown rows: per region, share of pixels, EPE, bad-2 and mean signed
-    error (estimate - truth)."""
+    pair; return markdown rows: per region (`region_masks`), share of pixels, EPE, bad-2 and
+    mean signed error (estimate - truth)."""
     from stereo_cli.colormap import disparity_to_colour, error_image
     from stereo_cli.io import write_rgb_png
 
@@ -120,7 +128,7 @@ def error_report(name: str, estimate: np.ndarray, left_rgb: np.ndarray, truth: n
     write_rgb_png(folder / f"{name}_errors.png", error_image(estimate, truth))
     rows = []
     valid = np.isfinite(truth)
-    for region, mask in {"all": valid, **region_masks(left_rgb, truth)}.items():
+    for region, mask in {"all": valid, **regions}.items():
         error = estimate[mask] - truth[mask]
         rows.append(f"| {name} | {region} | {100 * mask.sum() / valid.sum():.1f} "
                     f"| {np.abs(error).mean():.2f} | {100 * (np.abs(error) > 2).mean():.1f} "
@@ -164,10 +172,11 @@ def main() -> None:
     print(json.dumps(rows, indent=2) if args.json else markdown(rows))
     if args.errors:
         left, _, truth = motorcycle()
+        regions = region_masks(left, truth)
         print("\n| method | motorcycle region | % of GT pixels | EPE | bad-2 % | mean signed "
               "error px |\n|---|---|---|---|---|---|")
         for label, estimate in estimates.items():
-            print("\n".join(error_report(label, estimate, left, truth, Path(args.errors))))
+            print("\n".join(error_report(label, estimate, truth, regions, Path(args.errors))))
 
 
 if __name__ == "__main__":

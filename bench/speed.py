@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import glob
+import os
 import platform
 import resource
 import statistics
@@ -163,7 +164,7 @@ def main() -> None:
             if checkpoints and not args.no_torch:
                 jobs.append(("torch", checkpoints[0], height, width))
         print(f"machine: {platform.processor() or platform.machine()}, "
-              f"{len(__import__('os').sched_getaffinity(0))} cores usable; "
+              f"{len(os.sched_getaffinity(0))} cores usable; "
               f"{args.rounds} rounds x {args.repeats} runs per row", flush=True)
         rows: dict[tuple, dict] = {}
         for _ in range(args.rounds):

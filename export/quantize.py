@@ -4,8 +4,8 @@
 
 Only convolutions are quantised (where the time goes and where VNNI helps); correlation,
 warping, the disparity arithmetic and the one-hot transposed convolutions that interleave the
-sub-pixel outputs (export/deploy.py: exact copies, nothing to gain) stay in float.  Calibration pairs:
-synthetic scenes plus any real pairs found in --real folders.
+sub-pixel outputs (export/deploy.py: exact copies, nothing to gain) stay in float.
+Calibration pairs: synthetic scenes plus any real pairs found in --real folders.
 """
 from __future__ import annotations
 

@@ -54,9 +54,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--preset", choices=sorted(PRESETS), default="eighth")
     parser.add_argument("--data", nargs="+", default=None,
-                        help="sources KIND[:PATH][@WEIGHT] (default: synthetic); kinds: synthetic, photos (pairs "
-                             "from single photos; PATH: folders of photos, comma-separated), "
-                             "sceneflow, kitti2015, kitti2012, middlebury")
+                        help="sources KIND[:PATH][@WEIGHT] (default: synthetic); kinds: "
+                             "synthetic, photos (pairs from single photos; PATH: folders of "
+                             "photos, comma-separated), unlabelled (real pairs without ground "
+                             "truth), sceneflow, kitti2015, kitti2012, middlebury")
     parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=None)
     parser.add_argument("--batch", type=int, default=None, help="per process")
     parser.add_argument("--lr", type=float, default=None)
@@ -88,6 +89,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
+def apply_given(recipe: Recipe, args: argparse.Namespace, names: tuple[str, ...]) -> None:
+    """Set each recipe field of `names` that the command line gave (not None)."""
+    for name in names:
+        if getattr(args, name) is not None:
+            setattr(recipe, name, getattr(args, name))
+
+
 def recipe_from_args(args: argparse.Namespace) -> Recipe:
     """Defaults: the paper's schedule for `paper` (crop 256x576, batch 4), ours otherwise."""
     recipe = Recipe(preset=args.preset, data=list(args.data or ["synthetic"]), seed=args.seed,
@@ -98,9 +106,8 @@ def recipe_from_args(args: argparse.Namespace) -> Recipe:
         recipe.curriculum_steps = 20000
     if args.crop:
         recipe.crop = tuple(args.crop)
-    for name in ("batch", "lr", "milestones", "steps", "curriculum_steps", "photometric_weight"):
-        if getattr(args, name) is not None:
-            setattr(recipe, name, getattr(args, name))
+    apply_given(recipe, args, ("batch", "lr", "milestones", "steps", "curriculum_steps",
+                               "photometric_weight"))
     if any(side % 64 for side in recipe.crop):
         raise ValueError("--crop H W must be multiples of 64")
     return recipe
@@ -181,9 +188,7 @@ def resolve_recipe(args: argparse.Namespace, resume: dict | None) -> Recipe:
     if not resume:
         return recipe_from_args(args)
     recipe = Recipe(**{**resume["recipe"], "crop": tuple(resume["recipe"]["crop"])})
-    for name in RESUME_OVERRIDES:
-        if getattr(args, name) is not None:
-            setattr(recipe, name, getattr(args, name))
+    apply_given(recipe, args, RESUME_OVERRIDES)
     return recipe
 
 
@@ -316,7 +321,8 @@ def train(argv: list[str] | None = None) -> dict:
                       parts.get("initial"), parts.get("refined"),
                       *(validation[k] if validation else "" for k in ("epe", "bad1", "bad3"))])
         if progress is not None:
-            postfix = {"loss": f"{float(loss.detach()):.2f}", "epe": f"{parts.get('refined', 0):.2f}"}
+            postfix = {"loss": f"{float(loss.detach()):.2f}",
+                       "epe": f"{parts.get('refined', 0):.2f}"}
             if state["validation"]:
                 postfix["val_epe"] = f"{state['validation']['epe']:.2f}"
             progress.set_postfix(postfix)

@@ -156,9 +156,9 @@ class StereoModel:
                          scale: float) -> np.ndarray:
         """Run the pair resized by `scale` (area-averaged down, bilinear up) and return the
         disparity at the input's size, in the input's pixels."""
-        self.check_pair(left, right)
         if scale == 1:
             return self.run(left, right)
+        self.check_pair(left, right)  # before resizing, so that errors name the input's size
         height, width = left.shape[:2]
         resized = (max(1, int(round(width * scale))), max(1, int(round(height * scale))))
         if min(resized) < self.min_size:

@@ -15,7 +15,9 @@ def test_right_view_disparity_swaps_and_mirrors_the_views():
         return a[..., 0] * 10 + b[..., 0]
 
     result = right_view_disparity(match, left, right)
-    assert np.array_equal(calls[0][0], right[:, ::-1]) and np.array_equal(calls[0][1], left[:, ::-1])
+    mirrored_right, mirrored_left = calls[0]
+    assert np.array_equal(mirrored_right, right[:, ::-1])
+    assert np.array_equal(mirrored_left, left[:, ::-1])
     assert np.array_equal(result, right[..., 0] * 10 + left[..., 0])
 
 

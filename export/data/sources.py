@@ -2,8 +2,8 @@
 
 A source is named on the command line as `KIND[:PATH][@WEIGHT]`, e.g. `synthetic@3`,
 `photos:/data/my_photos@1` (pairs made from single photos), `unlabelled:/data/my_pairs@1`
-(rectified pairs without ground truth, for the photometric loss), `sceneflow:/data/sceneflow@1`,
-`kitti2015:/data/kitti15/training`.  Every item is a crop of
+(rectified pairs without ground truth, for the photometric loss),
+`sceneflow:/data/sceneflow@1`, `kitti2015:/data/kitti15/training`.  Every item is a crop of
 the training size; item i of the mix is a deterministic function of (seed, i).
 """
 from __future__ import annotations
@@ -104,7 +104,8 @@ class PhotoSceneSource:
                                   max_disparity_px=max_disparity_px)
 
     def sample(self, rng: np.random.Generator) -> StereoSample:
-        return render_photo_scene(int(rng.integers(TRAINING_SEED_LIMIT)), self.config, self.folders)
+        seed = int(rng.integers(TRAINING_SEED_LIMIT))
+        return render_photo_scene(seed, self.config, self.folders)
 
 
 class SyntheticSource:
