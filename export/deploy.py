@@ -5,13 +5,14 @@ function as an ordinary convolution on its input that produces s*s times the cha
 group per output phase), followed by depth-to-space (PixelShuffle).  onnxruntime's
 ConvTranspose is a GEMM plus a scatter (col2im) at the output resolution; the rewrite is one
 of its well-tuned convolutions at the input resolution plus a reshuffle.  The reshuffle itself
-is written as a transposed convolution with one-hot weights, kernel = stride (no overlap, so
+is written as transposed convolutions with one-hot weights, kernel = stride (no overlap, so
 no accumulation), which onnxruntime runs 1-10x faster than its DepthToSpace (bench/profile.py).
 Weights are moved, never refitted: the outputs agree to float rounding.
 """
 from __future__ import annotations
 
 import copy
+from typing import Callable
 
 import torch
 import torch.nn as nn
@@ -49,23 +50,50 @@ def subpixel_weight(weight: torch.Tensor, stride: int, padding: int) -> torch.Te
     return out.reshape(c_out * stride * stride, c_in, taps, taps)
 
 
+def one_hot_weight(out_channels: int, stride: int, source: Callable[[int, int, int], int]
+                   ) -> torch.Tensor:
+    """Transposed-conv weight (out_channels*stride*stride, out_channels, stride, stride) that
+    copies input channel source(c, a, b) to output channel c at row offset a, column
+    offset b (kernel = stride: no overlap, no sums)."""
+    weight = torch.zeros(out_channels * stride * stride, out_channels, stride, stride)
+    for c in range(out_channels):
+        for a in range(stride):
+            for b in range(stride):
+                weight[source(c, a, b), c, a, b] = 1.0
+    return weight
+
+
 class PixelShuffle(nn.Module):
-    """nn.PixelShuffle(stride) for `channels` output channels, computed as a transposed
-    convolution whose one-hot weights copy input channel c*s*s + a*s + b to output channel c,
-    row offset a, column offset b."""
+    """nn.PixelShuffle(stride) for `channels` output channels, computed as transposed
+    convolutions with one-hot weights (input channel c*s*s + a*s + b goes to output channel
+    c, row offset a, column offset b).
+
+    A stride of 4 runs as two shuffles of 2: the first moves channel c*16 + a*4 + b to
+    channel c*4 + (a%2)*2 + b%2 at offset (a//2, b//2), the second is the plain shuffle of 2.
+    onnxruntime's stride-4 one-hot conv costs about three times the two (stem up_2 at
+    375x1242: 12.4 ms as one, ~4 ms as two).
+    """
 
     def __init__(self, channels: int, stride: int):
         super().__init__()
-        self.stride = stride
-        weight = torch.zeros(channels * stride * stride, channels, stride, stride)
-        for c in range(channels):
-            for a in range(stride):
-                for b in range(stride):
-                    weight[(c * stride + a) * stride + b, c, a, b] = 1.0
-        self.register_buffer("weight", weight)
+        def plain(s: int) -> Callable[[int, int, int], int]:
+            return lambda c, a, b: (c * s + a) * s + b
+        if stride == 4:
+            def first(m: int, a1: int, b1: int) -> int:  # m = c*4 + a0*2 + b0
+                c, a0, b0 = m // 4, (m // 2) % 2, m % 2
+                return c * 16 + (2 * a1 + a0) * 4 + 2 * b1 + b0
+            stages = [(one_hot_weight(channels * 4, 2, first), 2),
+                      (one_hot_weight(channels, 2, plain(2)), 2)]
+        else:
+            stages = [(one_hot_weight(channels, stride, plain(stride)), stride)]
+        self.strides = [s for _, s in stages]
+        for index, (weight, _) in enumerate(stages):
+            self.register_buffer(f"weight{index}", weight)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return F.conv_transpose2d(x, self.weight, stride=self.stride)
+        for index, stride in enumerate(self.strides):
+            x = F.conv_transpose2d(x, getattr(self, f"weight{index}"), stride=stride)
+        return x
 
 
 def subpixel_conv(layer: nn.ConvTranspose2d, activation: nn.Module | None = None

@@ -56,6 +56,16 @@ def conv(in_ch: int, out_ch: int, kernel: int, stride: int = 1, leaky: bool = Tr
     return nn.Sequential(layer, nn.LeakyReLU(0.1)) if leaky else layer
 
 
+def conv_share(layer: nn.Conv2d, part: torch.Tensor, first: int, with_bias: bool
+               ) -> torch.Tensor:
+    """The share of `layer`'s output that comes from its input channels first..first+C-1,
+    given those channels alone (`part`, C channels): a convolution of a concatenation is
+    the sum of the shares of its parts, and the bias is added by exactly one of them."""
+    weight = layer.weight[:, first:first + part.shape[1]]
+    return F.conv2d(part, weight, layer.bias if with_bias else None, layer.stride,
+                    layer.padding)
+
+
 def kaiming_init(module: nn.Module) -> None:
     """He initialisation for LeakyReLU(0.1) layers, zero biases, prediction heads scaled
     down; the learned disparity upsamplers (1 -> 1 channel) keep their bilinear start."""
@@ -99,17 +109,26 @@ class Stem(nn.Module):
         self.up_12b = conv(2 * p.channels(32), p.channels(32), 1)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor) -> dict[str, torch.Tensor]:
-        both = torch.cat((left, right), dim=0)  # one pass for the siamese part
-        conv1 = self.conv1(both)
+        conv1a, conv2a, up_12a = self.side(left, self.up_12a)
+        conv1b, conv2b, up_12b = self.side(right, self.up_12b)
+        return {"conv1a": conv1a, "conv1b": conv1b, "conv2a": conv2a, "conv2b": conv2b,
+                "up_12a": up_12a, "up_12b": up_12b}
+
+    def side(self, image: torch.Tensor, fusion: nn.Sequential
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """conv1, conv2 and the fused full-scale features of one image.
+
+        Each side runs on its own (no batch of both): in onnxruntime that saves the concat
+        and the slices of full-scale tensors (i2 at 375x1242: -18 ms), and in PyTorch
+        training it costs nothing measurable.  The 1x1 fusion of concat(up_1, up_2) is
+        computed as the sum of its two halves, so the concat is never built either.
+        """
+        conv1 = self.conv1(image)
         conv2 = self.conv2(conv1)
-        up = torch.cat((self.up_1(conv1), self.up_2(conv2)), dim=1)
-        n = left.shape[0]
-        conv1a, conv1b = conv1[:n], conv1[n:]
-        conv2a, conv2b = conv2[:n], conv2[n:]
-        return {
-            "conv1a": conv1a, "conv1b": conv1b, "conv2a": conv2a, "conv2b": conv2b,
-            "up_12a": self.up_12a(up[:n]), "up_12b": self.up_12b(up[n:]),
-        }
+        up_1, up_2 = self.up_1(conv1), self.up_2(conv2)
+        layer, activation = fusion
+        fused = conv_share(layer, up_1, 0, True) + conv_share(layer, up_2, up_1.shape[1], False)
+        return conv1, conv2, activation(fused)
 
 
 class DESNet(nn.Module):
@@ -181,35 +200,38 @@ class DRSNet(nn.Module):
         self.r_iconv0 = conv(2 * c(32) + 1, c(32), 3, leaky=False)
         self.r_res0 = conv(c(32), 1, 3, leaky=False)
 
-    def feature_correlation(self, stem: dict[str, torch.Tensor]) -> torch.Tensor:
-        """r_corr's share of r_conv1_1 (before its activation), once per pair.
+    def iteration_invariants(self, stem: dict[str, torch.Tensor]
+                             ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The shares of r_conv0 and r_conv1_1 (before their activations) that are the same
+        in every iteration, computed once per pair: (r_conv0's share of up_12a,
+        r_conv1_1's share of r_corr).
 
-        r_conv1_1 is a convolution of concat(r_corr, r_conv1), hence the sum of one over
-        r_corr and one over r_conv1; r_corr is the same in every iteration, so its share is
-        computed here once and each iteration adds the other (the same function, fewer ops).
+        A convolution of a concatenation is the sum of one convolution per part; up_12a
+        and r_corr (the correlation of c_conv1 features) do not depend on the disparity
+        being refined, so each iteration adds only the convolutions of its own parts (the
+        same function, fewer ops).
         """
-        n = stem["conv1a"].shape[0]
-        c_conv1 = self.c_conv1(torch.cat((stem["conv1a"], stem["conv1b"]), dim=0))
-        r_corr = correlation_1d(c_conv1[:n], c_conv1[n:], self.refine_corr_range)
-        layer = self.r_conv1_1[0]
-        return F.conv2d(r_corr, layer.weight[:, :r_corr.shape[1]], layer.bias,
-                        padding=layer.padding)
+        r_corr = correlation_1d(self.c_conv1(stem["conv1a"]), self.c_conv1(stem["conv1b"]),
+                                self.refine_corr_range)
+        return (conv_share(self.r_conv0[0], stem["up_12a"], 0, True),
+                conv_share(self.r_conv1_1[0], r_corr, 0, True))
 
-    def forward(self, stem: dict[str, torch.Tensor], r_corr_share: torch.Tensor,
+    def forward(self, stem: dict[str, torch.Tensor],
+                invariants: tuple[torch.Tensor, torch.Tensor],
                 disparity: torch.Tensor) -> list[torch.Tensor]:
-        """One refinement of `disparity` (N, 1, H, W) px; `r_corr_share` from
-        feature_correlation.
+        """One refinement of `disparity` (N, 1, H, W) px; `invariants` from
+        iteration_invariants.
 
         Returns refined disparities [full, 1/2, 1/4]; only the full one is clamped at 0.
         """
+        r_conv0_share, r_corr_share = invariants
         warped_right = warp_right_to_left(stem["up_12b"], disparity)
         reconstruction_error = torch.abs(stem["up_12a"] - warped_right)
-        r_conv0 = self.r_conv0(torch.cat(
-            (stem["up_12a"], disparity / DISPARITY_UNIT, reconstruction_error), dim=1))
-        layer = self.r_conv1_1[0]
-        corr_channels = 2 * self.refine_corr_range + 1
-        r_conv1_1 = self.r_conv1_1[1](r_corr_share + F.conv2d(
-            self.r_conv1(r_conv0), layer.weight[:, corr_channels:], padding=layer.padding))
+        own = torch.cat((disparity / DISPARITY_UNIT, reconstruction_error), dim=1)
+        r_conv0 = self.r_conv0[1](r_conv0_share + conv_share(
+            self.r_conv0[0], own, stem["up_12a"].shape[1], False))
+        r_conv1_1 = self.r_conv1_1[1](r_corr_share + conv_share(
+            self.r_conv1_1[0], self.r_conv1(r_conv0), 2 * self.refine_corr_range + 1, False))
         r_conv2_1 = self.r_conv2_1(self.r_conv2(r_conv1_1))
         r_res2 = self.r_res2(r_conv2_1)
         r_iconv1 = self.r_iconv1(
@@ -252,11 +274,11 @@ class IResNet(nn.Module):
         [full, 1/2, 1/4] per DRS iteration}; the answer is out['refined'][-1][0]."""
         stem = self.stem(self.normalise(left), self.normalise(right))
         initial = self.des_net(stem)
-        r_corr_share = self.drs_net.feature_correlation(stem)
+        invariants = self.drs_net.iteration_invariants(stem)
         disparity = torch.clamp(initial[0], min=0.0)
         refined = []
         for _ in range(iterations):
-            scales = self.drs_net(stem, r_corr_share, disparity)
+            scales = self.drs_net(stem, invariants, disparity)
             refined.append(scales)
             disparity = scales[0]
         return {"initial": initial, "refined": refined}

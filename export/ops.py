@@ -1,6 +1,23 @@
 """The two operators of iResNet that are not plain convolutions: 1-D correlation and warping."""
+import math
+
 import torch
 import torch.nn.functional as F
+
+
+def correlation_tile(channels: int, max_disp: int) -> int:
+    """Columns per matrix product in `correlation_1d`: the multiple of 16 nearest above
+    sqrt(channels * 2 * max_disp), at most the smallest one >= 2 * max_disp.
+
+    Per output pixel a tile of t columns costs about channels * (t + span) / t values of
+    windows and t + span + 1 of products (span = 2 * max_disp); the sum is least near
+    t = sqrt(channels * span).  Measured in onnxruntime (bench/profile.py): the DRS-net's
+    4-channel, 41-shift correlation at 192x640 takes 15.5 ms with t = 16 against 19.3 ms
+    with t = 48; the DES-net's 16-channel, 81-shift one is within 1 ms for t = 48..80.
+    """
+    span = 2 * max_disp
+    best = math.ceil(math.sqrt(channels * span) / 16) * 16
+    return max(16, min(best, math.ceil(span / 16) * 16))
 
 
 def correlation_1d(left: torch.Tensor, right: torch.Tensor, max_disp: int) -> torch.Tensor:
@@ -10,29 +27,37 @@ def correlation_1d(left: torch.Tensor, right: torch.Tensor, max_disp: int) -> to
     mean_c left(y, x) * right(y, x + i - max_disp); right is zero-padded on the width, so a
     true disparity d (right match at x - d) peaks in channel max_disp - d.
 
-    Computed as batched matrix products over tiles of `tile` columns (each tile against the
-    tile + 2*max_disp right columns it can see), then the band of valid shifts is cut out of
-    each product.  That is a few large ops instead of 2*max_disp+1 small ones, with memory
-    linear in the width.
+    Computed as batched matrix products over tiles of `correlation_tile` columns (each tile
+    against the tile + 2*max_disp right columns it can see, gathered from the next few
+    tiles), then the band of valid shifts is cut out of each product.  That is a few large
+    ops instead of 2*max_disp+1 small ones, with memory linear in the width.  When the tile
+    divides W (in iResNet always at 1/2 scale) no crop is needed at the end.
     """
     n, c, h, w = left.shape
     span = 2 * max_disp
-    tile = max(16, -(-span // 16) * 16)  # >= span, so a tile's window ends in the next tile
+    tile = correlation_tile(c, max_disp)
     pad_w = (tile - w % tile) % tile
     tiles = (w + pad_w) // tile
     width = tiles * tile
+    window_tiles = -(-(tile + span) // tile)  # tiles a window overlaps, its own included
     # The mean over channels is folded into the (small) left operand, not the products.
     left_tiles = F.pad(left / c, (0, pad_w)).reshape(n, c, h, tiles, tile).permute(0, 2, 3, 4, 1)
-    right_padded = F.pad(right, (max_disp, max_disp + pad_w + tile))
-    this_tile = right_padded[:, :, :, :width].reshape(n, c, h, tiles, tile)
-    next_tile = right_padded[:, :, :, tile:width + tile].reshape(n, c, h, tiles, tile)
-    windows = torch.cat((this_tile, next_tile[..., :span]), dim=4).permute(0, 2, 3, 1, 4)
+    right_padded = F.pad(right, (max_disp, max_disp + pad_w + window_tiles * tile - span))
+    shifted = [right_padded[:, :, :, k * tile:k * tile + width].reshape(n, c, h, tiles, tile)
+               for k in range(window_tiles)]
+    windows = torch.cat(shifted, dim=4)[..., :tile + span].permute(0, 2, 3, 1, 4)
     # products[..., x, j] = left(x) . right_padded(x0 + j) for j in 0..tile+span-1
     products = torch.matmul(left_tiles, windows)
     # Row x of a tile needs j = x + i (i = 0..span): read the rows with a stride one longer.
     flat = F.pad(products.reshape(n, h, tiles, tile * (tile + span)), (0, tile))
     band = flat.reshape(n, h, tiles, tile, tile + span + 1)[..., :span + 1]
-    return band.reshape(n, h, width, span + 1)[:, :, :w].permute(0, 3, 1, 2)
+    band = band.reshape(n, h, width, span + 1)
+    # An ONNX trace fixes this branch at its example size: export traces the padded network,
+    # whose widths at 1/2 scale are multiples of 32 (tile 16 divides them: no crop) and at
+    # 1/4 scale multiples of 16 (tile 48 may not: the crop is kept, a no-op where it fits).
+    if pad_w:
+        band = band[:, :, :w]
+    return band.permute(0, 3, 1, 2)
 
 
 def warp_right_to_left(right: torch.Tensor, disparity_px: torch.Tensor,

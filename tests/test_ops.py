@@ -3,7 +3,8 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from export.ops import correlation_1d, downsample_disparity, warp_right_to_left
+from export.ops import (correlation_1d, correlation_tile, downsample_disparity,
+                        warp_right_to_left)
 
 
 def correlation_by_definition(left, right, max_disp):
@@ -15,12 +16,20 @@ def correlation_by_definition(left, right, max_disp):
 
 
 @pytest.mark.parametrize("shape,max_disp", [((1, 16, 12, 80), 40), ((2, 4, 5, 67), 20),
-                                            ((1, 3, 2, 7), 4), ((1, 8, 3, 200), 40)])
+                                            ((1, 3, 2, 7), 4), ((1, 8, 3, 200), 40),
+                                            ((1, 4, 3, 64), 20), ((1, 64, 2, 90), 40)])
 def test_fast_correlation_equals_the_definition(shape, max_disp):
     torch.manual_seed(1)
     left, right = torch.randn(shape), torch.randn(shape)
     assert torch.allclose(correlation_1d(left, right, max_disp),
                           correlation_by_definition(left, right, max_disp), atol=1e-5)
+
+
+def test_correlation_tile_by_hand():
+    assert correlation_tile(4, 20) == 16  # sqrt(4 * 40) = 12.6 -> 16 (the DRS-net's)
+    assert correlation_tile(16, 40) == 48  # sqrt(16 * 80) = 35.8 -> 48 (the DES-net's)
+    assert correlation_tile(64, 40) == 80  # sqrt(64 * 80) = 71.6 -> 80, the cap (span 80)
+    assert correlation_tile(1, 4) == 16  # never below 16
 
 
 def test_shift_of_k_pixels_peaks_in_channel_d_minus_k():
