@@ -27,6 +27,7 @@ from bench.variants import int8_graphs, shipped_graphs  # noqa: E402
 from export.data.synthetic import SceneConfig, validation_scene  # noqa: E402
 from stereo_cli.consistency import left_right_checked  # noqa: E402
 from stereo_cli.metrics import endpoint_metrics  # noqa: E402
+from stereo_cli.runtimes import RUNTIMES  # noqa: E402
 from stereo_cli.session import StereoModel  # noqa: E402
 
 VALIDATION_CROP = (192, 384)  # the training recipe's crop: the same scenes as its validation
@@ -63,14 +64,15 @@ def graph_method(model: StereoModel, scale: float = 1.0, checked: bool = False):
 
 
 def accuracy_rows(model_paths: list[str], validation_count: int = 32,
-                  scales: tuple[float, ...] = (1.0,), lr_check: bool = False) -> list[dict]:
+                  scales: tuple[float, ...] = (1.0,), lr_check: bool = False,
+                  runtime: str = "auto") -> list[dict]:
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
     scenes = [validation_scene(i, config) for i in range(validation_count)]
     synthetic = [(s.left, s.right, s.disparity_px) for s in scenes]
     moto_left, moto_right, moto_truth = motorcycle()
     rows = []
     for path in model_paths:
-        model = StereoModel(path)
+        model = StereoModel(path, runtime=runtime)
         variants = [(scale, False) for scale in scales] + ([(1.0, True)] if lr_check else [])
         for scale, checked in variants:
             run = graph_method(model, scale, checked)
@@ -79,7 +81,7 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
                 (", left-right checked" if checked else "")
             label = Path(path).stem + (f"_x{scale:g}" if scale != 1 else "") + \
                 ("_lr" if checked else "")
-            rows.append({"method": Path(path).name + suffix, "synthetic": pooled(synthetic, run),
+            rows.append({"method": f"{Path(path).name} ({model.runtime}){suffix}", "synthetic": pooled(synthetic, run),
                          "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
                          "label": label})
 
@@ -162,12 +164,16 @@ def main() -> None:
                              "(a test-time lever; the default runs the pair as it is)")
     parser.add_argument("--lr-check", action="store_true",
                         help="also run each graph with the left-right consistency check")
+    parser.add_argument("--runtime", choices=RUNTIMES, default="auto",
+                        help="engine for the graphs (auto: OpenVINO where installed; INT8 "
+                             "graphs run in onnxruntime)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         paths = args.models if args.models is not None else shipped_graphs()
         if args.models is None and not args.no_int8:
             paths = paths + int8_graphs(paths, folder)
-        rows = accuracy_rows(paths, args.validation_count, tuple(args.scales), args.lr_check)
+        rows = accuracy_rows(paths, args.validation_count, tuple(args.scales), args.lr_check,
+                             args.runtime)
     estimates = {row.pop("label"): row.pop("moto_estimate") for row in rows}
     print(json.dumps(rows, indent=2) if args.json else markdown(rows))
     if args.errors:

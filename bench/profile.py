@@ -50,7 +50,7 @@ def main() -> None:
     import onnxruntime as ort
 
     from bench.speed import sample_pair
-    from stereo_cli.session import physical_cores, session_options
+    from stereo_cli.runtimes import physical_cores, session_options
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("model", nargs="?", default=str(ROOT / "models" / "iresnet-eighth-i2.onnx"))

@@ -1,5 +1,6 @@
-"""Speed table: latency and peak memory of the shipped graphs (fp32 and INT8), OpenCV SGBM
-and PyTorch eager, then `stereo-disp batch` throughput.
+"""Speed table: latency and peak memory of the shipped graphs (fp32 and INT8; in onnxruntime
+and, where installed, OpenVINO), OpenCV SGBM and PyTorch eager, then `stereo-disp batch`
+throughput.
 
     python bench/speed.py [--repeats 10] [--rounds 3] [--sizes 375x1242 480x640 1110x1282]
 
@@ -26,6 +27,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from stereo_cli.runtimes import RUNTIMES, openvino_installed  # noqa: E402
+
 
 def sample_pair(height: int, width: int):
     import cv2
@@ -49,7 +52,7 @@ def time_it(run, repeats: int, warmup: int = 2) -> list[float]:
 
 
 def measure(kind: str, target: str, height: int, width: int, repeats: int,
-            threads: int | None) -> dict:
+            threads: int | None, runtime: str = "onnxruntime") -> dict:
     """One row, in its own process."""
     import numpy as np
 
@@ -57,10 +60,10 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
     if kind == "onnx":
         from stereo_cli.session import StereoModel
 
-        model = StereoModel(target, threads=threads)
+        model = StereoModel(target, threads=threads, runtime=runtime)
         lf, rf = left[:, :, ::-1].astype(np.float32), right[:, :, ::-1].astype(np.float32)
-        times = time_it(lambda: model.run(lf, rf), repeats)
-        name = Path(target).name
+        times = time_it(lambda: model.run(lf, rf), repeats)  # OpenVINO compiles in warm-up
+        name = f"{Path(target).name}, {model.runtime}"
     elif kind == "sgbm":
         import cv2
 
@@ -145,6 +148,9 @@ def main() -> None:
                         help="graphs (default: the shipped ones, plus INT8 versions)")
     parser.add_argument("--no-int8", action="store_true", help="skip making INT8 graphs")
     parser.add_argument("--no-torch", action="store_true", help="skip the PyTorch eager rows")
+    parser.add_argument("--runtimes", nargs="+", choices=RUNTIMES[1:], default=None,
+                        help="engines for the graph rows (default: onnxruntime, and OpenVINO "
+                             "where installed; INT8 graphs run in onnxruntime only)")
     parser.add_argument("--batch-pairs", type=int, default=8,
                         help="pairs for the `stereo-disp batch` throughput rows (0: none)")
     args = parser.parse_args()
@@ -156,10 +162,12 @@ def main() -> None:
             # starts from its parent's (Linux keeps ru_maxrss across fork and exec).
             with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
                 models = models + pool.submit(int8_graphs, models, folder).result()
+        runtimes = args.runtimes or ["onnxruntime"] + (["openvino"] if openvino_installed() else [])
         jobs = []
         for size in args.sizes:
             height, width = (int(v) for v in size.split("x"))
-            jobs += [("onnx", m, height, width) for m in models]
+            jobs += [("onnx", m, height, width, runtime) for m in models for runtime in runtimes
+                     if runtime == "onnxruntime" or "-int8" not in Path(m).name]
             jobs += [("sgbm", d, height, width) for d in ("128", "192")]
             if checkpoints and not args.no_torch:
                 jobs.append(("torch", checkpoints[0], height, width))
@@ -170,7 +178,9 @@ def main() -> None:
         for _ in range(args.rounds):
             for job in jobs:
                 with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-                    row = pool.submit(measure, *job, args.repeats, args.threads).result()
+                    kind, target, height, width, *runtime = job
+                    row = pool.submit(measure, kind, target, height, width, args.repeats,
+                                      args.threads, *runtime).result()
                 kept = rows.setdefault(job, {**row, "times": []})
                 kept["times"] += row["times"]
                 kept["peak_mb"] = max(kept["peak_mb"], row["peak_mb"])

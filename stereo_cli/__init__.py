@@ -1,4 +1,5 @@
-"""stereo-disp: disparity from rectified stereo pairs on the CPU (iResNet in onnxruntime).
+"""stereo-disp: disparity from rectified stereo pairs on the CPU (iResNet in onnxruntime or
+OpenVINO).
 
     from stereo_cli import predict
     disparity_px = predict("left.png", "right.png")   # (H, W) float32, pixels
@@ -17,15 +18,18 @@ __all__ = ["predict", "StereoModel"]
 
 def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None = None,
             threads: int | None = None, max_disp: float | None = None,
-            precision: str = DEFAULT_PRECISION, lr_check: bool = False) -> np.ndarray:
+            precision: str = DEFAULT_PRECISION, lr_check: bool = False,
+            runtime: str = "auto") -> np.ndarray:
     """Disparity (H, W) float32 px of a rectified pair.
 
     left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255.
-    The onnxruntime session is created once per (model, iterations, threads) and reused.
+    The runtime ('auto': OpenVINO where installed, else onnxruntime) loads the graph once
+    per (model, iterations, threads, precision, runtime) and reuses it.
     """
     def load(image):
         if isinstance(image, (str, os.PathLike)):
             return read_image_rgb(image)
         return to_rgb_float(image)
-    session = cached_model(str(model) if model else None, iterations, threads, precision)
+    session = cached_model(str(model) if model else None, iterations, threads, precision,
+                           runtime)
     return session.predict(load(left), load(right), max_disp, lr_check)

@@ -1,4 +1,5 @@
-"""The ONNX model: find it, load it once in onnxruntime (CPU), run it on a pair."""
+"""The ONNX model: find it, load it once in a CPU runtime (stereo_cli.runtimes), run it on a
+pair."""
 from __future__ import annotations
 
 import json
@@ -10,20 +11,14 @@ import cv2
 import numpy as np
 
 from stereo_cli.consistency import left_right_checked
+from stereo_cli.errors import InputError, ModelError
+from stereo_cli.runtimes import load_graph
 
 DEFAULT_ITERATIONS = 2
 DEFAULT_PRESET = "eighth"  # the preset of the graphs shipped in models/
 PRECISIONS = ("fp32", "int8")
 # int8 becomes the default only when bench/accuracy.py shows it within 0.05 px EPE of fp32.
 DEFAULT_PRECISION = "fp32"
-
-
-class ModelError(ValueError):
-    """A model file that is missing, not ONNX, or not a stereo-disp graph."""
-
-
-class InputError(ValueError):
-    """A pair the model cannot take (sizes differ, too small...)."""
 
 
 def bundled_models_dir() -> Path:
@@ -43,59 +38,25 @@ def bundled_model_path(iterations: int = DEFAULT_ITERATIONS,
     return path
 
 
-def physical_cores() -> int:
-    """Cores this process may use, counting hyper-threads once where Linux tells."""
-    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    try:
-        siblings = Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list").read_text()
-        per_core = len([part for part in siblings.strip().split(",") if part])
-        if "-" in siblings:
-            low, high = siblings.strip().split("-")
-            per_core = int(high) - int(low) + 1
-        return max(1, usable // max(per_core, 1))
-    except (OSError, ValueError):
-        return max(1, usable or 1)
-
-
-def session_options(threads: int | None = None):
-    """onnxruntime settings of every stereo-disp session: graph optimisation without the NCHWc
-    layout pass (its reorders between blocked and plain layouts cost more than they save on
-    this network: i2 at 375x1242 0.348 -> 0.329 s median on an Intel Xeon, no change on an
-    AMD EPYC), one thread per physical core, and denormal floats flushed to zero (tiny
-    activations otherwise hit the CPU's slow path: 0.29 -> 0.25 s in one run; the sample and
-    motorcycle pairs give bit-identical disparities)."""
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED
-    options.intra_op_num_threads = threads or physical_cores()
-    options.inter_op_num_threads = 1
-    options.log_severity_level = 3
-    options.add_session_config_entry("session.set_denormal_as_zero", "1")
-    return options
-
-
 class StereoModel:
-    """One onnxruntime session over a stereo-disp graph; create once, call many times."""
+    """A stereo-disp graph loaded once in onnxruntime or OpenVINO (`runtime`: 'auto' takes
+    OpenVINO where it is installed); create once, call many times."""
 
     def __init__(self, path: str | os.PathLike | None = None,
                  iterations: int = DEFAULT_ITERATIONS, threads: int | None = None,
-                 precision: str = DEFAULT_PRECISION):
-        import onnxruntime as ort
-
+                 precision: str = DEFAULT_PRECISION, runtime: str = "auto"):
         self.path = Path(path) if path else bundled_model_path(iterations, precision)
         if not self.path.is_file():
             raise ModelError(f"{self.path}: no such model file")
-        try:
-            self.session = ort.InferenceSession(str(self.path), session_options(threads),
-                                                providers=["CPUExecutionProvider"])
-        except Exception as error:  # onnxruntime raises several types for a bad file
-            raise ModelError(f"{self.path}: not a loadable ONNX model "
-                             f"({str(error).splitlines()[0][:120]})") from None
-        self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
-        inputs = [i.name for i in self.session.get_inputs()]
-        if "stereo_disp.format" not in self.metadata or inputs != ["left", "right"]:
+        self.graph = load_graph(self.path, runtime, threads)
+        self.metadata = self.graph.metadata
+        if "stereo_disp.format" not in self.metadata or self.graph.input_names != ["left", "right"]:
             raise ModelError(f"{self.path}: an ONNX graph, but not a stereo-disp model")
+
+    @property
+    def runtime(self) -> str:
+        """'onnxruntime' or 'openvino': the engine that runs the graph."""
+        return self.graph.name
 
     @property
     def iterations(self) -> int:
@@ -113,7 +74,7 @@ class StereoModel:
     def describe(self) -> str:
         """Short name for logs: 'iresnet-eighth-i2.onnx (eighth, i2)'."""
         return (f"{self.path.name} ({self.metadata.get('stereo_disp.preset', '?')}, "
-                f"i{self.iterations}, {self.precision})")
+                f"i{self.iterations}, {self.precision}, {self.runtime})")
 
     @property
     def precision(self) -> str:
@@ -135,8 +96,7 @@ class StereoModel:
     def run(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         """left, right: (H, W, 3) float32 RGB 0..255 -> (H, W) float32 disparity px."""
         self.check_pair(left, right)
-        feed = {"left": to_nchw(left), "right": to_nchw(right)}
-        return self.session.run(["disparity"], feed)[0][0, 0]
+        return self.graph(to_nchw(left), to_nchw(right))[0, 0]
 
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                 lr_check: bool = False) -> np.ndarray:
@@ -178,6 +138,6 @@ def to_nchw(image: np.ndarray) -> np.ndarray:
 
 @lru_cache(maxsize=4)
 def cached_model(path: str | None, iterations: int, threads: int | None,
-                 precision: str = DEFAULT_PRECISION) -> StereoModel:
+                 precision: str = DEFAULT_PRECISION, runtime: str = "auto") -> StereoModel:
     """Sessions are expensive to create: the Python API reuses one per configuration."""
-    return StereoModel(path, iterations, threads, precision)
+    return StereoModel(path, iterations, threads, precision, runtime)

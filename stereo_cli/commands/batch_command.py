@@ -34,7 +34,7 @@ def read_pair(pair: Pair):
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
 @friendly_errors
 def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, iterations, model_path,
-                  precision, threads, max_disp, lr_check, quiet):
+                  precision, runtime, threads, max_disp, lr_check, quiet):
     """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
     Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders.
 
@@ -47,7 +47,7 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, iterations, 
     output_dir = Path(output_dir)
     todo = [p for p in pairs if overwrite or not (output_dir / f"{p.key}.{fmt}").exists()]
     skipped = len(pairs) - len(todo)
-    model = load_model(model_path, iterations, threads, precision) if todo else None
+    model = load_model(model_path, iterations, threads, precision, runtime) if todo else None
     failures: list[tuple[str, str]] = []
     started = time.perf_counter()
     with ThreadPoolExecutor(max_workers=1) as reader, click.progressbar(

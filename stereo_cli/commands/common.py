@@ -9,6 +9,7 @@ import click
 from stereo_cli.evaluate import EvaluationError
 from stereo_cli.io import ImageError
 from stereo_cli.kitti import SubmissionError
+from stereo_cli.runtimes import RUNTIMES
 from stereo_cli.session import (DEFAULT_PRECISION, PRECISIONS, InputError, ModelError,
                                 StereoModel)
 
@@ -17,7 +18,7 @@ USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, OSError, Val
 
 
 def model_options(command):
-    """--iters, --model, --precision, --threads, --max-disp, --lr-check."""
+    """--iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check."""
     options = [
         click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]), default="2",
                      show_default=True, help="DRS-net refinements (iResNet-i1/i2/i3)."),
@@ -26,6 +27,9 @@ def model_options(command):
         click.option("--precision", type=click.Choice(PRECISIONS), default=DEFAULT_PRECISION,
                      show_default=True,
                      help="Shipped graph to use: float32, or INT8 (quantised convolutions)."),
+        click.option("--runtime", type=click.Choice(RUNTIMES), default="auto", show_default=True,
+                     help="Engine that runs the graph; auto: OpenVINO where installed "
+                          "(faster), else onnxruntime.  Both give the same disparities."),
         click.option("--threads", type=click.IntRange(min=1), default=None,
                      help="CPU threads (default: physical cores)."),
         click.option("--max-disp", type=click.FloatRange(min=1), default=None,
@@ -41,9 +45,9 @@ def model_options(command):
 
 
 def load_model(model_path: str | None, iterations: str, threads: int | None,
-               precision: str = DEFAULT_PRECISION) -> StereoModel:
+               precision: str = DEFAULT_PRECISION, runtime: str = "auto") -> StereoModel:
     """Load once per command run."""
-    return StereoModel(model_path, int(iterations), threads, precision)
+    return StereoModel(model_path, int(iterations), threads, precision, runtime)
 
 
 def friendly_errors(command):

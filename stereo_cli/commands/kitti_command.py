@@ -22,7 +22,7 @@ from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submiss
 @click.option("-q", "--quiet", is_flag=True)
 @friendly_errors
 def kitti_command(testing_dir, output, benchmark, check_zip, iterations, model_path, precision,
-                  threads, max_disp, lr_check, quiet):
+                  runtime, threads, max_disp, lr_check, quiet):
     """Run every _10 pair of a KITTI testing folder and write the zip the server expects:
     2015: disp_0/000000_10.png ... 000199_10.png; 2012: 000000_10.png ... 000194_10.png at
     the root.  Checked before writing: count, names, sizes, 16-bit grey."""
@@ -35,7 +35,7 @@ def kitti_command(testing_dir, output, benchmark, check_zip, iterations, model_p
     if not testing_dir or not output:
         raise click.UsageError("give TESTING_DIR and -o submission.zip (or --check ZIP)")
     frames = testing_frames(testing_dir, benchmark)
-    model = load_model(model_path, iterations, threads, precision)
+    model = load_model(model_path, iterations, threads, precision, runtime)
     entries = {}
     with click.progressbar(frames, label="frames", show_eta=True, hidden=quiet,
                            file=click.get_text_stream("stderr")) as bar:

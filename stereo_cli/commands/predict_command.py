@@ -27,7 +27,7 @@ from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, wr
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
 @friendly_errors
 def predict_command(left, right, output, fmt, colour_path, no_colour, iterations, model_path,
-                    precision, threads, max_disp, lr_check, quiet):
+                    precision, runtime, threads, max_disp, lr_check, quiet):
     """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA).
 
     Writes the disparity (KITTI 16-bit PNG by default) and a colour image with the KITTI
@@ -37,7 +37,7 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, iterations
     output = Path(output) if output else Path(f"{left_path.stem}_disp.{fmt or 'png'}")
     fmt = format_for(output, fmt)
     left_image, right_image = read_image_rgb(left), read_image_rgb(right)
-    model = load_model(model_path, iterations, threads, precision)
+    model = load_model(model_path, iterations, threads, precision, runtime)
     started = time.perf_counter()
     disparity = model.predict(left_image, right_image, max_disp, lr_check)
     seconds = time.perf_counter() - started

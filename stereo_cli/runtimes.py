@@ -1,0 +1,159 @@
+"""The engines that run a stereo-disp ONNX graph on the CPU: onnxruntime, or OpenVINO.
+
+Both take the same graph file and give the same disparities (to ~1e-3 px); they differ in
+speed.  OpenVINO (an optional extra: `pip install "stereo-disp[openvino]"`) compiles the
+graph for each input size with oneDNN's kernels: on two Xeon cores it runs i2 at 375x1242
+in about 0.16 s against onnxruntime's 0.23 s (bench/speed.py).  It is told to keep float32
+arithmetic: left to itself on a CPU with AMX it would pick bfloat16, which moved the sample
+pair's disparities by 0.57 px on average.
+"""
+from __future__ import annotations
+
+import importlib.util
+import os
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+
+from stereo_cli.errors import ModelError
+
+RUNTIMES = ("auto", "onnxruntime", "openvino")
+# Compiled OpenVINO models kept per input shape (a folder of one camera needs one).
+OPENVINO_SHAPES_KEPT = 4
+
+
+def physical_cores() -> int:
+    """Cores this process may use, counting hyper-threads once where Linux tells."""
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    try:
+        siblings = Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list").read_text()
+        per_core = len([part for part in siblings.strip().split(",") if part])
+        if "-" in siblings:
+            low, high = siblings.strip().split("-")
+            per_core = int(high) - int(low) + 1
+        return max(1, usable // max(per_core, 1))
+    except (OSError, ValueError):
+        return max(1, usable or 1)
+
+
+def openvino_installed() -> bool:
+    return importlib.util.find_spec("openvino") is not None
+
+
+def resolve_runtime(runtime: str) -> str:
+    """'auto' -> 'openvino' where it is installed, else 'onnxruntime'; others unchanged."""
+    if runtime not in RUNTIMES:
+        raise ModelError(f"unknown runtime {runtime!r}; choose one of {', '.join(RUNTIMES)}")
+    if runtime == "auto":
+        return "openvino" if openvino_installed() else "onnxruntime"
+    if runtime == "openvino" and not openvino_installed():
+        raise ModelError('the openvino runtime is not installed: pip install "stereo-disp[openvino]"')
+    return runtime
+
+
+def session_options(threads: int | None = None):
+    """onnxruntime settings of every stereo-disp session: graph optimisation without the NCHWc
+    layout pass (its reorders between blocked and plain layouts cost more than they save on
+    this network: i2 at 375x1242 0.348 -> 0.329 s median on an Intel Xeon, no change on an
+    AMD EPYC), one thread per physical core, and denormal floats flushed to zero (tiny
+    activations otherwise hit the CPU's slow path: 0.29 -> 0.25 s in one run; the sample and
+    motorcycle pairs give bit-identical disparities)."""
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED
+    options.intra_op_num_threads = threads or physical_cores()
+    options.inter_op_num_threads = 1
+    options.log_severity_level = 3
+    options.add_session_config_entry("session.set_denormal_as_zero", "1")
+    return options
+
+
+def first_line(error: Exception) -> str:
+    return (str(error).strip().splitlines() or [type(error).__name__])[0][:120]
+
+
+class OnnxRuntimeGraph:
+    """A graph in one onnxruntime CPU session, created once."""
+
+    name = "onnxruntime"
+
+    def __init__(self, path: Path, threads: int | None = None):
+        import onnxruntime as ort
+
+        try:
+            self.session = ort.InferenceSession(str(path), session_options(threads),
+                                                providers=["CPUExecutionProvider"])
+        except Exception as error:  # onnxruntime raises several types for a bad file
+            raise ModelError(f"{path}: not a loadable ONNX model ({first_line(error)})") from None
+        self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
+        self.input_names = [i.name for i in self.session.get_inputs()]
+
+    def __call__(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """left, right: (N, 3, H, W) float32 -> disparity (N, 1, H, W) float32."""
+        return self.session.run(["disparity"], {"left": left, "right": right})[0]
+
+
+class OpenVinoGraph:
+    """A graph read once by OpenVINO and compiled for each input shape it meets (static
+    shapes: 0.16 s against 0.23 s with the graph left dynamic, i2 at 375x1242); the last
+    OPENVINO_SHAPES_KEPT compilations are kept."""
+
+    name = "openvino"
+
+    def __init__(self, path: Path, threads: int | None = None):
+        import openvino as ov
+
+        self.core = ov.Core()
+        try:
+            self.model = self.core.read_model(str(path))
+        except Exception as error:  # OpenVINO raises its own types for a bad file
+            raise ModelError(f"{path}: not a loadable ONNX model ({first_line(error)})") from None
+        info = self.model.get_rt_info()  # an ONNX graph's metadata_props are its 'framework'
+        framework = info["framework"] if "framework" in info.keys() else {}
+        self.metadata = {key: value.astype(str) for key, value in framework.items()}
+        self.input_names = [port.get_any_name() for port in self.model.inputs]
+        self.config = {
+            "INFERENCE_PRECISION_HINT": "f32",
+            "PERFORMANCE_HINT": "LATENCY",
+            "INFERENCE_NUM_THREADS": threads or physical_cores(),
+            "CPU_DENORMALS_OPTIMIZATION": True,
+        }
+        self.requests: OrderedDict[tuple[int, ...], object] = OrderedDict()
+
+    def request_for(self, shape: tuple[int, ...]):
+        """The infer request of the model compiled for inputs of `shape`, made on first use."""
+        if shape in self.requests:
+            self.requests.move_to_end(shape)
+            return self.requests[shape]
+        model = self.model.clone()
+        try:
+            model.reshape({name: list(shape) for name in self.input_names})
+            request = self.core.compile_model(model, "CPU", self.config).create_infer_request()
+        except Exception as error:  # OpenVINO reports what it cannot compile as RuntimeError
+            raise ModelError(f"OpenVINO cannot compile this graph for inputs {shape} "
+                             f"({first_line(error)}); try --runtime onnxruntime") from None
+        self.requests[shape] = request
+        while len(self.requests) > OPENVINO_SHAPES_KEPT:
+            self.requests.popitem(last=False)
+        return request
+
+    def __call__(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        """left, right: (N, 3, H, W) float32 -> disparity (N, 1, H, W) float32."""
+        request = self.request_for(tuple(left.shape))
+        request.infer({"left": left, "right": right})
+        return request.get_output_tensor(0).data.copy()
+
+
+def load_graph(path: Path, runtime: str = "auto", threads: int | None = None
+               ) -> OnnxRuntimeGraph | OpenVinoGraph:
+    """The graph at `path` in the chosen runtime.  'auto': OpenVINO where installed, except
+    for INT8 graphs: they are quantised for onnxruntime's kernels, and OpenVINO 2026.4's CPU
+    plugin does not compile them ('No suitable implementations')."""
+    if resolve_runtime(runtime) == "onnxruntime":
+        return OnnxRuntimeGraph(path, threads)
+    graph = OpenVinoGraph(path, threads)
+    if runtime == "auto" and graph.metadata.get("stereo_disp.precision", "fp32") != "fp32":
+        return OnnxRuntimeGraph(path, threads)
+    return graph
