@@ -10,31 +10,36 @@ KITTI_2012_THRESHOLDS = (2, 3, 4, 5)
 MIDDLEBURY_THRESHOLDS = (0.5, 1.0, 2.0, 4.0)
 
 
+def nearest_valid(values: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """For every element, the value of the nearest finite element at or before it and at or
+    after it along `axis` (NaN where there is none): forward and backward fill, vectorised."""
+    moved = np.moveaxis(values, axis, -1)
+    length = moved.shape[-1]
+    valid = np.isfinite(moved)
+    positions = np.arange(length)
+    before = np.maximum.accumulate(np.where(valid, positions, -1), axis=-1)
+    after = np.minimum.accumulate(np.where(valid, positions, length)[..., ::-1], axis=-1)[..., ::-1]
+    def take(index: np.ndarray) -> np.ndarray:
+        picked = np.take_along_axis(moved, np.clip(index, 0, length - 1), axis=-1)
+        return np.where((index >= 0) & (index < length), picked, np.nan)
+    return np.moveaxis(take(before), -1, axis), np.moveaxis(take(after), -1, axis)
+
+
 def interpolate_background(disparity_px: np.ndarray) -> np.ndarray:
     """The devkit's hole filling of an estimate before scoring.
 
     Per row: an inner run of holes takes the smaller of its two bounding values; holes before
     the first / after the last valid pixel take that pixel's value.  Per column: rows above the
     first / below the last valid row likewise.  A row with no valid pixel between valid rows
-    stays NaN.
+    stays NaN.  (H, W) in, (H, W) float64 out.
     """
     d = np.array(disparity_px, dtype=np.float64)
-    for row in d:
-        valid = np.flatnonzero(np.isfinite(row))
-        if valid.size == 0:
-            continue
-        for a, b in zip(valid[:-1], valid[1:]):
-            if b - a > 1:
-                row[a + 1:b] = min(row[a], row[b])
-        row[: valid[0]] = row[valid[0]]
-        row[valid[-1] + 1:] = row[valid[-1]]
-    for column in d.T:
-        valid = np.flatnonzero(np.isfinite(column))
-        if valid.size == 0:
-            continue
-        column[: valid[0]] = column[valid[0]]
-        column[valid[-1] + 1:] = column[valid[-1]]
-    return d
+    before, after = nearest_valid(d, axis=1)
+    inner = np.fmin(before, after)  # fmin: a missing side gives the other side's value
+    d = np.where(np.isfinite(d), d, inner)
+    above, below = nearest_valid(d, axis=0)
+    outer = np.where(np.isnan(above), below, np.where(np.isnan(below), above, np.nan))
+    return np.where(np.isfinite(d), d, outer)
 
 
 def filled_estimate(estimate_px: np.ndarray) -> np.ndarray:

@@ -19,8 +19,13 @@ import numpy as np
 from stereo_cli.errors import ModelError
 
 RUNTIMES = ("auto", "onnxruntime", "openvino")
-# Compiled OpenVINO models kept per input shape (a folder of one camera needs one).
-OPENVINO_SHAPES_KEPT = 4
+# Compiled OpenVINO models kept per input shape (a folder of one camera needs one; KITTI's
+# testing sets have a handful of sizes).
+OPENVINO_SHAPES_KEPT = 6
+# OpenVINO's first pair costs ~0.5 s more than onnxruntime's (it compiles the graph for the
+# input size: 0.74-0.84 s against 0.27-0.33 s, i2 at 480x640) and each later one ~0.05-0.07 s
+# less: it pays off from about this many pairs of one size.
+OPENVINO_MIN_PAIRS = 8
 
 
 def physical_cores() -> int:
@@ -41,12 +46,15 @@ def openvino_installed() -> bool:
     return importlib.util.find_spec("openvino") is not None
 
 
-def resolve_runtime(runtime: str) -> str:
-    """'auto' -> 'openvino' where it is installed, else 'onnxruntime'; others unchanged."""
+def resolve_runtime(runtime: str, pairs: int | None = None) -> str:
+    """'auto' -> 'openvino' where it is installed and `pairs` (how many pairs will be run;
+    None: not known, a long-lived model) is at least OPENVINO_MIN_PAIRS, else
+    'onnxruntime'; the others are checked and returned."""
     if runtime not in RUNTIMES:
         raise ModelError(f"unknown runtime {runtime!r}; choose one of {', '.join(RUNTIMES)}")
     if runtime == "auto":
-        return "openvino" if openvino_installed() else "onnxruntime"
+        enough = pairs is None or pairs >= OPENVINO_MIN_PAIRS
+        return "openvino" if enough and openvino_installed() else "onnxruntime"
     if runtime == "openvino" and not openvino_installed():
         raise ModelError('the openvino runtime is not installed: pip install "stereo-disp[openvino]"')
     return runtime
@@ -146,12 +154,12 @@ class OpenVinoGraph:
         return request.get_output_tensor(0).data.copy()
 
 
-def load_graph(path: Path, runtime: str = "auto", threads: int | None = None
-               ) -> OnnxRuntimeGraph | OpenVinoGraph:
-    """The graph at `path` in the chosen runtime.  'auto': OpenVINO where installed, except
-    for INT8 graphs: they are quantised for onnxruntime's kernels, and OpenVINO 2026.4's CPU
-    plugin does not compile them ('No suitable implementations')."""
-    if resolve_runtime(runtime) == "onnxruntime":
+def load_graph(path: Path, runtime: str = "auto", threads: int | None = None,
+               pairs: int | None = None) -> OnnxRuntimeGraph | OpenVinoGraph:
+    """The graph at `path` in the chosen runtime (`resolve_runtime`).  'auto' never picks
+    OpenVINO for INT8 graphs: they are quantised for onnxruntime's kernels, and OpenVINO
+    2026.4's CPU plugin does not compile them ('No suitable implementations')."""
+    if resolve_runtime(runtime, pairs) == "onnxruntime":
         return OnnxRuntimeGraph(path, threads)
     graph = OpenVinoGraph(path, threads)
     if runtime == "auto" and graph.metadata.get("stereo_disp.precision", "fp32") != "fp32":

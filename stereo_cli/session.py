@@ -39,16 +39,18 @@ def bundled_model_path(iterations: int = DEFAULT_ITERATIONS,
 
 
 class StereoModel:
-    """A stereo-disp graph loaded once in onnxruntime or OpenVINO (`runtime`: 'auto' takes
-    OpenVINO where it is installed); create once, call many times."""
+    """A stereo-disp graph loaded once in onnxruntime or OpenVINO; create once, call many
+    times.  `runtime` 'auto' takes OpenVINO where it is installed, unless `pairs` says that
+    too few pairs will be run to repay its compilation (stereo_cli.runtimes)."""
 
     def __init__(self, path: str | os.PathLike | None = None,
                  iterations: int = DEFAULT_ITERATIONS, threads: int | None = None,
-                 precision: str = DEFAULT_PRECISION, runtime: str = "auto"):
+                 precision: str = DEFAULT_PRECISION, runtime: str = "auto",
+                 pairs: int | None = None):
         self.path = Path(path) if path else bundled_model_path(iterations, precision)
         if not self.path.is_file():
             raise ModelError(f"{self.path}: no such model file")
-        self.graph = load_graph(self.path, runtime, threads)
+        self.graph = load_graph(self.path, runtime, threads, pairs)
         self.metadata = self.graph.metadata
         if "stereo_disp.format" not in self.metadata or self.graph.input_names != ["left", "right"]:
             raise ModelError(f"{self.path}: an ONNX graph, but not a stereo-disp model")

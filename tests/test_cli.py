@@ -67,9 +67,9 @@ def test_lr_check_refills_what_the_right_view_does_not_confirm(tmp_path):
     from stereo_cli.io import read_image_rgb
 
     result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.npy", "--lr-check",
-                  "--no-color", "--quiet"])
+                  "--no-color", "--quiet", "--runtime", "onnxruntime"])
     assert result.exit_code == 0, result.output
-    model = cached_model(None, 2, None)
+    model = cached_model(None, 2, None, "fp32", "onnxruntime")  # the same engine
     left, right = read_image_rgb(SAMPLE_LEFT), read_image_rgb(SAMPLE_RIGHT)
     plain = model.run(left, right)
     expected = consistent_disparity(plain, right_view_disparity(model.run, left, right))

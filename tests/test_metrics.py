@@ -21,6 +21,33 @@ def test_interpolation_uses_the_smaller_neighbour_and_fills_columns():
     assert inner.tolist() == [[8, 2, 2, 2]]
 
 
+def devkit_fill_loop(d):
+    """The devkit's row-by-row hole filling written as its C++ loops: the oracle for the
+    vectorised version."""
+    d = np.array(d, dtype=np.float64)
+    for row in d:
+        valid = np.flatnonzero(np.isfinite(row))
+        if valid.size:
+            for a, b in zip(valid[:-1], valid[1:]):
+                row[a + 1:b] = min(row[a], row[b])
+            row[:valid[0]], row[valid[-1] + 1:] = row[valid[0]], row[valid[-1]]
+    for column in d.T:
+        valid = np.flatnonzero(np.isfinite(column))
+        if valid.size:
+            column[:valid[0]], column[valid[-1] + 1:] = column[valid[0]], column[valid[-1]]
+    return d
+
+
+@pytest.mark.parametrize("seed, hole_rate", [(0, 0.3), (1, 0.9), (2, 0.99)])
+def test_vectorised_fill_equals_the_devkit_loops(seed, hole_rate):
+    rng = np.random.default_rng(seed)
+    d = rng.random((40, 57)) * 100
+    d[rng.random(d.shape) < hole_rate] = nan
+    d[5] = nan  # a whole empty row between valid ones
+    d[:, 3] = nan
+    assert np.array_equal(metrics.interpolate_background(d), devkit_fill_loop(d), equal_nan=True)
+
+
 def test_d1_needs_both_3px_and_5_percent():
     truth = np.array([[10.0, 100.0, 100.0, 50.0]])
     estimate = np.array([[14.0, 104.0, 106.0, 50.0]])

@@ -18,7 +18,11 @@ def test_resolve_runtime_prefers_openvino_only_where_installed(monkeypatch):
     with pytest.raises(ModelError, match=r'pip install "stereo-disp\[openvino\]"'):
         resolve_runtime("openvino")
     monkeypatch.setattr(runtimes, "openvino_installed", lambda: True)
-    assert resolve_runtime("auto") == "openvino"
+    assert resolve_runtime("auto") == "openvino"  # a long-lived model (the Python API)
+    assert resolve_runtime("auto", pairs=runtimes.OPENVINO_MIN_PAIRS) == "openvino"
+    # too few pairs to repay OpenVINO's compilation: onnxruntime, unless asked for
+    assert resolve_runtime("auto", pairs=1) == "onnxruntime"
+    assert resolve_runtime("openvino", pairs=1) == "openvino"
     with pytest.raises(ModelError, match="unknown runtime 'tensorrt'"):
         resolve_runtime("tensorrt")
 
@@ -27,6 +31,21 @@ def test_without_openvino_auto_loads_onnxruntime(exported_graphs, monkeypatch):
     monkeypatch.setattr(runtimes, "openvino_installed", lambda: False)
     model = StereoModel(exported_graphs[1])
     assert model.runtime == "onnxruntime" and "onnxruntime" in model.describe()
+
+
+def test_the_single_pair_command_runs_onnxruntime_unless_told(tmp_path):
+    pytest.importorskip("openvino")
+    from click.testing import CliRunner
+
+    from stereo_cli.cli import main
+
+    def line(*extra):
+        result = CliRunner().invoke(main, [str(SAMPLE_LEFT), str(SAMPLE_RIGHT), "-o",
+                                           str(tmp_path / "d.png"), "--no-color", *extra])
+        assert result.exit_code == 0, result.output
+        return result.output
+    assert "onnxruntime)" in line()
+    assert "openvino)" in line("--runtime", "openvino")
 
 
 def test_physical_cores_is_at_least_one():

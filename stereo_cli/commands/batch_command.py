@@ -47,7 +47,8 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, iterations, 
     output_dir = Path(output_dir)
     todo = [p for p in pairs if overwrite or not (output_dir / f"{p.key}.{fmt}").exists()]
     skipped = len(pairs) - len(todo)
-    model = load_model(model_path, iterations, threads, precision, runtime) if todo else None
+    model = load_model(model_path, iterations, threads, precision, runtime,
+                       pairs=len(todo)) if todo else None
     failures: list[tuple[str, str]] = []
     started = time.perf_counter()
     with ThreadPoolExecutor(max_workers=1) as reader, click.progressbar(

@@ -28,8 +28,9 @@ def model_options(command):
                      show_default=True,
                      help="Shipped graph to use: float32, or INT8 (quantised convolutions)."),
         click.option("--runtime", type=click.Choice(RUNTIMES), default="auto", show_default=True,
-                     help="Engine that runs the graph; auto: OpenVINO where installed "
-                          "(faster), else onnxruntime.  Both give the same disparities."),
+                     help="Engine that runs the graph; auto: OpenVINO where installed and "
+                          "there are 8 pairs or more (it compiles per image size, then runs "
+                          "faster), else onnxruntime.  Both give the same disparities."),
         click.option("--threads", type=click.IntRange(min=1), default=None,
                      help="CPU threads (default: physical cores)."),
         click.option("--max-disp", type=click.FloatRange(min=1), default=None,
@@ -45,9 +46,10 @@ def model_options(command):
 
 
 def load_model(model_path: str | None, iterations: str, threads: int | None,
-               precision: str = DEFAULT_PRECISION, runtime: str = "auto") -> StereoModel:
-    """Load once per command run."""
-    return StereoModel(model_path, int(iterations), threads, precision, runtime)
+               precision: str = DEFAULT_PRECISION, runtime: str = "auto",
+               pairs: int | None = None) -> StereoModel:
+    """Load once per command run, which will run `pairs` pairs."""
+    return StereoModel(model_path, int(iterations), threads, precision, runtime, pairs)
 
 
 def friendly_errors(command):

@@ -35,7 +35,7 @@ def kitti_command(testing_dir, output, benchmark, check_zip, iterations, model_p
     if not testing_dir or not output:
         raise click.UsageError("give TESTING_DIR and -o submission.zip (or --check ZIP)")
     frames = testing_frames(testing_dir, benchmark)
-    model = load_model(model_path, iterations, threads, precision, runtime)
+    model = load_model(model_path, iterations, threads, precision, runtime, pairs=len(frames))
     entries = {}
     with click.progressbar(frames, label="frames", show_eta=True, hidden=quiet,
                            file=click.get_text_stream("stderr")) as bar:

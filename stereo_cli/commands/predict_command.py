@@ -37,7 +37,7 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, iterations
     output = Path(output) if output else Path(f"{left_path.stem}_disp.{fmt or 'png'}")
     fmt = format_for(output, fmt)
     left_image, right_image = read_image_rgb(left), read_image_rgb(right)
-    model = load_model(model_path, iterations, threads, precision, runtime)
+    model = load_model(model_path, iterations, threads, precision, runtime, pairs=1)
     started = time.perf_counter()
     disparity = model.predict(left_image, right_image, max_disp, lr_check)
     seconds = time.perf_counter() - started
