@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 from dataclasses import asdict, dataclass
+from typing import Sequence
 
 import torch
 import torch.nn as nn
@@ -64,6 +65,19 @@ def conv_share(layer: nn.Conv2d, part: torch.Tensor, first: int, with_bias: bool
     weight = layer.weight[:, first:first + part.shape[1]]
     return F.conv2d(part, weight, layer.bias if with_bias else None, layer.stride,
                     layer.padding)
+
+
+def conv_of_concat(layer: nn.Conv2d, parts: Sequence[torch.Tensor], first: int = 0,
+                   with_bias: bool = True) -> torch.Tensor:
+    """layer(torch.cat(parts, dim=1)), before any activation, as the sum of the parts' shares
+    (`conv_share`; the parts start at input channel `first`), never building the concat:
+    at full scale onnxruntime and OpenVINO spend more on the copy than on the extra adds."""
+    total = None
+    for part in parts:
+        share = conv_share(layer, part, first, with_bias and total is None)
+        total = share if total is None else total + share
+        first += part.shape[1]
+    return total
 
 
 def kaiming_init(module: nn.Module) -> None:
@@ -127,8 +141,7 @@ class Stem(nn.Module):
         conv2 = self.conv2(conv1)
         up_1, up_2 = self.up_1(conv1), self.up_2(conv2)
         layer, activation = fusion
-        fused = conv_share(layer, up_1, 0, True) + conv_share(layer, up_2, up_1.shape[1], False)
-        return conv1, conv2, activation(fused)
+        return conv1, conv2, activation(conv_of_concat(layer, (up_1, up_2)))
 
 
 class DESNet(nn.Module):
@@ -170,7 +183,7 @@ class DESNet(nn.Module):
         coarse_to_fine = [disparity * DISPARITY_UNIT]
         for uconv, iconv, disp, up_disp, skip in zip(self.uconv, self.iconv, self.disp,
                                                      self.up_disp, skips):
-            features = iconv(torch.cat((skip, uconv(features), up_disp(disparity)), dim=1))
+            features = conv_of_concat(iconv, (skip, uconv(features), up_disp(disparity)))
             disparity = disp(features)
             coarse_to_fine.append(disparity * DISPARITY_UNIT)
         return coarse_to_fine[::-1]
@@ -227,18 +240,18 @@ class DRSNet(nn.Module):
         r_conv0_share, r_corr_share = invariants
         warped_right = warp_right_to_left(stem["up_12b"], disparity)
         reconstruction_error = torch.abs(stem["up_12a"] - warped_right)
-        own = torch.cat((disparity / DISPARITY_UNIT, reconstruction_error), dim=1)
-        r_conv0 = self.r_conv0[1](r_conv0_share + conv_share(
-            self.r_conv0[0], own, stem["up_12a"].shape[1], False))
+        r_conv0 = self.r_conv0[1](r_conv0_share + conv_of_concat(
+            self.r_conv0[0], (disparity / DISPARITY_UNIT, reconstruction_error),
+            first=stem["up_12a"].shape[1], with_bias=False))
         r_conv1_1 = self.r_conv1_1[1](r_corr_share + conv_share(
             self.r_conv1_1[0], self.r_conv1(r_conv0), 2 * self.refine_corr_range + 1, False))
         r_conv2_1 = self.r_conv2_1(self.r_conv2(r_conv1_1))
         r_res2 = self.r_res2(r_conv2_1)
-        r_iconv1 = self.r_iconv1(
-            torch.cat((r_conv1_1, self.r_uconv1(r_conv2_1), self.up_res2(r_res2)), dim=1))
+        r_iconv1 = conv_of_concat(
+            self.r_iconv1, (r_conv1_1, self.r_uconv1(r_conv2_1), self.up_res2(r_res2)))
         r_res1 = self.r_res1(r_iconv1)
-        r_iconv0 = self.r_iconv0(
-            torch.cat((r_conv0, self.r_uconv0(r_iconv1), self.up_res1(r_res1)), dim=1))
+        r_iconv0 = conv_of_concat(
+            self.r_iconv0, (r_conv0, self.r_uconv0(r_iconv1), self.up_res1(r_res1)))
         r_res0 = self.r_res0(r_iconv0)
         initial = disparity.detach()
         return [

@@ -65,24 +65,25 @@ def warp_right_to_left(right: torch.Tensor, disparity_px: torch.Tensor,
     """Linearly sample right (N, C, H, W) at (x - d, y) for d = disparity_px (N, 1, H, W).
 
     Samples that fall outside the image are zero (grid_sample's bilinear "zeros" mode for a
-    purely horizontal shift).  Built from two gathers along the width of the right features
-    padded with one zero column on each side: every clamped index lands on real data or on a
-    zero column, so no masks are needed, and onnxruntime runs it ~3x faster than GridSample.
-    No gradient flows through the disparity, as in the released model, unless
-    `through_disparity` (the photometric training loss needs it).
+    purely horizontal shift).  Built from gathers along the width, which onnxruntime runs ~3x
+    faster than GridSample: with k = floor(x - d) + 2 clamped to 0..W+2, the left neighbour
+    is column k of right padded with 2 zero columns before and 1 after, and the right
+    neighbour column k of right padded with 1 before and 2 after; every clamped index lands
+    on real data or a zero column, so no masks are needed, and one index (expanded over the
+    channels once) serves both gathers.  No gradient flows through the disparity, as in the
+    released model, unless `through_disparity` (the photometric training loss needs it).
     """
     n, c, height, width = right.shape
     if not through_disparity:
         disparity_px = disparity_px.detach()
-    xs = torch.arange(1, width + 1, dtype=right.dtype, device=right.device).view(1, 1, 1, width)
-    x_src = xs - disparity_px  # column in the padded frame
+    xs = torch.arange(width, dtype=right.dtype, device=right.device).view(1, 1, 1, width)
+    x_src = xs - disparity_px  # column in the image's own frame
     x0 = torch.floor(x_src)
     frac = x_src - x0
-    left_index = x0.clamp(0, width + 1).long().expand(n, c, height, width)
-    right_index = (x0 + 1).clamp(0, width + 1).long().expand(n, c, height, width)
-    padded = F.pad(right, (1, 1))
-    at_left = torch.gather(padded, 3, left_index)
-    return at_left + frac * (torch.gather(padded, 3, right_index) - at_left)
+    index = (x0 + 2).clamp(0, width + 2).long().expand(n, c, height, width)
+    at_left = torch.gather(F.pad(right, (2, 1)), 3, index)
+    at_right = torch.gather(F.pad(right, (1, 2)), 3, index)
+    return at_left + frac * (at_right - at_left)
 
 
 def downsample_disparity(disparity_px: torch.Tensor, factor: int) -> torch.Tensor:
