@@ -23,7 +23,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.sgbm import sgbm_filled  # noqa: E402
-from bench.variants import int8_graphs, shipped_graphs  # noqa: E402
+from bench.variants import (graph_runtimes, installed_runtimes, int8_graphs,  # noqa: E402
+                            shipped_graphs)
 from export.data.synthetic import SceneConfig, validation_scene  # noqa: E402
 from stereo_cli.consistency import left_right_checked  # noqa: E402
 from stereo_cli.metrics import endpoint_metrics  # noqa: E402
@@ -65,13 +66,13 @@ def graph_method(model: StereoModel, scale: float = 1.0, checked: bool = False):
 
 def accuracy_rows(model_paths: list[str], validation_count: int = 32,
                   scales: tuple[float, ...] = (1.0,), lr_check: bool = False,
-                  runtime: str = "auto") -> list[dict]:
+                  runtimes: tuple[str, ...] = ("auto",)) -> list[dict]:
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
     scenes = [validation_scene(i, config) for i in range(validation_count)]
     synthetic = [(s.left, s.right, s.disparity_px) for s in scenes]
     moto_left, moto_right, moto_truth = motorcycle()
     rows = []
-    for path in model_paths:
+    for path, runtime in graph_runtimes(model_paths, list(runtimes)):
         model = StereoModel(path, runtime=runtime)
         variants = [(scale, False) for scale in scales] + ([(1.0, True)] if lr_check else [])
         for scale, checked in variants:
@@ -80,8 +81,10 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
             suffix = (f" at scale {scale:g}" if scale != 1 else "") + \
                 (", left-right checked" if checked else "")
             label = Path(path).stem + (f"_x{scale:g}" if scale != 1 else "") + \
-                ("_lr" if checked else "")
-            rows.append({"method": f"{Path(path).name} ({model.runtime}){suffix}", "synthetic": pooled(synthetic, run),
+                ("_lr" if checked else "") + \
+                ("" if runtime == runtimes[0] else f"_{runtime}")  # first engine: plain names
+            rows.append({"method": f"{Path(path).name} ({model.runtime}){suffix}",
+                         "synthetic": pooled(synthetic, run),
                          "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
                          "label": label})
 
@@ -164,16 +167,16 @@ def main() -> None:
                              "(a test-time lever; the default runs the pair as it is)")
     parser.add_argument("--lr-check", action="store_true",
                         help="also run each graph with the left-right consistency check")
-    parser.add_argument("--runtime", choices=RUNTIMES, default="auto",
-                        help="engine for the graphs (auto: OpenVINO where installed; INT8 "
-                             "graphs run in onnxruntime)")
+    parser.add_argument("--runtimes", nargs="+", choices=RUNTIMES[1:], default=None,
+                        help="engines for the graphs (default: onnxruntime, and OpenVINO where "
+                             "installed; INT8 graphs run in onnxruntime only)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
         paths = args.models if args.models is not None else shipped_graphs()
         if args.models is None and not args.no_int8:
             paths = paths + int8_graphs(paths, folder)
         rows = accuracy_rows(paths, args.validation_count, tuple(args.scales), args.lr_check,
-                             args.runtime)
+                             tuple(args.runtimes or installed_runtimes()))
     estimates = {row.pop("label"): row.pop("moto_estimate") for row in rows}
     print(json.dumps(rows, indent=2) if args.json else markdown(rows))
     if args.errors:

@@ -27,7 +27,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from stereo_cli.runtimes import RUNTIMES, openvino_installed  # noqa: E402
+from stereo_cli.runtimes import RUNTIMES  # noqa: E402
 
 
 def sample_pair(height: int, width: int):
@@ -137,7 +137,7 @@ def batch_throughput(pairs: int, height: int, width: int, threads: int | None) -
 def main() -> None:
     import tempfile
 
-    from bench.variants import int8_graphs, shipped_graphs
+    from bench.variants import graph_runtimes, installed_runtimes, int8_graphs, shipped_graphs
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=10, help="timed runs per row and round")
@@ -162,12 +162,11 @@ def main() -> None:
             # starts from its parent's (Linux keeps ru_maxrss across fork and exec).
             with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
                 models = models + pool.submit(int8_graphs, models, folder).result()
-        runtimes = args.runtimes or ["onnxruntime"] + (["openvino"] if openvino_installed() else [])
+        engines = graph_runtimes(models, args.runtimes or installed_runtimes())
         jobs = []
         for size in args.sizes:
             height, width = (int(v) for v in size.split("x"))
-            jobs += [("onnx", m, height, width, runtime) for m in models for runtime in runtimes
-                     if runtime == "onnxruntime" or "-int8" not in Path(m).name]
+            jobs += [("onnx", m, height, width, runtime) for m, runtime in engines]
             jobs += [("sgbm", d, height, width) for d in ("128", "192")]
             if checkpoints and not args.no_torch:
                 jobs.append(("torch", checkpoints[0], height, width))

@@ -1,5 +1,6 @@
 """The graph variants the benches compare: the shipped fp32 graphs and INT8 versions of them
-made on the fly (static QDQ per channel, `export/quantize.py`), as a user would make them."""
+made on the fly (static QDQ per channel, `export/quantize.py`), as a user would make them,
+each in the engines that can run it."""
 from __future__ import annotations
 
 import glob
@@ -23,3 +24,17 @@ def int8_graphs(graphs: list[str], folder: str | Path) -> list[str]:
     feeds = calibration_feeds(16, real)
     return [str(quantize_graph(g, Path(folder) / (Path(g).stem + "-int8.onnx"), feeds))
             for g in graphs if "int8" not in Path(g).name]
+
+
+def installed_runtimes() -> list[str]:
+    """onnxruntime, and OpenVINO where it is installed."""
+    from stereo_cli.runtimes import openvino_installed
+
+    return ["onnxruntime"] + (["openvino"] if openvino_installed() else [])
+
+
+def graph_runtimes(graphs: list[str], runtimes: list[str]) -> list[tuple[str, str]]:
+    """(graph, engine) for every graph in every engine that runs it: INT8 graphs in
+    onnxruntime only (OpenVINO 2026.4 does not compile them)."""
+    return [(g, r) for g in graphs for r in runtimes
+            if not (r == "openvino" and "int8" in Path(g).name)]

@@ -25,3 +25,11 @@ def test_openvino_profile_names_the_convolutions(exported_graphs):
     pytest.importorskip("openvino")
     times = openvino_node_times(str(exported_graphs[1]), feed(), runs=2)
     assert any(op.startswith("Convolution (") for _, op in times) and sum(times.values()) > 0
+
+
+def test_int8_graphs_are_benched_in_onnxruntime_only():
+    from bench.variants import graph_runtimes
+
+    pairs = graph_runtimes(["a-i2.onnx", "a-i2-int8.onnx"], ["onnxruntime", "openvino"])
+    assert pairs == [("a-i2.onnx", "onnxruntime"), ("a-i2.onnx", "openvino"),
+                     ("a-i2-int8.onnx", "onnxruntime")]
