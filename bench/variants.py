@@ -35,6 +35,6 @@ def installed_runtimes() -> list[str]:
 
 def graph_runtimes(graphs: list[str], runtimes: list[str]) -> list[tuple[str, str]]:
     """(graph, engine) for every graph in every engine that runs it: INT8 graphs in
-    onnxruntime only (OpenVINO 2026.4 does not compile them)."""
+    onnxruntime only (the graphs are quantised for its kernels; see load_graph)."""
     return [(g, r) for g in graphs for r in runtimes
             if not (r == "openvino" and "int8" in Path(g).name)]

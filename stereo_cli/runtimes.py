@@ -157,8 +157,9 @@ class OpenVinoGraph:
 def load_graph(path: Path, runtime: str = "auto", threads: int | None = None,
                pairs: int | None = None) -> OnnxRuntimeGraph | OpenVinoGraph:
     """The graph at `path` in the chosen runtime (`resolve_runtime`).  'auto' never picks
-    OpenVINO for INT8 graphs: they are quantised for onnxruntime's kernels, and OpenVINO
-    2026.4's CPU plugin does not compile them ('No suitable implementations')."""
+    OpenVINO for INT8 graphs: they are quantised for onnxruntime's kernels; OpenVINO 2026.4's
+    CPU plugin did not compile them, 2026.5's does but is no faster than on the fp32 graph and
+    lands 0.6 px (mean) away from onnxruntime's INT8 output."""
     if resolve_runtime(runtime, pairs) == "onnxruntime":
         return OnnxRuntimeGraph(path, threads)
     graph = OpenVinoGraph(path, threads)
