@@ -3,7 +3,7 @@
 Both take the same graph file and give the same disparities (to ~1e-3 px); they differ in
 speed.  OpenVINO (an optional extra: `pip install "stereo-disp[openvino]"`) compiles the
 graph for each input size with oneDNN's kernels: on two Xeon cores it runs i2 at 375x1242
-in 0.157 s median against onnxruntime's 0.239 s (bench/speed.py).  It is told to keep float32
+in 0.140 s median against onnxruntime's 0.221 s (bench/speed.py, README).  It is told to keep float32
 arithmetic: left to itself on a CPU with AMX it would pick bfloat16, which moved the sample
 pair's disparities by 0.57 px on average.
 """
