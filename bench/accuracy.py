@@ -8,7 +8,11 @@ Rows: each shipped graph (with --scales, also run on the pair resized by each fa
 fly (`bench/variants.py`), and SGBM (the issue's parameters, holes filled as the KITTI devkit
 fills them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384)
 EPE, >1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
-bad-3 over its valid ground truth.  The motorcycle pair is never used for training or tuning.
+bad-3 over its valid ground truth; where the OAK-D pairs lie beside the checkout
+(shared/data/oakd, real pairs without ground truth), the photometric proxy over them: the mean
+|left - right warped by the prediction| (grey levels) over the pixels that pass the method's own
+left-right check (1 px), and the share of pixels that pass.  The motorcycle pair is never used
+for training or tuning.
 """
 from __future__ import annotations
 
@@ -23,10 +27,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.sgbm import sgbm_filled  # noqa: E402
-from bench.variants import (graph_runtimes, installed_runtimes, int8_graphs,  # noqa: E402
-                            shipped_graphs)
+from bench.variants import (REAL_CALIBRATION, graph_runtimes,  # noqa: E402
+                            installed_runtimes, int8_graphs, shipped_graphs)
 from export.data.synthetic import SceneConfig, validation_scene  # noqa: E402
-from stereo_cli.consistency import left_right_checked  # noqa: E402
+from stereo_cli.consistency import (disagreement, left_right_checked,  # noqa: E402
+                                    reconstruction_error, right_view_disparity)
 from stereo_cli.metrics import endpoint_metrics  # noqa: E402
 from stereo_cli.runtimes import RUNTIMES  # noqa: E402
 from stereo_cli.session import StereoModel  # noqa: E402
@@ -42,6 +47,34 @@ def motorcycle():
     left, right, disparity = skimage.data.stereo_motorcycle()
     disparity = np.where(np.isfinite(disparity), disparity, np.nan).astype(np.float32)
     return left, right, disparity
+
+
+@lru_cache(maxsize=1)
+def oakd_pairs() -> tuple:
+    """The OAK-D pairs beside the checkout as (left, right) RGB float32, () when absent."""
+    if not REAL_CALIBRATION.is_dir():
+        return ()
+    from stereo_cli.io import read_image_rgb
+    from stereo_cli.pairs import find_pairs
+
+    return tuple((read_image_rgb(p.left), read_image_rgb(p.right))
+                 for p in find_pairs(REAL_CALIBRATION))
+
+
+def photometric_proxy(pairs, method, tolerance_px: float = 1.0) -> dict[str, float]:
+    """Over pairs without ground truth: {'error': mean |left - right(x - d)| in grey levels
+    over the left pixels whose disparity the right view's confirms within tolerance_px,
+    'consistent': % of pixels that do}."""
+    errors, consistent, total = [], 0, 0
+    for left, right in pairs:
+        left_px = method(left, right)
+        right_px = right_view_disparity(method, left, right)
+        agreed = disagreement(left_px, right_px) <= tolerance_px
+        error = reconstruction_error(left.mean(axis=2), right.mean(axis=2), left_px)
+        errors.append(error[agreed])
+        consistent += int(agreed.sum())
+        total += agreed.size
+    return {"error": float(np.concatenate(errors).mean()), "consistent": 100 * consistent / total}
 
 
 def scores(estimate: np.ndarray, truth: np.ndarray, thresholds=(1, 2, 3)) -> dict[str, float]:
@@ -71,6 +104,7 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
     scenes = [validation_scene(i, config) for i in range(validation_count)]
     synthetic = [(s.left, s.right, s.disparity_px) for s in scenes]
     moto_left, moto_right, moto_truth = motorcycle()
+    real = oakd_pairs()
     rows = []
     for path, runtime in graph_runtimes(model_paths, list(runtimes)):
         model = StereoModel(path, runtime=runtime)
@@ -86,6 +120,7 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
             rows.append({"method": f"{Path(path).name} ({model.runtime}){suffix}",
                          "synthetic": pooled(synthetic, run),
                          "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
+                         "oakd": photometric_proxy(real, run) if real else None,
                          "label": label})
 
     def sgbm(left, right):
@@ -94,7 +129,7 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
     moto = sgbm(moto_left, moto_right)
     rows.append({"method": "OpenCV SGBM (3-way, 80 disp)", "synthetic": pooled(synthetic, sgbm),
                  "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
-                 "label": "sgbm"})
+                 "oakd": photometric_proxy(real, sgbm) if real else None, "label": "sgbm"})
     return rows
 
 
@@ -143,11 +178,14 @@ def error_report(name: str, estimate: np.ndarray, truth: np.ndarray,
 
 def markdown(rows: list[dict]) -> str:
     lines = ["| method | synth EPE | synth >1px % | synth >3px % | moto EPE | moto bad-1 % "
-             "| moto bad-2 % | moto bad-3 % |", "|---|---|---|---|---|---|---|---|"]
+             "| moto bad-2 % | moto bad-3 % | OAK-D photo error | OAK-D LR-consistent % |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
-        s, m = row["synthetic"], row["motorcycle"]
+        s, m, o = row["synthetic"], row["motorcycle"], row["oakd"]
+        real = f"{o['error']:.2f} | {o['consistent']:.1f}" if o else "- | -"
         lines.append(f"| {row['method']} | {s['epe']:.2f} | {s['bad1']:.1f} | {s['bad3']:.1f} "
-                     f"| {m['epe']:.2f} | {m['bad1']:.1f} | {m['bad2']:.1f} | {m['bad3']:.1f} |")
+                     f"| {m['epe']:.2f} | {m['bad1']:.1f} | {m['bad2']:.1f} | {m['bad3']:.1f} "
+                     f"| {real} |")
     return "\n".join(lines)
 
 

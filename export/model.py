@@ -28,16 +28,23 @@ DISPARITY_UNIT = 20.0
 
 @dataclass(frozen=True)
 class Preset:
-    """A network configuration: one multiplier on every feature width; correlation ranges fixed."""
+    """A network configuration: a multiplier on the feature widths of the stem and DES-net,
+    another (by default the same) on DRS-net's; correlation ranges fixed."""
 
     name: str
     width: float
     corr_range: int = 40  # DES-net correlation, at 1/4 scale
     refine_corr_range: int = 20  # DRS-net correlation, at 1/2 scale
+    refine_width: float | None = None  # DRS-net's own multiplier; None: `width`
 
     def channels(self, paper_channels: int) -> int:
-        """Width of a layer that has `paper_channels` in the paper's network."""
+        """Width of a stem or DES-net layer that has `paper_channels` in the paper's network."""
         return max(4, int(round(paper_channels * self.width)))
+
+    def refine_channels(self, paper_channels: int) -> int:
+        """Width of a DRS-net layer that has `paper_channels` in the paper's network."""
+        width = self.width if self.refine_width is None else self.refine_width
+        return max(4, int(round(paper_channels * width)))
 
 
 PRESETS = {
@@ -47,6 +54,9 @@ PRESETS = {
         Preset("half", 0.5),
         Preset("quarter", 0.25),
         Preset("eighth", 0.125),
+        # The stem and DES-net of `eighth` with a DRS-net four times as wide (issue 11's
+        # capacity A/B): the refinement stage gets the width, the 1/4-scale trunk stays cheap.
+        Preset("eighth-drs-half", 0.125, refine_width=0.5),
     )
 }
 
@@ -194,11 +204,11 @@ class DRSNet(nn.Module):
 
     def __init__(self, p: Preset):
         super().__init__()
-        c = p.channels
+        c, stem = p.refine_channels, p.channels  # its own widths; its inputs' from the stem
         self.refine_corr_range = p.refine_corr_range
         corr_ch = 2 * p.refine_corr_range + 1
-        self.c_conv1 = conv(c(64), c(16), 3)
-        self.r_conv0 = conv(2 * c(32) + 1, c(32), 3)
+        self.c_conv1 = conv(stem(64), c(16), 3)
+        self.r_conv0 = conv(2 * stem(32) + 1, c(32), 3)
         self.r_conv1 = conv(c(32), c(64), 3, 2)
         self.r_conv1_1 = conv(corr_ch + c(64), c(64), 3)
         self.r_conv2 = conv(c(64), c(128), 3, 2)

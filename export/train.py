@@ -77,7 +77,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                              "--milestones, --data, --curriculum-steps and "
                              "--photometric-weight given here replace the stored ones")
     parser.add_argument("--init", default=None,
-                        help="start from these weights with a fresh optimiser and step count")
+                        help="start from these weights (every tensor whose name and shape "
+                             "match) with a fresh optimiser and step count")
     parser.add_argument("--save-minutes", type=float, default=5.0)
     parser.add_argument("--val-every", type=int, default=500)
     parser.add_argument("--val-count", type=int, default=32)
@@ -192,6 +193,17 @@ def resolve_recipe(args: argparse.Namespace, resume: dict | None) -> Recipe:
     return recipe
 
 
+def load_matching(model: torch.nn.Module, state_dict: dict[str, torch.Tensor]) -> list[str]:
+    """Copy every tensor of `state_dict` whose name and shape match the model's (a wider
+    DRS-net starts from a narrower model's stem and DES-net); returns the names of the
+    model's tensors that kept their initialisation."""
+    own = model.state_dict()
+    taken = {name: tensor for name, tensor in state_dict.items()
+             if name in own and own[name].shape == tensor.shape}
+    model.load_state_dict(taken, strict=False)
+    return [name for name in own if name not in taken]
+
+
 def make_optimizer(model: IResNet, recipe: Recipe) -> torch.optim.Optimizer:
     """Adam; weight decay (when asked) on DES-net's encoder weights only."""
     encoder = [p for n, p in model.named_parameters()
@@ -257,8 +269,12 @@ def train(argv: list[str] | None = None) -> dict:
     # NHWC convolutions; measured at batch 4, 128x320, eighth: 0.34 -> 0.22 s).
     model = IResNet(recipe.preset).to(device, memory_format=torch.channels_last)
     if args.init:
-        model.load_state_dict(torch.load(args.init, map_location="cpu",
-                                         weights_only=False)["model"])
+        fresh = load_matching(model, torch.load(args.init, map_location="cpu",
+                                                weights_only=False)["model"])
+        if rank == 0:
+            print(f"--init {args.init}: {len(fresh)} tensors left at their initialisation"
+                  + (f" ({', '.join(fresh[:4])}{', ...' if len(fresh) > 4 else ''})"
+                     if fresh else ""))
     optimizer = make_optimizer(model, recipe)
     state = {"step": 0, "wall_seconds": 0.0, "validation": None, "history": []}
     if resume:

@@ -22,9 +22,11 @@ def right_view_disparity(match: Matcher, left: np.ndarray, right: np.ndarray) ->
     return np.ascontiguousarray(mirrored[:, ::-1])
 
 
-def disagreement(left_px: np.ndarray, right_px: np.ndarray) -> np.ndarray:
-    """|d_left(x) - d_right(x - d_left(x))| per left pixel, the right map sampled linearly;
-    +inf where x - d_left(x) falls outside the right image."""
+def sample_at_match(right_map: np.ndarray, left_px: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """(right_map sampled linearly at x - d_left(x) for every left pixel, mask of the left
+    pixels whose x - d_left(x) falls outside the right image).  right_map: (H, W) or
+    (H, W, C)."""
     height, width = left_px.shape
     target = np.arange(width, dtype=np.float64)[None, :] - left_px
     outside = (target < 0) | (target > width - 1)
@@ -32,9 +34,26 @@ def disagreement(left_px: np.ndarray, right_px: np.ndarray) -> np.ndarray:
     low = np.floor(clipped).astype(np.int64)
     high = np.minimum(low + 1, width - 1)
     weight = clipped - low
+    if right_map.ndim == 3:
+        weight = weight[:, :, None]
     rows = np.arange(height)[:, None]
-    sampled = (1 - weight) * right_px[rows, low] + weight * right_px[rows, high]
+    return (1 - weight) * right_map[rows, low] + weight * right_map[rows, high], outside
+
+
+def disagreement(left_px: np.ndarray, right_px: np.ndarray) -> np.ndarray:
+    """|d_left(x) - d_right(x - d_left(x))| per left pixel, the right map sampled linearly;
+    +inf where x - d_left(x) falls outside the right image."""
+    sampled, outside = sample_at_match(right_px, left_px)
     return np.where(outside, np.inf, np.abs(left_px - sampled))
+
+
+def reconstruction_error(left_grey: np.ndarray, right_grey: np.ndarray, left_px: np.ndarray
+                         ) -> np.ndarray:
+    """|left(x) - right(x - d_left(x))| per left pixel (grey levels, the right image sampled
+    linearly): how well the disparity rebuilds the left view from the right one; +inf where
+    the match falls outside the right image."""
+    sampled, outside = sample_at_match(right_grey.astype(np.float64), left_px)
+    return np.where(outside, np.inf, np.abs(left_grey - sampled))
 
 
 def consistent_disparity(left_px: np.ndarray, right_px: np.ndarray,

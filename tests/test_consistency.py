@@ -2,7 +2,7 @@
 import numpy as np
 
 from stereo_cli.consistency import (consistent_disparity, disagreement, left_right_checked,
-                                    right_view_disparity)
+                                    reconstruction_error, right_view_disparity)
 
 
 def test_right_view_disparity_swaps_and_mirrors_the_views():
@@ -48,3 +48,13 @@ def test_left_right_checked_keeps_a_map_both_views_agree_on():
     constant = lambda a, b: np.full(a.shape[:2], 2.0)  # noqa: E731
     checked = left_right_checked(constant, left, right)
     assert checked.shape == (4, 9) and np.allclose(checked, 2.0)
+
+
+def test_reconstruction_error_compares_each_left_pixel_with_its_match_in_the_right_view():
+    left_grey = np.array([[10.0, 20.0, 30.0, 40.0]])
+    right_grey = np.array([[20.0, 30.0, 40.0, 50.0]])
+    disparity = np.array([[0.0, 1.0, 1.5, 3.5]])
+    # x=0 -> right 0 (20): 10; x=1 -> right 0 (20): 0; x=2 -> right 0.5 (25): 5;
+    # x=3 -> -0.5: outside
+    assert np.allclose(reconstruction_error(left_grey, right_grey, disparity),
+                       [[10.0, 0.0, 5.0, np.inf]])

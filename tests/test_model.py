@@ -25,7 +25,18 @@ def test_narrow_presets_shrink_with_width():
     assert IResNet("eighth").des_net.conv3[0].in_channels == 81 + PRESETS["eighth"].channels(64)
 
 
-@pytest.mark.parametrize("preset", ["half", "quarter", "eighth"])
+def test_a_wider_drs_net_keeps_the_stem_and_des_net_and_reads_the_stem_widths():
+    narrow, wide = IResNet("eighth"), IResNet("eighth-drs-half")
+    assert count_parameters(wide)["des_net"] == count_parameters(narrow)["des_net"]
+    # DRS-net layers at half the paper's width: r_conv0 has 32 / 2 = 16 outputs, fed by the
+    # eighth stem's features (2 x 4 channels of up_12a and its reconstruction error + 1).
+    assert wide.drs_net.r_conv0[0].out_channels == 16
+    assert wide.drs_net.r_conv0[0].in_channels == 2 * 4 + 1
+    assert wide.drs_net.c_conv1[0].in_channels == 8  # the stem's conv1a
+    assert wide.drs_net.r_conv2[0].out_channels == 64
+
+
+@pytest.mark.parametrize("preset", ["half", "quarter", "eighth", "eighth-drs-half"])
 def test_every_scale_has_the_input_size_over_its_stride(preset):
     model = IResNet(preset).eval()
     left = torch.rand(1, 3, 128, 192) * 255

@@ -116,3 +116,16 @@ def test_sigterm_saves_a_checkpoint_and_stops(tmp_path, workers, to_group):
     saved = torch.load(checkpoint, weights_only=False)
     assert 2 <= saved["step"] < 100000
     assert [int(r["step"]) for r in read_log(log)][-1] == saved["step"]
+
+
+def test_init_takes_every_tensor_that_fits_and_reports_the_rest(tmp_path, capsys):
+    narrow = IResNet("eighth")
+    torch.save({"model": narrow.state_dict()}, tmp_path / "narrow.pt")
+    state = train([*SMALL, "--preset", "eighth-drs-half", "--steps", "1", "--val-every", "1",
+                   "--init", str(tmp_path / "narrow.pt"), "--checkpoint", str(tmp_path / "w.pt")])
+    assert state["step"] == 1
+    wide = torch.load(tmp_path / "w.pt", weights_only=False)["model"]
+    # One step of Adam moves each weight by about the learning rate (1e-3) at most.
+    stem = "stem.conv1.0.weight"
+    assert (wide[stem] - narrow.state_dict()[stem]).abs().max() < 2e-3
+    assert "tensors left at their initialisation (drs_net." in capsys.readouterr().out

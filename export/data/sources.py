@@ -1,8 +1,10 @@
 """Training sources as torch datasets, and their weighted mix.
 
 A source is named on the command line as `KIND[:PATH][@WEIGHT]`, e.g. `synthetic@3`,
-`photos:/data/my_photos@1` (pairs made from single photos), `unlabelled:/data/my_pairs@1`
-(rectified pairs without ground truth, for the photometric loss),
+`photos:/data/my_photos@1` (pairs made from single photos), `synthetic:runs/corpus` (the
+synthetic world with the image corpus's objects and textures, `export/data/corpus.py`),
+`rendered:runs/scenes` (scenes rendered to disk, `export/data/rendered.py`),
+`unlabelled:/data/my_pairs@1` (rectified pairs without ground truth, for the photometric loss),
 `sceneflow:/data/sceneflow@1`, `kitti2015:/data/kitti15/training`.  Every item is a crop of
 the training size; item i of the mix is a deterministic function of (seed, i).
 """
@@ -17,13 +19,15 @@ from torch.utils.data import Dataset
 from export.data.augment import AugmentConfig, chromatic, random_crop_zoom
 from export.data.kitti import kitti_pairs, read_kitti
 from export.data.middlebury import middlebury_scenes, read_middlebury
+from export.data.corpus_scenes import render_corpus_scene
 from export.data.photo_scenes import render_photo_scene
+from export.data.rendered import RenderedSource
 from export.data.sample import StereoSample
 from export.data.sceneflow import read_sceneflow, sceneflow_pairs
 from export.data.synthetic import (TRAINING_SEED_LIMIT, SceneConfig, render_scene,
                                    validation_scene)
 
-KINDS = ("synthetic", "photos", "unlabelled", "sceneflow", "kitti2015", "kitti2012",
+KINDS = ("synthetic", "photos", "rendered", "unlabelled", "sceneflow", "kitti2015", "kitti2012",
          "middlebury")
 
 
@@ -109,20 +113,29 @@ class PhotoSceneSource:
 
 
 class SyntheticSource:
-    """Scenes of our synthetic world rendered straight at the crop size."""
+    """Scenes of our synthetic world rendered straight at the crop size; with a corpus folder,
+    the corpus's world (`corpus_scenes.py`: more objects, cut-outs, ground planes)."""
 
-    def __init__(self, crop_hw: tuple[int, int], max_disparity_px: float = 192.0):
+    def __init__(self, crop_hw: tuple[int, int], max_disparity_px: float = 192.0,
+                 corpus: str | None = None):
+        self.corpus = corpus
+        objects = dict(min_objects=6, max_objects=16) if corpus else {}
         self.config = SceneConfig(height=crop_hw[0], width=crop_hw[1],
-                                  max_disparity_px=max_disparity_px)
+                                  max_disparity_px=max_disparity_px, **objects)
 
     def sample(self, rng: np.random.Generator) -> StereoSample:
-        return render_scene(int(rng.integers(TRAINING_SEED_LIMIT)), self.config)
+        seed = int(rng.integers(TRAINING_SEED_LIMIT))
+        if self.corpus:
+            return render_corpus_scene(seed, self.config, self.corpus)
+        return render_scene(seed, self.config)
 
 
 def make_source(spec: SourceSpec, crop_hw: tuple[int, int]):
     """The source object for one spec."""
     if spec.kind == "synthetic":
-        return SyntheticSource(crop_hw)
+        return SyntheticSource(crop_hw, corpus=spec.path)
+    if spec.kind == "rendered":
+        return RenderedSource(spec.path, crop_hw)
     if spec.kind == "photos":
         return PhotoSceneSource(crop_hw, spec.path)
     if spec.kind == "unlabelled":
@@ -156,12 +169,17 @@ class MixedStereo(Dataset):
         rng = np.random.default_rng([self.seed, index])
         return int(rng.choice(len(self.sources), p=self.probabilities)), rng
 
-    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+    def sample(self, index: int, augment: bool = True) -> StereoSample:
+        """Item `index` as a StereoSample, with the chromatic augmentation when the mix has
+        one and `augment`."""
         source_index, rng = self.pick(index)
         sample = self.sources[source_index].sample(rng)
-        if self.augment is not None:
+        if self.augment is not None and augment:
             sample = chromatic(sample, rng, self.augment)
-        return sample_to_tensors(sample)
+        return sample
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        return sample_to_tensors(self.sample(index))
 
 
 class SyntheticValidation(Dataset):

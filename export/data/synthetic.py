@@ -95,9 +95,11 @@ def procedural_texture(rng: np.random.Generator, height: int, width: int) -> np.
     return np.clip(grey[:, :, None] * tint[None, None, :], 0.0, 1.0).astype(np.float32)
 
 
-def photo_texture(rng: np.random.Generator, height: int, width: int) -> np.ndarray:
-    """A photograph, randomly scaled, rotated and placed, filling (height, width, 3)."""
-    photos = photo_textures()
+def photo_texture(rng: np.random.Generator, height: int, width: int,
+                  photos: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
+    """A photograph (of `photos`, float32 0..1; default scikit-image's), randomly scaled,
+    rotated and placed, filling (height, width, 3)."""
+    photos = photos or photo_textures()
     photo = photos[int(rng.integers(len(photos)))]
     scale = float(np.exp(rng.uniform(np.log(0.4), np.log(2.5))))
     angle = float(rng.uniform(-30, 30))
@@ -242,13 +244,14 @@ class Layer:
         return self.box
 
     def disparity_bounds(self) -> tuple[float, float]:
-        """Lower and upper bounds of d over the box: sampled every 8 px, widened by 3 px
-        (|grad d| < 0.4, so d moves less than that between samples)."""
+        """Lower and upper bounds of d over the box: sampled every 8 px, widened by what d
+        can move between samples (3 px covers the curvature; the slopes add their share)."""
         y0, y1, x0, x1 = self.bounding_box()
         gy, gx = np.meshgrid(np.append(np.arange(y0, y1, 8), y1 - 1),
                              np.append(np.arange(x0, x1, 8), x1 - 1), indexing="ij")
         d = self.surface.disparity(gx.astype(np.float32), gy.astype(np.float32))
-        return float(d.min()) - 3.0, float(d.max()) + 3.0
+        pad = 3.0 + 8.0 * (abs(self.surface.gx) + abs(self.surface.gy))
+        return float(d.min()) - pad, float(d.max()) + pad
 
 
 def layer_window(layer: Layer, side: str, width: int) -> tuple[slice, slice] | None:
