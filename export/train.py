@@ -27,7 +27,7 @@ from stereo_cli.metrics import endpoint_metrics
 
 # Options a resumed run may change (extend it, decay it, move it to another data mix).
 RESUME_OVERRIDES = ("steps", "lr", "milestones", "data", "curriculum_steps",
-                    "photometric_weight")
+                    "photometric_weight", "bf16")
 PAPER_SCHEDULE = {"lr": 1e-4, "milestones": [20000, 35000, 50000], "steps": 65000}
 
 
@@ -47,6 +47,7 @@ class Recipe:
     refine_iterations: int = 1  # DRS passes in training (the release uses one)
     curriculum_steps: int = 5000  # steps for the loss focus to move from 1/32 to full scale
     photometric_weight: float = 0.0  # self-supervised loss on pairs without ground truth
+    bf16: bool = False  # forward pass under bfloat16 autocast (CPUs with AMX or AVX-512 BF16)
     seed: int = 0
 
 
@@ -55,8 +56,10 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--preset", choices=sorted(PRESETS), default="eighth")
     parser.add_argument("--data", nargs="+", default=None,
                         help="sources KIND[:PATH][@WEIGHT] (default: synthetic); kinds: "
-                             "synthetic, photos (pairs from single photos; PATH: folders of "
-                             "photos, comma-separated), unlabelled (real pairs without ground "
+                             "synthetic (PATH: an image corpus, export/data/corpus.py), photos "
+                             "(pairs from single photos; PATH: folders of photos, "
+                             "comma-separated), rendered (scenes on disk, "
+                             "export/data/rendered.py), unlabelled (real pairs without ground "
                              "truth), sceneflow, kitti2015, kitti2012, middlebury")
     parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=None)
     parser.add_argument("--batch", type=int, default=None, help="per process")
@@ -70,6 +73,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--photometric-weight", type=float, default=None,
                         help="weight of the self-supervised photometric + smoothness loss on "
                              "samples without ground truth (unlabelled:PATH sources)")
+    parser.add_argument("--bf16", action="store_true", default=None,
+                        help="run the forward pass under bfloat16 autocast (losses in float32)")
     parser.add_argument("--minutes", type=float, default=None, help="time budget of this run")
     parser.add_argument("--checkpoint", default="runs/latest.pt", help="where to save")
     parser.add_argument("--resume", default=None,
@@ -108,7 +113,7 @@ def recipe_from_args(args: argparse.Namespace) -> Recipe:
     if args.crop:
         recipe.crop = tuple(args.crop)
     apply_given(recipe, args, ("batch", "lr", "milestones", "steps", "curriculum_steps",
-                               "photometric_weight"))
+                               "photometric_weight", "bf16"))
     if any(side % 64 for side in recipe.crop):
         raise ValueError("--crop H W must be multiples of 64")
     return recipe
@@ -241,7 +246,10 @@ def training_loss(net: torch.nn.Module, batch: dict, device: torch.device, recip
     left, right = (batch[side].to(device, memory_format=torch.channels_last)
                    for side in ("left", "right"))
     disparity = batch["disparity"].to(device)
-    outputs = net(left, right, recipe.refine_iterations)
+    with torch.autocast(device.type, dtype=torch.bfloat16, enabled=recipe.bf16):
+        outputs = net(left, right, recipe.refine_iterations)
+    outputs = {key: [[d.float() for d in scales] if isinstance(scales, list) else scales.float()
+                     for scales in value] for key, value in outputs.items()}
     loss, parts = iresnet_loss(outputs, disparity, step, recipe.curriculum_steps)
     if recipe.photometric_weight:
         unlabelled = ~torch.isfinite(disparity).flatten(1).any(dim=1)

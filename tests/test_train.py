@@ -129,3 +129,19 @@ def test_init_takes_every_tensor_that_fits_and_reports_the_rest(tmp_path, capsys
     stem = "stem.conv1.0.weight"
     assert (wide[stem] - narrow.state_dict()[stem]).abs().max() < 2e-3
     assert "tensors left at their initialisation (drs_net." in capsys.readouterr().out
+
+
+def test_a_bf16_run_learns_in_float32_losses_and_keeps_the_flag_when_resumed(tmp_path):
+    checkpoint = tmp_path / "bf16.pt"
+    state = train([*SMALL, "--steps", "12", "--val-every", "12", "--curriculum-steps", "1",
+                   "--bf16", "--checkpoint", str(checkpoint)])
+    rows = read_log(tmp_path / "bf16.csv")
+    losses = [float(r["loss"]) for r in rows]
+    assert all(math.isfinite(v) for v in losses) and math.isfinite(state["validation"]["epe"])
+    saved = torch.load(checkpoint, weights_only=False)
+    assert saved["recipe"]["bf16"] is True
+    assert all(t.dtype == torch.float32 for t in saved["model"].values())
+    resumed = train(["--resume", str(checkpoint), "--steps", "13", "--checkpoint",
+                     str(checkpoint), "--workers", "0", "--no-progress", "--val-count", "4"])
+    assert resumed["step"] == 13
+    assert torch.load(checkpoint, weights_only=False)["recipe"]["bf16"] is True
