@@ -3,6 +3,9 @@ OpenVINO).
 
     from stereo_cli import predict
     disparity_px = predict("left.png", "right.png")   # (H, W) float32, pixels
+    calib = read_calibration("calib.txt")                 # KITTI, Middlebury, OpenCV, OAK-D
+    depth_m = disparity_to_depth(disparity_px, calib)     # metres, NaN = invalid
+    points_m, colours = point_cloud(disparity_px, left_rgb, calib)
 """
 from __future__ import annotations
 
@@ -10,10 +13,13 @@ import os
 
 import numpy as np
 
+from stereo_cli.calibration import (Calibration, disparity_to_depth, point_cloud,
+                                    read_calibration)
 from stereo_cli.io import read_image_rgb, to_rgb_float
 from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel, cached_model
 
-__all__ = ["predict", "StereoModel"]
+__all__ = ["predict", "StereoModel", "Calibration", "read_calibration", "disparity_to_depth",
+           "point_cloud"]
 
 
 def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None = None,

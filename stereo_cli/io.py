@@ -53,6 +53,13 @@ def to_rgb_float(image: np.ndarray, bgr: bool = False) -> np.ndarray:
     return image[:, :, ::-1].copy() if bgr else image
 
 
+def current_umask() -> int:
+    """The process's umask (read by setting it and putting it back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 @contextmanager
 def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path next to `path`; rename it into place only if the block succeeds."""
@@ -63,6 +70,7 @@ def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
     handle, temporary = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix or ".tmp",
                                          dir=folder)
     os.close(handle)
+    os.chmod(temporary, 0o666 & ~current_umask())  # mkstemp's 0600 would survive the rename
     try:
         yield Path(temporary)
         os.replace(temporary, path)
@@ -156,6 +164,37 @@ def write_rgb_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
 
 
 DISPARITY_FORMATS = ("png", "pfm", "npy")
+DEPTH_SUFFIXES = (".png", ".pfm", ".npy")
+
+
+def encode_depth_png(depth_m: np.ndarray) -> np.ndarray:
+    """(H, W) metres -> uint16 as the KITTI depth benchmark stores depth: round(Z * 256);
+    0 = invalid (NaN, inf, <= 0) or beyond what 16 bits hold (255.99 m)."""
+    z = np.asarray(depth_m, dtype=np.float64)
+    codes = np.rint(np.where(np.isfinite(z) & (z > 0), z, 0.0) * KITTI_SCALE)
+    return np.where((codes >= 1) & (codes <= 65535), codes, 0).astype(np.uint16)
+
+
+def write_depth(path: str | os.PathLike, depth_m: np.ndarray) -> None:
+    """Depth in metres by the suffix of `path`: .png 16-bit (Z * 256, 0 = invalid), .pfm
+    float32 (inf = invalid, as Middlebury's readers expect), .npy float32 (NaN = invalid)."""
+    suffix = Path(path).suffix.lower()
+    if suffix == ".png":
+        with atomic_write(path) as temporary:
+            if not cv2.imwrite(str(temporary), encode_depth_png(depth_m)):
+                raise OSError(f"{path}: could not write PNG")
+    elif suffix == ".pfm":
+        write_pfm(path, np.where(np.isfinite(depth_m), depth_m, np.inf))
+    elif suffix == ".npy":
+        write_npy(path, np.where(np.isfinite(depth_m), depth_m, np.nan))
+    else:
+        raise ValueError(f"{path}: depth goes to .png, .pfm or .npy")
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write bytes to `path`, atomically."""
+    with atomic_write(path) as temporary:
+        Path(temporary).write_bytes(data)
 
 
 def write_disparity(path: str | os.PathLike, disparity_px: np.ndarray, fmt: str) -> None:

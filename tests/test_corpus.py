@@ -10,8 +10,7 @@ from export.data import corpus as corpus_module
 from export.data.corpus import (CorpusError, fit_within, has_alpha_silhouette,
                                 largest_per_folder, package_images, store)
 from export.data.corpus_scenes import bleed_colour, ground_plane, render_corpus_scene
-from export.data.rendered import (RenderedSource, decode_disparity, encode_disparity,
-                                  read_scene, render_set, rendered_indices)
+from export.data.rendered import RenderedSource, read_scene, render_set, rendered_indices
 from export.data.synthetic import SceneConfig
 from tests.test_synthetic import warp_right_by
 
@@ -112,14 +111,6 @@ def test_corpus_scenes_are_exact_and_deterministic(tmp_path):
     assert np.array_equal(again.left, render_corpus_scene(3, config, folder).left)
 
 
-def test_disparity_codes_are_kitti_like():
-    disparity = np.array([[0.0, 1.5, np.nan, 300.0]], np.float32)
-    codes = encode_disparity(disparity)
-    assert codes.tolist() == [[1, 384, 0, 65535]]  # 0 px stays valid (code 1); NaN is 0
-    assert np.allclose(decode_disparity(codes)[0, [1, 3]], [1.5, 65535 / 256])
-    assert np.isnan(decode_disparity(codes)[0, 2])
-
-
 def test_the_rendered_set_resumes_and_reads_back_as_a_source(tmp_path):
     folder = tmp_path / "scenes"
     data = ["synthetic"]
@@ -133,7 +124,8 @@ def test_the_rendered_set_resumes_and_reads_back_as_a_source(tmp_path):
 
     expected = MixedStereo([parse_source("synthetic")], (64, 128), 0, augment=None).sample(2)
     stored = read_scene(folder, 2)
-    assert np.abs(stored.disparity_px - expected.disparity_px).max() <= 0.5 / 256 + 1e-6
+    error = stored.disparity_px - expected.disparity_px  # KITTI codes: floor(d * 256)
+    assert error.max() <= 1e-6 and error.min() >= -1 / 256 - 1e-6
     assert np.abs(stored.left - expected.left).mean() < 3  # JPEG quality 95
     crop = RenderedSource(str(folder), (32, 64)).sample(np.random.default_rng(0))
     assert crop.left.shape == (32, 64, 3) and crop.disparity_px.shape == (32, 64)

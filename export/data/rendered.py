@@ -5,7 +5,7 @@
 
 Scene i is item i of the source mix (deterministic from the seed and i), rendered at --size
 without augmentation and stored as `NNNNNNN_left.jpg`, `_right.jpg` (JPEG quality 95) and
-`_disp.png` (16-bit, disparity x 256, as KITTI stores it; written last, so a scene counts only
+`_disp.png` (KITTI's 16-bit disparity PNG, `stereo_cli.io`; written last, so a scene counts only
 once it is whole).  A second run renders only what is missing: the job can be stopped and
 resumed at any time.  Training reads it as the source `rendered:DIR`, with random zoomed
 crops and the chromatic augmentation on the fly.
@@ -23,8 +23,8 @@ import cv2
 import numpy as np
 
 from export.data.sample import StereoSample
+from stereo_cli.io import decode_kitti_png, encode_kitti_png
 
-DISPARITY_SCALE = 256.0  # stored value = disparity px x 256 (max 255.99 px); 0 = no GT
 JPEG_QUALITY = 95
 
 
@@ -34,17 +34,6 @@ def scene_paths(folder: Path, index: int) -> tuple[Path, Path, Path]:
             stem.with_name(stem.name + "_disp.png"))
 
 
-def encode_disparity(disparity_px: np.ndarray) -> np.ndarray:
-    """px (NaN = no ground truth) -> uint16 x 256, rounded, clamped to 1..65535; 0 = none."""
-    valid = np.isfinite(disparity_px)
-    codes = np.clip(np.rint(np.nan_to_num(disparity_px) * DISPARITY_SCALE), 1, 65535)
-    return np.where(valid, codes, 0).astype(np.uint16)
-
-
-def decode_disparity(codes: np.ndarray) -> np.ndarray:
-    return np.where(codes > 0, codes / DISPARITY_SCALE, np.nan).astype(np.float32)
-
-
 def write_scene(folder: Path, index: int, sample: StereoSample) -> None:
     """Both views and the disparity of one scene; the disparity goes last, atomically."""
     left_path, right_path, disp_path = scene_paths(folder, index)
@@ -52,7 +41,7 @@ def write_scene(folder: Path, index: int, sample: StereoSample) -> None:
         bgr = cv2.cvtColor(np.clip(np.rint(image), 0, 255).astype(np.uint8), cv2.COLOR_RGB2BGR)
         cv2.imwrite(str(path), bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
     temporary = disp_path.with_name(disp_path.stem + ".tmp.png")
-    cv2.imwrite(str(temporary), encode_disparity(sample.disparity_px))
+    cv2.imwrite(str(temporary), encode_kitti_png(sample.disparity_px))
     os.replace(temporary, disp_path)
 
 
@@ -61,7 +50,7 @@ def read_scene(folder: Path, index: int) -> StereoSample:
     left, right = (cv2.cvtColor(cv2.imread(str(p), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
                    .astype(np.float32) for p in (left_path, right_path))
     codes = cv2.imread(str(disp_path), cv2.IMREAD_UNCHANGED)
-    return StereoSample(left, right, decode_disparity(codes))
+    return StereoSample(left, right, decode_kitti_png(codes))
 
 
 def rendered_indices(folder: str | Path) -> list[int]:

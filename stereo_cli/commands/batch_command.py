@@ -8,10 +8,42 @@ from pathlib import Path
 import click
 
 from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.commands.common import (USER_ERRORS, friendly_errors, load_model, model_options,
-                                        one_line)
+from stereo_cli.calibration import Calibration, CalibrationError, read_calibration
+from stereo_cli.commands.common import (USER_ERRORS, calibration_options, explicit_or_none,
+                                        friendly_errors, load_model, model_options, one_line,
+                                        write_geometry)
 from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, write_rgb_png
 from stereo_cli.pairs import Pair, find_pairs
+
+
+class PairCalibrations:
+    """The calibration of each pair: one file for all, a KITTI `calib/` folder matched by
+    frame name (000123_10 -> calib/000123.txt), or --focal/--baseline."""
+
+    def __init__(self, calib_path: str | None, explicit: dict):
+        self.path = Path(calib_path) if calib_path else None
+        self.explicit = explicit
+        self.read: dict[Path, Calibration] = {}
+        if explicit_or_none(**explicit) and self.path:  # checks f and B given together, > 0
+            raise CalibrationError("give --calib or --focal/--baseline, not both")
+        if self.path and not self.path.is_dir():
+            self.file(self.path)  # a bad file stops the command before any pair runs
+
+    def file(self, path: Path) -> Calibration:
+        if path not in self.read:
+            self.read[path] = read_calibration(path)
+        return self.read[path]
+
+    def __call__(self, pair: Pair, width: int, height: int) -> Calibration | None:
+        if self.path is None:
+            return explicit_or_none(width=width, height=height, **self.explicit)
+        if self.path.is_dir():
+            frame = Path(pair.key).name.split("_")[0]
+            calibration = self.file(self.path / f"{frame}.txt")
+        else:
+            calibration = self.file(self.path)
+        calibration.check_size(width, height)
+        return calibration
 
 
 def read_pair(pair: Pair):
@@ -30,17 +62,29 @@ def read_pair(pair: Pair):
               show_default=True)
 @click.option("--no-color", "no_colour", is_flag=True, help="Skip the *_color.png images.")
 @click.option("--overwrite", is_flag=True, help="Redo pairs whose output exists.")
+@click.option("--depth", "write_depth", is_flag=True,
+              help="Also write depth in metres, <name>_depth.png (16-bit Z*256, 0 = invalid); "
+                   "needs a calibration.")
+@click.option("--points", "write_points", is_flag=True,
+              help="Also write a coloured point cloud, <name>.ply; needs a calibration.")
+@calibration_options
 @model_options
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
 @friendly_errors
-def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, iterations, model_path,
-                  precision, runtime, threads, max_disp, lr_check, quiet):
+def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, write_points,
+                  calib_path, focal_px, baseline_m, doffs_px, cx_px, cy_px, max_depth_m,
+                  iterations, model_path, precision, runtime, threads, max_disp, lr_check,
+                  quiet):
     """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
     Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders.
 
     OUT_DIR/<relative path>.png (and _color.png) per pair; existing outputs are skipped;
     a bad pair is reported and skipped, and the exit code is 1 if any failed.
     """
+    calibrations = PairCalibrations(calib_path, dict(
+        focal_px=focal_px, baseline_m=baseline_m, doffs_px=doffs_px, cx_px=cx_px, cy_px=cy_px))
+    if (write_depth or write_points) and not (calib_path or focal_px or baseline_m):
+        raise CalibrationError("--depth and --points need --calib or --focal/--baseline")
     pairs = find_pairs(input_dir)
     if not pairs:
         raise click.ClickException(f"{input_dir}: no stereo pairs found")
@@ -62,6 +106,8 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, iterations, 
             try:
                 if isinstance(images, Exception):
                     raise images
+                height, width = images[0].shape[:2]
+                calibration = calibrations(pair, width, height)
                 disparity = model.predict(*images, max_disp, lr_check)
                 target = output_dir / f"{pair.key}.{fmt}"
                 target.parent.mkdir(parents=True, exist_ok=True)
@@ -69,6 +115,11 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, iterations, 
                 if not no_colour:
                     write_rgb_png(output_dir / f"{pair.key}_color.png",
                                   disparity_to_colour(disparity))
+                if calibration and (write_depth or write_points):
+                    write_geometry(
+                        disparity, images[0], calibration,
+                        output_dir / f"{pair.key}_depth.png" if write_depth else None,
+                        output_dir / f"{pair.key}.ply" if write_points else None, max_depth_m)
             except USER_ERRORS as error:
                 failures.append((pair.key, one_line(error)))
             bar.update(1)

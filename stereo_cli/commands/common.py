@@ -6,15 +6,18 @@ from pathlib import Path
 
 import click
 
+from stereo_cli.calibration import (Calibration, CalibrationError, disparity_to_depth,
+                                    explicit_calibration, ply_bytes, point_cloud)
 from stereo_cli.evaluate import EvaluationError
-from stereo_cli.io import ImageError
+from stereo_cli.io import ImageError, write_bytes, write_depth
 from stereo_cli.kitti import SubmissionError
 from stereo_cli.runtimes import RUNTIMES
 from stereo_cli.session import (DEFAULT_PRECISION, PRECISIONS, InputError, ModelError,
                                 StereoModel)
 
 # Exceptions a user can cause; each becomes one line and exit code 1, never a traceback.
-USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, OSError, ValueError)
+USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, CalibrationError, OSError,
+               ValueError)
 
 
 def model_options(command):
@@ -84,3 +87,53 @@ def format_for(output: Path, fmt: str | None) -> str:
         return fmt
     suffix = output.suffix.lower().lstrip(".")
     return suffix if suffix in ("png", "pfm", "npy") else "png"
+
+
+def calibration_options(command):
+    """--calib, --focal, --baseline, --doffs, --cx, --cy, --max-depth."""
+    options = [
+        click.option("--calib", "calib_path", type=click.Path(), default=None,
+                     help="Calibration of the pair: KITTI calib (P2/P3 or P_rect_02/03), "
+                          "Middlebury calib.txt, OpenCV FileStorage with Q or P1/P2, or the "
+                          "OAK-D JSON; told apart by content."),
+        click.option("--focal", "focal_px", type=float, default=None,
+                     help="Focal length, px (instead of --calib; with --baseline)."),
+        click.option("--baseline", "baseline_m", type=float, default=None,
+                     help="Baseline, metres (instead of --calib; with --focal)."),
+        click.option("--doffs", "doffs_px", type=float, default=0.0, show_default=True,
+                     help="cx_right - cx_left, px (with --focal/--baseline)."),
+        click.option("--cx", "cx_px", type=float, default=None,
+                     help="Principal point x, px (default: image centre)."),
+        click.option("--cy", "cy_px", type=float, default=None,
+                     help="Principal point y, px (default: image centre)."),
+        click.option("--max-depth", "max_depth_m", type=click.FloatRange(min=0, min_open=True),
+                     default=None, help="Leave points farther than this (metres) out of the "
+                                        "point cloud."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def explicit_or_none(focal_px=None, baseline_m=None, doffs_px=0.0, cx_px=None, cy_px=None,
+                     width=0, height=0):
+    """The calibration --focal/--baseline/... describe, or None when neither is given."""
+    if focal_px is None and baseline_m is None:
+        return None
+    if focal_px is None or baseline_m is None:
+        raise CalibrationError("--focal and --baseline go together")
+    return explicit_calibration(focal_px, baseline_m, doffs_px, cx_px, cy_px, width, height)
+
+
+def write_geometry(disparity_px, left_rgb, calibration: Calibration, depth_path, points_path,
+                   max_depth_m) -> list[str]:
+    """Depth and/or point cloud of one pair; returns the paths written."""
+    written = []
+    if depth_path:
+        write_depth(depth_path, disparity_to_depth(disparity_px, calibration))
+        written.append(str(depth_path))
+    if points_path:
+        points, colours = point_cloud(disparity_px, left_rgb, calibration, max_depth_m)
+        write_bytes(points_path, ply_bytes(points, colours))
+        written.append(str(points_path))
+    return written

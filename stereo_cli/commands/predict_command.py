@@ -7,9 +7,12 @@ from pathlib import Path
 import click
 
 from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.commands.common import (colour_path_for, format_for, friendly_errors,
-                                        load_model, model_options)
-from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, write_rgb_png
+from stereo_cli.calibration import CalibrationError, read_calibration
+from stereo_cli.commands.common import (calibration_options, colour_path_for,
+                                        explicit_or_none, format_for, friendly_errors,
+                                        load_model, model_options, write_geometry)
+from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, write_disparity,
+                           write_rgb_png)
 
 
 @click.command("predict")
@@ -23,11 +26,20 @@ from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, wr
 @click.option("--color", "colour_path", type=click.Path(dir_okay=False), default=None,
               help="Colour image path (default: OUTPUT's name + _color.png beside it).")
 @click.option("--no-color", "no_colour", is_flag=True, help="Do not write the colour image.")
+@click.option("--depth", "depth_path", type=click.Path(dir_okay=False), default=None,
+              help="Depth in metres (needs a calibration): .png 16-bit Z*256 (0 = invalid), "
+                   ".pfm float32 (inf = invalid) or .npy float32 (NaN = invalid).")
+@click.option("--points", "points_path", type=click.Path(dir_okay=False), default=None,
+              help="Coloured point cloud, binary PLY, metres in the left camera's frame "
+                   "(needs a calibration).")
+@calibration_options
 @model_options
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
 @friendly_errors
-def predict_command(left, right, output, fmt, colour_path, no_colour, iterations, model_path,
-                    precision, runtime, threads, max_disp, lr_check, quiet):
+def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path, points_path,
+                    calib_path, focal_px, baseline_m, doffs_px, cx_px, cy_px, max_depth_m,
+                    iterations, model_path, precision, runtime, threads, max_disp, lr_check,
+                    quiet):
     """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA).
 
     Writes the disparity (KITTI 16-bit PNG by default) and a colour image with the KITTI
@@ -37,6 +49,18 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, iterations
     output = Path(output) if output else Path(f"{left_path.stem}_disp.{fmt or 'png'}")
     fmt = format_for(output, fmt)
     left_image, right_image = read_image_rgb(left), read_image_rgb(right)
+    height, width = left_image.shape[:2]
+    calibration = read_calibration(calib_path) if calib_path else None
+    explicit = explicit_or_none(focal_px, baseline_m, doffs_px, cx_px, cy_px, width, height)
+    if calibration and explicit:
+        raise CalibrationError("give --calib or --focal/--baseline, not both")
+    calibration = calibration or explicit
+    if (depth_path or points_path) and calibration is None:
+        raise CalibrationError("--depth and --points need --calib FILE or --focal/--baseline")
+    if calibration:
+        calibration.check_size(width, height)
+    if depth_path and Path(depth_path).suffix.lower() not in DEPTH_SUFFIXES:
+        raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
     model = load_model(model_path, iterations, threads, precision, runtime, pairs=1)
     started = time.perf_counter()
     disparity = model.predict(left_image, right_image, max_disp, lr_check)
@@ -47,6 +71,9 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, iterations
         colour = Path(colour_path) if colour_path else colour_path_for(output)
         write_rgb_png(colour, disparity_to_colour(disparity))
         written.append(str(colour))
+    if calibration:
+        written += write_geometry(disparity, left_image, calibration, depth_path, points_path,
+                                  max_depth_m)
     if not quiet:
         height, width = disparity.shape
         click.echo(f"{left_path.name} {width}x{height}  {model.describe()}  "
