@@ -26,7 +26,10 @@ def read_image_rgb(path: str | os.PathLike) -> np.ndarray:
     if not path.is_file():
         raise ImageError(f"{path}: no such file")
     data = np.fromfile(str(path), dtype=np.uint8)
-    image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    try:
+        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+    except cv2.error:  # e.g. a header claiming more pixels than OpenCV's limit allows
+        raise ImageError(f"{path}: not a readable image (corrupt, or too many pixels)") from None
     if image is None:
         raise ImageError(f"{path}: not a readable image")
     return to_rgb_float(image, bgr=True)
@@ -98,10 +101,7 @@ def decode_kitti_png(codes: np.ndarray) -> np.ndarray:
 
 def write_kitti_png(path: str | os.PathLike, disparity_px: np.ndarray) -> None:
     """Write a KITTI 16-bit grey disparity PNG, atomically."""
-    codes = encode_kitti_png(disparity_px)
-    with atomic_write(path) as temporary:
-        if not cv2.imwrite(str(temporary), codes):
-            raise OSError(f"{path}: could not write PNG")
+    write_png(path, encode_kitti_png(disparity_px))
 
 
 def read_kitti_png(path: str | os.PathLike) -> np.ndarray:
@@ -157,10 +157,16 @@ def write_npy(path: str | os.PathLike, disparity_px: np.ndarray) -> None:
 
 
 def write_rgb_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
-    """Write an (H, W, 3) uint8 RGB image, atomically."""
-    with atomic_write(path) as temporary:
-        if not cv2.imwrite(str(temporary), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)):
-            raise OSError(f"{path}: could not write image")
+    """Write an (H, W, 3) uint8 RGB image as PNG, atomically."""
+    write_png(path, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+
+
+def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
+    """Encode `image` (uint8 or uint16; grey or BGR) as PNG whatever the name, atomically."""
+    ok, encoded = cv2.imencode(".png", image)
+    if not ok:
+        raise OSError(f"{path}: could not encode PNG")
+    write_bytes(path, encoded.tobytes())
 
 
 DISPARITY_FORMATS = ("png", "pfm", "npy")
@@ -180,9 +186,7 @@ def write_depth(path: str | os.PathLike, depth_m: np.ndarray) -> None:
     float32 (inf = invalid, as Middlebury's readers expect), .npy float32 (NaN = invalid)."""
     suffix = Path(path).suffix.lower()
     if suffix == ".png":
-        with atomic_write(path) as temporary:
-            if not cv2.imwrite(str(temporary), encode_depth_png(depth_m)):
-                raise OSError(f"{path}: could not write PNG")
+        write_png(path, encode_depth_png(depth_m))
     elif suffix == ".pfm":
         write_pfm(path, np.where(np.isfinite(depth_m), depth_m, np.inf))
     elif suffix == ".npy":

@@ -200,3 +200,37 @@ def test_ctrl_c_in_a_batch_leaves_no_partial_file(tmp_path, monkeypatch):
     written = sorted(p.relative_to(tmp_path / "out").as_posix()
                      for p in (tmp_path / "out").rglob("*") if p.is_file())
     assert written == ["a/desk.png", "a/desk_color.png"]  # the first pair, whole; nothing else
+
+
+@pytest.mark.parametrize("name", ["out.txt", "out.jpg", "out.tiff"])
+def test_unknown_output_suffixes_are_refused_before_anything_runs(tmp_path, name):
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / name])
+    assert result.exit_code == 1 and "ends in .png, .pfm or .npy" in result.output
+    assert len(result.output.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png", "--format", "pfm"])
+    assert result.exit_code == 1 and "--format says pfm" in result.output
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png", "--color",
+                  tmp_path / "c.jpg"])
+    assert result.exit_code == 1 and "is a .png" in result.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def png_claiming(width, height):
+    """A small PNG whose header says width x height (the CRC fixed to match)."""
+    import struct
+    import zlib
+
+    data = bytearray(cv2.imencode(".png", np.zeros((4, 4), np.uint8))[1].tobytes())
+    ihdr = 8 + 8  # signature, then length and type of the IHDR chunk
+    data[ihdr:ihdr + 8] = struct.pack(">II", width, height)
+    crc = zlib.crc32(bytes(data[12:ihdr + 13]))
+    data[ihdr + 13:ihdr + 17] = struct.pack(">I", crc)
+    return bytes(data)
+
+
+def test_a_decompression_bomb_header_is_one_line(tmp_path):
+    bomb = tmp_path / "bomb.png"
+    bomb.write_bytes(png_claiming(60000, 60000))
+    result = run([bomb, bomb, "-o", tmp_path / "d.png"])
+    assert result.exit_code == 1 and "bomb.png: not a readable image" in result.output
+    assert "Traceback" not in result.output and not (tmp_path / "d.png").exists()

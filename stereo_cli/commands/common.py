@@ -82,11 +82,24 @@ def colour_path_for(output: Path) -> Path:
 
 
 def format_for(output: Path, fmt: str | None) -> str:
-    """--format, else the output's suffix, else png."""
-    if fmt:
-        return fmt
+    """The disparity format of `output`: its suffix (.png, .pfm or .npy), which --format, when
+    given, must agree with; --format (else png) for a name without suffix; any other suffix
+    is a user error (OpenCV would pick a lossy writer, or none, by it)."""
     suffix = output.suffix.lower().lstrip(".")
-    return suffix if suffix in ("png", "pfm", "npy") else "png"
+    if not suffix:
+        return fmt or "png"
+    if suffix not in ("png", "pfm", "npy"):
+        raise InputError(f"{output}: a disparity file ends in .png, .pfm or .npy")
+    if fmt and fmt != suffix:
+        raise InputError(f"{output}: the suffix says {suffix}, --format says {fmt}")
+    return suffix
+
+
+def check_colour_path(path: Path) -> Path:
+    """The colour image's path, which must be a .png (8-bit RGB, lossless)."""
+    if path.suffix.lower() != ".png":
+        raise InputError(f"{path}: the colour image is a .png")
+    return path
 
 
 def calibration_options(command):

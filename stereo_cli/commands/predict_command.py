@@ -8,7 +8,7 @@ import click
 
 from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.calibration import CalibrationError, read_calibration
-from stereo_cli.commands.common import (calibration_options, colour_path_for,
+from stereo_cli.commands.common import (calibration_options, check_colour_path, colour_path_for,
                                         explicit_or_none, format_for, friendly_errors,
                                         load_model, model_options, write_geometry)
 from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, write_disparity,
@@ -48,6 +48,8 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path
     left_path = Path(left)
     output = Path(output) if output else Path(f"{left_path.stem}_disp.{fmt or 'png'}")
     fmt = format_for(output, fmt)
+    colour = None if no_colour else \
+        check_colour_path(Path(colour_path) if colour_path else colour_path_for(output))
     left_image, right_image = read_image_rgb(left), read_image_rgb(right)
     height, width = left_image.shape[:2]
     calibration = read_calibration(calib_path) if calib_path else None
@@ -67,8 +69,7 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path
     seconds = time.perf_counter() - started
     write_disparity(output, disparity, fmt)
     written = [str(output)]
-    if not no_colour:
-        colour = Path(colour_path) if colour_path else colour_path_for(output)
+    if colour:
         write_rgb_png(colour, disparity_to_colour(disparity))
         written.append(str(colour))
     if calibration:
