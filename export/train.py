@@ -27,7 +27,7 @@ from stereo_cli.metrics import endpoint_metrics
 
 # Options a resumed run may change (extend it, decay it, move it to another data mix).
 RESUME_OVERRIDES = ("steps", "lr", "milestones", "data", "curriculum_steps",
-                    "photometric_weight", "bf16")
+                    "photometric_weight", "bf16", "crop", "batch")
 PAPER_SCHEDULE = {"lr": 1e-4, "milestones": [20000, 35000, 50000], "steps": 65000}
 
 
@@ -79,8 +79,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--checkpoint", default="runs/latest.pt", help="where to save")
     parser.add_argument("--resume", default=None,
                         help="checkpoint to continue from, with its recipe; --steps, --lr, "
-                             "--milestones, --data, --curriculum-steps and "
-                             "--photometric-weight given here replace the stored ones")
+                             "--milestones, --data, --curriculum-steps, --photometric-weight, "
+                             "--bf16, --crop and --batch given here replace the stored ones")
     parser.add_argument("--init", default=None,
                         help="start from these weights (every tensor whose name and shape "
                              "match) with a fresh optimiser and step count")
@@ -193,8 +193,11 @@ def resolve_recipe(args: argparse.Namespace, resume: dict | None) -> Recipe:
     """The command line's recipe, or a resumed run's own with RESUME_OVERRIDES applied."""
     if not resume:
         return recipe_from_args(args)
-    recipe = Recipe(**{**resume["recipe"], "crop": tuple(resume["recipe"]["crop"])})
-    apply_given(recipe, args, RESUME_OVERRIDES)
+    recipe = Recipe(**resume["recipe"])
+    apply_given(recipe, args, RESUME_OVERRIDES)  # a last stage may train at larger crops
+    recipe.crop = tuple(recipe.crop)
+    if any(side % 64 for side in recipe.crop):
+        raise ValueError("--crop H W must be multiples of 64")
     return recipe
 
 

@@ -68,11 +68,12 @@ def test_resume_may_change_the_schedule_and_the_data_mix(tmp_path):
     assert first["data"] == ["synthetic"]
     state = train(["--no-progress", "--workers", "0", "--val-count", "4", "--steps", "2",
                    "--val-every", "100", "--checkpoint", str(checkpoint), "--resume",
-                   str(checkpoint), "--data", "synthetic@3", "photos@1", "--milestones", "1"])
+                   str(checkpoint), "--data", "synthetic@3", "photos@1", "--milestones", "1",
+                   "--crop", "64", "192"])
     resumed = torch.load(checkpoint, weights_only=False)
     assert state["step"] == 2
     assert resumed["recipe"] == {**first, "steps": 2, "milestones": [1],
-                                 "data": ["synthetic@3", "photos@1"]}
+                                 "data": ["synthetic@3", "photos@1"], "crop": (64, 192)}
     assert resumed["optimizer"]["param_groups"][0]["lr"] == first["lr"] / 2
 
 
