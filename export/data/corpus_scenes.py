@@ -17,11 +17,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from export.data.corpus import corpus_files
+from export.data.corpus import corpus_files, fit_within
 from export.data.sample import StereoSample
-from export.data.synthetic import (Layer, SceneConfig, Surface, finish_sample, photo_texture,
-                                   procedural_texture, random_silhouette, random_surface,
-                                   render_views, scene_range)
+from export.data.synthetic import (Layer, SceneConfig, Surface, background_layer,
+                                   finish_sample, photo_texture, procedural_texture,
+                                   random_silhouette, random_surface, render_views, scene_range)
 
 PHOTO_MAX_SIDE = 768  # px; the corpus keeps 1024, training crops are far smaller
 OBJECT_MAX_SIDE = 320
@@ -48,14 +48,6 @@ def has_texture(rgb: np.ndarray, mask: np.ndarray | None = None) -> bool:
     return values.size > 0 and values.mean() >= MIN_MEAN and values.std() >= MIN_STD
 
 
-def shrink(image: np.ndarray, max_side: int) -> np.ndarray:
-    scale = max_side / max(image.shape[:2])
-    if scale >= 1:
-        return image
-    size = (max(1, round(image.shape[1] * scale)), max(1, round(image.shape[0] * scale)))
-    return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
-
-
 def bleed_colour(rgba: np.ndarray) -> np.ndarray:
     """RGBA with the colour of transparent pixels replaced by their opaque neighbours' (a
     normalised blur), so that sampling across the silhouette never mixes in a stray colour."""
@@ -77,7 +69,7 @@ def load_corpus(folder: str) -> CorpusImages:
     for path in corpus_files(folder, "photos"):
         image = read(path, cv2.IMREAD_COLOR)
         if image is not None:
-            image = shrink(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), PHOTO_MAX_SIDE)
+            image = fit_within(cv2.cvtColor(image, cv2.COLOR_BGR2RGB), PHOTO_MAX_SIDE)
             if has_texture(image):
                 photos.append(image.astype(np.float32) / 255.0)
     for path in corpus_files(folder, "textures"):
@@ -87,7 +79,7 @@ def load_corpus(folder: str) -> CorpusImages:
     for path in corpus_files(folder, "objects"):
         image = read(path, cv2.IMREAD_UNCHANGED)
         if image is not None and image.ndim == 3 and image.shape[2] == 4:
-            rgba = cv2.cvtColor(shrink(image, OBJECT_MAX_SIDE), cv2.COLOR_BGRA2RGBA)
+            rgba = cv2.cvtColor(fit_within(image, OBJECT_MAX_SIDE), cv2.COLOR_BGRA2RGBA)
             cutouts.append(bleed_colour(rgba))
             textured.append(has_texture(rgba[:, :, :3], rgba[:, :, 3] > 127))
     if not (photos and materials and cutouts):
@@ -161,11 +153,8 @@ def render_corpus_scene(seed: int, config: SceneConfig, folder: str) -> StereoSa
     canvas_w = width + margin
     background_low = scene_max * rng.uniform(0.02, 0.25)
     background_top = background_low + scene_max * rng.uniform(0.05, 0.3)
-    everywhere = np.ones((height, canvas_w), np.uint8)
-    layers = [Layer(random_surface(rng, background_low, background_top, height, width,
-                                   width / 2, height / 2),
-                    everywhere, corpus_texture(rng, corpus, height, canvas_w),
-                    box=(0, height, 0, canvas_w))]
+    layers = [background_layer(rng, background_low, background_top, height, width, canvas_w,
+                               lambda r, h, w: corpus_texture(r, corpus, h, w))]
     ground = None
     if rng.random() < GROUND_CHANCE:
         ground, horizon = ground_plane(rng, scene_max * rng.uniform(0.5, 1.0), background_top,

@@ -320,6 +320,15 @@ def scene_range(rng: np.random.Generator, config: SceneConfig) -> tuple[float, i
     return scene_max, int(np.ceil(scene_max * 1.3)) + 4  # right view sees x_l up to x_r + d
 
 
+def background_layer(rng: np.random.Generator, low: float, high: float, height: int,
+                     width: int, canvas_w: int, texture_of) -> Layer:
+    """A surface over the whole canvas with disparity in about [low, high], textured by
+    texture_of(rng, height, canvas_w)."""
+    surface = random_surface(rng, low, high, height, width, width / 2, height / 2)
+    return Layer(surface, np.ones((height, canvas_w), np.uint8),
+                 texture_of(rng, height, canvas_w), box=(0, height, 0, canvas_w))
+
+
 def render_scene(seed: int, config: SceneConfig = SceneConfig()) -> StereoSample:
     """Render one random scene of layered objects, deterministically from `seed`."""
     rng = np.random.default_rng(seed)
@@ -330,10 +339,8 @@ def render_scene(seed: int, config: SceneConfig = SceneConfig()) -> StereoSample
     # rarely sit at infinity) and objects between it and the scene's maximum.
     background_low = scene_max * rng.uniform(0.05, 0.3)
     background_top = background_low + scene_max * rng.uniform(0.05, 0.3)
-    layers = [Layer(random_surface(rng, background_low, background_top, height, width,
-                                   width / 2, height / 2),
-                    np.ones((height, canvas_w), np.uint8), random_texture(rng, height, canvas_w),
-                    box=(0, height, 0, canvas_w))]
+    layers = [background_layer(rng, background_low, background_top, height, width, canvas_w,
+                               random_texture)]
     for _ in range(int(rng.integers(config.min_objects, config.max_objects + 1))):
         mask = random_silhouette(rng, height, canvas_w, (-0.1 * width, canvas_w))
         if not mask.any():
