@@ -4,7 +4,7 @@
                              [--preset eighth] [--threads 2]
 
 Rows: the synthetic world rendered on the fly by one data worker (what training did before
-the rendered set), the rendered set read from disk, and the rendered set with the forward
+the rendered set; with --corpus also the corpus's world), the rendered set read from disk, and the rendered set with the forward
 pass under bfloat16 autocast.  Each row is its own `export.train` process at batch 4, crop
 128x320, timed from its CSV log after 10 warm-up steps.  Run it on a quiet machine.
 """
@@ -45,16 +45,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--rendered", required=True, help="a folder of export.data.rendered")
     parser.add_argument("--corpus", default=None,
-                        help="the corpus, for the on-the-fly row (default: the plain world)")
+                        help="the corpus, for an on-the-fly row of its world")
     parser.add_argument("--steps", type=int, default=60)
     parser.add_argument("--preset", default="eighth")
     parser.add_argument("--threads", type=int, default=2)
     args = parser.parse_args()
-    live = f"synthetic:{args.corpus}" if args.corpus else "synthetic"
-    rows = [(f"{live} rendered on the fly (1 worker)", [live], []),
-            (f"rendered:{args.rendered} from disk (1 worker)", [f"rendered:{args.rendered}"], []),
-            (f"rendered:{args.rendered}, bf16 autocast", [f"rendered:{args.rendered}"],
-             ["--bf16"])]
+    live = ["synthetic"] + ([f"synthetic:{args.corpus}"] if args.corpus else [])
+    rows = [(f"{source} rendered on the fly (1 worker)", [source], []) for source in live]
+    rendered = f"rendered:{args.rendered}"
+    rows += [(f"{rendered} from disk (1 worker)", [rendered], []),
+             (f"{rendered}, bf16 autocast", [rendered], ["--bf16"])]
     print(f"| data ({args.preset}, batch 4, 128x320, {args.threads} threads) | steps/s |")
     print("|---|---|")
     for label, data, extra in rows:

@@ -59,8 +59,15 @@ def rendered_indices(folder: str | Path) -> list[int]:
                   if p.name[:7].isdigit())
 
 
+# Zoom range of the crops: scenes are rendered larger than the crops (256x512 for 128x320),
+# so the paper's 0.82-1.82 would carry them to 1.3x their rendered disparities on average
+# (12 % of pixels above 100 px, 3 % beyond the network's 160 px range, measured on 60 crops);
+# from 0.625, the least zoom that covers the crop's width, the scenes keep their own spread.
+RENDERED_ZOOM = (0.625, 1.25)
+
+
 class RenderedSource:
-    """Scenes rendered to disk by this module, zoom-cropped at random."""
+    """Scenes rendered to disk by this module, zoom-cropped at random (RENDERED_ZOOM)."""
 
     def __init__(self, folder: str, crop_hw: tuple[int, int]):
         self.folder, self.crop_hw = Path(folder), crop_hw
@@ -70,10 +77,11 @@ class RenderedSource:
                                     "python -m export.data.rendered")
 
     def sample(self, rng: np.random.Generator) -> StereoSample:
-        from export.data.augment import random_crop_zoom
+        from export.data.augment import AugmentConfig, random_crop_zoom
 
         index = self.indices[int(rng.integers(len(self.indices)))]
-        return random_crop_zoom(read_scene(self.folder, index), self.crop_hw, rng)
+        return random_crop_zoom(read_scene(self.folder, index), self.crop_hw, rng,
+                                AugmentConfig(zoom=RENDERED_ZOOM))
 
 
 _mix = None  # the worker process's source mix
