@@ -35,14 +35,18 @@ def scene_paths(folder: Path, index: int) -> tuple[Path, Path, Path]:
 
 
 def write_scene(folder: Path, index: int, sample: StereoSample) -> None:
-    """Both views and the disparity of one scene; the disparity goes last, atomically."""
+    """Both views and the disparity of one scene, each file written whole under a temporary
+    name and renamed; the disparity goes last, so a scene counts only once it is complete."""
     left_path, right_path, disp_path = scene_paths(folder, index)
-    for path, image in ((left_path, sample.left), (right_path, sample.right)):
-        bgr = cv2.cvtColor(np.clip(np.rint(image), 0, 255).astype(np.uint8), cv2.COLOR_RGB2BGR)
-        cv2.imwrite(str(path), bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-    temporary = disp_path.with_name(disp_path.stem + ".tmp.png")
-    cv2.imwrite(str(temporary), encode_kitti_png(sample.disparity_px))
-    os.replace(temporary, disp_path)
+    views = [(path, ".jpg", cv2.cvtColor(np.clip(np.rint(image), 0, 255).astype(np.uint8),
+                                          cv2.COLOR_RGB2BGR))
+             for path, image in ((left_path, sample.left), (right_path, sample.right))]
+    for path, suffix, image in [*views, (disp_path, ".png",
+                                         encode_kitti_png(sample.disparity_px))]:
+        params = [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY] if suffix == ".jpg" else []
+        temporary = path.with_name(f".{path.stem}.{os.getpid()}{suffix}")
+        cv2.imwrite(str(temporary), image, params)
+        os.replace(temporary, path)
 
 
 def read_scene(folder: Path, index: int) -> StereoSample:
