@@ -25,10 +25,12 @@ __all__ = ["predict", "StereoModel", "Calibration", "read_calibration", "dispari
 def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None = None,
             threads: int | None = None, max_disp: float | None = None,
             precision: str = DEFAULT_PRECISION, lr_check: bool = False,
-            runtime: str = "auto") -> np.ndarray:
+            runtime: str = "auto", max_memory_gb: float | None = None) -> np.ndarray:
     """Disparity (H, W) float32 px of a rectified pair.
 
     left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255.
+    A pair estimated to need more than max_memory_gb (default: 4 GB, or 3/4 of what is
+    free) runs downscaled, its result scaled back.
     The runtime ('auto': OpenVINO where installed, else onnxruntime) loads the graph once
     per (model, iterations, threads, precision, runtime) and reuses it.
     """
@@ -38,4 +40,5 @@ def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None
         return to_rgb_float(image)
     session = cached_model(str(model) if model else None, iterations, threads, precision,
                            runtime)
-    return session.predict(load(left), load(right), max_disp, lr_check)
+    memory = int(max_memory_gb * 2 ** 30) if max_memory_gb else None
+    return session.predict(load(left), load(right), max_disp, lr_check, memory)

@@ -12,6 +12,7 @@ import numpy as np
 
 from stereo_cli.consistency import left_right_checked
 from stereo_cli.errors import InputError, ModelError
+from stereo_cli.memory import memory_budget, scale_to_fit
 from stereo_cli.runtimes import load_graph
 
 DEFAULT_ITERATIONS = 2
@@ -100,15 +101,28 @@ class StereoModel:
         self.check_pair(left, right)
         return self.graph(to_nchw(left), to_nchw(right))[0, 0]
 
-    def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
-                lr_check: bool = False) -> np.ndarray:
-        """Disparity (H, W) float32 px of a pair.  With max_disp above the network's range,
-        the pair is downscaled so that max_disp fits, and the result scaled back.  With
-        lr_check, the right view is matched too (twice the time) and the left disparities it
-        does not confirm are refilled from the background (`stereo_cli.consistency`)."""
+    def run_scale(self, height: int, width: int, max_disp: float | None = None,
+                  max_memory_bytes: int | None = None) -> float:
+        """The scale a (height, width) pair runs at: below 1 when max_disp is beyond the
+        network's range (so that it fits), or when the pair's estimated peak memory is beyond
+        the budget (`stereo_cli.memory`: --max-memory, else 4 GiB or 3/4 of what is free)."""
         scale = 1.0
         if max_disp and max_disp > self.max_disparity_px:
             scale = self.max_disparity_px / float(max_disp)
+        budget = memory_budget(max_memory_bytes)
+        fits = scale_to_fit(height, width, budget)
+        if min(height, width) * fits < self.min_size:
+            raise InputError(f"a {width}x{height} pair needs more than {budget / 2 ** 30:.1f} "
+                             "GB even downscaled; give --max-memory GB")
+        return min(scale, fits)
+
+    def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
+        """Disparity (H, W) float32 px of a pair, run at `run_scale` (the pair downscaled,
+        the result scaled back).  With lr_check, the right view is matched too (twice the
+        time) and the left disparities it does not confirm are refilled from the background
+        (`stereo_cli.consistency`)."""
+        scale = self.run_scale(*left.shape[:2], max_disp, max_memory_bytes)
 
         def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             return self.predict_at_scale(a, b, scale)

@@ -189,7 +189,7 @@ def test_ctrl_c_in_a_batch_leaves_no_partial_file(tmp_path, monkeypatch):
     make_batch_folder(tmp_path / "in")
     calls = []
 
-    def interrupted(self, left, right, max_disp=None, lr_check=False):
+    def interrupted(self, left, right, max_disp=None, lr_check=False, max_memory_bytes=None):
         calls.append(1)
         if len(calls) == 2:
             raise KeyboardInterrupt

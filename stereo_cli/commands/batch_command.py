@@ -10,8 +10,8 @@ import click
 from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.calibration import Calibration, CalibrationError, read_calibration
 from stereo_cli.commands.common import (USER_ERRORS, calibration_options, explicit_or_none,
-                                        friendly_errors, load_model, model_options, one_line,
-                                        write_geometry)
+                                        friendly_errors, gigabytes, load_model, model_options,
+                                        one_line, write_geometry)
 from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, write_rgb_png
 from stereo_cli.pairs import Pair, find_pairs
 
@@ -74,7 +74,7 @@ def read_pair(pair: Pair):
 def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, write_points,
                   calib_path, focal_px, baseline_m, doffs_px, cx_px, cy_px, max_depth_m,
                   iterations, model_path, precision, runtime, threads, max_disp, lr_check,
-                  quiet):
+                  max_memory_gb, quiet):
     """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
     Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders.
 
@@ -108,7 +108,8 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth,
                     raise images
                 height, width = images[0].shape[:2]
                 calibration = calibrations(pair, width, height)
-                disparity = model.predict(*images, max_disp, lr_check)
+                disparity = model.predict(*images, max_disp, lr_check,
+                                          gigabytes(max_memory_gb))
                 target = output_dir / f"{pair.key}.{fmt}"
                 target.parent.mkdir(parents=True, exist_ok=True)
                 write_disparity(target, disparity, fmt)

@@ -21,7 +21,8 @@ USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, CalibrationE
 
 
 def model_options(command):
-    """--iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check."""
+    """--iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check,
+    --max-memory."""
     options = [
         click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]), default="2",
                      show_default=True, help="DRS-net refinements (iResNet-i1/i2/i3)."),
@@ -42,6 +43,11 @@ def model_options(command):
         click.option("--lr-check", is_flag=True,
                      help="Match the right view too (twice the time) and refill from the "
                           "background the disparities it does not confirm."),
+        click.option("--max-memory", "max_memory_gb", type=click.FloatRange(min=0.25),
+                     default=None,
+                     help="Memory a pair may take, GB; a pair estimated to need more runs "
+                          "downscaled (and its result scaled back).  Default: 4, or 3/4 of "
+                          "the memory available if that is less."),
     ]
     for option in reversed(options):
         command = option(command)
@@ -150,3 +156,8 @@ def write_geometry(disparity_px, left_rgb, calibration: Calibration, depth_path,
         write_bytes(points_path, ply_bytes(points, colours))
         written.append(str(points_path))
     return written
+
+
+def gigabytes(value: float | None) -> int | None:
+    """--max-memory GB -> bytes."""
+    return int(value * 2 ** 30) if value else None

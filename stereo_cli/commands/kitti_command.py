@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from stereo_cli.commands.common import friendly_errors, load_model, model_options
+from stereo_cli.commands.common import friendly_errors, gigabytes, load_model, model_options
 from stereo_cli.io import read_image_rgb
 from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submission, sizes_of,
                               testing_frames, write_submission)
@@ -22,7 +22,7 @@ from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submiss
 @click.option("-q", "--quiet", is_flag=True)
 @friendly_errors
 def kitti_command(testing_dir, output, benchmark, check_zip, iterations, model_path, precision,
-                  runtime, threads, max_disp, lr_check, quiet):
+                  runtime, threads, max_disp, lr_check, max_memory_gb, quiet):
     """Run every _10 pair of a KITTI testing folder and write the zip the server expects:
     2015: disp_0/000000_10.png ... 000199_10.png; 2012: 000000_10.png ... 000194_10.png at
     the root.  Checked before writing: count, names, sizes, 16-bit grey."""
@@ -41,7 +41,7 @@ def kitti_command(testing_dir, output, benchmark, check_zip, iterations, model_p
                            file=click.get_text_stream("stderr")) as bar:
         for frame in bar:
             disparity = model.predict(read_image_rgb(frame.left), read_image_rgb(frame.right),
-                                      max_disp, lr_check)
+                                      max_disp, lr_check, gigabytes(max_memory_gb))
             entries[entry_name(frame, benchmark)] = png_bytes(disparity)
     write_submission(output, entries, benchmark, sizes_of(frames))
     if not quiet:

@@ -10,7 +10,7 @@ from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.calibration import CalibrationError, read_calibration
 from stereo_cli.commands.common import (calibration_options, check_colour_path, colour_path_for,
                                         explicit_or_none, format_for, friendly_errors,
-                                        load_model, model_options, write_geometry)
+                                        gigabytes, load_model, model_options, write_geometry)
 from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, write_disparity,
                            write_rgb_png)
 
@@ -39,7 +39,7 @@ from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, wr
 def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path, points_path,
                     calib_path, focal_px, baseline_m, doffs_px, cx_px, cy_px, max_depth_m,
                     iterations, model_path, precision, runtime, threads, max_disp, lr_check,
-                    quiet):
+                    max_memory_gb, quiet):
     """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA).
 
     Writes the disparity (KITTI 16-bit PNG by default) and a colour image with the KITTI
@@ -65,7 +65,8 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
     model = load_model(model_path, iterations, threads, precision, runtime, pairs=1)
     started = time.perf_counter()
-    disparity = model.predict(left_image, right_image, max_disp, lr_check)
+    disparity = model.predict(left_image, right_image, max_disp, lr_check,
+                              gigabytes(max_memory_gb))
     seconds = time.perf_counter() - started
     write_disparity(output, disparity, fmt)
     written = [str(output)]
@@ -76,6 +77,7 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path
         written += write_geometry(disparity, left_image, calibration, depth_path, points_path,
                                   max_depth_m)
     if not quiet:
-        height, width = disparity.shape
+        scale = model.run_scale(height, width, max_disp, gigabytes(max_memory_gb))
+        scaled = f"  run at {scale:.2f}x (--max-disp, --max-memory)" if scale < 1 else ""
         click.echo(f"{left_path.name} {width}x{height}  {model.describe()}  "
-                   f"{seconds:.2f} s  -> {', '.join(written)}")
+                   f"{seconds:.2f} s{scaled}  -> {', '.join(written)}")
