@@ -111,7 +111,7 @@ class StereoModel:
             scale = self.max_disparity_px / float(max_disp)
         budget = memory_budget(max_memory_bytes)
         fits = scale_to_fit(height, width, budget)
-        if min(height, width) * fits < self.min_size:
+        if fits < 1 and min(height, width) * fits < self.min_size:
             raise InputError(f"a {width}x{height} pair needs more than {budget / 2 ** 30:.1f} "
                              "GB even downscaled; give --max-memory GB")
         return min(scale, fits)
