@@ -138,13 +138,12 @@ def read_oakd(data: dict) -> Calibration:
     """The OAK-D JSON: fx, cx0, cx1, cy, baseline_meters, width, height."""
     try:
         size = (int(data["width"]), int(data["height"])) if "width" in data else None
-        return Calibration(float(data["fx"]), float(data["baseline_meters"]),
-                           float(data["cx0"]), float(data["cy"]),
-                           float(data["cx1"]) - float(data["cx0"]), size, "OAK-D JSON").check()
+        calibration = Calibration(float(data["fx"]), float(data["baseline_meters"]),
+                                  float(data["cx0"]), float(data["cy"]),
+                                  float(data["cx1"]) - float(data["cx0"]), size, "OAK-D JSON")
     except (KeyError, TypeError, ValueError) as error:
-        if isinstance(error, CalibrationError):
-            raise
         raise CalibrationError(f"OAK-D calibration: missing or bad field {error}") from None
+    return calibration.check()
 
 
 def read_opencv(path: Path) -> Calibration | None:

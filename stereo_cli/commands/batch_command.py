@@ -8,42 +8,11 @@ from pathlib import Path
 import click
 
 from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.calibration import Calibration, CalibrationError, read_calibration
-from stereo_cli.commands.common import (USER_ERRORS, calibration_options, explicit_or_none,
+from stereo_cli.commands.common import (USER_ERRORS, Calibrations, calibration_options,
                                         friendly_errors, gigabytes, load_model, model_options,
                                         one_line, write_geometry)
 from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, write_rgb_png
 from stereo_cli.pairs import Pair, find_pairs
-
-
-class PairCalibrations:
-    """The calibration of each pair: one file for all, a KITTI `calib/` folder matched by
-    frame name (000123_10 -> calib/000123.txt), or --focal/--baseline."""
-
-    def __init__(self, calib_path: str | None, explicit: dict):
-        self.path = Path(calib_path) if calib_path else None
-        self.explicit = explicit
-        self.read: dict[Path, Calibration] = {}
-        if explicit_or_none(**explicit) and self.path:  # checks f and B given together, > 0
-            raise CalibrationError("give --calib or --focal/--baseline, not both")
-        if self.path and not self.path.is_dir():
-            self.file(self.path)  # a bad file stops the command before any pair runs
-
-    def file(self, path: Path) -> Calibration:
-        if path not in self.read:
-            self.read[path] = read_calibration(path)
-        return self.read[path]
-
-    def __call__(self, pair: Pair, width: int, height: int) -> Calibration | None:
-        if self.path is None:
-            return explicit_or_none(width=width, height=height, **self.explicit)
-        if self.path.is_dir():
-            frame = Path(pair.key).name.split("_")[0]
-            calibration = self.file(self.path / f"{frame}.txt")
-        else:
-            calibration = self.file(self.path)
-        calibration.check_size(width, height)
-        return calibration
 
 
 def read_pair(pair: Pair):
@@ -81,10 +50,9 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth,
     OUT_DIR/<relative path>.png (and _color.png) per pair; existing outputs are skipped;
     a bad pair is reported and skipped, and the exit code is 1 if any failed.
     """
-    calibrations = PairCalibrations(calib_path, dict(
-        focal_px=focal_px, baseline_m=baseline_m, doffs_px=doffs_px, cx_px=cx_px, cy_px=cy_px))
-    if (write_depth or write_points) and not (calib_path or focal_px or baseline_m):
-        raise CalibrationError("--depth and --points need --calib or --focal/--baseline")
+    calibrations = Calibrations(calib_path, dict(
+        focal_px=focal_px, baseline_m=baseline_m, doffs_px=doffs_px, cx_px=cx_px, cy_px=cy_px),
+        needed=write_depth or write_points)
     pairs = find_pairs(input_dir)
     if not pairs:
         raise click.ClickException(f"{input_dir}: no stereo pairs found")
@@ -107,7 +75,7 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth,
                 if isinstance(images, Exception):
                     raise images
                 height, width = images[0].shape[:2]
-                calibration = calibrations(pair, width, height)
+                calibration = calibrations.for_pair(pair.key, width, height)
                 disparity = model.predict(*images, max_disp, lr_check,
                                           gigabytes(max_memory_gb))
                 target = output_dir / f"{pair.key}.{fmt}"

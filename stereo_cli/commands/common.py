@@ -7,7 +7,8 @@ from pathlib import Path
 import click
 
 from stereo_cli.calibration import (Calibration, CalibrationError, disparity_to_depth,
-                                    explicit_calibration, ply_bytes, point_cloud)
+                                    explicit_calibration, ply_bytes, point_cloud,
+                                    read_calibration)
 from stereo_cli.evaluate import EvaluationError
 from stereo_cli.io import ImageError, write_bytes, write_depth
 from stereo_cli.kitti import SubmissionError
@@ -142,6 +143,41 @@ def explicit_or_none(focal_px=None, baseline_m=None, doffs_px=0.0, cx_px=None, c
     if focal_px is None or baseline_m is None:
         raise CalibrationError("--focal and --baseline go together")
     return explicit_calibration(focal_px, baseline_m, doffs_px, cx_px, cy_px, width, height)
+
+
+class Calibrations:
+    """The calibration of each pair of a command: one file for all, a KITTI `calib/` folder
+    matched by frame name (000123_10 -> calib/000123.txt), or --focal/--baseline.  Bad options
+    or a bad single file stop the command before any pair runs."""
+
+    def __init__(self, calib_path: str | None, explicit: dict, needed: bool = False):
+        self.path = Path(calib_path) if calib_path else None
+        self.explicit = explicit
+        self.read: dict[Path, Calibration] = {}
+        if explicit_or_none(**explicit) and self.path:  # checks f and B given together, > 0
+            raise CalibrationError("give --calib or --focal/--baseline, not both")
+        if needed and not self.path and explicit.get("focal_px") is None:
+            raise CalibrationError("--depth and --points need --calib FILE or --focal/--baseline")
+        if self.path and not self.path.is_dir():
+            self.file(self.path)  # a bad file stops the command before any pair runs
+
+    def file(self, path: Path) -> Calibration:
+        if path not in self.read:
+            self.read[path] = read_calibration(path)
+        return self.read[path]
+
+    def for_pair(self, key: str, width: int, height: int) -> Calibration | None:
+        """The calibration of the pair named `key` (its frame name) of that size; None
+        when the command was given none."""
+        if self.path is None:
+            return explicit_or_none(width=width, height=height, **self.explicit)
+        if self.path.is_dir():
+            frame = Path(key).name.split("_")[0]
+            calibration = self.file(self.path / f"{frame}.txt")
+        else:
+            calibration = self.file(self.path)
+        calibration.check_size(width, height)
+        return calibration
 
 
 def write_geometry(disparity_px, left_rgb, calibration: Calibration, depth_path, points_path,

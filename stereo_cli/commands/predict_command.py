@@ -7,9 +7,9 @@ from pathlib import Path
 import click
 
 from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.calibration import CalibrationError, read_calibration
-from stereo_cli.commands.common import (calibration_options, check_colour_path, colour_path_for,
-                                        explicit_or_none, format_for, friendly_errors,
+from stereo_cli.calibration import CalibrationError
+from stereo_cli.commands.common import (Calibrations, calibration_options, check_colour_path,
+                                        colour_path_for, format_for, friendly_errors,
                                         gigabytes, load_model, model_options, write_geometry)
 from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, write_disparity,
                            write_rgb_png)
@@ -52,15 +52,9 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path
         check_colour_path(Path(colour_path) if colour_path else colour_path_for(output))
     left_image, right_image = read_image_rgb(left), read_image_rgb(right)
     height, width = left_image.shape[:2]
-    calibration = read_calibration(calib_path) if calib_path else None
-    explicit = explicit_or_none(focal_px, baseline_m, doffs_px, cx_px, cy_px, width, height)
-    if calibration and explicit:
-        raise CalibrationError("give --calib or --focal/--baseline, not both")
-    calibration = calibration or explicit
-    if (depth_path or points_path) and calibration is None:
-        raise CalibrationError("--depth and --points need --calib FILE or --focal/--baseline")
-    if calibration:
-        calibration.check_size(width, height)
+    calibration = Calibrations(calib_path, dict(
+        focal_px=focal_px, baseline_m=baseline_m, doffs_px=doffs_px, cx_px=cx_px, cy_px=cy_px),
+        needed=bool(depth_path or points_path)).for_pair(left_path.stem, width, height)
     if depth_path and Path(depth_path).suffix.lower() not in DEPTH_SUFFIXES:
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
     model = load_model(model_path, iterations, threads, precision, runtime, pairs=1)
