@@ -4,7 +4,8 @@
 
 A pinhole camera turned by --yaw (degrees, about the vertical axis) and --pitch (about the
 horizontal one) around the cloud's median point looks at it from 1.6 times its median depth; each point is drawn as a
-2x2-pixel splat, nearest first (a z-buffer).  numpy and OpenCV only.
+2x2-pixel splat, nearest first (a z-buffer).  numpy and OpenCV, and the installed package's
+PLY layout.
 """
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ import argparse
 
 import cv2
 import numpy as np
+
+from stereo_cli.calibration import PLY_VERTEX
 
 
 def read_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
@@ -21,8 +24,7 @@ def read_ply(path: str) -> tuple[np.ndarray, np.ndarray]:
     end = data.index(b"end_header\n") + len(b"end_header\n")
     count = next(int(line.split()[2]) for line in data[:end].decode().splitlines()
                  if line.startswith("element vertex"))
-    record = np.dtype([("xyz", "<f4", 3), ("rgb", "u1", 3)])
-    body = np.frombuffer(data, dtype=record, count=count, offset=end)
+    body = np.frombuffer(data, dtype=PLY_VERTEX, count=count, offset=end)
     return body["xyz"], body["rgb"]
 
 

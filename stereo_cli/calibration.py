@@ -242,14 +242,17 @@ def point_cloud(disparity_px: np.ndarray, left_rgb: np.ndarray, calibration: Cal
     return np.stack([x, y, z], axis=1).astype(np.float32), colours
 
 
+# One vertex of the point clouds we write: x y z float32 (m), red green blue uint8.
+PLY_VERTEX = np.dtype([("xyz", "<f4", 3), ("rgb", "u1", 3)])
+
+
 def ply_bytes(points: np.ndarray, colours: np.ndarray) -> bytes:
     """A binary little-endian PLY: vertex x y z float32, red green blue uint8."""
     header = ("ply\nformat binary_little_endian 1.0\ncomment made by stereo-disp\n"
               f"element vertex {len(points)}\nproperty float x\nproperty float y\n"
               "property float z\nproperty uchar red\nproperty uchar green\n"
               "property uchar blue\nend_header\n").encode("ascii")
-    record = np.dtype([("xyz", "<f4", 3), ("rgb", "u1", 3)])
-    body = np.empty(len(points), dtype=record)
+    body = np.empty(len(points), dtype=PLY_VERTEX)
     body["xyz"], body["rgb"] = points, colours
     return header + body.tobytes()
 
