@@ -13,6 +13,7 @@ from onnx import TensorProto, helper
 from stereo_cli import predict
 from stereo_cli.cli import main
 from stereo_cli.io import read_disparity, read_pfm
+from stereo_cli.manifest import read_records
 from stereo_cli.session import cached_model
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
@@ -199,7 +200,8 @@ def test_ctrl_c_in_a_batch_leaves_no_partial_file(tmp_path, monkeypatch):
     assert result.exit_code == 130 and "interrupted" in result.output
     written = sorted(p.relative_to(tmp_path / "out").as_posix()
                      for p in (tmp_path / "out").rglob("*") if p.is_file())
-    assert written == ["a/desk.png", "a/desk_color.png"]  # the first pair, whole; nothing else
+    assert written == ["a/desk.png", "a/desk_color.png", "manifest.jsonl"]  # the first pair
+    assert [r.pair for r in read_records(tmp_path / "out")] == ["a/desk"]  # whole; nothing else
 
 
 @pytest.mark.parametrize("name", ["out.txt", "out.jpg", "out.tiff"])

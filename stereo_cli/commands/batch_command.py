@@ -1,4 +1,5 @@
-"""`stereo-disp batch INPUT -o OUT_DIR`: every pair in a folder tree, one session."""
+"""`stereo-disp batch INPUT -o OUT_DIR`: every pair in a folder tree, one session; a shard
+of them (`--shard K/N`), or all of them on a Ray cluster (`--ray`)."""
 from __future__ import annotations
 
 import time
@@ -7,20 +8,14 @@ from pathlib import Path
 
 import click
 
-from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.commands.common import (USER_ERRORS, Calibrations, calibration_options,
-                                        friendly_errors, gigabytes, load_model, model_options,
-                                        one_line, write_geometry)
-from stereo_cli.io import DISPARITY_FORMATS, read_image_rgb, write_disparity, write_rgb_png
-from stereo_cli.pairs import Pair, find_pairs
-
-
-def read_pair(pair: Pair):
-    """(left, right) arrays, or the exception that reading raised (reported, not fatal)."""
-    try:
-        return read_image_rgb(pair.left), read_image_rgb(pair.right)
-    except USER_ERRORS as error:
-        return error
+from stereo_cli.batch import BatchOutputs, pairs_to_run, read_pair, run_pair, skipped_record
+from stereo_cli.commands.common import (Calibrations, calibration_options, friendly_errors,
+                                        model_options)
+from stereo_cli.errors import InputError
+from stereo_cli.io import DISPARITY_FORMATS
+from stereo_cli.manifest import Record, append_record, manifest_path
+from stereo_cli.pairs import find_pairs
+from stereo_cli.shards import SHARD_HELP, parse_shard
 
 
 @click.command("batch")
@@ -36,68 +31,86 @@ def read_pair(pair: Pair):
                    "needs a calibration.")
 @click.option("--points", "write_points", is_flag=True,
               help="Also write a coloured point cloud, <name>.ply; needs a calibration.")
+@click.option("--shard", "shard_text", metavar="K/N", default=None, envvar="STEREO_DISP_SHARD",
+              help=SHARD_HELP + "  Also from $STEREO_DISP_SHARD.")
+@click.option("--retry-failed", is_flag=True,
+              help="Run only the pairs that the manifests under OUT_DIR (manifest*.jsonl) "
+                   "record as failed.")
+@click.option("--ray", "ray_address", metavar="[ADDRESS]", is_flag=False, flag_value="local",
+              default=None,
+              help="Run the pairs on Ray workers (pip install stereo-disp[ray]): alone, a "
+                   "local cluster; with ADDRESS (e.g. ray://head:10001, auto), that cluster, "
+                   "whose workers must see INPUT and OUT_DIR at the same paths.")
+@click.option("--ray-workers", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Model replicas (one per worker process) with --ray.")
 @calibration_options
 @model_options
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
 @friendly_errors
 def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, write_points,
-                  calib_path, focal_px, baseline_m, doffs_px, cx_px, cy_px, max_depth_m,
-                  iterations, model_path, precision, runtime, threads, max_disp, lr_check,
-                  max_memory_gb, quiet):
+                  shard_text, retry_failed, ray_address, ray_workers, calib_path, focal_px,
+                  baseline_m, doffs_px, cx_px, cy_px, max_depth_m, model_options, quiet):
     """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
     Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders.
 
     OUT_DIR/<relative path>.png (and _color.png) per pair; existing outputs are skipped;
-    a bad pair is reported and skipped, and the exit code is 1 if any failed.
+    a bad pair is reported and skipped, and the exit code is 1 if any failed.  Each pair's
+    outcome is appended to OUT_DIR/manifest.jsonl (manifest-K-of-N.jsonl for a shard).
     """
     calibrations = Calibrations(calib_path, dict(
         focal_px=focal_px, baseline_m=baseline_m, doffs_px=doffs_px, cx_px=cx_px, cy_px=cy_px),
         needed=write_depth or write_points)
+    shard = parse_shard(shard_text) if shard_text else None
+    outputs = BatchOutputs(Path(output_dir), fmt, not no_colour, write_depth, write_points,
+                           max_depth_m)
+    if retry_failed and not any(outputs.folder.glob("manifest*.jsonl")):
+        raise InputError(f"{output_dir}: no manifest*.jsonl to take failed pairs from")
     pairs = find_pairs(input_dir)
     if not pairs:
         raise click.ClickException(f"{input_dir}: no stereo pairs found")
-    output_dir = Path(output_dir)
-    todo = [p for p in pairs if overwrite or not (output_dir / f"{p.key}.{fmt}").exists()]
-    skipped = len(pairs) - len(todo)
-    model = load_model(model_path, iterations, threads, precision, runtime,
-                       pairs=len(todo)) if todo else None
-    failures: list[tuple[str, str]] = []
+    todo, done = pairs_to_run(pairs, outputs, shard, overwrite, retry_failed)
+    manifest = manifest_path(outputs.folder, shard)
+    for pair in done:
+        append_record(manifest, skipped_record(pair, outputs))
     started = time.perf_counter()
-    with ThreadPoolExecutor(max_workers=1) as reader, click.progressbar(
-            length=len(todo), label="pairs", show_eta=True, show_pos=True,
-            hidden=quiet, file=click.get_text_stream("stderr")) as bar:
+    with click.progressbar(length=len(todo), label="pairs", show_eta=True, show_pos=True,
+                           hidden=quiet, file=click.get_text_stream("stderr")) as bar:
+        if ray_address and todo:
+            from stereo_cli.distributed import run_on_ray
+            records = run_on_ray(todo, model_options, outputs, calibrations, ray_address,
+                                 ray_workers)
+            model = None
+        else:
+            model = model_options.load(pairs=len(todo)) if todo else None
+            records = run_in_process(todo, model, model_options, outputs, calibrations)
+        failures: list[Record] = []
+        for record in records:
+            append_record(manifest, record)
+            if record.status == "failed":
+                failures.append(record)
+            bar.update(1)
+    seconds = time.perf_counter() - started
+    written = len(todo) - len(failures)
+    rate = f", {written / seconds:.2f} pairs/s" if written and seconds > 0 else ""
+    for record in failures:
+        click.echo(f"failed {record.pair}: {record.error}", err=True)
+    mine = f"{len(todo) + len(done)} of {len(pairs)} pairs (shard {shard})" if shard \
+        else f"{len(pairs)} pairs"
+    engine = f"  [{model.describe()}]" if model else \
+        (f"  [Ray, {ray_workers} workers]" if ray_address and todo else "")
+    click.echo(f"{mine}: {written} written, {len(done)} skipped (output exists), "
+               f"{len(failures)} failed{rate}{engine}")
+    if failures:
+        raise SystemExit(1)
+
+
+def run_in_process(todo, model, options, outputs, calibrations):
+    """Records of the pairs run one after another in this process, the next pair read while
+    one runs."""
+    with ThreadPoolExecutor(max_workers=1) as reader:
         pending = reader.submit(read_pair, todo[0]) if todo else None
         for index, pair in enumerate(todo):
             images = pending.result()
-            if index + 1 < len(todo):  # read the next pair while this one runs
+            if index + 1 < len(todo):
                 pending = reader.submit(read_pair, todo[index + 1])
-            try:
-                if isinstance(images, Exception):
-                    raise images
-                height, width = images[0].shape[:2]
-                calibration = calibrations.for_pair(pair.key, width, height)
-                disparity = model.predict(*images, max_disp, lr_check,
-                                          gigabytes(max_memory_gb))
-                target = output_dir / f"{pair.key}.{fmt}"
-                target.parent.mkdir(parents=True, exist_ok=True)
-                write_disparity(target, disparity, fmt)
-                if not no_colour:
-                    write_rgb_png(output_dir / f"{pair.key}_color.png",
-                                  disparity_to_colour(disparity))
-                if calibration and (write_depth or write_points):
-                    write_geometry(
-                        disparity, images[0], calibration,
-                        output_dir / f"{pair.key}_depth.png" if write_depth else None,
-                        output_dir / f"{pair.key}.ply" if write_points else None, max_depth_m)
-            except USER_ERRORS as error:
-                failures.append((pair.key, one_line(error)))
-            bar.update(1)
-    seconds = time.perf_counter() - started
-    done = len(todo) - len(failures)
-    rate = f", {done / seconds:.2f} pairs/s" if done and seconds > 0 else ""
-    for key, reason in failures:
-        click.echo(f"failed {key}: {reason}", err=True)
-    click.echo(f"{len(pairs)} pairs: {done} written, {skipped} skipped (output exists), "
-               f"{len(failures)} failed{rate}" + (f"  [{model.describe()}]" if model else ""))
-    if failures:
-        raise SystemExit(1)
+            yield run_pair(pair, images, model, options, outputs, calibrations)

@@ -14,16 +14,20 @@ from stereo_cli.io import ImageError, write_bytes, write_depth
 from stereo_cli.kitti import SubmissionError
 from stereo_cli.runtimes import RUNTIMES
 from stereo_cli.session import (DEFAULT_PRECISION, PRECISIONS, InputError, ModelError,
-                                StereoModel)
+                                ModelOptions)
 
 # Exceptions a user can cause; each becomes one line and exit code 1, never a traceback.
 USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, CalibrationError, OSError,
                ValueError)
 
 
+MODEL_OPTION_NAMES = ("iterations", "model_path", "precision", "runtime", "threads",
+                      "max_disp", "lr_check", "max_memory_gb")
+
+
 def model_options(command):
-    """--iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check,
-    --max-memory."""
+    """--iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check and
+    --max-memory, given to the command as one `model_options` (session.ModelOptions)."""
     options = [
         click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]), default="2",
                      show_default=True, help="DRS-net refinements (iResNet-i1/i2/i3)."),
@@ -50,16 +54,20 @@ def model_options(command):
                           "downscaled (and its result scaled back).  Default: 4, or 3/4 of "
                           "the memory available if that is less."),
     ]
+
+    @functools.wraps(command)
+    def with_model_options(*args, **kwargs):
+        given = {name: kwargs.pop(name) for name in MODEL_OPTION_NAMES}
+        kwargs["model_options"] = ModelOptions(
+            model_path=given["model_path"], iterations=int(given["iterations"]),
+            threads=given["threads"], precision=given["precision"], runtime=given["runtime"],
+            max_disp=given["max_disp"], lr_check=given["lr_check"],
+            max_memory_bytes=gigabytes(given["max_memory_gb"]))
+        return command(*args, **kwargs)
+
     for option in reversed(options):
-        command = option(command)
-    return command
-
-
-def load_model(model_path: str | None, iterations: str, threads: int | None,
-               precision: str = DEFAULT_PRECISION, runtime: str = "auto",
-               pairs: int | None = None) -> StereoModel:
-    """Load once per command run, which will run `pairs` pairs."""
-    return StereoModel(model_path, int(iterations), threads, precision, runtime, pairs)
+        with_model_options = option(with_model_options)
+    return with_model_options
 
 
 def friendly_errors(command):

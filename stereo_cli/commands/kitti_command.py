@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from stereo_cli.commands.common import friendly_errors, gigabytes, load_model, model_options
+from stereo_cli.commands.common import friendly_errors, model_options
 from stereo_cli.io import read_image_rgb
 from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submission, sizes_of,
                               testing_frames, write_submission)
@@ -21,8 +21,7 @@ from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submiss
 @model_options
 @click.option("-q", "--quiet", is_flag=True)
 @friendly_errors
-def kitti_command(testing_dir, output, benchmark, check_zip, iterations, model_path, precision,
-                  runtime, threads, max_disp, lr_check, max_memory_gb, quiet):
+def kitti_command(testing_dir, output, benchmark, check_zip, model_options, quiet):
     """Run every _10 pair of a KITTI testing folder and write the zip the server expects:
     2015: disp_0/000000_10.png ... 000199_10.png; 2012: 000000_10.png ... 000194_10.png at
     the root.  Checked before writing: count, names, sizes, 16-bit grey."""
@@ -35,13 +34,13 @@ def kitti_command(testing_dir, output, benchmark, check_zip, iterations, model_p
     if not testing_dir or not output:
         raise click.UsageError("give TESTING_DIR and -o submission.zip (or --check ZIP)")
     frames = testing_frames(testing_dir, benchmark)
-    model = load_model(model_path, iterations, threads, precision, runtime, pairs=len(frames))
+    model = model_options.load(pairs=len(frames))
     entries = {}
     with click.progressbar(frames, label="frames", show_eta=True, hidden=quiet,
                            file=click.get_text_stream("stderr")) as bar:
         for frame in bar:
-            disparity = model.predict(read_image_rgb(frame.left), read_image_rgb(frame.right),
-                                      max_disp, lr_check, gigabytes(max_memory_gb))
+            disparity = model_options.predict(model, read_image_rgb(frame.left),
+                                              read_image_rgb(frame.right))
             entries[entry_name(frame, benchmark)] = png_bytes(disparity)
     write_submission(output, entries, benchmark, sizes_of(frames))
     if not quiet:

@@ -10,7 +10,7 @@ from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.calibration import CalibrationError
 from stereo_cli.commands.common import (Calibrations, calibration_options, check_colour_path,
                                         colour_path_for, format_for, friendly_errors,
-                                        gigabytes, load_model, model_options, write_geometry)
+                                        model_options, write_geometry)
 from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, write_disparity,
                            write_rgb_png)
 
@@ -38,8 +38,7 @@ from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, wr
 @friendly_errors
 def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path, points_path,
                     calib_path, focal_px, baseline_m, doffs_px, cx_px, cy_px, max_depth_m,
-                    iterations, model_path, precision, runtime, threads, max_disp, lr_check,
-                    max_memory_gb, quiet):
+                    model_options, quiet):
     """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA).
 
     Writes the disparity (KITTI 16-bit PNG by default) and a colour image with the KITTI
@@ -57,10 +56,9 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path
         needed=bool(depth_path or points_path)).for_pair(left_path.stem, width, height)
     if depth_path and Path(depth_path).suffix.lower() not in DEPTH_SUFFIXES:
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
-    model = load_model(model_path, iterations, threads, precision, runtime, pairs=1)
+    model = model_options.load(pairs=1)
     started = time.perf_counter()
-    disparity = model.predict(left_image, right_image, max_disp, lr_check,
-                              gigabytes(max_memory_gb))
+    disparity = model_options.predict(model, left_image, right_image)
     seconds = time.perf_counter() - started
     write_disparity(output, disparity, fmt)
     written = [str(output)]
@@ -71,7 +69,7 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path
         written += write_geometry(disparity, left_image, calibration, depth_path, points_path,
                                   max_depth_m)
     if not quiet:
-        scale = model.run_scale(height, width, max_disp, gigabytes(max_memory_gb))
+        scale = model_options.run_scale(model, height, width)
         scaled = f"  run at {scale:.2f}x (--max-disp, --max-memory)" if scale < 1 else ""
         click.echo(f"{left_path.name} {width}x{height}  {model.describe()}  "
                    f"{seconds:.2f} s{scaled}  -> {', '.join(written)}")

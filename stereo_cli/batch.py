@@ -1,0 +1,88 @@
+"""One batch run's work, apart from how it is driven (the `batch` command in one process,
+`stereo_cli.distributed` on a Ray cluster): which pairs to run, and one pair from its files to
+its outputs and manifest record."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from stereo_cli.colormap import disparity_to_colour
+from stereo_cli.commands.common import USER_ERRORS, Calibrations, one_line, write_geometry
+from stereo_cli.io import read_image_rgb, write_disparity, write_rgb_png
+from stereo_cli.manifest import Record, failed_pairs
+from stereo_cli.pairs import Pair
+from stereo_cli.session import ModelOptions, StereoModel
+from stereo_cli.shards import Shard
+
+
+@dataclass(frozen=True)
+class BatchOutputs:
+    """What each pair writes under `folder`: <key>.<fmt>, and as asked <key>_color.png,
+    <key>_depth.png and <key>.ply."""
+    folder: Path
+    fmt: str = "png"
+    colour: bool = True
+    depth: bool = False
+    points: bool = False
+    max_depth_m: float | None = None
+
+    def disparity_path(self, key: str) -> Path:
+        return self.folder / f"{key}.{self.fmt}"
+
+
+def pairs_to_run(pairs: list[Pair], outputs: BatchOutputs, shard: Shard | None = None,
+                 overwrite: bool = False, retry_failed: bool = False
+                 ) -> tuple[list[Pair], list[Pair]]:
+    """(to run, skipped because their output exists) among this shard's pairs; with
+    retry_failed, only the pairs whose newest manifest record under the output folder says
+    failed are run."""
+    mine = [p for p in pairs if shard is None or shard.holds(p.key)]
+    if retry_failed:
+        failed = failed_pairs(outputs.folder)
+        mine = [p for p in mine if p.key in failed]
+    todo = [p for p in mine if overwrite or not outputs.disparity_path(p.key).exists()]
+    done = [p for p in mine if p not in todo]
+    return todo, done
+
+
+def read_pair(pair: Pair):
+    """(left, right) arrays, or the exception that reading raised (reported, not fatal)."""
+    try:
+        return read_image_rgb(pair.left), read_image_rgb(pair.right)
+    except USER_ERRORS as error:
+        return error
+
+
+def run_pair(pair: Pair, images, model: StereoModel, options: ModelOptions,
+             outputs: BatchOutputs, calibrations: Calibrations) -> Record:
+    """Run one pair (its images from read_pair) and write its outputs, each file atomically;
+    a failure a user can cause is returned in the record, not raised."""
+    started = time.perf_counter()
+    target = outputs.disparity_path(pair.key)
+    relative = target.relative_to(outputs.folder).as_posix()
+    try:
+        if isinstance(images, Exception):
+            raise images
+        height, width = images[0].shape[:2]
+        calibration = calibrations.for_pair(pair.key, width, height)
+        disparity = options.predict(model, *images)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        write_disparity(target, disparity, outputs.fmt)
+        if outputs.colour:
+            write_rgb_png(outputs.folder / f"{pair.key}_color.png", disparity_to_colour(disparity))
+        if calibration and (outputs.depth or outputs.points):
+            write_geometry(
+                disparity, images[0], calibration,
+                outputs.folder / f"{pair.key}_depth.png" if outputs.depth else None,
+                outputs.folder / f"{pair.key}.ply" if outputs.points else None,
+                outputs.max_depth_m)
+    except USER_ERRORS as error:
+        return Record(pair.key, relative, "failed", time.perf_counter() - started,
+                      one_line(error))
+    return Record(pair.key, relative, "written", time.perf_counter() - started)
+
+
+def skipped_record(pair: Pair, outputs: BatchOutputs) -> Record:
+    path = outputs.disparity_path(pair.key).relative_to(outputs.folder).as_posix()
+    return Record(pair.key, path, "skipped", 0.0)

@@ -1,0 +1,97 @@
+"""The pairs of a batch on a Ray cluster (`stereo-disp batch ... --ray [ADDRESS]`).
+
+Ray Data streams the pairs through a pool of actors, each holding one StereoModel (loaded
+once per worker process) and writing each pair's outputs itself with the atomic writers of
+`stereo_cli.io`; the driver gets one manifest record back per pair.  The workers must see the
+input and output folders at the same paths as the driver (one machine, or a shared file
+system).  Needs the `ray` extra: pip install "stereo-disp[ray]".
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from stereo_cli.batch import BatchOutputs, read_pair, run_pair
+from stereo_cli.commands.common import Calibrations
+from stereo_cli.errors import InputError
+from stereo_cli.manifest import Record
+from stereo_cli.pairs import Pair
+from stereo_cli.session import ModelOptions
+
+RECORD_FIELDS = ("pair", "output", "status", "seconds", "error")
+
+
+class PairWorker:
+    """One Ray actor: a model loaded once, then whole pairs, from files to written outputs."""
+
+    def __init__(self, options: ModelOptions, outputs: BatchOutputs,
+                 calibrations: Calibrations, pairs: int):
+        self.options, self.outputs, self.calibrations = options, outputs, calibrations
+        self.model = options.load(pairs=pairs)
+
+    def __call__(self, batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        records = []
+        for left, right, key in zip(batch["left"], batch["right"], batch["key"]):
+            pair = Pair(left=Path(str(left)), right=Path(str(right)), key=str(key))
+            records.append(run_pair(pair, read_pair(pair), self.model, self.options,
+                                    self.outputs, self.calibrations))
+        columns = {field: [getattr(record, field) for record in records]
+                   for field in RECORD_FIELDS}
+        columns["error"] = [error or "" for error in columns["error"]]  # one dtype: str
+        return {field: np.array(values) for field, values in columns.items()}
+
+
+def quiet_ray() -> None:
+    """Ray's own logs off the user's terminal (they stay in /tmp/ray/session_*/logs)."""
+    import logging
+
+    import ray.data  # configures its loggers on import: quieten them after
+
+    for name in ("ray", "ray.data"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+
+
+def run_on_ray(todo: list[Pair], options: ModelOptions, outputs: BatchOutputs,
+               calibrations: Calibrations, address: str = "local",
+               workers: int = 2) -> Iterator[Record]:
+    """Records of `todo` run by `workers` actors of the cluster at `address` ('local': a
+    cluster of this machine started for the run), as they finish.  Each actor takes
+    --threads CPU threads (default 1) and asks Ray for as many CPUs."""
+    try:
+        import ray
+    except ImportError:
+        raise InputError('--ray needs Ray: pip install "stereo-disp[ray]"') from None
+    threads = options.threads or 1
+    options = ModelOptions(**{**options.__dict__, "threads": threads})
+    started_here = not ray.is_initialized()
+    if started_here:
+        quiet_ray()
+        if address == "local":
+            ray.init(num_cpus=max(os.cpu_count() or 1, workers * threads),
+                     include_dashboard=False, log_to_driver=False,
+                     configure_logging=False)
+        else:
+            ray.init(address=address, log_to_driver=False, configure_logging=False)
+    try:
+        context = ray.data.DataContext.get_current()
+        context.enable_progress_bars = False
+        context.print_on_execution_start = False
+        pairs = ray.data.from_items(
+            [{"left": str(p.left), "right": str(p.right), "key": p.key} for p in todo],
+            override_num_blocks=len(todo))
+        results = pairs.map_batches(
+            PairWorker, batch_size=1, num_cpus=threads,
+            compute=ray.data.ActorPoolStrategy(size=workers),
+            fn_constructor_kwargs=dict(options=options, outputs=outputs,
+                                       calibrations=calibrations,
+                                       pairs=-(-len(todo) // workers)))
+        for row in results.iter_rows():
+            yield Record(pair=str(row["pair"]), output=str(row["output"]),
+                         status=str(row["status"]), seconds=float(row["seconds"]),
+                         error=str(row["error"]) or None)
+    finally:
+        if started_here:
+            ray.shutdown()

@@ -1,0 +1,127 @@
+"""`stereo-disp batch` over many machines: shards, manifests, --retry-failed, Ray workers."""
+import json
+
+import cv2
+import pytest
+
+from stereo_cli.manifest import read_records
+from stereo_cli.shards import shard_of
+from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
+from tests.test_cli import run
+
+SCENES = ("a", "b", "c", "d", "e", "f", "g")
+
+
+def make_scene(root, name, width=96):
+    left, right = cv2.imread(str(SAMPLE_LEFT)), cv2.imread(str(SAMPLE_RIGHT))
+    (root / name).mkdir(parents=True)
+    cv2.imwrite(str(root / name / "desk_left.png"), cv2.resize(left, (width, 72)))
+    cv2.imwrite(str(root / name / "desk_right.png"), cv2.resize(right, (width, 72)))
+
+
+def outputs_of(folder):
+    """relative path -> bytes, of every file but the manifests."""
+    return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and not p.name.startswith("manifest")}
+
+
+@pytest.fixture
+def scenes(tmp_path):
+    for name in SCENES:
+        make_scene(tmp_path / "in", name)
+    return tmp_path / "in"
+
+
+def test_shards_together_write_what_one_run_writes(scenes, tmp_path):
+    whole, sharded = tmp_path / "whole", tmp_path / "sharded"
+    assert run(["batch", scenes, "-o", whole, "-q", "--threads", "1"]).exit_code == 0
+    for k in (1, 2, 3):
+        result = run(["batch", scenes, "-o", sharded, "-q", "--threads", "1", "--shard", f"{k}/3"])
+        assert result.exit_code == 0, result.output
+        mine = sorted(f"{s}/desk" for s in SCENES if shard_of(f"{s}/desk", 3) == k)
+        assert f"{len(mine)} of 7 pairs (shard {k}/3): {len(mine)} written" in result.output
+        lines = (sharded / f"manifest-{k}-of-3.jsonl").read_text().splitlines()
+        assert sorted(json.loads(line)["pair"] for line in lines) == mine
+    assert len(outputs_of(whole)) == 14 and outputs_of(sharded) == outputs_of(whole)
+    written = [r.pair for r in read_records(sharded) if r.status == "written"]
+    assert sorted(written) == [f"{s}/desk" for s in SCENES]  # each pair once, by one shard
+
+
+def test_a_pair_added_later_is_run_by_its_shard_only(scenes, tmp_path):
+    out = tmp_path / "out"
+    for k in (1, 2):
+        run(["batch", scenes, "-o", out, "-q", "--shard", f"{k}/2"])
+    before = {r.pair: r for r in read_records(out)}
+    make_scene(scenes, "h")
+    owner = shard_of("h/desk", 2)
+    for k in (1, 2):
+        result = run(["batch", scenes, "-o", out, "-q", "--shard", f"{k}/2"])
+        assert result.exit_code == 0
+        assert (f"{int(k == owner)} written" in result.output), result.output
+    for k in (1, 2):  # the earlier pairs were skipped by the shard that wrote them
+        lines = (out / f"manifest-{k}-of-2.jsonl").read_text().splitlines()
+        skipped = {json.loads(line)["pair"] for line in lines
+                   if json.loads(line)["status"] == "skipped"}
+        assert skipped == {p for p in before if shard_of(p, 2) == k}
+    assert (out / "h" / "desk.png").is_file()
+
+
+def test_shard_from_slurm_and_from_the_environment(scenes, tmp_path, monkeypatch):
+    monkeypatch.setenv("SLURM_ARRAY_TASK_ID", "2")
+    monkeypatch.setenv("SLURM_ARRAY_TASK_MIN", "1")
+    monkeypatch.setenv("SLURM_ARRAY_TASK_COUNT", "2")
+    result = run(["batch", scenes, "-o", tmp_path / "o1", "-q", "--shard", "slurm"])
+    assert "(shard 2/2)" in result.output and (tmp_path / "o1" / "manifest-2-of-2.jsonl").is_file()
+    monkeypatch.setenv("STEREO_DISP_SHARD", "k8s/2")
+    monkeypatch.setenv("JOB_COMPLETION_INDEX", "0")
+    result = run(["batch", scenes, "-o", tmp_path / "o2", "-q"])
+    assert "(shard 1/2)" in result.output
+    ran = {p.parent.name for p in (tmp_path / "o2").rglob("desk.png")}
+    assert ran == {s for s in SCENES if shard_of(f"{s}/desk", 2) == 1}
+
+
+@pytest.mark.parametrize("shard, message", [("4/3", "1 <= K <= N"), ("x", "K/N, slurm"),
+                                            ("slurm", "SLURM_ARRAY_TASK_ID")])
+def test_a_bad_shard_is_one_line_and_writes_nothing(scenes, tmp_path, shard, message,
+                                                    monkeypatch):
+    monkeypatch.delenv("SLURM_ARRAY_TASK_ID", raising=False)
+    result = run(["batch", scenes, "-o", tmp_path / "out", "--shard", shard])
+    assert result.exit_code == 1 and message in result.output
+    assert len(result.output.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+def test_retry_failed_runs_only_the_failed_pairs(scenes, tmp_path):
+    out = tmp_path / "out"
+    result = run(["batch", scenes, "-o", out, "--retry-failed"])
+    assert result.exit_code == 1 and "no manifest" in result.output
+    (scenes / "a" / "desk_left.png").write_bytes(b"\x89PNG cut short")
+    (scenes / "b" / "desk_right.png").write_bytes(b"")
+    result = run(["batch", scenes, "-o", out, "-q"])
+    assert result.exit_code == 1 and "5 written, 0 skipped (output exists), 2 failed" in result.output
+    (record,) = [r for r in read_records(out) if r.pair == "a/desk"]
+    assert record.status == "failed" and "not a readable image" in record.error
+    make_scene(tmp_path / "fixed", "a")
+    (scenes / "a" / "desk_left.png").write_bytes((tmp_path / "fixed/a/desk_left.png").read_bytes())
+    (out / "c" / "desk.png").unlink()  # missing, but it did not fail: not retried
+    result = run(["batch", scenes, "-o", out, "-q", "--retry-failed"])
+    assert result.exit_code == 1 and "1 written, 0 skipped (output exists), 1 failed" in result.output
+    assert (out / "a" / "desk.png").is_file() and not (out / "c" / "desk.png").exists()
+    result = run(["batch", scenes, "-o", out, "-q", "--retry-failed"])
+    assert "0 written" in result.output and "1 failed" in result.output  # b still broken
+
+
+def test_ray_workers_write_what_one_process_writes(scenes, tmp_path):
+    pytest.importorskip("ray")
+    (scenes / "broken").mkdir()
+    (scenes / "broken" / "x_left.png").write_bytes(b"not an image")
+    (scenes / "broken" / "x_right.png").write_bytes(b"not an image")
+    single, ray_out = tmp_path / "single", tmp_path / "ray"
+    same = ["-q", "--threads", "1", "--runtime", "onnxruntime"]  # bit-identical engines
+    assert run(["batch", scenes, "-o", single, *same]).exit_code == 1
+    result = run(["batch", scenes, "-o", ray_out, *same, "--ray", "--ray-workers", "2"])
+    assert result.exit_code == 1, result.output
+    assert "8 pairs: 7 written, 0 skipped (output exists), 1 failed" in result.output
+    assert "[Ray, 2 workers]" in result.output and "failed broken/x: " in result.output
+    assert len(outputs_of(single)) == 14 and outputs_of(ray_out) == outputs_of(single)
+    statuses = {r.pair: r.status for r in read_records(ray_out)}
+    assert statuses == {r.pair: r.status for r in read_records(single)}
