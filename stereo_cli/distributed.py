@@ -9,6 +9,7 @@ system).  Needs the `ray` extra: pip install "stereo-disp[ray]".
 from __future__ import annotations
 
 import os
+import socket
 from pathlib import Path
 from typing import Iterator
 
@@ -44,6 +45,26 @@ class PairWorker:
         return {field: np.array(values) for field, values in columns.items()}
 
 
+def check_ray(address: str, timeout_s: float = 5.0) -> None:
+    """Ray installed, and something answering at a cluster address (HOST:PORT or
+    ray://HOST:PORT): else one clear error here, instead of Ray's minutes of retries.
+    'auto' and 'local' are left to Ray."""
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        raise InputError('--ray needs Ray: pip install "stereo-disp[ray]"') from None
+    if address in ("auto", "local"):
+        return
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    if not host or not port.isdigit():
+        raise InputError(f"--ray {address}: give HOST:PORT, ray://HOST:PORT or auto")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout_s).close()
+    except OSError as error:
+        raise InputError(f"--ray {address}: no Ray cluster answers there "
+                         f"({error.strerror or error})") from None
+
+
 def quiet_ray() -> None:
     """Ray's own logs off the user's terminal (they stay in /tmp/ray/session_*/logs)."""
     import logging
@@ -60,10 +81,8 @@ def run_on_ray(todo: list[Pair], options: ModelOptions, outputs: BatchOutputs,
     """Records of `todo` run by `workers` actors of the cluster at `address` ('local': a
     cluster of this machine started for the run), as they finish.  Each actor takes
     --threads CPU threads (default 1) and asks Ray for as many CPUs."""
-    try:
-        import ray
-    except ImportError:
-        raise InputError('--ray needs Ray: pip install "stereo-disp[ray]"') from None
+    check_ray(address)
+    import ray
     threads = options.threads or 1
     options = ModelOptions(**{**options.__dict__, "threads": threads})
     started_here = not ray.is_initialized()

@@ -1,5 +1,6 @@
 """`stereo-disp batch` over many machines: shards, manifests, --retry-failed, Ray workers."""
 import json
+import sys
 
 import cv2
 import pytest
@@ -125,3 +126,19 @@ def test_ray_workers_write_what_one_process_writes(scenes, tmp_path):
     assert len(outputs_of(single)) == 14 and outputs_of(ray_out) == outputs_of(single)
     statuses = {r.pair: r.status for r in read_records(ray_out)}
     assert statuses == {r.pair: r.status for r in read_records(single)}
+
+
+@pytest.mark.parametrize("address, message", [
+    ("127.0.0.1:1", "no Ray cluster answers there"), ("nonsense", "give HOST:PORT")])
+def test_a_ray_address_without_a_cluster_is_one_line(scenes, tmp_path, address, message):
+    pytest.importorskip("ray")
+    result = run(["batch", scenes, "-o", tmp_path / "out", "--ray", address])
+    assert result.exit_code == 1 and message in result.output
+    assert len(result.output.strip().splitlines()) == 1 and not (tmp_path / "out").exists()
+
+
+def test_ray_not_installed_is_one_line(scenes, tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
+    result = run(["batch", scenes, "-o", tmp_path / "out", "--ray"])
+    assert result.exit_code == 1 and 'pip install "stereo-disp[ray]"' in result.output
+    assert not (tmp_path / "out").exists()

@@ -69,6 +69,9 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth,
     if not pairs:
         raise click.ClickException(f"{input_dir}: no stereo pairs found")
     todo, done = pairs_to_run(pairs, outputs, shard, overwrite, retry_failed)
+    if ray_address and todo:
+        from stereo_cli.distributed import check_ray, run_on_ray
+        check_ray(ray_address)
     manifest = manifest_path(outputs.folder, shard)
     for pair in done:
         append_record(manifest, skipped_record(pair, outputs))
@@ -76,7 +79,6 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth,
     with click.progressbar(length=len(todo), label="pairs", show_eta=True, show_pos=True,
                            hidden=quiet, file=click.get_text_stream("stderr")) as bar:
         if ray_address and todo:
-            from stereo_cli.distributed import run_on_ray
             records = run_on_ray(todo, model_options, outputs, calibrations, ray_address,
                                  ray_workers)
             model = None
