@@ -112,7 +112,7 @@ def main() -> None:
     print("|---|---|---|---|")
     for op_type, micros, count in by_op_type(times):
         print(f"| {op_type} | {micros / 1e3:.1f} | {100 * micros / total:.1f} % | {count} |")
-    print(f"\n| slowest nodes | operator | ms |")
+    print("\n| slowest nodes | operator | ms |")
     print("|---|---|---|")
     for (name, op_type), micros in sorted(times.items(), key=lambda kv: -kv[1])[:args.top]:
         print(f"| {name} | {op_type} | {micros / 1e3:.2f} |")

@@ -9,7 +9,8 @@ from pathlib import Path
 
 from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.commands.common import USER_ERRORS, Calibrations, one_line, write_geometry
-from stereo_cli.io import read_image_rgb, write_disparity, write_rgb_png
+from stereo_cli.io import (leftover_temporaries, read_image_rgb, write_disparity,
+                           write_rgb_png)
 from stereo_cli.manifest import Record, failed_pairs
 from stereo_cli.pairs import Pair
 from stereo_cli.session import ModelOptions, StereoModel
@@ -29,6 +30,19 @@ class BatchOutputs:
 
     def disparity_path(self, key: str) -> Path:
         return self.folder / f"{key}.{self.fmt}"
+
+    def paths(self, key: str) -> list[Path]:
+        """Every file the pair named `key` may write."""
+        return [self.disparity_path(key), self.folder / f"{key}_color.png",
+                self.folder / f"{key}_depth.png", self.folder / f"{key}.ply"]
+
+
+def remove_leftovers(pairs: list[Pair], outputs: BatchOutputs) -> None:
+    """Delete the temporary files that workers killed in the middle of a write left."""
+    for pair in pairs:
+        for path in outputs.paths(pair.key):
+            for leftover in leftover_temporaries(path):
+                leftover.unlink(missing_ok=True)
 
 
 def pairs_to_run(pairs: list[Pair], outputs: BatchOutputs, shard: Shard | None = None,
@@ -68,7 +82,6 @@ def run_pair(pair: Pair, images, model: StereoModel, options: ModelOptions,
         calibration = calibrations.for_pair(pair.key, width, height)
         disparity = options.predict(model, *images)
         target.parent.mkdir(parents=True, exist_ok=True)
-        write_disparity(target, disparity, outputs.fmt)
         if outputs.colour:
             write_rgb_png(outputs.folder / f"{pair.key}_color.png", disparity_to_colour(disparity))
         if calibration and (outputs.depth or outputs.points):
@@ -77,6 +90,8 @@ def run_pair(pair: Pair, images, model: StereoModel, options: ModelOptions,
                 outputs.folder / f"{pair.key}_depth.png" if outputs.depth else None,
                 outputs.folder / f"{pair.key}.ply" if outputs.points else None,
                 outputs.max_depth_m)
+        # last: a pair counts as done (and is skipped by a rerun) once its disparity exists
+        write_disparity(target, disparity, outputs.fmt)
     except USER_ERRORS as error:
         return Record(pair.key, relative, "failed", time.perf_counter() - started,
                       one_line(error))

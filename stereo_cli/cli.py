@@ -17,6 +17,23 @@ class PairByDefault(click.Group):
             args = ["predict", *args]
         return super().parse_args(ctx, args)
 
+    def main(self, *args, **kwargs):
+        """A usage error is one line too (click would print the usage above it)."""
+        if kwargs.get("standalone_mode", True) is False:
+            return super().main(*args, **kwargs)
+        try:
+            return super().main(*args, standalone_mode=False, **kwargs)
+        except click.UsageError as error:
+            where = error.ctx.command_path if error.ctx else "stereo-disp"
+            click.echo(f"Error: {error.format_message()} (see {where} --help)", err=True)
+            raise SystemExit(error.exit_code) from None
+        except click.ClickException as error:
+            error.show()
+            raise SystemExit(error.exit_code) from None
+        except click.Abort:
+            click.echo("Aborted!", err=True)
+            raise SystemExit(1) from None
+
 
 @click.group(cls=PairByDefault, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="stereo-disp")

@@ -15,7 +15,7 @@ from typing import Iterator
 
 import numpy as np
 
-from stereo_cli.batch import BatchOutputs, read_pair, run_pair
+from stereo_cli.batch import BatchOutputs, read_pair, remove_leftovers, run_pair
 from stereo_cli.commands.common import Calibrations
 from stereo_cli.errors import InputError
 from stereo_cli.manifest import Record
@@ -69,7 +69,7 @@ def quiet_ray() -> None:
     """Ray's own logs off the user's terminal (they stay in /tmp/ray/session_*/logs)."""
     import logging
 
-    import ray.data  # configures its loggers on import: quieten them after
+    import ray.data  # noqa: F401 (configures its loggers on import: quieten them after)
 
     for name in ("ray", "ray.data"):
         logging.getLogger(name).setLevel(logging.ERROR)
@@ -111,6 +111,12 @@ def run_on_ray(todo: list[Pair], options: ModelOptions, outputs: BatchOutputs,
             yield Record(pair=str(row["pair"]), output=str(row["output"]),
                          status=str(row["status"]), seconds=float(row["seconds"]),
                          error=str(row["error"]) or None)
+    except BaseException:  # Ctrl-C, SIGTERM, a worker lost: stop the workers, then tidy up
+        if started_here:
+            ray.shutdown()
+            started_here = False
+        remove_leftovers(todo, outputs)
+        raise
     finally:
         if started_here:
             ray.shutdown()

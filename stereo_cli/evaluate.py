@@ -3,12 +3,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from stereo_cli import metrics
 from stereo_cli.colormap import error_image
-from stereo_cli.io import ImageError, decode_kitti_png, read_disparity, write_rgb_png
+from stereo_cli.io import (decode_image, kitti_codes_to_disparity, read_disparity,
+                           read_file_bytes, write_rgb_png)
 from stereo_cli.kitti import read_submission
 
 BENCHMARKS = ("2015", "2012", "middlebury", "sceneflow")
@@ -27,10 +27,9 @@ def kitti_predictions(pred: Path):
         entries = read_submission(pred)
 
         def load(member):
-            codes = cv2.imdecode(np.frombuffer(entries[member], np.uint8), cv2.IMREAD_UNCHANGED)
-            if codes is None or codes.dtype != np.uint16:
-                raise ImageError(f"{pred}:{member}: not a 16-bit PNG")
-            return decode_kitti_png(codes)
+            name = f"{pred}:{member}"
+            codes = decode_image(np.frombuffer(entries[member], np.uint8), name)
+            return kitti_codes_to_disparity(codes, name)
         return {Path(m).name: (lambda m=m: load(m)) for m in entries}
     if not pred.is_dir():
         raise EvaluationError(f"{pred}: not a folder or zip of predictions")
@@ -60,7 +59,8 @@ def evaluate_kitti(pred: Path, gt: Path, benchmark: str, errors_dir: Path | None
                                   f"{truth['all'].shape[0]}")
         object_map = None
         if benchmark == "2015" and (gt / "obj_map" / name).is_file():
-            object_map = cv2.imread(str(gt / "obj_map" / name), cv2.IMREAD_UNCHANGED)
+            object_map = decode_image(read_file_bytes(gt / "obj_map" / name),
+                                      gt / "obj_map" / name)
         for region in ("noc", "all"):
             if benchmark == "2015":
                 per_image[region].append(metrics.kitti2015_counts(estimate, truth[region],
@@ -114,7 +114,8 @@ def evaluate_middlebury(pred: Path, gt: Path, errors_dir: Path | None) -> dict:
             raise EvaluationError(f"{name}: prediction and GT sizes differ")
         rows["all"].append(metrics.middlebury_metrics(estimate, truth))
         if mask_path is not None:
-            non_occluded = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE) == 255
+            mask = decode_image(read_file_bytes(mask_path), mask_path)
+            non_occluded = (mask if mask.ndim == 2 else mask[:, :, 0]) == 255
             rows["noc"].append(metrics.middlebury_metrics(
                 estimate, np.where(non_occluded, truth, np.nan)))
         if errors_dir is not None:

@@ -13,6 +13,8 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+from stereo_cli.image_header import claimed_size
+
 KITTI_SCALE = 256.0  # a KITTI disparity PNG stores d * 256; 0 = invalid
 
 
@@ -20,19 +22,43 @@ class ImageError(ValueError):
     """An input file that is missing, unreadable or not an image of a usable kind."""
 
 
-def read_image_rgb(path: str | os.PathLike) -> np.ndarray:
-    """Read a PNG/JPEG (8- or 16-bit; grey, RGB or RGBA) as (H, W, 3) float32 RGB in 0..255."""
+# The most pixels an input image may claim: a 50-megapixel pair is read (and run downscaled,
+# stereo_cli/memory.py); a header claiming more is refused before anything is decoded.
+MAX_IMAGE_PIXELS = 100_000_000
+
+
+def read_file_bytes(path: str | os.PathLike) -> np.ndarray:
+    """The bytes of an input file, as uint8; ImageError names what is wrong with the path."""
     path = Path(path)
+    if path.is_dir():
+        raise ImageError(f"{path}: a folder, not an image file")
+    if path.is_symlink() and not path.exists():
+        raise ImageError(f"{path}: a broken symbolic link (or a loop)")
     if not path.is_file():
         raise ImageError(f"{path}: no such file")
-    data = np.fromfile(str(path), dtype=np.uint8)
+    return np.fromfile(str(path), dtype=np.uint8)
+
+
+def decode_image(data: np.ndarray, name: str | os.PathLike) -> np.ndarray:
+    """Encoded image bytes -> the pixels as stored (any depth and channels; EXIF orientation
+    not applied: a rectified view must not be rotated).  The header's claimed size is checked
+    against MAX_IMAGE_PIXELS before the decoder allocates it."""
+    claimed = claimed_size(data[:65536].tobytes())
+    if claimed and claimed[0] * claimed[1] > MAX_IMAGE_PIXELS:
+        raise ImageError(f"{name}: the header claims {claimed[0]}x{claimed[1]} pixels, more "
+                         f"than {MAX_IMAGE_PIXELS // 1_000_000} megapixels")
     try:
         image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     except cv2.error:  # e.g. a header claiming more pixels than OpenCV's limit allows
-        raise ImageError(f"{path}: not a readable image (corrupt, or too many pixels)") from None
+        raise ImageError(f"{name}: not a readable image (corrupt, or too many pixels)") from None
     if image is None:
-        raise ImageError(f"{path}: not a readable image")
-    return to_rgb_float(image, bgr=True)
+        raise ImageError(f"{name}: not a readable image")
+    return image
+
+
+def read_image_rgb(path: str | os.PathLike) -> np.ndarray:
+    """Read a PNG/JPEG (8- or 16-bit; grey, RGB or RGBA) as (H, W, 3) float32 RGB in 0..255."""
+    return to_rgb_float(decode_image(read_file_bytes(path), path), bgr=True)
 
 
 def to_rgb_float(image: np.ndarray, bgr: bool = False) -> np.ndarray:
@@ -70,16 +96,34 @@ def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
         raise OSError(f"{folder}: output folder does not exist")
-    handle, temporary = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix or ".tmp",
-                                         dir=folder)
+    try:
+        handle, temporary = tempfile.mkstemp(prefix=temporary_prefix(path),
+                                             suffix=path.suffix or ".tmp", dir=folder)
+    except OSError as error:  # read-only, full, not ours: named by the file the user asked for
+        raise OSError(error.errno, error.strerror, str(path)) from None
     os.close(handle)
     os.chmod(temporary, 0o666 & ~current_umask())  # mkstemp's 0600 would survive the rename
     try:
         yield Path(temporary)
         os.replace(temporary, path)
+    except OSError as error:  # e.g. the disk filled up while writing
+        raise OSError(error.errno, error.strerror, str(path)) from None
     finally:
         if os.path.exists(temporary):
             os.remove(temporary)
+
+
+def temporary_prefix(path: Path) -> str:
+    return f".{path.stem}."
+
+
+def leftover_temporaries(path: str | os.PathLike) -> list[Path]:
+    """Temporary files of `path` that a killed writer left (a process killed by SIGKILL
+    runs no cleanup): atomic_write's '.NAME.*' beside it."""
+    path = Path(path)
+    if not path.parent.is_dir():
+        return []
+    return [p for p in path.parent.glob(temporary_prefix(path) + "*") if p.is_file()]
 
 
 def encode_kitti_png(disparity_px: np.ndarray) -> np.ndarray:
@@ -106,11 +150,13 @@ def write_kitti_png(path: str | os.PathLike, disparity_px: np.ndarray) -> None:
 
 def read_kitti_png(path: str | os.PathLike) -> np.ndarray:
     """Read a KITTI disparity PNG -> (H, W) float32 px, NaN = invalid."""
-    codes = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if codes is None:
-        raise ImageError(f"{path}: not a readable PNG")
+    return kitti_codes_to_disparity(decode_image(read_file_bytes(path), path), path)
+
+
+def kitti_codes_to_disparity(codes: np.ndarray, name: str | os.PathLike) -> np.ndarray:
+    """Decoded pixels of a KITTI disparity PNG -> (H, W) float32 px, NaN = invalid."""
     if codes.dtype != np.uint16 or codes.ndim != 2:
-        raise ImageError(f"{path}: not a 16-bit grey KITTI disparity PNG")
+        raise ImageError(f"{name}: not a 16-bit grey KITTI disparity PNG")
     return decode_kitti_png(codes)
 
 

@@ -2,13 +2,15 @@
 from __future__ import annotations
 
 import zipfile
+import zlib
 from dataclasses import dataclass
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import cv2
 import numpy as np
 
-from stereo_cli.io import atomic_write, encode_kitti_png
+from stereo_cli.io import (ImageError, atomic_write, decode_image, encode_kitti_png,
+                           read_file_bytes)
 
 # benchmark -> (frame count, folder inside the zip, candidate (left, right) image folders)
 BENCHMARKS = {
@@ -36,9 +38,10 @@ def expected_names(benchmark: str) -> list[str]:
 
 def image_size(path: Path) -> tuple[int, int]:
     """(width, height) of an image file."""
-    image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None:
-        raise SubmissionError(f"{path}: not a readable image")
+    try:
+        image = decode_image(read_file_bytes(path), path)
+    except ImageError as error:
+        raise SubmissionError(str(error)) from None
     return image.shape[1], image.shape[0]
 
 
@@ -86,9 +89,10 @@ def check_entries(entries: dict[str, bytes], benchmark: str,
     if extra:
         raise SubmissionError(f"unexpected entries in the submission (first: {extra[0]})")
     for member in wanted:
-        image = cv2.imdecode(np.frombuffer(entries[member], np.uint8), cv2.IMREAD_UNCHANGED)
-        if image is None:
-            raise SubmissionError(f"{member}: not a PNG")
+        try:
+            image = decode_image(np.frombuffer(entries[member], np.uint8), member)
+        except ImageError:
+            raise SubmissionError(f"{member}: not a PNG") from None
         if image.dtype != np.uint16 or image.ndim != 2:
             raise SubmissionError(f"{member}: must be 16-bit greyscale, is "
                                   f"{image.dtype} with {1 if image.ndim == 2 else image.shape[2]}"
@@ -109,13 +113,48 @@ def write_submission(path: str | Path, entries: dict[str, bytes], benchmark: str
                 archive.writestr(member, entries[member])
 
 
+# A submission holds at most a few hundred PNGs of well under a megabyte each.
+MAX_ENTRIES = 10_000
+MAX_ENTRY_BYTES = 64 * 2 ** 20
+
+
 def read_submission(path: str | Path) -> dict[str, bytes]:
-    """Zip member name -> bytes (folders left out)."""
+    """Zip member name -> bytes (folders left out).  SubmissionError for a damaged or
+    encrypted zip, an entry whose name leaves the archive's root (zip slip: '../x.png',
+    '/x.png'), a name given twice, or sizes no submission has (a zip bomb)."""
     try:
         with zipfile.ZipFile(path) as archive:
-            return {i.filename: archive.read(i) for i in archive.infolist() if not i.is_dir()}
-    except (zipfile.BadZipFile, OSError) as error:
-        raise SubmissionError(f"{path}: not a readable zip ({error})") from None
+            members = [i for i in archive.infolist() if not i.is_dir()]
+            check_members(members)
+            return {i.filename: archive.read(i) for i in members}
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError,
+            NotImplementedError, RuntimeError, ValueError) as error:
+        if isinstance(error, SubmissionError):
+            raise
+        raise SubmissionError(f"{path}: not a readable zip ({one_line_reason(error)})") from None
+
+
+def check_members(members: list[zipfile.ZipInfo]) -> None:
+    if len(members) > MAX_ENTRIES:
+        raise SubmissionError(f"{len(members)} entries: no submission has more than "
+                              f"{MAX_ENTRIES}")
+    seen = set()
+    for info in members:
+        name = info.filename
+        parts = PurePosixPath(name.replace("\\", "/")).parts
+        if name.startswith(("/", "\\")) or ".." in parts or (parts and ":" in parts[0]):
+            raise SubmissionError(f"{name}: an entry outside the archive's root")
+        if name in seen:
+            raise SubmissionError(f"{name}: two entries of that name")
+        seen.add(name)
+        if info.file_size > MAX_ENTRY_BYTES:
+            raise SubmissionError(f"{name}: {info.file_size} bytes uncompressed, more than a "
+                                  "disparity PNG can be")
+
+
+def one_line_reason(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return text[0] if text else type(error).__name__
 
 
 def entry_name(frame: Frame, benchmark: str) -> str:

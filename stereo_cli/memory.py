@@ -9,7 +9,6 @@ pair run downscaled (the model card's memory section has the numbers).
 from __future__ import annotations
 
 import math
-import os
 
 RUN_BYTES_PER_PIXEL = 320  # per pixel the network runs at
 INPUT_BYTES_PER_PIXEL = 140  # per pixel of the pair as given

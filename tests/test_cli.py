@@ -234,5 +234,5 @@ def test_a_decompression_bomb_header_is_one_line(tmp_path):
     bomb = tmp_path / "bomb.png"
     bomb.write_bytes(png_claiming(60000, 60000))
     result = run([bomb, bomb, "-o", tmp_path / "d.png"])
-    assert result.exit_code == 1 and "bomb.png: not a readable image" in result.output
+    assert result.exit_code == 1 and "bomb.png: the header claims 60000x60000" in result.output
     assert "Traceback" not in result.output and not (tmp_path / "d.png").exists()

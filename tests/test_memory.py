@@ -1,6 +1,4 @@
 """The memory model and the downscale it asks for."""
-import numpy as np
-import pytest
 
 from stereo_cli.memory import (BASE_BYTES, INPUT_BYTES_PER_PIXEL, RUN_BYTES_PER_PIXEL,
                                estimated_bytes, memory_budget, scale_to_fit)
@@ -53,7 +51,7 @@ def test_a_pair_that_cannot_fit_at_all_is_one_line(tmp_path):
     from click.testing import CliRunner
 
     from stereo_cli.cli import main
-    from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
+    from tests.conftest import SAMPLE_LEFT
 
     import cv2
     big = cv2.resize(cv2.imread(str(SAMPLE_LEFT)), (3200, 2400))

@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import functools
+import signal
+import threading
 from pathlib import Path
 
 import click
@@ -9,7 +11,6 @@ import click
 from stereo_cli.calibration import (Calibration, CalibrationError, disparity_to_depth,
                                     explicit_calibration, ply_bytes, point_cloud,
                                     read_calibration)
-from stereo_cli.evaluate import EvaluationError
 from stereo_cli.io import ImageError, write_bytes, write_depth
 from stereo_cli.kitti import SubmissionError
 from stereo_cli.runtimes import RUNTIMES
@@ -70,17 +71,35 @@ def model_options(command):
     return with_model_options
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is (as Ctrl-C raises KeyboardInterrupt), so that
+    the writers' cleanups run and no temporary file is left."""
+
+
+def raise_terminated(signum, frame):
+    raise Terminated()
+
+
 def friendly_errors(command):
-    """Turn the errors a user can cause into click's one-line 'Error: ...' and exit 1."""
+    """Turn the errors a user can cause into click's one-line 'Error: ...' and exit 1;
+    Ctrl-C and SIGTERM into one line and exit 130 / 143, with no partial file left."""
     @functools.wraps(command)
     def wrapper(*args, **kwargs):
+        in_main_thread = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGTERM, raise_terminated) if in_main_thread else None
         try:
             return command(*args, **kwargs)
         except USER_ERRORS as error:
             raise click.ClickException(one_line(error)) from None
+        except Terminated:
+            click.echo("terminated; no partial file was left", err=True)
+            raise SystemExit(128 + signal.SIGTERM) from None
         except KeyboardInterrupt:
             click.echo("interrupted; no partial file was left", err=True)
-            raise SystemExit(130) from None
+            raise SystemExit(128 + signal.SIGINT) from None
+        finally:
+            if in_main_thread:
+                signal.signal(signal.SIGTERM, previous)
     return wrapper
 
 
