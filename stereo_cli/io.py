@@ -5,7 +5,9 @@ Every writer goes through `atomic_write`, so an interrupted run never leaves hal
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
+import threading
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
@@ -48,12 +50,37 @@ def decode_image(data: np.ndarray, name: str | os.PathLike) -> np.ndarray:
         raise ImageError(f"{name}: the header claims {claimed[0]}x{claimed[1]} pixels, more "
                          f"than {MAX_IMAGE_PIXELS // 1_000_000} megapixels")
     try:
-        image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+        with decoder_messages_silenced():
+            image = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
     except cv2.error:  # e.g. a header claiming more pixels than OpenCV's limit allows
         raise ImageError(f"{name}: not a readable image (corrupt, or too many pixels)") from None
     if image is None:
         raise ImageError(f"{name}: not a readable image")
     return image
+
+
+_STDERR_LOCK = threading.Lock()
+
+
+@contextmanager
+def decoder_messages_silenced() -> Iterator[None]:
+    """libpng and libjpeg print their warnings and errors on stderr themselves ("libpng
+    error: PNG input buffer is incomplete"); the failure is ours to report, in one line."""
+    with _STDERR_LOCK:
+        sys.stderr.flush()
+        try:
+            saved = os.dup(2)
+        except OSError:  # no stderr at all
+            yield
+            return
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, 2)
+        os.close(null)
+        try:
+            yield
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
 
 
 def read_image_rgb(path: str | os.PathLike) -> np.ndarray:
