@@ -205,21 +205,36 @@ def write_pfm(path: str | os.PathLike, image: np.ndarray) -> None:
 def read_pfm(path: str | os.PathLike) -> np.ndarray:
     """Read a PFM -> (H, W) or (H, W, 3) float32, top row first, inf kept as inf."""
     with open(path, "rb") as handle:
-        header = handle.readline().strip()
+        header = handle.readline(16).strip()
         if header not in (b"Pf", b"PF"):
             raise ImageError(f"{path}: not a PFM file")
-        dims = handle.readline().split()
-        while len(dims) < 2:  # width and height may be split over lines
-            dims += handle.readline().split()
-        width, height = int(dims[0]), int(dims[1])
-        scale = float(handle.readline().strip())
-        dtype = "<f4" if scale < 0 else ">f4"
+        words = pfm_header_words(handle, 3)  # width, height and scale, over one or more lines
+        try:
+            width, height, scale = int(words[0]), int(words[1]), float(words[2])
+        except (IndexError, ValueError):
+            raise ImageError(f"{path}: a PFM header needs width, height and scale") from None
+        if width < 1 or height < 1 or not np.isfinite(scale) or scale == 0:
+            raise ImageError(f"{path}: a PFM of {width}x{height}, scale {scale}")
         channels = 1 if header == b"Pf" else 3
+        if width * height * channels > 4 * MAX_IMAGE_PIXELS:
+            raise ImageError(f"{path}: the header claims {width}x{height} pixels")
+        dtype = "<f4" if scale < 0 else ">f4"
         data = np.frombuffer(handle.read(width * height * channels * 4), dtype=dtype)
     if data.size != width * height * channels:
         raise ImageError(f"{path}: truncated PFM")
     shape = (height, width) if channels == 1 else (height, width, 3)
     return data.reshape(shape)[::-1].astype(np.float32)
+
+
+def pfm_header_words(handle, count: int) -> list[bytes]:
+    """The next `count` whitespace-separated words (fewer at the end of the file)."""
+    words: list[bytes] = []
+    while len(words) < count:
+        line = handle.readline(256)
+        if not line:
+            break
+        words += line.split()
+    return words[:count]
 
 
 def write_npy(path: str | os.PathLike, disparity_px: np.ndarray) -> None:
@@ -282,6 +297,20 @@ def write_disparity(path: str | os.PathLike, disparity_px: np.ndarray, fmt: str)
     writers[fmt](path, disparity_px)
 
 
+def read_npy(path: Path) -> np.ndarray:
+    """A numeric .npy array as float32 (no pickles: a .npy may come from anyone)."""
+    try:
+        data = np.load(path, allow_pickle=False)
+    except Exception as error:  # noqa: BLE001 - a damaged header raises a dozen kinds (the
+        # fuzz run met ValueError, EOFError, SyntaxError, tokenize.TokenError...): all one line
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise ImageError(f"{path}: not a readable .npy ({reason})") from None
+    if not isinstance(data, np.ndarray) or not (np.issubdtype(data.dtype, np.number)
+                                                 or data.dtype == bool):
+        raise ImageError(f"{path}: a .npy of {getattr(data, 'dtype', type(data))}, not numbers")
+    return data.astype(np.float32)
+
+
 def read_disparity(path: str | os.PathLike) -> np.ndarray:
     """Read a disparity file by its suffix -> (H, W) float32 px, NaN = invalid.
 
@@ -296,10 +325,7 @@ def read_disparity(path: str | os.PathLike) -> np.ndarray:
     if suffix == ".pfm":
         data = read_pfm(path)
     elif suffix == ".npy":
-        try:
-            data = np.load(path, allow_pickle=False).astype(np.float32)
-        except ValueError as error:
-            raise ImageError(f"{path}: not a readable .npy ({error})") from None
+        data = read_npy(path)
     else:
         raise ImageError(f"{path}: unknown disparity file type (use .png, .pfm or .npy)")
     if data.ndim != 2:

@@ -447,7 +447,9 @@ def test_a_signal_in_the_middle_of_a_batch(tmp_path, sent, exit_code, word):
     assert f"{len(names) - len(done)} written, {len(done)} skipped" in again.stdout
 
 
-def test_sigterm_in_the_middle_of_a_kitti_submission(tmp_path):
+@pytest.mark.parametrize("sent, exit_code, word", [(signal.SIGINT, 130, "interrupted"),
+                                                    (signal.SIGTERM, 143, "terminated")])
+def test_a_signal_in_the_middle_of_a_kitti_submission(tmp_path, sent, exit_code, word):
     testing = fake_testing_tree(tmp_path / "testing", "2015")
     for image in (testing / "image_2").glob("*.png"):  # frames big enough to take a while
         big = cv2.resize(cv2.imread(str(image)), (320, 160))
@@ -460,8 +462,8 @@ def test_sigterm_in_the_middle_of_a_kitti_submission(tmp_path):
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(2.0)
     assert process.poll() is None, "finished before the signal: make the frames bigger"
-    process.send_signal(signal.SIGTERM)
+    process.send_signal(sent)
     _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 143
-    assert stderr.strip().splitlines() == ["terminated; no partial file was left"]
+    assert process.returncode == exit_code
+    assert stderr.strip().splitlines() == [f"{word}; no partial file was left"]
     assert files_under(out) == []
