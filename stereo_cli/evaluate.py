@@ -1,7 +1,7 @@
 """Matching predictions with ground truth on disk, and scoring them per benchmark."""
 from __future__ import annotations
 
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 
 import numpy as np
 
@@ -30,7 +30,13 @@ def kitti_predictions(pred: Path):
             name = f"{pred}:{member}"
             codes = decode_image(np.frombuffer(entries[member], np.uint8), name)
             return kitti_codes_to_disparity(codes, name)
-        return {Path(m).name: (lambda m=m: load(m)) for m in entries}
+        by_name: dict[str, str] = {}
+        for member in entries:
+            name = PurePosixPath(member).name
+            if name in by_name:  # which one to score would be a guess
+                raise EvaluationError(f"{pred}: {by_name[name]} and {member} are both {name}")
+            by_name[name] = member
+        return {name: (lambda m=member: load(m)) for name, member in by_name.items()}
     if not pred.is_dir():
         raise EvaluationError(f"{pred}: not a folder or zip of predictions")
     folder = pred / "disp_0" if (pred / "disp_0").is_dir() else pred

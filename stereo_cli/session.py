@@ -17,6 +17,9 @@ from stereo_cli.memory import memory_budget, scale_to_fit
 from stereo_cli.runtimes import load_graph
 
 DEFAULT_ITERATIONS = 2
+# The metadata every graph of export/onnx_export.py carries.
+OUR_METADATA = {"stereo_disp.format", "stereo_disp.preset", "stereo_disp.iterations",
+                "stereo_disp.max_disparity_px"}
 DEFAULT_PRESET = "eighth"  # the preset of the graphs shipped in models/
 PRECISIONS = ("fp32", "int8")
 # int8 becomes the default only when bench/accuracy.py shows it within 0.05 px EPE of fp32.
@@ -54,7 +57,7 @@ class StereoModel:
             raise ModelError(f"{self.path}: no such model file")
         self.graph = load_graph(self.path, runtime, threads, pairs)
         self.metadata = self.graph.metadata
-        if "stereo_disp.format" not in self.metadata or self.graph.input_names != ["left", "right"]:
+        if not OUR_METADATA <= set(self.metadata) or self.graph.input_names != ["left", "right"]:
             raise ModelError(f"{self.path}: an ONNX graph, but not a stereo-disp model")
 
     @property
@@ -100,7 +103,12 @@ class StereoModel:
     def run(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         """left, right: (H, W, 3) float32 RGB 0..255 -> (H, W) float32 disparity px."""
         self.check_pair(left, right)
-        return self.graph(to_nchw(left), to_nchw(right))[0, 0]
+        output = self.graph(to_nchw(left), to_nchw(right))
+        if output.shape != (1, 1, *left.shape[:2]):  # a foreign graph dressed as ours
+            raise ModelError(f"{self.path}: gives {output.shape} for a pair of "
+                             f"{left.shape[1]}x{left.shape[0]}, not one disparity map of its "
+                             "size: not a stereo-disp model")
+        return output[0, 0]
 
     def run_scale(self, height: int, width: int, max_disp: float | None = None,
                   max_memory_bytes: int | None = None) -> float:

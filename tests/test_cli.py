@@ -236,3 +236,29 @@ def test_a_decompression_bomb_header_is_one_line(tmp_path):
     result = run([bomb, bomb, "-o", tmp_path / "d.png"])
     assert result.exit_code == 1 and "bomb.png: the header claims 60000x60000" in result.output
     assert "Traceback" not in result.output and not (tmp_path / "d.png").exists()
+
+
+def test_a_failing_colour_image_takes_the_disparity_file_with_it(tmp_path, monkeypatch):
+    from stereo_cli.commands import predict_command
+
+    def disk_full(path, rgb):
+        raise OSError(28, "No space left on device", str(path))
+    monkeypatch.setattr(predict_command, "write_rgb_png", disk_full)
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png"])
+    assert result.exit_code == 1 and "d_color.png: No space left on device" in result.output
+    assert len(result.output.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png", "--color",
+                  tmp_path / "no" / "c.png"])
+    assert result.exit_code == 1 and "output folder" in result.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_foreign_graph_dressed_as_ours_is_refused(tmp_path):
+    from tests.test_fuzz import onnx_seed
+
+    (tmp_path / "foreign.onnx").write_bytes(onnx_seed())  # our inputs and metadata, 3 channels out
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png", "--model",
+                  tmp_path / "foreign.onnx"])
+    assert result.exit_code == 1 and "not a stereo-disp model" in result.output
+    assert len(result.output.strip().splitlines()) == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.onnx"]

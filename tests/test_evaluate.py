@@ -65,3 +65,22 @@ def test_middlebury_and_sceneflow_files(tmp_path):
     result = invoke(["eval", tmp_path / "pred.pfm", tmp_path / "disp0GT.pfm", "--benchmark",
                      "sceneflow", "--json"])
     assert json.loads(result.output)["all"]["epe"] == 1.5
+
+
+def test_eval_from_a_zip_scores_what_it_holds_and_refuses_duplicate_names(tmp_path):
+    import zipfile
+
+    pred, gt = kitti2015_tree(tmp_path)
+    with zipfile.ZipFile(tmp_path / "sub.zip", "w") as archive:
+        for png in sorted((pred / "disp_0").glob("*.png")):
+            archive.write(png, f"disp_0/{png.name}")
+    result = invoke(["eval", tmp_path / "sub.zip", gt, "--benchmark", "2015", "--json"])
+    assert result.exit_code == 0 and json.loads(result.output)["noc"]["D1-all"] == 100 / 8
+    perfect = tmp_path / "perfect.png"
+    write_kitti_png(perfect, np.full((2, 2), 10.0))
+    with zipfile.ZipFile(tmp_path / "twice.zip", "w") as archive:
+        archive.write(pred / "disp_0" / "000000_10.png", "disp_0/000000_10.png")
+        archive.write(perfect, "other/000000_10.png")  # same base name: which one is scored?
+        archive.write(pred / "disp_0" / "000001_10.png", "disp_0/000001_10.png")
+    result = invoke(["eval", tmp_path / "twice.zip", gt, "--benchmark", "2015"])
+    assert result.exit_code == 1 and "are both 000000_10.png" in result.output

@@ -146,7 +146,8 @@ def test_fuzz_submission_zips(data):
 
 
 def onnx_seed() -> bytes:
-    """A tiny graph with our inputs, output and metadata (disparity = left - right)."""
+    """A tiny foreign graph with our inputs, output name and metadata: 'disparity' is
+    left - right, three channels."""
     inputs = [helper.make_tensor_value_info(name, TensorProto.FLOAT, [1, 3, None, None])
               for name in ("left", "right")]
     output = helper.make_tensor_value_info("disparity", TensorProto.FLOAT, [1, 3, None, None])
@@ -154,7 +155,9 @@ def onnx_seed() -> bytes:
                               "fuzz", inputs, [output])
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
-    helper.set_model_props(model, {"stereo_disp.format": "1", "stereo_disp.iterations": "2"})
+    helper.set_model_props(model, {"stereo_disp.format": "1", "stereo_disp.iterations": "2",
+                                   "stereo_disp.preset": "eighth",
+                                   "stereo_disp.max_disparity_px": "160"})
     return model.SerializeToString()
 
 

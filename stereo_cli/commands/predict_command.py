@@ -8,11 +8,19 @@ import click
 
 from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.calibration import CalibrationError
+from stereo_cli.errors import InputError
 from stereo_cli.commands.common import (Calibrations, calibration_options, check_colour_path,
                                         colour_path_for, format_for, friendly_errors,
                                         model_options, write_geometry)
 from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, write_disparity,
                            write_rgb_png)
+
+
+def check_folder_of(path) -> None:
+    """An output's folder must exist (checked before the network runs, not after)."""
+    folder = Path(path).parent if path else None
+    if folder is not None and not folder.is_dir():
+        raise InputError(f"{path}: output folder {folder} does not exist")
 
 
 @click.command("predict")
@@ -56,18 +64,26 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path
         needed=bool(depth_path or points_path)).for_pair(left_path.stem, width, height)
     if depth_path and Path(depth_path).suffix.lower() not in DEPTH_SUFFIXES:
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
+    for path in (output, colour, depth_path, points_path):
+        check_folder_of(path)
     model = model_options.load(pairs=1)
     started = time.perf_counter()
     disparity = model_options.predict(model, left_image, right_image)
     seconds = time.perf_counter() - started
-    write_disparity(output, disparity, fmt)
-    written = [str(output)]
-    if colour:
-        write_rgb_png(colour, disparity_to_colour(disparity))
-        written.append(str(colour))
-    if calibration:
-        written += write_geometry(disparity, left_image, calibration, depth_path, points_path,
-                                  max_depth_m)
+    written: list[str] = []
+    try:  # all the files, or none of them
+        write_disparity(output, disparity, fmt)
+        written.append(str(output))
+        if colour:
+            write_rgb_png(colour, disparity_to_colour(disparity))
+            written.append(str(colour))
+        if calibration:
+            written += write_geometry(disparity, left_image, calibration, depth_path,
+                                      points_path, max_depth_m)
+    except BaseException:
+        for path in written:
+            Path(path).unlink(missing_ok=True)
+        raise
     if not quiet:
         scale = model_options.run_scale(model, height, width)
         scaled = f"  run at {scale:.2f}x (--max-disp, --max-memory)" if scale < 1 else ""
