@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import zipfile
-import zlib
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
@@ -123,15 +122,20 @@ def read_submission(path: str | Path) -> dict[str, bytes]:
     encrypted zip, an entry whose name leaves the archive's root (zip slip: '../x.png',
     '/x.png'), a name given twice, or sizes no submission has (a zip bomb)."""
     try:
-        with zipfile.ZipFile(path) as archive:
-            members = [i for i in archive.infolist() if not i.is_dir()]
-            check_members(members)
-            return {i.filename: archive.read(i) for i in members}
-    except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, OSError,
-            NotImplementedError, RuntimeError, ValueError) as error:
-        if isinstance(error, SubmissionError):
-            raise
+        archive = zipfile.ZipFile(path)
+    except Exception as error:  # noqa: BLE001 - zipfile meets damaged bytes with many kinds
         raise SubmissionError(f"{path}: not a readable zip ({one_line_reason(error)})") from None
+    with archive:
+        infos = archive.infolist()
+        if any(not info.filename for info in infos):
+            raise SubmissionError(f"{path}: an entry without a name")
+        members = [info for info in infos if not info.is_dir()]
+        check_members(members)
+        try:
+            return {info.filename: archive.read(info) for info in members}
+        except Exception as error:  # noqa: BLE001 - bad CRC, zlib.error, EOFError, encrypted...
+            raise SubmissionError(f"{path}: not a readable zip "
+                                  f"({one_line_reason(error)})") from None
 
 
 def check_members(members: list[zipfile.ZipInfo]) -> None:

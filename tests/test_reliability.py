@@ -467,3 +467,16 @@ def test_a_signal_in_the_middle_of_a_kitti_submission(tmp_path, sent, exit_code,
     assert process.returncode == exit_code
     assert stderr.strip().splitlines() == [f"{word}; no partial file was left"]
     assert files_under(out) == []
+
+
+def test_a_zip_entry_without_a_name_is_one_line(tmp_path):
+    """Found by the long fuzz run: zipfile's is_dir() raised IndexError on an empty name."""
+    data = bytearray(zip_of(tmp_path / "ok.zip", [("x", b"png")]).read_bytes())
+    central, end = data.rfind(b"PK\x01\x02"), data.rfind(b"PK\x05\x06")
+    data[central + 28:central + 30] = b"\x00\x00"  # the directory's name length: 0 ...
+    del data[central + 46]  # ... without the name 'x'
+    size = struct.unpack("<I", data[end - 1 + 12:end - 1 + 16])[0]
+    data[end - 1 + 12:end - 1 + 16] = struct.pack("<I", size - 1)  # the directory's size
+    (tmp_path / "unnamed.zip").write_bytes(bytes(data))
+    result = command("kitti", "--check", tmp_path / "unnamed.zip", "--benchmark", "2015")
+    assert_one_line_failure(result, "an entry without a name")
