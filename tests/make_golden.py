@@ -1,0 +1,42 @@
+"""Write the golden outputs of the shipped graphs on the colour example pair.
+
+    python -m tests.make_golden
+
+Run it when the shipped model changes (tests/test_golden.py says so): it writes
+tests/golden/synthetic-iN.png (the disparity of iresnet-eighth-iN.onnx on
+examples/synthetic_{left,right}.png, onnxruntime, as a KITTI 16-bit PNG) and
+tests/golden/graphs.json (the SHA-256 of each graph it used).  The accuracy floor of
+test_golden.py is fixed and is not rewritten here.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+from stereo_cli.io import read_image_rgb, write_kitti_png
+from stereo_cli.session import StereoModel, bundled_model_path
+
+ROOT = Path(__file__).resolve().parent.parent
+GOLDEN = ROOT / "tests" / "golden"
+LEFT, RIGHT = ROOT / "examples" / "synthetic_left.png", ROOT / "examples" / "synthetic_right.png"
+ITERATIONS = (1, 2, 3)
+
+
+def graph_digest(iterations: int) -> str:
+    return hashlib.sha256(bundled_model_path(iterations).read_bytes()).hexdigest()
+
+
+def main() -> None:
+    left, right = read_image_rgb(LEFT), read_image_rgb(RIGHT)
+    digests = {}
+    for iterations in ITERATIONS:
+        model = StereoModel(iterations=iterations, runtime="onnxruntime", threads=1)
+        write_kitti_png(GOLDEN / f"synthetic-i{iterations}.png", model.predict(left, right))
+        digests[f"i{iterations}"] = graph_digest(iterations)
+    (GOLDEN / "graphs.json").write_text(json.dumps(digests, indent=1) + "\n")
+    print(f"wrote {GOLDEN.relative_to(ROOT)}/: synthetic-i1..i3.png, graphs.json")
+
+
+if __name__ == "__main__":
+    main()
