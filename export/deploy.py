@@ -1,4 +1,17 @@
-"""The deployment form of a trained network: exact rewrites that onnxruntime runs faster.
+"""The inference form of a trained network: the same function as export/model.py, rewritten
+where that is faster in onnxruntime and OpenVINO, with the same parameters.
+
+`inference_form(model)` applies, to a copy:
+1. Convolutions of concatenations as sums of one convolution per part (`conv_of_concat`):
+   the concatenation of full-scale tensors is never built (the copy costs the engines more
+   than the extra additions).  The stem runs each side on its own (no slices of a batch of
+   both).
+2. The DRS-net's iteration invariants: the correlation of its c_conv1 features and the
+   shares of r_conv0 and r_conv1_1 that come from the left features and that correlation do
+   not change between refinements, so they are computed once per pair.
+3. Every transposed convolution as a sub-pixel convolution (below).
+The parts keep the training form's state_dict keys (1 and 2 are subclasses overriding only
+`forward`), so any checkpoint loads into them; tests/test_deploy.py checks the outputs agree.
 
 A transposed convolution with kernel K, stride s and padding p, where K - 2p = s, is the same
 function as an ordinary convolution on its input that produces s*s times the channels (one
@@ -12,11 +25,128 @@ Weights are moved, never refitted: the outputs agree to float rounding.
 from __future__ import annotations
 
 import copy
-from typing import Callable
+from typing import Callable, Sequence
 
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
+
+from export.model import (DISPARITY_UNIT, DESNet, DRSNet, IResNet, Stem, refined_scales)
+from export.ops import correlation_1d, warp_right_to_left
+
+
+def conv_share(layer: nn.Conv2d, part: torch.Tensor, first: int, with_bias: bool
+               ) -> torch.Tensor:
+    """The share of `layer`'s output that comes from its input channels first..first+C-1,
+    given those channels alone (`part`, C channels): a convolution of a concatenation is
+    the sum of the shares of its parts, and the bias is added by exactly one of them."""
+    weight = layer.weight[:, first:first + part.shape[1]]
+    return F.conv2d(part, weight, layer.bias if with_bias else None, layer.stride,
+                    layer.padding)
+
+
+def conv_of_concat(layer: nn.Conv2d, parts: Sequence[torch.Tensor], first: int = 0,
+                   with_bias: bool = True) -> torch.Tensor:
+    """layer(torch.cat(parts, dim=1)), before any activation, as the sum of the parts' shares
+    (`conv_share`; the parts start at input channel `first`), never building the concat."""
+    total = None
+    for part in parts:
+        share = conv_share(layer, part, first, with_bias and total is None)
+        total = share if total is None else total + share
+        first += part.shape[1]
+    return total
+
+
+class InferenceStem(Stem):
+    """Stem: each side on its own; the 1x1 fusion of (up_1, up_2) as the sum of its halves."""
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor) -> dict[str, torch.Tensor]:
+        conv1a, conv2a, up_12a = self.side(left, self.up_12a)
+        conv1b, conv2b, up_12b = self.side(right, self.up_12b)
+        return {"conv1a": conv1a, "conv1b": conv1b, "conv2a": conv2a, "conv2b": conv2b,
+                "up_12a": up_12a, "up_12b": up_12b}
+
+    def side(self, image: torch.Tensor, fusion: nn.Sequential
+             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        conv1 = self.conv1(image)
+        conv2 = self.conv2(conv1)
+        layer, activation = fusion
+        return conv1, conv2, activation(conv_of_concat(layer, (self.up_1(conv1),
+                                                               self.up_2(conv2))))
+
+
+class InferenceDESNet(DESNet):
+    """DES-net with each decoder iconv as the sum of its three parts' convolutions."""
+
+    def forward(self, stem: dict[str, torch.Tensor]) -> list[torch.Tensor]:
+        corr = correlation_1d(stem["conv2a"], stem["conv2b"], self.corr_range)
+        conv3 = self.conv3(torch.cat((corr, self.conv_redir(stem["conv2a"])), dim=1))
+        conv3_1 = self.conv3_1(conv3)
+        conv4_1 = self.conv4_1(self.conv4(conv3_1))
+        conv5_1 = self.conv5_1(self.conv5(conv4_1))
+        features = self.conv6_1(self.conv6(conv5_1))
+        skips = [conv5_1, conv4_1, conv3_1, stem["conv2a"], stem["conv1a"], stem["up_12a"]]
+        disparity = self.disp6(features)
+        coarse_to_fine = [disparity * DISPARITY_UNIT]
+        for uconv, iconv, disp, up_disp, skip in zip(self.uconv, self.iconv, self.disp,
+                                                     self.up_disp, skips):
+            features = conv_of_concat(iconv, (skip, uconv(features), up_disp(disparity)))
+            disparity = disp(features)
+            coarse_to_fine.append(disparity * DISPARITY_UNIT)
+        return coarse_to_fine[::-1]
+
+
+class InferenceDRSNet(DRSNet):
+    """DRS-net whose iteration invariants are computed once per pair (`invariants`)."""
+
+    def invariants(self, stem: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        """(r_conv0's share of up_12a, r_conv1_1's share of r_corr), before activations."""
+        r_corr = correlation_1d(self.c_conv1(stem["conv1a"]), self.c_conv1(stem["conv1b"]),
+                                self.refine_corr_range)
+        return (conv_share(self.r_conv0[0], stem["up_12a"], 0, True),
+                conv_share(self.r_conv1_1[0], r_corr, 0, True))
+
+    def forward(self, stem: dict[str, torch.Tensor], disparity: torch.Tensor,
+                invariants: tuple[torch.Tensor, torch.Tensor]) -> list[torch.Tensor]:
+        r_conv0_share, r_corr_share = invariants
+        warped_right = warp_right_to_left(stem["up_12b"], disparity)
+        reconstruction_error = torch.abs(stem["up_12a"] - warped_right)
+        r_conv0 = self.r_conv0[1](r_conv0_share + conv_of_concat(
+            self.r_conv0[0], (disparity / DISPARITY_UNIT, reconstruction_error),
+            first=stem["up_12a"].shape[1], with_bias=False))
+        r_conv1_1 = self.r_conv1_1[1](r_corr_share + conv_share(
+            self.r_conv1_1[0], self.r_conv1(r_conv0), 2 * self.refine_corr_range + 1, False))
+        r_conv2_1 = self.r_conv2_1(self.r_conv2(r_conv1_1))
+        r_res2 = self.r_res2(r_conv2_1)
+        r_iconv1 = conv_of_concat(
+            self.r_iconv1, (r_conv1_1, self.r_uconv1(r_conv2_1), self.up_res2(r_res2)))
+        r_res1 = self.r_res1(r_iconv1)
+        r_iconv0 = conv_of_concat(
+            self.r_iconv0, (r_conv0, self.r_uconv0(r_iconv1), self.up_res1(r_res1)))
+        return refined_scales(disparity, self.r_res0(r_iconv0), r_res1, r_res2)
+
+
+class InferenceIResNet(IResNet):
+    """IResNet built from the inference parts; the DRS-net's invariants once per pair."""
+
+    def __init__(self, preset):
+        super().__init__(preset)
+        self.stem = InferenceStem(self.preset)
+        self.des_net = InferenceDESNet(self.preset)
+        self.drs_net = InferenceDRSNet(self.preset)
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor, iterations: int = 1
+                ) -> dict[str, list[torch.Tensor]]:
+        stem = self.stem(self.normalise(left), self.normalise(right))
+        initial = self.des_net(stem)
+        invariants = self.drs_net.invariants(stem)
+        disparity = torch.clamp(initial[0], min=0.0)
+        refined = []
+        for _ in range(iterations):
+            scales = self.drs_net(stem, disparity, invariants)
+            refined.append(scales)
+            disparity = scales[0]
+        return {"initial": initial, "refined": refined}
 
 
 def phase_taps(kernel: int, stride: int, padding: int) -> tuple[int, int]:
@@ -121,7 +251,15 @@ def subpixel_conv(layer: nn.ConvTranspose2d, activation: nn.Module | None = None
     return nn.Sequential(*parts, PixelShuffle(layer.out_channels, stride))
 
 
-def deploy_form(model: nn.Module) -> nn.Module:
+def inference_form(model: IResNet) -> nn.Module:
+    """The inference form of a trained `model` (rewrites 1-3 above), in the model's mode."""
+    fast = InferenceIResNet(model.preset)
+    fast.load_state_dict(model.state_dict())
+    fast.train(model.training)
+    return subpixel_form(fast)
+
+
+def subpixel_form(model: nn.Module) -> nn.Module:
     """A copy of `model` with every ConvTranspose2d (with the activation right after it, in a
     Sequential) rewritten by `subpixel_conv`."""
     model = copy.deepcopy(model)

@@ -1,18 +1,19 @@
 """iResNet (Liang et al., CVPR 2018): Stem, DES-net, DRS-net, and presets of feature widths.
 
-The module mirrors the layer table in shared/spec/iresnet.md.  Every disparity the network
-predicts, at every scale, is in full-resolution pixels of the network input.
+Written as the paper draws it (its Figure 2 and layer table; docs/architecture.md maps them
+to this file): each sub-network one module, concatenations built with torch.cat and then
+convolved.  This is the training form; export/deploy.py turns a trained model into the
+inference form, the same function rewritten for speed, with the same parameters.  Every
+disparity the network predicts, at every scale, is in full-resolution pixels of its input.
 """
 from __future__ import annotations
 
 import argparse
 import json
 from dataclasses import asdict, dataclass
-from typing import Sequence
 
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
 
 from export.ops import correlation_1d, downsample_disparity, warp_right_to_left
 
@@ -67,29 +68,6 @@ def conv(in_ch: int, out_ch: int, kernel: int, stride: int = 1, leaky: bool = Tr
     return nn.Sequential(layer, nn.LeakyReLU(0.1)) if leaky else layer
 
 
-def conv_share(layer: nn.Conv2d, part: torch.Tensor, first: int, with_bias: bool
-               ) -> torch.Tensor:
-    """The share of `layer`'s output that comes from its input channels first..first+C-1,
-    given those channels alone (`part`, C channels): a convolution of a concatenation is
-    the sum of the shares of its parts, and the bias is added by exactly one of them."""
-    weight = layer.weight[:, first:first + part.shape[1]]
-    return F.conv2d(part, weight, layer.bias if with_bias else None, layer.stride,
-                    layer.padding)
-
-
-def conv_of_concat(layer: nn.Conv2d, parts: Sequence[torch.Tensor], first: int = 0,
-                   with_bias: bool = True) -> torch.Tensor:
-    """layer(torch.cat(parts, dim=1)), before any activation, as the sum of the parts' shares
-    (`conv_share`; the parts start at input channel `first`), never building the concat:
-    at full scale onnxruntime and OpenVINO spend more on the copy than on the extra adds."""
-    total = None
-    for part in parts:
-        share = conv_share(layer, part, first, with_bias and total is None)
-        total = share if total is None else total + share
-        first += part.shape[1]
-    return total
-
-
 def kaiming_init(module: nn.Module) -> None:
     """He initialisation for LeakyReLU(0.1) layers, zero biases, prediction heads scaled
     down; the learned disparity upsamplers (1 -> 1 channel) keep their bilinear start."""
@@ -121,7 +99,8 @@ def disparity_upsampler() -> nn.ConvTranspose2d:
 
 
 class Stem(nn.Module):
-    """Shared multi-scale features of both images; the final 1x1 fusion is separate per side."""
+    """Multi-scale features of each image (shared weights): conv1 (1/2), conv2 (1/4), and
+    both carried to full scale and fused by a 1x1 convolution, its own per side."""
 
     def __init__(self, p: Preset):
         super().__init__()
@@ -133,25 +112,12 @@ class Stem(nn.Module):
         self.up_12b = conv(2 * p.channels(32), p.channels(32), 1)
 
     def forward(self, left: torch.Tensor, right: torch.Tensor) -> dict[str, torch.Tensor]:
-        conv1a, conv2a, up_12a = self.side(left, self.up_12a)
-        conv1b, conv2b, up_12b = self.side(right, self.up_12b)
+        conv1a, conv1b = self.conv1(left), self.conv1(right)
+        conv2a, conv2b = self.conv2(conv1a), self.conv2(conv1b)
+        up_12a = self.up_12a(torch.cat((self.up_1(conv1a), self.up_2(conv2a)), dim=1))
+        up_12b = self.up_12b(torch.cat((self.up_1(conv1b), self.up_2(conv2b)), dim=1))
         return {"conv1a": conv1a, "conv1b": conv1b, "conv2a": conv2a, "conv2b": conv2b,
                 "up_12a": up_12a, "up_12b": up_12b}
-
-    def side(self, image: torch.Tensor, fusion: nn.Sequential
-             ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """conv1, conv2 and the fused full-scale features of one image.
-
-        Each side runs on its own (no batch of both): in onnxruntime that saves the concat
-        and the slices of full-scale tensors (i2 at 375x1242: -18 ms), and in PyTorch
-        training it costs nothing measurable.  The 1x1 fusion of concat(up_1, up_2) is
-        computed as the sum of its two halves, so the concat is never built either.
-        """
-        conv1 = self.conv1(image)
-        conv2 = self.conv2(conv1)
-        up_1, up_2 = self.up_1(conv1), self.up_2(conv2)
-        layer, activation = fusion
-        return conv1, conv2, activation(conv_of_concat(layer, (up_1, up_2)))
 
 
 class DESNet(nn.Module):
@@ -193,7 +159,7 @@ class DESNet(nn.Module):
         coarse_to_fine = [disparity * DISPARITY_UNIT]
         for uconv, iconv, disp, up_disp, skip in zip(self.uconv, self.iconv, self.disp,
                                                      self.up_disp, skips):
-            features = conv_of_concat(iconv, (skip, uconv(features), up_disp(disparity)))
+            features = iconv(torch.cat((skip, uconv(features), up_disp(disparity)), dim=1))
             disparity = disp(features)
             coarse_to_fine.append(disparity * DISPARITY_UNIT)
         return coarse_to_fine[::-1]
@@ -223,52 +189,44 @@ class DRSNet(nn.Module):
         self.r_iconv0 = conv(2 * c(32) + 1, c(32), 3, leaky=False)
         self.r_res0 = conv(c(32), 1, 3, leaky=False)
 
-    def iteration_invariants(self, stem: dict[str, torch.Tensor]
-                             ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The shares of r_conv0 and r_conv1_1 (before their activations) that are the same
-        in every iteration, computed once per pair: (r_conv0's share of up_12a,
-        r_conv1_1's share of r_corr).
+    def forward(self, stem: dict[str, torch.Tensor], disparity: torch.Tensor
+                ) -> list[torch.Tensor]:
+        """One refinement of `disparity` (N, 1, H, W) px.
 
-        A convolution of a concatenation is the sum of one convolution per part; up_12a
-        and r_corr (the correlation of c_conv1 features) do not depend on the disparity
-        being refined, so each iteration adds only the convolutions of its own parts (the
-        same function, fewer ops).
+        Feature constancy: the right features warped by the disparity, their difference from
+        the left features (the reconstruction error), and the correlation of the two views'
+        c_conv1 features, with the left features and the disparity itself, go into an
+        encoder-decoder that predicts residuals at full, 1/2 and 1/4 scale.  Returns the
+        refined disparities [full, 1/2, 1/4]; only the full one is clamped at 0.
         """
         r_corr = correlation_1d(self.c_conv1(stem["conv1a"]), self.c_conv1(stem["conv1b"]),
                                 self.refine_corr_range)
-        return (conv_share(self.r_conv0[0], stem["up_12a"], 0, True),
-                conv_share(self.r_conv1_1[0], r_corr, 0, True))
-
-    def forward(self, stem: dict[str, torch.Tensor],
-                invariants: tuple[torch.Tensor, torch.Tensor],
-                disparity: torch.Tensor) -> list[torch.Tensor]:
-        """One refinement of `disparity` (N, 1, H, W) px; `invariants` from
-        iteration_invariants.
-
-        Returns refined disparities [full, 1/2, 1/4]; only the full one is clamped at 0.
-        """
-        r_conv0_share, r_corr_share = invariants
         warped_right = warp_right_to_left(stem["up_12b"], disparity)
         reconstruction_error = torch.abs(stem["up_12a"] - warped_right)
-        r_conv0 = self.r_conv0[1](r_conv0_share + conv_of_concat(
-            self.r_conv0[0], (disparity / DISPARITY_UNIT, reconstruction_error),
-            first=stem["up_12a"].shape[1], with_bias=False))
-        r_conv1_1 = self.r_conv1_1[1](r_corr_share + conv_share(
-            self.r_conv1_1[0], self.r_conv1(r_conv0), 2 * self.refine_corr_range + 1, False))
+        r_conv0 = self.r_conv0(torch.cat(
+            (stem["up_12a"], disparity / DISPARITY_UNIT, reconstruction_error), dim=1))
+        r_conv1_1 = self.r_conv1_1(torch.cat((r_corr, self.r_conv1(r_conv0)), dim=1))
         r_conv2_1 = self.r_conv2_1(self.r_conv2(r_conv1_1))
         r_res2 = self.r_res2(r_conv2_1)
-        r_iconv1 = conv_of_concat(
-            self.r_iconv1, (r_conv1_1, self.r_uconv1(r_conv2_1), self.up_res2(r_res2)))
+        r_iconv1 = self.r_iconv1(torch.cat(
+            (r_conv1_1, self.r_uconv1(r_conv2_1), self.up_res2(r_res2)), dim=1))
         r_res1 = self.r_res1(r_iconv1)
-        r_iconv0 = conv_of_concat(
-            self.r_iconv0, (r_conv0, self.r_uconv0(r_iconv1), self.up_res1(r_res1)))
+        r_iconv0 = self.r_iconv0(torch.cat(
+            (r_conv0, self.r_uconv0(r_iconv1), self.up_res1(r_res1)), dim=1))
         r_res0 = self.r_res0(r_iconv0)
-        initial = disparity.detach()
-        return [
-            torch.clamp(disparity + r_res0 * DISPARITY_UNIT, min=0.0),
-            downsample_disparity(initial, 2) + r_res1 * DISPARITY_UNIT,
-            downsample_disparity(initial, 4) + r_res2 * DISPARITY_UNIT,
-        ]
+        return refined_scales(disparity, r_res0, r_res1, r_res2)
+
+
+def refined_scales(disparity: torch.Tensor, r_res0: torch.Tensor, r_res1: torch.Tensor,
+                   r_res2: torch.Tensor) -> list[torch.Tensor]:
+    """The DRS-net's outputs: the input disparity (no gradient through it, as in the
+    release) plus each residual, at full, 1/2 and 1/4 scale; the full one clamped at 0."""
+    initial = disparity.detach()
+    return [
+        torch.clamp(disparity + r_res0 * DISPARITY_UNIT, min=0.0),
+        downsample_disparity(initial, 2) + r_res1 * DISPARITY_UNIT,
+        downsample_disparity(initial, 4) + r_res2 * DISPARITY_UNIT,
+    ]
 
 
 class IResNet(nn.Module):
@@ -297,11 +255,10 @@ class IResNet(nn.Module):
         [full, 1/2, 1/4] per DRS iteration}; the answer is out['refined'][-1][0]."""
         stem = self.stem(self.normalise(left), self.normalise(right))
         initial = self.des_net(stem)
-        invariants = self.drs_net.iteration_invariants(stem)
         disparity = torch.clamp(initial[0], min=0.0)
         refined = []
-        for _ in range(iterations):
-            scales = self.drs_net(stem, invariants, disparity)
+        for _ in range(iterations):  # DRS-net again, same weights (iResNet-i2, -i3)
+            scales = self.drs_net(stem, disparity)
             refined.append(scales)
             disparity = scales[0]
         return {"initial": initial, "refined": refined}

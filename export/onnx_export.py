@@ -17,7 +17,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from export.deploy import deploy_form
+from export.deploy import inference_form
 from export.model import SIZE_MULTIPLE, IResNet
 
 OPSET = 17
@@ -76,7 +76,7 @@ def export_graph(model: IResNet, iterations: int, path: str | Path, metadata: di
     import onnx
 
     path = Path(path)
-    wrapper = PaddedIResNet(deploy_form(model), iterations).eval()
+    wrapper = PaddedIResNet(inference_form(model), iterations).eval()
     example = torch.rand(1, 3, 64, 128) * 255
     temporary = path.with_suffix(".tmp.onnx")
     with torch.no_grad():

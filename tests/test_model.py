@@ -5,7 +5,7 @@ import sys
 import pytest
 import torch
 
-from export.model import PRESETS, IResNet, conv_share, count_parameters
+from export.model import PRESETS, IResNet, count_parameters
 from export.ops import correlation_1d
 from tests.conftest import REPO
 
@@ -91,54 +91,4 @@ def test_left_and_right_share_the_stem_but_not_the_fusion():
     assert torch.equal(stem["conv2a"], stem["conv2b"]) and torch.equal(stem["conv1a"], stem["conv1b"])
     assert not torch.equal(stem["up_12a"], stem["up_12b"])
 
-
-@pytest.mark.parametrize("stride", [1, 2])
-def test_shares_of_a_convolution_sum_to_the_convolution_of_the_concatenation(stride):
-    torch.manual_seed(stride)
-    layer = torch.nn.Conv2d(7, 5, 3, stride, padding=1)
-    parts = [torch.randn(2, 3, 9, 12), torch.randn(2, 1, 9, 12), torch.randn(2, 3, 9, 12)]
-    with torch.no_grad():
-        shares = (conv_share(layer, parts[0], 0, True) + conv_share(layer, parts[1], 3, False)
-                  + conv_share(layer, parts[2], 4, False))
-        assert torch.allclose(shares, layer(torch.cat(parts, dim=1)), atol=1e-5)
-
-
-def test_conv_share_by_hand():
-    layer = torch.nn.Conv2d(2, 1, 1)
-    with torch.no_grad():
-        layer.weight.copy_(torch.tensor([2.0, 3.0]).view(1, 2, 1, 1))
-        layer.bias.fill_(10.0)
-        part = torch.full((1, 1, 1, 1), 4.0)
-        assert conv_share(layer, part, 1, False).item() == 12.0  # 3 * 4
-        assert conv_share(layer, part, 0, True).item() == 18.0  # 2 * 4 + 10
-
-
-def test_iteration_invariants_are_the_shares_of_up_12a_and_r_corr():
-    torch.manual_seed(0)
-    model = IResNet("eighth").eval()
-    drs = model.drs_net
-    left, right = torch.rand(1, 3, 64, 128) * 255, torch.rand(1, 3, 64, 128) * 255
-    with torch.no_grad():
-        stem = model.stem(model.normalise(left), model.normalise(right))
-        r_conv0_share, r_corr_share = drs.iteration_invariants(stem)
-        r_corr = correlation_1d(drs.c_conv1(stem["conv1a"]), drs.c_conv1(stem["conv1b"]),
-                                drs.refine_corr_range)
-        own = torch.rand(1, drs.r_conv1[0].out_channels, 32, 64)
-        layer = drs.r_conv1_1[0]
-        split = r_corr_share + conv_share(layer, own, r_corr.shape[1], False)
-        assert torch.allclose(split, layer(torch.cat((r_corr, own), dim=1)), atol=1e-5)
-        rest = torch.rand(1, 5, 64, 128)  # disparity / unit and the reconstruction error
-        layer = drs.r_conv0[0]
-        split = r_conv0_share + conv_share(layer, rest, stem["up_12a"].shape[1], False)
-        assert torch.allclose(split, layer(torch.cat((stem["up_12a"], rest), dim=1)), atol=1e-5)
-
-
-def test_stem_fusion_equals_the_1x1_convolution_of_concat_up_1_up_2():
-    torch.manual_seed(0)
-    stem = IResNet("eighth").eval().stem
-    image = torch.rand(1, 3, 64, 128) - 0.5
-    with torch.no_grad():
-        conv1, conv2, fused = stem.side(image, stem.up_12b)
-        expected = stem.up_12b(torch.cat((stem.up_1(conv1), stem.up_2(conv2)), dim=1))
-    assert torch.allclose(fused, expected, atol=1e-5)
 
