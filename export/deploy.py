@@ -19,7 +19,8 @@ group per output phase), followed by depth-to-space (PixelShuffle).  onnxruntime
 ConvTranspose is a GEMM plus a scatter (col2im) at the output resolution; the rewrite is one
 of its well-tuned convolutions at the input resolution plus a reshuffle.  The reshuffle itself
 is written as transposed convolutions with one-hot weights, kernel = stride (no overlap, so
-no accumulation), which onnxruntime runs 1-10x faster than its DepthToSpace (bench/profile.py).
+no accumulation), which onnxruntime runs faster than its DepthToSpace (bench/profile.py; the
+model card has the numbers).
 Weights are moved, never refitted: the outputs agree to float rounding.
 """
 from __future__ import annotations
@@ -200,8 +201,7 @@ class PixelShuffle(nn.Module):
 
     A stride of 4 runs as two shuffles of 2: the first moves channel c*16 + a*4 + b to
     channel c*4 + (a%2)*2 + b%2 at offset (a//2, b//2), the second is the plain shuffle of 2.
-    onnxruntime's stride-4 one-hot conv costs about three times the two (stem up_2 at
-    375x1242: 12.4 ms as one, ~4 ms as two).
+    onnxruntime runs the two faster than one stride-4 one-hot convolution (model card).
     """
 
     def __init__(self, channels: int, stride: int):

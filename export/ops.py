@@ -5,15 +5,24 @@ import torch
 import torch.nn.functional as F
 
 
+def correlation_by_definition(left: torch.Tensor, right: torch.Tensor,
+                              max_disp: int) -> torch.Tensor:
+    """The 1-D correlation as the paper defines it, one shift at a time: (N, 2*max_disp+1,
+    H, W), channel i = mean over channels of left(y, x) * right(y, x + i - max_disp), right
+    zero-padded.  Slow (2*max_disp+1 small products); `correlation_1d` computes the same."""
+    width = left.shape[3]
+    padded = F.pad(right, (max_disp, max_disp))
+    return torch.cat([(left * padded[..., i:i + width]).mean(1, keepdim=True)
+                      for i in range(2 * max_disp + 1)], dim=1)
+
+
 def correlation_tile(channels: int, max_disp: int) -> int:
     """Columns per matrix product in `correlation_1d`: the multiple of 16 nearest above
     sqrt(channels * 2 * max_disp), at most the smallest one >= 2 * max_disp.
 
     Per output pixel a tile of t columns costs about channels * (t + span) / t values of
     windows and t + span + 1 of products (span = 2 * max_disp); the sum is least near
-    t = sqrt(channels * span).  Measured in onnxruntime (bench/profile.py): the DRS-net's
-    4-channel, 41-shift correlation at 192x640 takes 15.5 ms with t = 16 against 19.3 ms
-    with t = 48; the DES-net's 16-channel, 81-shift one is within 1 ms for t = 48..80.
+    t = sqrt(channels * span) (bench/profile.py measures it; the model card has the numbers).
     """
     span = 2 * max_disp
     best = math.ceil(math.sqrt(channels * span) / 16) * 16
@@ -21,7 +30,8 @@ def correlation_tile(channels: int, max_disp: int) -> int:
 
 
 def correlation_1d(left: torch.Tensor, right: torch.Tensor, max_disp: int) -> torch.Tensor:
-    """1-D correlation over horizontal shifts -max_disp..+max_disp.
+    """1-D correlation over horizontal shifts -max_disp..+max_disp: the same values as
+    `correlation_by_definition`, computed fast (tests/test_ops.py checks they agree).
 
     left, right: (N, C, H, W) features.  Returns (N, 2*max_disp+1, H, W) where channel i holds
     mean_c left(y, x) * right(y, x + i - max_disp); right is zero-padded on the width, so a
@@ -65,9 +75,9 @@ def warp_right_to_left(right: torch.Tensor, disparity_px: torch.Tensor,
     """Linearly sample right (N, C, H, W) at (x - d, y) for d = disparity_px (N, 1, H, W).
 
     Samples that fall outside the image are zero (grid_sample's bilinear "zeros" mode for a
-    purely horizontal shift).  Built from gathers along the width, which onnxruntime runs ~3x
-    faster than GridSample: with k = floor(x - d) + 2 clamped to 0..W+2, the left neighbour
-    is column k of right padded with 2 zero columns before and 1 after, and the right
+    purely horizontal shift).  Built from gathers along the width, which onnxruntime runs
+    faster than GridSample (model card): with k = floor(x - d) + 2 clamped to 0..W+2, the
+    left neighbour is column k of right padded with 2 zero columns before and 1 after, the right
     neighbour column k of right padded with 1 before and 2 after; every clamped index lands
     on real data or a zero column, so no masks are needed, and one index (expanded over the
     channels once) serves both gathers.  No gradient flows through the disparity, as in the

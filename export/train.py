@@ -12,8 +12,10 @@ import csv
 import os
 import signal
 import time
-from dataclasses import asdict, dataclass, field
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 import torch
@@ -28,7 +30,6 @@ from stereo_cli.metrics import endpoint_metrics
 # Options a resumed run may change (extend it, decay it, move it to another data mix).
 RESUME_OVERRIDES = ("steps", "lr", "milestones", "data", "curriculum_steps",
                     "photometric_weight", "bf16", "crop", "batch")
-PAPER_SCHEDULE = {"lr": 1e-4, "milestones": [20000, 35000, 50000], "steps": 65000}
 
 
 @dataclass
@@ -49,6 +50,13 @@ class Recipe:
     photometric_weight: float = 0.0  # self-supervised loss on pairs without ground truth
     bf16: bool = False  # forward pass under bfloat16 autocast (CPUs with AMX or AVX-512 BF16)
     seed: int = 0
+
+
+# The paper's training recipe (Section 4.1 of Liang et al.: Adam, lr 1e-4 halved at 20k, 35k
+# and 50k of 65k iterations, batch 4, crops 256x576), the defaults of --preset paper.
+PAPER_RECIPE = Recipe(preset="paper", crop=(256, 576), batch=4, lr=1e-4,
+                      milestones=[20000, 35000, 50000], steps=65000, adam_eps=1e-4,
+                      curriculum_steps=20000)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -103,13 +111,11 @@ def apply_given(recipe: Recipe, args: argparse.Namespace, names: tuple[str, ...]
 
 
 def recipe_from_args(args: argparse.Namespace) -> Recipe:
-    """Defaults: the paper's schedule for `paper` (crop 256x576, batch 4), ours otherwise."""
-    recipe = Recipe(preset=args.preset, data=list(args.data or ["synthetic"]), seed=args.seed,
-                    weight_decay=args.weight_decay)
-    if args.preset == "paper":
-        recipe.lr, recipe.milestones = PAPER_SCHEDULE["lr"], list(PAPER_SCHEDULE["milestones"])
-        recipe.steps, recipe.crop, recipe.adam_eps = PAPER_SCHEDULE["steps"], (256, 576), 1e-4
-        recipe.curriculum_steps = 20000
+    """Defaults: PAPER_RECIPE for `paper`, Recipe's own otherwise; then what was given."""
+    base = PAPER_RECIPE if args.preset == "paper" else Recipe(preset=args.preset)
+    recipe = replace(base, milestones=list(base.milestones),
+                     data=list(args.data or ["synthetic"]), seed=args.seed,
+                     weight_decay=args.weight_decay)
     if args.crop:
         recipe.crop = tuple(args.crop)
     apply_given(recipe, args, ("batch", "lr", "milestones", "steps", "curriculum_steps",
@@ -261,23 +267,52 @@ def training_loss(net: torch.nn.Module, batch: dict, device: torch.device, recip
     return loss, parts
 
 
-def train(argv: list[str] | None = None) -> dict:
-    """Run training; returns the final state (step, wall time, last validation)."""
-    args = parse_args(argv)
+@contextmanager
+def stop_on_signals(active: bool = True) -> Iterator[list]:
+    """Within the block, SIGTERM and SIGINT only append to the list it yields (the loop
+    finishes its step, saves and leaves); the previous handlers come back after."""
+    requested: list = []
+    previous = {sig: signal.signal(sig, lambda number, _frame: requested.append(number))
+                for sig in (signal.SIGTERM, signal.SIGINT)} if active else {}
+    try:
+        yield requested
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+@dataclass
+class Run:
+    """A training run set up: what the loop needs, and the state saved with the weights."""
+
+    args: argparse.Namespace
+    recipe: Recipe
+    device: torch.device
+    rank: int
+    world: int
+    model: IResNet
+    net: torch.nn.Module  # the model, or its DistributedDataParallel wrapper
+    optimizer: torch.optim.Optimizer
+    state: dict  # step, wall_seconds, validation, history
+    loader: DataLoader
+    val_loader: DataLoader
+    checkpoint: Path
+
+
+def set_up(args: argparse.Namespace) -> Run:
+    """Process group, threads, recipe (fresh, --init or --resume), model, optimiser, data."""
     device, rank, world = process_group()
-    distributed = world > 1
     if args.threads:
         torch.set_num_threads(args.threads)
-    # Denormal floats flushed to zero: the CPU's slow path for tiny values otherwise costs
-    # ~15 % of a step (measured at batch 4, 128x320, eighth: 0.22 -> 0.19 s).
+    # Denormal floats flushed to zero: the CPU's slow path for tiny values otherwise slows
+    # every step (models/MODEL_CARD.md, "Why the inference code looks as it does").
     torch.set_flush_denormal(True)
-
     resume = torch.load(args.resume, map_location="cpu", weights_only=False) \
         if args.resume else None
     recipe = resolve_recipe(args, resume)
     torch.manual_seed(recipe.seed)
-    # channels_last: the same arithmetic, 1.5x faster training steps on CPU (oneDNN's
-    # NHWC convolutions; measured at batch 4, 128x320, eighth: 0.34 -> 0.22 s).
+    # channels_last: the same arithmetic, faster training steps on CPU (oneDNN's NHWC
+    # convolutions; measured in the model card).
     model = IResNet(recipe.preset).to(device, memory_format=torch.channels_last)
     if args.init:
         fresh = load_matching(model, torch.load(args.init, map_location="cpu",
@@ -292,8 +327,7 @@ def train(argv: list[str] | None = None) -> dict:
         model.load_state_dict(resume["model"])
         optimizer.load_state_dict(resume["optimizer"])
         state = {k: resume[k] for k in state}
-    net = torch.nn.parallel.DistributedDataParallel(model) if distributed else model
-
+    net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
     dataset = MixedStereo([parse_source(s) for s in recipe.data], recipe.crop, recipe.seed)
     loader = DataLoader(dataset, batch_size=recipe.batch,
                         sampler=StreamSampler(state["step"] * recipe.batch * world, rank, world),
@@ -301,74 +335,96 @@ def train(argv: list[str] | None = None) -> dict:
                         worker_init_fn=leave_signals_to_the_trainer,
                         prefetch_factor=4 if args.workers > 0 else None)
     val_loader = DataLoader(SyntheticValidation(args.val_count, recipe.crop), batch_size=4)
-    checkpoint = Path(args.checkpoint)
-    log_path = Path(args.log) if args.log else checkpoint.with_suffix(".csv")
-    log_file = None
-    if rank == 0:
-        log_file, log = open_log(log_path, state["step"] if resume else None)
+    return Run(args, recipe, device, rank, world, model, net, optimizer, state, loader,
+               val_loader, Path(args.checkpoint))
 
-    progress = None
-    if rank == 0 and not args.no_progress:
-        from tqdm import tqdm
-        progress = tqdm(total=recipe.steps, initial=state["step"], dynamic_ncols=True)
-    started = time.time()
-    wall_at_start = state["wall_seconds"]
-    last_save = started
-    stop_requested = []  # SIGTERM / SIGINT: finish the step, save, and leave
-    previous_handlers = {sig: signal.signal(sig, lambda *_: stop_requested.append(True))
-                         for sig in (signal.SIGTERM, signal.SIGINT)} if rank == 0 else {}
-    net.train()
-    for batch in loader:
-        step = state["step"]
-        if step >= recipe.steps or stop_requested:
-            break
-        elapsed_min = (time.time() - started) / 60
-        if args.minutes is not None and elapsed_min >= args.minutes:
-            break
-        lr = learning_rate(recipe, step)
-        for group in optimizer.param_groups:
-            group["lr"] = lr
-        loss, parts = training_loss(net, batch, device, recipe, step)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        gradient_norm = torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)
-        if torch.isfinite(gradient_norm):  # a non-finite batch is skipped, not learned
-            optimizer.step()
-        state["step"] = step + 1
-        state["wall_seconds"] = wall_at_start + time.time() - started
 
-        if rank != 0:
-            continue
-        validation = None
-        if state["step"] % args.val_every == 0 or state["step"] == recipe.steps:
-            validation = validate(model, val_loader, device, recipe.refine_iterations)
-            state["validation"] = validation
-            state["history"].append({"step": state["step"], **validation})
-        log.writerow([state["step"], round(state["wall_seconds"], 1), lr, float(loss.detach()),
-                      parts.get("initial"), parts.get("refined"),
-                      *(validation[k] if validation else "" for k in ("epe", "bad1", "bad3"))])
-        if progress is not None:
-            postfix = {"loss": f"{float(loss.detach()):.2f}",
-                       "epe": f"{parts.get('refined', 0):.2f}"}
-            if state["validation"]:
-                postfix["val_epe"] = f"{state['validation']['epe']:.2f}"
-            progress.set_postfix(postfix)
-            progress.update(1)
-        if time.time() - last_save >= args.save_minutes * 60:
-            log_file.flush()
-            save_checkpoint(checkpoint, model, optimizer, recipe, state)
-            last_save = time.time()
-    for sig, handler in previous_handlers.items():
-        signal.signal(sig, handler)
-    if rank == 0:
-        save_checkpoint(checkpoint, model, optimizer, recipe, state)
+def train_step(run: Run, batch: dict) -> tuple[float, torch.Tensor, dict[str, float]]:
+    """One optimiser step at the schedule's learning rate: (lr, loss, loss parts)."""
+    lr = learning_rate(run.recipe, run.state["step"])
+    for group in run.optimizer.param_groups:
+        group["lr"] = lr
+    loss, parts = training_loss(run.net, batch, run.device, run.recipe, run.state["step"])
+    run.optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    gradient_norm = torch.nn.utils.clip_grad_norm_(run.model.parameters(), 100.0)
+    if torch.isfinite(gradient_norm):  # a non-finite batch is skipped, not learned
+        run.optimizer.step()
+    run.state["step"] += 1
+    return lr, loss, parts
+
+
+def validate_if_due(run: Run) -> dict[str, float] | None:
+    """The validation set's scores every --val-every steps and at the last step."""
+    step = run.state["step"]
+    if step % run.args.val_every and step != run.recipe.steps:
+        return None
+    validation = validate(run.model, run.val_loader, run.device, run.recipe.refine_iterations)
+    run.state["validation"] = validation
+    run.state["history"].append({"step": step, **validation})
+    return validation
+
+
+def log_row(run: Run, lr: float, loss: torch.Tensor, parts: dict,
+            validation: dict | None) -> list:
+    return [run.state["step"], round(run.state["wall_seconds"], 1), lr, float(loss.detach()),
+            parts.get("initial"), parts.get("refined"),
+            *(validation[k] if validation else "" for k in ("epe", "bad1", "bad3"))]
+
+
+def progress_bar(run: Run):
+    if run.rank != 0 or run.args.no_progress:
+        return None
+    from tqdm import tqdm
+    return tqdm(total=run.recipe.steps, initial=run.state["step"], dynamic_ncols=True)
+
+
+def show_progress(progress, run: Run, loss: torch.Tensor, parts: dict) -> None:
+    if progress is None:
+        return
+    postfix = {"loss": f"{float(loss.detach()):.2f}", "epe": f"{parts.get('refined', 0):.2f}"}
+    if run.state["validation"]:
+        postfix["val_epe"] = f"{run.state['validation']['epe']:.2f}"
+    progress.set_postfix(postfix)
+    progress.update(1)
+
+
+def train(argv: list[str] | None = None) -> dict:
+    """Run training; returns the final state (step, wall time, last validation)."""
+    args = parse_args(argv)
+    run = set_up(args)
+    main_rank = run.rank == 0
+    log_file, log = open_log(Path(args.log) if args.log else run.checkpoint.with_suffix(".csv"),
+                             run.state["step"] if args.resume else None) \
+        if main_rank else (None, None)
+    progress = progress_bar(run)
+    started = last_save = time.time()
+    wall_at_start = run.state["wall_seconds"]
+    run.net.train()
+    with stop_on_signals(main_rank) as stop_requested:
+        for batch in run.loader:
+            out_of_time = args.minutes is not None and time.time() - started >= args.minutes * 60
+            if run.state["step"] >= run.recipe.steps or stop_requested or out_of_time:
+                break
+            lr, loss, parts = train_step(run, batch)
+            run.state["wall_seconds"] = wall_at_start + time.time() - started
+            if not main_rank:
+                continue
+            log.writerow(log_row(run, lr, loss, parts, validate_if_due(run)))
+            show_progress(progress, run, loss, parts)
+            if time.time() - last_save >= args.save_minutes * 60:
+                log_file.flush()
+                save_checkpoint(run.checkpoint, run.model, run.optimizer, run.recipe, run.state)
+                last_save = time.time()
+    if main_rank:
+        save_checkpoint(run.checkpoint, run.model, run.optimizer, run.recipe, run.state)
         log_file.close()
         if progress is not None:
             progress.close()
-    if distributed:
+    if run.world > 1:
         dist.barrier()
         dist.destroy_process_group()
-    return state
+    return run.state
 
 
 if __name__ == "__main__":

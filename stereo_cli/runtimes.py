@@ -2,10 +2,10 @@
 
 Both take the same graph file and give the same disparities (to ~1e-3 px); they differ in
 speed.  OpenVINO (an optional extra: `pip install "stereo-disp[openvino]"`) compiles the
-graph for each input size with oneDNN's kernels: on two Xeon cores it runs i2 at 375x1242
-in 0.140 s median against onnxruntime's 0.221 s (bench/speed.py, README).  It is told to keep float32
-arithmetic: left to itself on a CPU with AMX it would pick bfloat16, which moved the sample
-pair's disparities by 0.57 px on average.
+graph for each input size with oneDNN's kernels and runs it faster (bench/speed.py; the
+README's table).  It is told to keep float32 arithmetic: left to itself on a CPU with AMX it
+would pick bfloat16, which moves the disparities by tenths of a pixel (models/MODEL_CARD.md,
+"Why the inference code looks as it does").
 """
 from __future__ import annotations
 
@@ -22,9 +22,9 @@ RUNTIMES = ("auto", "onnxruntime", "openvino")
 # Compiled OpenVINO models kept per input shape (a folder of one camera needs one; KITTI's
 # testing sets have a handful of sizes).
 OPENVINO_SHAPES_KEPT = 6
-# OpenVINO's first pair costs ~0.5 s more than onnxruntime's (it compiles the graph for the
-# input size: 0.74-0.84 s against 0.27-0.33 s, i2 at 480x640) and each later one ~0.05-0.07 s
-# less: it pays off from about this many pairs of one size.
+# OpenVINO's first pair of a size costs more than onnxruntime's (it compiles the graph for
+# it) and each later one less: it pays off from about this many pairs of one size (measured:
+# models/MODEL_CARD.md, "Why the inference code looks as it does").
 OPENVINO_MIN_PAIRS = 8
 
 
@@ -63,10 +63,9 @@ def resolve_runtime(runtime: str, pairs: int | None = None) -> str:
 def session_options(threads: int | None = None):
     """onnxruntime settings of every stereo-disp session: graph optimisation without the NCHWc
     layout pass (its reorders between blocked and plain layouts cost more than they save on
-    this network: i2 at 375x1242 0.348 -> 0.329 s median on an Intel Xeon, no change on an
-    AMD EPYC), one thread per physical core, and denormal floats flushed to zero (tiny
-    activations otherwise hit the CPU's slow path: 0.29 -> 0.25 s in one run; the sample and
-    motorcycle pairs give bit-identical disparities)."""
+    this network), one thread per physical core, and denormal floats flushed to zero (tiny
+    activations otherwise hit the CPU's slow path; the disparities do not change).  The
+    measurements are in models/MODEL_CARD.md, "Why the inference code looks as it does"."""
     import onnxruntime as ort
 
     options = ort.SessionOptions()
@@ -105,8 +104,8 @@ class OnnxRuntimeGraph:
 
 class OpenVinoGraph:
     """A graph read once by OpenVINO and compiled for each input shape it meets (static
-    shapes: 0.16 s against 0.23 s with the graph left dynamic, i2 at 375x1242); the last
-    OPENVINO_SHAPES_KEPT compilations are kept."""
+    shapes run faster than the graph left dynamic); the last OPENVINO_SHAPES_KEPT
+    compilations are kept."""
 
     name = "openvino"
 

@@ -98,7 +98,8 @@ def test_retry_failed_runs_only_the_failed_pairs(scenes, tmp_path):
     (scenes / "a" / "desk_left.png").write_bytes(b"\x89PNG cut short")
     (scenes / "b" / "desk_right.png").write_bytes(b"")
     result = run(["batch", scenes, "-o", out, "-q"])
-    assert result.exit_code == 1 and "5 written, 0 skipped (output exists), 2 failed" in result.output
+    assert result.exit_code == 1
+    assert "5 written, 0 skipped (output exists), 2 failed" in result.output
     (record,) = [r for r in read_records(out) if r.pair == "a/desk"]
     assert record.status == "failed" and "not a readable image" in record.error
     make_scene(tmp_path / "fixed", "a")

@@ -3,16 +3,8 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from export.ops import (correlation_1d, correlation_tile, downsample_disparity,
-                        warp_right_to_left)
-
-
-def correlation_by_definition(left, right, max_disp):
-    """The operator written out shift by shift: the oracle for the fast version."""
-    width = left.shape[3]
-    padded = torch.nn.functional.pad(right, (max_disp, max_disp))
-    return torch.cat([(left * padded[..., i:i + width]).mean(1, keepdim=True)
-                      for i in range(2 * max_disp + 1)], dim=1)
+from export.ops import (correlation_1d, correlation_by_definition, correlation_tile,
+                        downsample_disparity, warp_right_to_left)
 
 
 @pytest.mark.parametrize("shape,max_disp", [((1, 16, 12, 80), 40), ((2, 4, 5, 67), 20),

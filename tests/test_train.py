@@ -146,3 +146,31 @@ def test_a_bf16_run_learns_in_float32_losses_and_keeps_the_flag_when_resumed(tmp
                      str(checkpoint), "--workers", "0", "--no-progress", "--val-count", "4"])
     assert resumed["step"] == 13
     assert torch.load(checkpoint, weights_only=False)["recipe"]["bf16"] is True
+
+
+def test_the_paper_preset_defaults_to_the_papers_recipe_and_flags_replace_it():
+    from export.train import PAPER_RECIPE, parse_args, recipe_from_args
+
+    recipe = recipe_from_args(parse_args(["--preset", "paper"]))
+    assert (recipe.lr, recipe.milestones, recipe.steps) == (1e-4, [20000, 35000, 50000], 65000)
+    assert (recipe.crop, recipe.batch, recipe.adam_eps) == ((256, 576), 4, 1e-4)
+    recipe.milestones.append(1)  # a copy: the paper's recipe is not changed
+    assert PAPER_RECIPE.milestones == [20000, 35000, 50000]
+    custom = recipe_from_args(parse_args(["--preset", "paper", "--lr", "3e-4", "--crop", "128",
+                                          "320"]))
+    assert custom.lr == 3e-4 and custom.crop == (128, 320) and custom.steps == 65000
+    ours = recipe_from_args(parse_args(["--preset", "eighth"]))
+    assert ours.lr == 2e-4 and ours.crop == (192, 384) and ours.adam_eps == 1e-8
+
+
+def test_stop_on_signals_collects_them_and_restores_the_handlers():
+    import os
+    import signal
+
+    from export.train import stop_on_signals
+
+    before = signal.getsignal(signal.SIGTERM)
+    with stop_on_signals() as requested:
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert requested == [signal.SIGTERM]
+    assert signal.getsignal(signal.SIGTERM) is before
