@@ -1,6 +1,6 @@
 """Accuracy table: the shipped graphs against OpenCV SGBM.
 
-    python bench/accuracy.py [--models models/*.onnx] [--no-int8] [--scales 1 1.5] [--lr-check]
+    python -m bench.accuracy [--models models/*.onnx] [--no-int8] [--scales 1 1.5] [--lr-check]
                              [--json] [--errors DIR]
 
 Rows: each shipped graph (with --scales, also run on the pair resized by each factor; with
@@ -18,23 +18,21 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import tempfile
 from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from bench.sgbm import sgbm_filled  # noqa: E402
-from bench.variants import (REAL_CALIBRATION, graph_runtimes,  # noqa: E402
+from bench.sgbm import sgbm_filled
+from bench.variants import (REAL_CALIBRATION, graph_runtimes,
                             installed_runtimes, int8_graphs, shipped_graphs)
-from export.data.synthetic import SceneConfig, validation_scene  # noqa: E402
-from stereo_cli.consistency import (disagreement, left_right_checked,  # noqa: E402
+from export.data.synthetic import SceneConfig, validation_scene
+from stereo_cli.consistency import (disagreement, left_right_checked,
                                     reconstruction_error, right_view_disparity)
-from stereo_cli.metrics import endpoint_metrics  # noqa: E402
-from stereo_cli.runtimes import RUNTIMES  # noqa: E402
-from stereo_cli.session import StereoModel  # noqa: E402
+from stereo_cli.metrics import endpoint_metrics
+from stereo_cli.runtimes import RUNTIMES
+from stereo_cli.session import StereoModel
 
 VALIDATION_CROP = (192, 384)  # the training recipe's crop: the same scenes as its validation
 

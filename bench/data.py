@@ -1,18 +1,15 @@
 """Synthetic data throughput: pairs/s of the training source (render + augmentation).
 
-    python bench/data.py [--count 40] [--crops 192x384 256x512]
+    python -m bench.data [--count 40] [--crops 192x384 256x512]
 
 Compare with what training consumes: batch / seconds per step (the CSV log's wall_seconds).
 """
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from export.data.sources import MixedStereo, parse_source  # noqa: E402
+from export.data.sources import MixedStereo, parse_source
 
 
 def main() -> None:

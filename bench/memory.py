@@ -1,6 +1,6 @@
 """Peak memory of one inference by input size and engine, and the fit stereo_cli/memory.py uses.
 
-    python bench/memory.py [--sizes 480x640 1000x1500 1500x2250] [--iters 2]
+    python -m bench.memory [--sizes 480x640 1000x1500 1500x2250] [--iters 2]
 
 Each row is a fresh process (peak RSS of that process after one pair, images included);
 the fit is peak = base + bytes_per_pixel * H * W by least squares per engine.
@@ -58,5 +58,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    sys.path.insert(0, str(ROOT))
     main()

@@ -1,6 +1,6 @@
 """Where a graph's time goes: the engine's own profiler, summed by operator type and by node.
 
-    python bench/profile.py [models/iresnet-eighth-i2.onnx] [--size 375x1242] [--runs 5]
+    python -m bench.profile [models/iresnet-eighth-i2.onnx] [--size 375x1242] [--runs 5]
                             [--runtime onnxruntime|openvino]
 
 Runs the graph with the CLI's engine settings (threads = physical cores) on the sample pair,
@@ -12,13 +12,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import tempfile
 from collections import defaultdict
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
 
 
 def node_times(events: list[dict], skip_runs: int) -> dict[tuple[str, str], float]:

@@ -2,7 +2,7 @@
 and, where installed, OpenVINO), OpenCV SGBM and PyTorch eager, then `stereo-disp batch`
 throughput.
 
-    python bench/speed.py [--repeats 10] [--rounds 3] [--sizes 375x1242 480x640 1110x1282]
+    python -m bench.speed [--repeats 10] [--rounds 3] [--sizes 375x1242 480x640 1110x1282]
 
 Every measurement runs in a fresh process (so its peak memory, max RSS, is its own), on the
 sample pair resized to each size, timed after warm-up runs.  The whole set of rows is run
@@ -24,10 +24,9 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from stereo_cli.runtimes import RUNTIMES
 
-from stereo_cli.runtimes import RUNTIMES  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def sample_pair(height: int, width: int):

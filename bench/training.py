@@ -1,6 +1,6 @@
 """Training throughput: steps per second of `export.train` for each data path and precision.
 
-    python bench/training.py --rendered runs/scenes [--corpus runs/corpus] [--steps 60]
+    python -m bench.training --rendered runs/scenes [--corpus runs/corpus] [--steps 60]
                              [--preset eighth] [--threads 2]
 
 Rows: the synthetic world rendered on the fly by one data worker (what training did before

@@ -72,7 +72,7 @@ def graph_metadata(model: IResNet, iterations: int, info: dict) -> dict[str, str
 def export_graph(model: IResNet, iterations: int, path: str | Path, metadata: dict[str, str],
                  opset: int = OPSET) -> Path:
     """Write one graph of the deployment form (TorchScript exporter: the parity test decided,
-    see the spec)."""
+    docs/architecture.md)."""
     import onnx
 
     path = Path(path)

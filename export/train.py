@@ -1,6 +1,6 @@
 """Train iResNet: `python -m export.train --preset eighth --data synthetic --minutes 90`.
 
-L1 losses at the spec's scales, Adam (0.9, 0.999), multi-step learning rate, mixed datasets
+L1 losses at the paper's scales (docs/architecture.md), Adam (0.9, 0.999), multi-step learning rate, mixed datasets
 with weights, periodic checkpoints, --resume, a time budget, validation on a fixed synthetic
 set, and a CSV log.  Runs on CUDA when present, and under torchrun with
 DistributedDataParallel (gloo on CPU, nccl on CUDA).

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from stereo_cli.metrics import D1_ERROR_PX, D1_RELATIVE
+
 # (R, G, B, weight) rows of the devkit's disp_to_color; weights sum to 1000.
 DISPARITY_COLOURS = np.array([
     (0, 0, 0, 114), (0, 0, 1, 185), (1, 0, 0, 114), (1, 0, 1, 174),
@@ -49,7 +51,7 @@ def error_image(estimate_px: np.ndarray, truth_all_px: np.ndarray,
     has_truth = np.isfinite(truth)
     error = np.abs(np.nan_to_num(estimate, nan=0.0) - np.nan_to_num(truth, nan=0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
-        n = np.minimum(error / 3.0, 20.0 * error / np.abs(truth))
+        n = np.minimum(error / D1_ERROR_PX, error / (D1_RELATIVE * np.abs(truth)))
     n = np.nan_to_num(n, nan=0.0, posinf=np.inf)
     colours = ERROR_COLOURS[np.searchsorted(ERROR_BINS, n, side="right") - 1].astype(np.float64)
     if truth_noc_px is not None:

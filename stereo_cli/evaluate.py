@@ -10,10 +10,12 @@ from stereo_cli.colormap import error_image
 from stereo_cli.io import (decode_image, kitti_codes_to_disparity, read_disparity,
                            read_file_bytes, write_rgb_png)
 from stereo_cli.kitti import read_submission
+from stereo_cli.kitti_layout import KITTI
 
 BENCHMARKS = ("2015", "2012", "middlebury", "sceneflow")
 # KITTI benchmark -> (all-pixels GT folder, non-occluded GT folder)
-KITTI_GT = {"2015": ("disp_occ_0", "disp_noc_0"), "2012": ("disp_occ", "disp_noc")}
+KITTI_GT = {name: (layout.ground_truth_all, layout.ground_truth_noc)
+            for name, layout in KITTI.items()}
 DISPARITY_SUFFIXES = (".png", ".pfm", ".npy")
 
 
@@ -39,7 +41,8 @@ def kitti_predictions(pred: Path):
         return {name: (lambda m=member: load(m)) for name, member in by_name.items()}
     if not pred.is_dir():
         raise EvaluationError(f"{pred}: not a folder or zip of predictions")
-    folder = pred / "disp_0" if (pred / "disp_0").is_dir() else pred
+    prefix = KITTI["2015"].submission_prefix.rstrip("/")
+    folder = pred / prefix if (pred / prefix).is_dir() else pred
     return {p.name: (lambda p=p: read_disparity(p)) for p in folder.glob("*.png")}
 
 
@@ -64,9 +67,10 @@ def evaluate_kitti(pred: Path, gt: Path, benchmark: str, errors_dir: Path | None
                                   f"{estimate.shape[0]}, GT is {truth['all'].shape[1]}x"
                                   f"{truth['all'].shape[0]}")
         object_map = None
-        if benchmark == "2015" and (gt / "obj_map" / name).is_file():
-            object_map = decode_image(read_file_bytes(gt / "obj_map" / name),
-                                      gt / "obj_map" / name)
+        object_folder = KITTI[benchmark].object_map
+        if object_folder and (gt / object_folder / name).is_file():
+            object_map = decode_image(read_file_bytes(gt / object_folder / name),
+                                      gt / object_folder / name)
         for region in ("noc", "all"):
             if benchmark == "2015":
                 per_image[region].append(metrics.kitti2015_counts(estimate, truth[region],

@@ -219,9 +219,10 @@ def read_pfm(path: str | os.PathLike) -> np.ndarray:
         if width * height * channels > 4 * MAX_IMAGE_PIXELS:
             raise ImageError(f"{path}: the header claims {width}x{height} pixels")
         dtype = "<f4" if scale < 0 else ">f4"
-        data = np.frombuffer(handle.read(width * height * channels * 4), dtype=dtype)
-    if data.size != width * height * channels:
+        raw = handle.read(width * height * channels * 4)
+    if len(raw) != width * height * channels * 4:
         raise ImageError(f"{path}: truncated PFM")
+    data = np.frombuffer(raw, dtype=dtype)
     shape = (height, width) if channels == 1 else (height, width, 3)
     return data.reshape(shape)[::-1].astype(np.float32)
 
@@ -280,7 +281,7 @@ def write_depth(path: str | os.PathLike, depth_m: np.ndarray) -> None:
     elif suffix == ".npy":
         write_npy(path, np.where(np.isfinite(depth_m), depth_m, np.nan))
     else:
-        raise ValueError(f"{path}: depth goes to .png, .pfm or .npy")
+        raise ImageError(f"{path}: depth goes to .png, .pfm or .npy")
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> None:

@@ -11,11 +11,9 @@ import numpy as np
 from stereo_cli.io import (ImageError, atomic_write, decode_image, encode_kitti_png,
                            read_file_bytes)
 
-# benchmark -> (frame count, folder inside the zip, candidate (left, right) image folders)
-BENCHMARKS = {
-    "2015": (200, "disp_0/", (("image_2", "image_3"),)),
-    "2012": (195, "", (("colored_0", "colored_1"), ("image_0", "image_1"))),
-}
+from stereo_cli.kitti_layout import KITTI
+
+BENCHMARKS = tuple(KITTI)
 
 
 class SubmissionError(ValueError):
@@ -31,7 +29,7 @@ class Frame:
 
 
 def expected_names(benchmark: str) -> list[str]:
-    count = BENCHMARKS[benchmark][0]
+    count = KITTI[benchmark].test_frames
     return [f"{i:06d}_10.png" for i in range(count)]
 
 
@@ -49,7 +47,7 @@ def testing_frames(testing_dir: str | Path, benchmark: str) -> list[Frame]:
     testing_dir = Path(testing_dir)
     if not testing_dir.is_dir():
         raise SubmissionError(f"{testing_dir}: not a folder")
-    _, _, folders = BENCHMARKS[benchmark]
+    folders = KITTI[benchmark].views
     for left_name, right_name in folders:
         left_dir, right_dir = testing_dir / left_name, testing_dir / right_name
         if left_dir.is_dir() and right_dir.is_dir():
@@ -78,7 +76,7 @@ def check_entries(entries: dict[str, bytes], benchmark: str,
                   sizes: dict[str, tuple[int, int]] | None = None) -> None:
     """Raise SubmissionError unless `entries` (zip member name -> PNG bytes) is exactly
     what the server wants: every name, nothing else, 16-bit grey, sizes of the test images."""
-    prefix = BENCHMARKS[benchmark][1]
+    prefix = KITTI[benchmark].submission_prefix
     wanted = [prefix + n for n in expected_names(benchmark)]
     missing = [n for n in wanted if n not in entries]
     if missing:
@@ -162,7 +160,7 @@ def one_line_reason(error: BaseException) -> str:
 
 
 def entry_name(frame: Frame, benchmark: str) -> str:
-    return BENCHMARKS[benchmark][1] + frame.name
+    return KITTI[benchmark].submission_prefix + frame.name
 
 
 def sizes_of(frames: list[Frame]) -> dict[str, tuple[int, int]]:

@@ -6,6 +6,10 @@ from __future__ import annotations
 
 import numpy as np
 
+# The 2015 devkit's D1 outlier: error > 3 px and > 5 % of the true disparity (both strict).
+D1_ERROR_PX = 3.0
+D1_RELATIVE = 0.05
+# The 2012 devkit's Out-Noc / Out-All thresholds, px (error strictly above each).
 KITTI_2012_THRESHOLDS = (2, 3, 4, 5)
 MIDDLEBURY_THRESHOLDS = (0.5, 1.0, 2.0, 4.0)
 
@@ -71,7 +75,7 @@ def d1_outliers(estimate_px: np.ndarray, truth_px: np.ndarray) -> np.ndarray:
     valid = np.isfinite(truth)
     error = np.abs(np.asarray(estimate_px, np.float64) - np.where(valid, truth, 0.0))
     with np.errstate(divide="ignore", invalid="ignore"):
-        outlier = (error > 3.0) & (error / np.abs(truth) > 0.05)
+        outlier = (error > D1_ERROR_PX) & (error / np.abs(truth) > D1_RELATIVE)
     return valid & outlier
 
 

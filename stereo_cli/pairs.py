@@ -9,8 +9,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
+from stereo_cli.kitti_layout import KITTI
+
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".ppm", ".pgm", ".bmp", ".tif", ".tiff"}
-FOLDER_PAIRS = (("image_2", "image_3"), ("colored_0", "colored_1"), ("image_0", "image_1"),
+FOLDER_PAIRS = (*(views for layout in KITTI.values() for views in layout.views),
                 ("left", "right"))
 
 

@@ -1,4 +1,4 @@
-"""Dataset readers on tiny files written in the spec's exact layouts."""
+"""Dataset readers on tiny files written in the datasets' own layouts (KITTI, Middlebury, Scene Flow)."""
 import cv2
 import numpy as np
 

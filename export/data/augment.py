@@ -1,4 +1,4 @@
-"""Training augmentation (shared/spec/iresnet.md): one spatial transform for both views, with
+"""Training augmentation (Section 4.1 of the paper; docs/architecture.md): one spatial transform for both views, with
 disparity scaled by the horizontal zoom; chromatic changes per image plus a small extra one on
 the right image."""
 from __future__ import annotations

@@ -7,17 +7,14 @@ import numpy as np
 
 from export.data.sample import StereoSample
 from stereo_cli.io import read_image_rgb, read_kitti_png
-
-# benchmark -> (left folder, right folder, all-pixels GT folder, non-occluded GT folder)
-LAYOUTS = {
-    "2015": ("image_2", "image_3", "disp_occ_0", "disp_noc_0"),
-    "2012": ("colored_0", "colored_1", "disp_occ", "disp_noc"),
-}
+from stereo_cli.kitti_layout import KITTI
 
 
 def kitti_pairs(training_dir: str | Path, benchmark: str = "2015") -> list[tuple[Path, ...]]:
     """(left, right, disp_occ, disp_noc) paths of every `_10` frame with ground truth."""
-    left_dir, right_dir, occ_dir, noc_dir = LAYOUTS[benchmark]
+    layout = KITTI[benchmark]
+    (left_dir, right_dir), occ_dir, noc_dir = (layout.views[0], layout.ground_truth_all,
+                                               layout.ground_truth_noc)
     root = Path(training_dir)
     rows = []
     for left in sorted((root / left_dir).glob("*_10.png")):

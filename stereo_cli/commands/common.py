@@ -11,6 +11,7 @@ import click
 from stereo_cli.calibration import (Calibration, CalibrationError, disparity_to_depth,
                                     explicit_calibration, ply_bytes, point_cloud,
                                     read_calibration)
+from stereo_cli.evaluate import EvaluationError
 from stereo_cli.io import ImageError, write_bytes, write_depth
 from stereo_cli.kitti import SubmissionError
 from stereo_cli.runtimes import RUNTIMES
@@ -18,8 +19,9 @@ from stereo_cli.session import (DEFAULT_PRECISION, PRECISIONS, InputError, Model
                                 ModelOptions)
 
 # Exceptions a user can cause; each becomes one line and exit code 1, never a traceback.
-USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, CalibrationError, OSError,
-               ValueError)
+# Our own types and OSError only: any other exception is a bug and shows its traceback.
+USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, CalibrationError,
+               EvaluationError, OSError)
 
 
 MODEL_OPTION_NAMES = ("iterations", "model_path", "precision", "runtime", "threads",
