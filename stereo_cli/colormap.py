@@ -43,8 +43,8 @@ def error_image(estimate_px: np.ndarray, truth_all_px: np.ndarray,
     """Devkit-style (KITTI 2015) error image, (H, W, 3) uint8 RGB.
 
     Colour by n = min(err/3, 20 err/|gt|); pixels with GT only in the all-pixels map (the
-    occluded ones) are darkened to half; pixels without GT are black; each GT pixel paints a
-    3x3 block.  NaN = no GT / no estimate.
+    occluded ones) are darkened to half; pixels without GT are black; each GT pixel away
+    from the border paints a 3x3 block, in the devkit's order.  NaN = no GT / no estimate.
     """
     truth = np.asarray(truth_all_px, np.float64)
     estimate = np.asarray(estimate_px, np.float64)
@@ -60,9 +60,14 @@ def error_image(estimate_px: np.ndarray, truth_all_px: np.ndarray,
     colours = colours.astype(np.uint8)
     height, width = truth.shape
     image = np.zeros((height, width, 3), np.uint8)
-    rows, cols = np.nonzero(has_truth)
-    for dy in (-1, 0, 1):  # paint 3x3 blocks, as the devkit does
-        for dx in (-1, 0, 1):
-            r, c = np.clip(rows + dy, 0, height - 1), np.clip(cols + dx, 0, width - 1)
-            image[r, c] = colours[rows, cols]
+    # The devkit's loop: centres v = 1..H-2, u = 1..W-2 in row-major order, each with GT
+    # painting its 3x3 block, a later block over an earlier one.  So a pixel shows the last
+    # centre (row-major) around it; offsets of the centre in ascending row-major order,
+    # later ones overwriting, give exactly that.
+    centre = np.zeros_like(has_truth)
+    centre[1:-1, 1:-1] = has_truth[1:-1, 1:-1]
+    rows, cols = np.nonzero(centre)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):  # the centre at (row + dy, col + dx) of the painted pixel
+            image[rows - dy, cols - dx] = colours[rows, cols]
     return image

@@ -52,11 +52,21 @@ def test_every_scale_has_the_input_size_over_its_stride(preset):
 
 
 def test_drs_weights_are_shared_across_iterations():
-    model = IResNet("eighth")
-    before = count_parameters(model)["total"]
+    """One DRS-net module; the second pass is that module applied to the first's output."""
+    from export.model import DRSNet
+
+    torch.manual_seed(0)
+    model = IResNet("eighth").eval()
+    assert sum(isinstance(m, DRSNet) for m in model.modules()) == 1
+    left = torch.rand(1, 3, 64, 128) * 255
+    right = torch.roll(left, -4, dims=3)
     with torch.no_grad():
-        model(torch.rand(1, 3, 64, 64) * 255, torch.rand(1, 3, 64, 64) * 255, iterations=3)
-    assert count_parameters(model)["total"] == before
+        out = model(left, right, iterations=3)
+        stem = model.stem(model.normalise(left), model.normalise(right))
+        for first, second in zip(out["refined"], out["refined"][1:]):
+            again = model.drs_net(stem, first[0])
+            assert torch.allclose(again[0], second[0], atol=1e-5)
+        assert not torch.allclose(out["refined"][0][0], out["refined"][1][0])
 
 
 def has_leaky(module):
