@@ -45,6 +45,36 @@ def test_submission_zip_has_the_exact_structure(tmp_path, kind, count, prefix):
     assert check.exit_code == 0 and "valid" in check.output
 
 
+@pytest.mark.parametrize("kind", ["2015", "2012"])
+def test_each_entry_holds_the_prediction_of_its_own_frame(tmp_path, kind):
+    """Contents, not only structure: entry i is the model's disparity of frame i's left and
+    right views, in that order (a swap, a shift of the names or zeros all fail)."""
+    from stereo_cli import predict
+    from stereo_cli.io import decode_kitti_png, encode_kitti_png
+
+    testing = fake_testing_tree(tmp_path / "testing", kind)
+    rng = np.random.default_rng(3)
+    left_dir, right_dir = ("image_2", "image_3") if kind == "2015" else ("colored_0", "colored_1")
+    for i in range(0, 200 if kind == "2015" else 195, 40):  # frames whose views differ
+        left = rng.integers(0, 255, (24, 48, 3), dtype=np.uint8)
+        cv2.imwrite(str(testing / left_dir / f"{i:06d}_10.png"), left)
+        cv2.imwrite(str(testing / right_dir / f"{i:06d}_10.png"), np.roll(left, -3, axis=1))
+    target = tmp_path / "submission.zip"
+    result = CliRunner().invoke(main, ["kitti", str(testing), "-o", str(target), "--benchmark",
+                                       kind, "-q", "--runtime", "onnxruntime", "--threads", "1"])
+    assert result.exit_code == 0, result.output
+    prefix = "disp_0/" if kind == "2015" else ""
+    with zipfile.ZipFile(target) as archive:
+        for i in range(0, 200 if kind == "2015" else 195, 20):
+            name = f"{i:06d}_10.png"
+            stored = cv2.imdecode(np.frombuffer(archive.read(prefix + name), np.uint8),
+                                  cv2.IMREAD_UNCHANGED)
+            expected = predict(testing / left_dir / name, testing / right_dir / name,
+                               runtime="onnxruntime", threads=1)
+            np.testing.assert_array_equal(stored, encode_kitti_png(expected), err_msg=name)
+            assert np.nanmax(decode_kitti_png(stored)) > 0
+
+
 def write_zip(path, entries):
     with zipfile.ZipFile(path, "w") as archive:
         for name, data in entries.items():
