@@ -80,13 +80,7 @@ class InferenceDESNet(DESNet):
     """DES-net with each decoder iconv as the sum of its three parts' convolutions."""
 
     def forward(self, stem: dict[str, torch.Tensor]) -> list[torch.Tensor]:
-        corr = correlation_1d(stem["conv2a"], stem["conv2b"], self.corr_range)
-        conv3 = self.conv3(torch.cat((corr, self.conv_redir(stem["conv2a"])), dim=1))
-        conv3_1 = self.conv3_1(conv3)
-        conv4_1 = self.conv4_1(self.conv4(conv3_1))
-        conv5_1 = self.conv5_1(self.conv5(conv4_1))
-        features = self.conv6_1(self.conv6(conv5_1))
-        skips = [conv5_1, conv4_1, conv3_1, stem["conv2a"], stem["conv1a"], stem["up_12a"]]
+        features, skips = self.encode(stem)
         disparity = self.disp6(features)
         coarse_to_fine = [disparity * DISPARITY_UNIT]
         for uconv, iconv, disp, up_disp, skip in zip(self.uconv, self.iconv, self.disp,

@@ -146,15 +146,22 @@ class DESNet(nn.Module):
         self.disp = nn.ModuleList(conv(o, 1, 3, leaky=False) for _, o, _ in decoder)
         self.up_disp = nn.ModuleList(disparity_upsampler() for _ in decoder)
 
-    def forward(self, stem: dict[str, torch.Tensor]) -> list[torch.Tensor]:
-        """Returns disparities [disp0 (full), disp1 (1/2), ..., disp6 (1/64)], (N, 1, h, w) px."""
+    def encode(self, stem: dict[str, torch.Tensor]
+               ) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        """The correlation and the encoder: (conv6_1 features, the decoder's skip inputs from
+        1/32 scale to full scale)."""
         corr = correlation_1d(stem["conv2a"], stem["conv2b"], self.corr_range)
         conv3 = self.conv3(torch.cat((corr, self.conv_redir(stem["conv2a"])), dim=1))
         conv3_1 = self.conv3_1(conv3)
         conv4_1 = self.conv4_1(self.conv4(conv3_1))
         conv5_1 = self.conv5_1(self.conv5(conv4_1))
         features = self.conv6_1(self.conv6(conv5_1))
-        skips = [conv5_1, conv4_1, conv3_1, stem["conv2a"], stem["conv1a"], stem["up_12a"]]
+        return features, [conv5_1, conv4_1, conv3_1, stem["conv2a"], stem["conv1a"],
+                          stem["up_12a"]]
+
+    def forward(self, stem: dict[str, torch.Tensor]) -> list[torch.Tensor]:
+        """Returns disparities [disp0 (full), disp1 (1/2), ..., disp6 (1/64)], (N, 1, h, w) px."""
+        features, skips = self.encode(stem)
         disparity = self.disp6(features)  # in units of DISPARITY_UNIT px
         coarse_to_fine = [disparity * DISPARITY_UNIT]
         for uconv, iconv, disp, up_disp, skip in zip(self.uconv, self.iconv, self.disp,
