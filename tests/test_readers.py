@@ -79,3 +79,29 @@ def test_middlebury_scene_and_calib(tmp_path):
     assert calib["doffs"] == 124.343
     # depth = baseline * f / (d + doffs)
     assert np.isclose(depth_mm(np.float32(100.0), calib), 193.001 * 3979.911 / 224.343)
+
+
+def test_sceneflow_disparity_is_positive_and_points_left_to_right(tmp_path):
+    """Scene Flow's convention, kept by the reader: the left pixel x shows what the right
+    view shows at x - d, with d > 0 (not flipped, not the right view's map)."""
+    import cv2
+
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 255, (8, 40, 3), dtype=np.uint8)
+    shift = 5
+    right = np.roll(left, -shift, axis=1)  # right(x) = left(x + 5): left(x) = right(x - 5)
+    seq = "TRAIN/A/0001"
+    for side, view in (("left", left), ("right", right)):
+        (tmp_path / "frames_finalpass" / seq / side).mkdir(parents=True)
+        cv2.imwrite(str(tmp_path / "frames_finalpass" / seq / side / "0000.png"), view)
+    (tmp_path / "disparity" / seq / "left").mkdir(parents=True)
+    write_pfm(tmp_path / "disparity" / seq / "left" / "0000.pfm",
+              np.full((8, 40), float(shift), np.float32))
+    triple = sceneflow_pairs(tmp_path, "frames_finalpass", split="TRAIN")[0]
+    sample = read_sceneflow(*triple)
+    d = sample.disparity_px.astype(int)
+    assert (d == shift).all()
+    columns = np.arange(shift, 40)
+    np.testing.assert_array_equal(sample.left[:, columns], sample.right[:, columns - d[0, 5]])
+    write_pfm(triple[2], np.full((8, 40), -float(shift), np.float32))  # a negated release
+    assert (read_sceneflow(*triple).disparity_px == shift).all()
