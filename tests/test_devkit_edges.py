@@ -79,4 +79,31 @@ def test_middlebury_quantiles_by_hand():
     # linear between order statistics: A50 at position 1.5 -> (0.6 + 1.5) / 2; A90 at 2.7
     assert result["A50"] == pytest.approx(1.05)
     assert result["A90"] == pytest.approx(1.5 + 0.7 * 3.5)
+    assert result["A95"] == pytest.approx(1.5 + 0.85 * 3.5)  # position 2.85
     assert result["A99"] == pytest.approx(1.5 + 0.97 * 3.5)
+
+
+def test_an_estimate_without_any_value_counts_as_minus_one_px():
+    """The devkit keeps invalid estimates at -1 after background interpolation finds nothing
+    to copy: against GT 10 each pixel errs by 11 px."""
+    truth = np.full((2, 3), 10.0)
+    nothing = np.full((2, 3), np.nan)
+    assert metrics.kitti2012_image(nothing, truth)["avg"] == 11.0
+    assert metrics.middlebury_metrics(nothing, truth)["avgerr"] == 11.0
+
+
+def test_an_image_without_ground_truth_scores_nan_not_zero():
+    nothing = np.full((2, 3), np.nan)
+    result = metrics.kitti2012_image(np.ones((2, 3)), nothing)
+    assert sorted(result) == ["avg", "out2", "out3", "out4", "out5"]
+    assert all(np.isnan(v) for v in result.values())
+    assert metrics.middlebury_metrics(np.ones((2, 3)), nothing) == {}
+
+
+def test_middlebury_on_the_thresholds_and_one_pixel():
+    truth = np.full((1, 4), 10.0)
+    estimate = truth + np.array([[0.5, 1.0, 2.0, 4.0]])  # each exactly on a threshold
+    result = metrics.middlebury_metrics(estimate, truth)
+    assert [result[f"bad{t:g}"] for t in (0.5, 1, 2, 4)] == [75.0, 50.0, 25.0, 0.0]
+    one = metrics.middlebury_metrics(np.array([[12.0]]), np.array([[10.0]]))
+    assert one["avgerr"] == 2.0 and one["A50"] == 2.0 and one["bad1"] == 100.0
