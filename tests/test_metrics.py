@@ -95,7 +95,7 @@ def test_middlebury_metrics_by_hand():
     assert result["bad2"] == 25.0 and result["bad4"] == 25.0
     assert result["avgerr"] == pytest.approx(7.1 / 4)
     assert result["rms"] == pytest.approx(np.sqrt((0.36 + 2.25 + 25) / 4))
-    assert result["A50"] == pytest.approx(np.quantile([0, 0.6, 1.5, 5], 0.5))
+    assert result["A50"] == pytest.approx(1.05)  # between the 2nd and 3rd sorted errors
 
 
 def test_endpoint_metrics():
