@@ -81,6 +81,22 @@ def test_claimed_size_of_hand_made_headers():
     assert claimed_size(bmp_claiming(300, -200)) == (300, 200)  # top-down rows
     assert claimed_size(b"P6\n# made by hand\n 640  480\n255\n") == (640, 480)
     assert claimed_size(b"P5 7 3 255 ") == (7, 3)
+    assert claimed_size(b"P6 640 480") == (640, 480)  # the two numbers, nothing after
+    assert claimed_size(jpeg_claiming(60000, 40000)) == (60000, 40000)  # unsigned 16-bit
+    # fill bytes and a standalone marker (RST0) before the frame header
+    padded = jpeg_claiming(100, 50)
+    padded = padded[:2] + b"\xff\xff\xd0" + padded[2:]  # a fill byte, then RST0
+    assert claimed_size(padded) == (100, 50)
+    big_segment = b"\xff\xe2" + struct.pack(">H", 40002) + bytes(40000)  # an ICC-sized APP2
+    assert claimed_size(padded[:2] + big_segment + padded[2:]) == (100, 50)
+    assert claimed_size(tiff_claiming(70000, 40000)) == (70000, 40000)  # LONG values
+    assert claimed_size(tiff_claiming(3_000_000_000, 10)) == (3_000_000_000, 10)  # unsigned
+    short = b"II*\x00" + struct.pack("<IH", 8, 2) + struct.pack("<HHIHH", 256, 3, 1, 40000, 0) \
+        + struct.pack("<HHIHH", 257, 3, 1, 50000, 0) + b"\x00" * 4
+    assert claimed_size(short) == (40000, 50000)  # SHORT values above 32767
+    unknown_kind = b"II*\x00" + struct.pack("<IH", 8, 2) + struct.pack("<HHII", 256, 2, 1, 7) \
+        + struct.pack("<HHII", 257, 4, 1, 9) + b"\x00" * 4
+    assert claimed_size(unknown_kind) is None  # an ASCII-typed width is not a size
     assert claimed_size(tiff_claiming(5000, 4000)) == (5000, 4000)
     big_endian = b"MM\x00*" + struct.pack(">IH", 8, 2) + struct.pack(">HHIHH", 256, 3, 1, 70, 0) \
         + struct.pack(">HHII", 257, 4, 1, 90) + b"\x00" * 4

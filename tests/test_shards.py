@@ -58,7 +58,7 @@ def test_parse_shard(text, environ, expected):
     ("1/0", {}, "1 <= K <= N"),
     ("a/4", {}, "K is 'a'"),
     ("3", {}, "give K/N, slurm or k8s/N"),
-    ("slurm", {}, "SLURM_ARRAY_TASK_ID"),
+    ("slurm", {}, "shard: SLURM_ARRAY_TASK_ID is None"),
     ("slurm", {"SLURM_ARRAY_TASK_ID": "3", "SLURM_ARRAY_TASK_MIN": "0",
                "SLURM_ARRAY_TASK_STEP": "2", "SLURM_ARRAY_TASK_COUNT": "4"}, "grid"),
     ("k8s/4", {}, "JOB_COMPLETION_INDEX"),
@@ -91,3 +91,47 @@ def test_manifest_lines_get_the_umask_and_a_finish_time(tmp_path):
     assert (tmp_path / "manifest.jsonl").stat().st_mode & 0o777 == 0o640
     (record,) = read_records(tmp_path)
     assert record.finished > 1.7e9 and record.seconds == 0.5 and record.error is None
+
+
+def test_slurm_defaults_and_grids_that_start_off_zero():
+    # no SLURM_ARRAY_TASK_MIN or _STEP (older SLURM): the array starts at 0, step 1
+    assert parse_shard("slurm", {"SLURM_ARRAY_TASK_ID": "2", "SLURM_ARRAY_TASK_COUNT": "3"}) \
+        == Shard(3, 3)
+    # --array=1-7:3 is 1, 4, 7: task 4 is the second
+    assert parse_shard("slurm", {"SLURM_ARRAY_TASK_ID": "4", "SLURM_ARRAY_TASK_MIN": "1",
+                                 "SLURM_ARRAY_TASK_STEP": "3",
+                                 "SLURM_ARRAY_TASK_COUNT": "3"}) == Shard(2, 3)
+
+
+@pytest.mark.parametrize("environ, named", [
+    ({"SLURM_ARRAY_TASK_ID": "1", "SLURM_ARRAY_TASK_COUNT": "x"}, "SLURM_ARRAY_TASK_COUNT"),
+    ({"SLURM_ARRAY_TASK_ID": "1", "SLURM_ARRAY_TASK_MIN": "a", "SLURM_ARRAY_TASK_COUNT": "2"},
+     "SLURM_ARRAY_TASK_MIN"),
+    ({"SLURM_ARRAY_TASK_ID": "1", "SLURM_ARRAY_TASK_STEP": "b", "SLURM_ARRAY_TASK_COUNT": "2"},
+     "SLURM_ARRAY_TASK_STEP"),
+])
+def test_a_bad_slurm_variable_is_named(environ, named):
+    with pytest.raises(InputError, match=f"{named} is "):
+        parse_shard("slurm", environ)
+
+
+def test_bad_k_n_name_the_part_that_is_wrong():
+    with pytest.raises(InputError, match="N is 'x'"):
+        parse_shard("1/x")
+    with pytest.raises(InputError, match="JOB_COMPLETION_INDEX is 'a'"):
+        parse_shard("k8s/3", {"JOB_COMPLETION_INDEX": "a"})
+
+
+def test_manifest_folders_are_made_and_bad_lines_in_the_middle_are_passed_over(tmp_path):
+    path = tmp_path / "not" / "yet" / "manifest.jsonl"
+    append_record(path, Record("a", "a.png", "failed", 0.1, "bad", finished=1.0))
+    with open(path, "a") as handle:
+        handle.write("not json at all\n")
+    append_record(path, Record("b", "b.png", "failed", 0.1, "bad", finished=2.0))
+    assert [r.pair for r in read_records(path.parent)] == ["a", "b"]
+    previous = os.umask(0o002)
+    try:
+        append_record(tmp_path / "m2" / "manifest.jsonl", Record("c", "c.png", "written", 0.1))
+    finally:
+        os.umask(previous)
+    assert (tmp_path / "m2" / "manifest.jsonl").stat().st_mode & 0o777 == 0o664
