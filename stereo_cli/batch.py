@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.commands.common import USER_ERRORS, Calibrations, one_line, write_geometry
-from stereo_cli.io import (leftover_temporaries, read_image_rgb, write_disparity,
-                           write_rgb_png)
+from stereo_cli.commands.common import USER_ERRORS, Calibrations, write_geometry
+from stereo_cli.errors import one_line
+from stereo_cli.io import leftover_temporaries, read_image_rgb, write_disparity, write_rgb_png
 from stereo_cli.manifest import Record, failed_pairs
 from stereo_cli.pairs import Pair
 from stereo_cli.session import ModelOptions, StereoModel

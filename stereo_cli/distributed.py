@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import socket
+from dataclasses import replace
 from pathlib import Path
 from typing import Iterator
 
@@ -84,7 +85,7 @@ def run_on_ray(todo: list[Pair], options: ModelOptions, outputs: BatchOutputs,
     check_ray(address)
     import ray
     threads = options.threads or 1
-    options = ModelOptions(**{**options.__dict__, "threads": threads})
+    options = replace(options, threads=threads)
     started_here = not ray.is_initialized()
     if started_here:
         quiet_ray()

@@ -15,6 +15,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
+from stereo_cli.errors import one_line
 from stereo_cli.image_header import claimed_size
 
 KITTI_SCALE = 256.0  # a KITTI disparity PNG stores d * 256; 0 = invalid
@@ -304,8 +305,7 @@ def read_npy(path: Path) -> np.ndarray:
         data = np.load(path, allow_pickle=False)
     except Exception as error:  # noqa: BLE001 - a damaged header raises a dozen kinds (the
         # fuzz run met ValueError, EOFError, SyntaxError, tokenize.TokenError...): all one line
-        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise ImageError(f"{path}: not a readable .npy ({reason})") from None
+        raise ImageError(f"{path}: not a readable .npy ({one_line(error)})") from None
     if not isinstance(data, np.ndarray) or not (np.issubdtype(data.dtype, np.number)
                                                  or data.dtype == bool):
         raise ImageError(f"{path}: a .npy of {getattr(data, 'dtype', type(data))}, not numbers")

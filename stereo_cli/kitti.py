@@ -8,9 +8,9 @@ from pathlib import Path, PurePosixPath
 import cv2
 import numpy as np
 
+from stereo_cli.errors import one_line
 from stereo_cli.io import (ImageError, atomic_write, decode_image, encode_kitti_png,
                            read_file_bytes)
-
 from stereo_cli.kitti_layout import KITTI
 
 BENCHMARKS = tuple(KITTI)
@@ -122,7 +122,7 @@ def read_submission(path: str | Path) -> dict[str, bytes]:
     try:
         archive = zipfile.ZipFile(path)
     except Exception as error:  # noqa: BLE001 - zipfile meets damaged bytes with many kinds
-        raise SubmissionError(f"{path}: not a readable zip ({one_line_reason(error)})") from None
+        raise SubmissionError(f"{path}: not a readable zip ({one_line(error)})") from None
     with archive:
         infos = archive.infolist()
         if any(not info.filename for info in infos):
@@ -133,7 +133,7 @@ def read_submission(path: str | Path) -> dict[str, bytes]:
             return {info.filename: archive.read(info) for info in members}
         except Exception as error:  # noqa: BLE001 - bad CRC, zlib.error, EOFError, encrypted...
             raise SubmissionError(f"{path}: not a readable zip "
-                                  f"({one_line_reason(error)})") from None
+                                  f"({one_line(error)})") from None
 
 
 def check_members(members: list[zipfile.ZipInfo]) -> None:
@@ -152,11 +152,6 @@ def check_members(members: list[zipfile.ZipInfo]) -> None:
         if info.file_size > MAX_ENTRY_BYTES:
             raise SubmissionError(f"{name}: {info.file_size} bytes uncompressed, more than a "
                                   "disparity PNG can be")
-
-
-def one_line_reason(error: BaseException) -> str:
-    text = str(error).strip().splitlines()
-    return text[0] if text else type(error).__name__
 
 
 def entry_name(frame: Frame, benchmark: str) -> str:

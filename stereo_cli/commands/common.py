@@ -11,6 +11,7 @@ import click
 from stereo_cli.calibration import (Calibration, CalibrationError, disparity_to_depth,
                                     explicit_calibration, ply_bytes, point_cloud,
                                     read_calibration)
+from stereo_cli.errors import one_line
 from stereo_cli.evaluate import EvaluationError
 from stereo_cli.io import ImageError, write_bytes, write_depth
 from stereo_cli.kitti import SubmissionError
@@ -103,13 +104,6 @@ def friendly_errors(command):
             if in_main_thread:
                 signal.signal(signal.SIGTERM, previous)
     return wrapper
-
-
-def one_line(error: BaseException) -> str:
-    if isinstance(error, OSError) and error.filename and error.strerror:
-        return f"{error.filename}: {error.strerror}"
-    text = str(error).strip().splitlines()
-    return text[0] if text else type(error).__name__
 
 
 def colour_path_for(output: Path) -> Path:
