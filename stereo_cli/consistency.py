@@ -25,8 +25,8 @@ def right_view_disparity(match: Matcher, left: np.ndarray, right: np.ndarray) ->
 def sample_at_match(right_map: np.ndarray, left_px: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray]:
     """(right_map sampled linearly at x - d_left(x) for every left pixel, mask of the left
-    pixels whose x - d_left(x) falls outside the right image).  right_map: (H, W) or
-    (H, W, C)."""
+    pixels whose x - d_left(x) falls outside the right image; those read the nearest edge
+    column).  right_map: (H, W) or (H, W, C)."""
     height, width = left_px.shape
     target = np.arange(width, dtype=np.float64)[None, :] - left_px
     outside = (target < 0) | (target > width - 1)

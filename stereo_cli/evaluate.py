@@ -41,8 +41,8 @@ def kitti_predictions(pred: Path):
         return {name: (lambda m=member: load(m)) for name, member in by_name.items()}
     if not pred.is_dir():
         raise EvaluationError(f"{pred}: not a folder or zip of predictions")
-    prefix = KITTI["2015"].submission_prefix.rstrip("/")
-    folder = pred / prefix if (pred / prefix).is_dir() else pred
+    inner = pred / KITTI["2015"].submission_prefix  # a submission's disp_0/
+    folder = inner if inner.is_dir() else pred
     return {p.name: (lambda p=p: read_disparity(p)) for p in folder.glob("*.png")}
 
 

@@ -5,6 +5,7 @@ Every writer goes through `atomic_write`, so an interrupted run never leaves hal
 from __future__ import annotations
 
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -126,7 +127,7 @@ def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
         raise OSError(f"{folder}: output folder does not exist")
     try:
         handle, temporary = tempfile.mkstemp(prefix=temporary_prefix(path),
-                                             suffix=path.suffix or ".tmp", dir=folder)
+                                             suffix=temporary_suffix(path), dir=folder)
     except OSError as error:  # read-only, full, not ours: named by the file the user asked for
         raise OSError(error.errno, error.strerror, str(path)) from None
     os.close(handle)
@@ -145,13 +146,25 @@ def temporary_prefix(path: Path) -> str:
     return f".{path.stem}."
 
 
+def temporary_suffix(path: Path) -> str:
+    return path.suffix or ".tmp"
+
+
+# What tempfile.mkstemp puts between the prefix and the suffix: 8 of a-z, 0-9 and "_".
+MKSTEMP_RANDOM = "[a-z0-9_]{8}"
+
+
 def leftover_temporaries(path: str | os.PathLike) -> list[Path]:
     """Temporary files of `path` that a killed writer left (a process killed by SIGKILL
-    runs no cleanup): atomic_write's '.NAME.*' beside it."""
+    runs no cleanup): atomic_write's '.STEM.XXXXXXXX.SUFFIX' beside it, and nothing else
+    (a user's own '.STEM.notes' is not ours)."""
     path = Path(path)
     if not path.parent.is_dir():
         return []
-    return [p for p in path.parent.glob(temporary_prefix(path) + "*") if p.is_file()]
+    name = re.compile(re.escape(temporary_prefix(path)) + MKSTEMP_RANDOM
+                      + re.escape(temporary_suffix(path)))
+    return sorted(p for p in path.parent.glob(temporary_prefix(path) + "*")
+                  if name.fullmatch(p.name) and p.is_file())
 
 
 def encode_kitti_png(disparity_px: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stereo_cli.errors import ModelError
+from stereo_cli.errors import ModelError, one_line
 
 RUNTIMES = ("auto", "onnxruntime", "openvino")
 # Compiled OpenVINO models kept per input shape (a folder of one camera needs one; KITTI's
@@ -78,7 +78,8 @@ def session_options(threads: int | None = None):
 
 
 def first_line(error: Exception) -> str:
-    return (str(error).strip().splitlines() or [type(error).__name__])[0][:120]
+    """`one_line`, cut to 120 characters: the engines' own messages run long."""
+    return one_line(error)[:120]
 
 
 class OnnxRuntimeGraph:

@@ -2,7 +2,6 @@
 pair."""
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import dataclass
 from functools import lru_cache
@@ -86,9 +85,6 @@ class StereoModel:
     @property
     def precision(self) -> str:
         return self.metadata.get("stereo_disp.precision", "fp32")
-
-    def training_recipe(self) -> dict:
-        return json.loads(self.metadata.get("stereo_disp.recipe", "{}") or "{}")
 
     def check_pair(self, left: np.ndarray, right: np.ndarray) -> None:
         """Raise InputError unless left and right are one size the model accepts."""

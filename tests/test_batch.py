@@ -143,3 +143,32 @@ def test_ray_not_installed_is_one_line(scenes, tmp_path, monkeypatch):
     result = run(["batch", scenes, "-o", tmp_path / "out", "--ray"])
     assert result.exit_code == 1 and 'pip install "stereo-disp[ray]"' in result.output
     assert not (tmp_path / "out").exists()
+
+
+def test_remove_leftovers_deletes_the_temporaries_of_the_pairs_run_only(tmp_path):
+    from stereo_cli.batch import BatchOutputs, remove_leftovers
+    from stereo_cli.pairs import Pair
+    from tests.test_io import killed_in_the_middle_of_writing
+
+    outputs = BatchOutputs(tmp_path, depth=True)
+    (tmp_path / "a.png").write_bytes(b"finished")
+    for name in ("a.png", "a_color.png", "a_depth.png", "b.png"):
+        killed_in_the_middle_of_writing(tmp_path / name)
+    (tmp_path / ".a.notes").write_text("the user's own")
+    remove_leftovers([Pair(tmp_path / "l.png", tmp_path / "r.png", "a")], outputs)
+    names = {p.name for p in tmp_path.iterdir()}
+    assert {".a.notes", "a.png"} <= names and (tmp_path / "a.png").read_bytes() == b"finished"
+    others = names - {".a.notes", "a.png"}
+    assert len(others) == 1 and next(iter(others)).startswith(".b.")  # b was not run here
+
+
+def test_what_a_pair_writes_and_its_skipped_record(tmp_path):
+    from stereo_cli.batch import BatchOutputs, skipped_record
+    from stereo_cli.manifest import Record
+    from stereo_cli.pairs import Pair
+
+    outputs = BatchOutputs(tmp_path, fmt="pfm")
+    assert outputs.paths("sub/k") == [tmp_path / "sub/k.pfm", tmp_path / "sub/k_color.png",
+                                      tmp_path / "sub/k_depth.png", tmp_path / "sub/k.ply"]
+    pair = Pair(tmp_path / "l.png", tmp_path / "r.png", "sub/k")
+    assert skipped_record(pair, outputs) == Record("sub/k", "sub/k.pfm", "skipped", 0.0)

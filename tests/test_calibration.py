@@ -1,6 +1,7 @@
 """Calibration readers, depth and point clouds, checked against hand computations and OpenCV."""
 import json
 import os
+import re
 import stat
 
 import cv2
@@ -10,7 +11,7 @@ from click.testing import CliRunner
 from plyfile import PlyData
 
 from stereo_cli import disparity_to_depth, point_cloud, read_calibration
-from stereo_cli.calibration import Calibration, ply_bytes
+from stereo_cli.calibration import Calibration, CalibrationError, ply_bytes
 from stereo_cli.cli import main
 from stereo_cli.io import read_pfm
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
@@ -227,3 +228,78 @@ def test_outputs_get_the_users_umask(tmp_path, umask, mode):
     assert result.exit_code == 0, result.output
     for name in ("d.png", "d_color.png", "c.ply"):
         assert stat.S_IMODE((tmp_path / name).stat().st_mode) == mode
+
+
+MIDDLEBURY_CAMS = ("cam0=[3997.684 0 1176.728; 0 3997.684 1011.728; 0 0 1]\n"
+                   "cam1=[3997.684 0 1307.839; 0 3997.684 1011.728; 0 0 1]\n")
+
+
+def test_middlebury_principal_point_doffs_from_the_cameras_and_no_size(tmp_path):
+    path = tmp_path / "calib.txt"
+    path.write_text(MIDDLEBURY_CAMS + "baseline=193.001\nwidth=2964\n")  # no doffs, no height
+    calib = read_calibration(path)
+    assert (calib.cx_px, calib.cy_px) == (1176.728, 1011.728)
+    assert np.isclose(calib.doffs_px, 1307.839 - 1176.728)  # cx of cam1 minus cx of cam0
+    assert calib.image_size is None
+
+
+@pytest.mark.parametrize("content, message", [
+    ("cam0=[1 2; 3 4]\nbaseline=100\ndoffs=0\n",
+     "Middlebury calibration: cam0/cam1 must be 3x3 matrices"),
+    (MIDDLEBURY_CAMS + "baseline=wide\n", "Middlebury calibration: could not convert"),
+    (MIDDLEBURY_CAMS.replace("cam0", "camA") + "baseline=100\n", "not a calibration"),
+    ("P2: 0 0 0 0 0 0 0 0 0 0 1 0\nP3: 0 0 0 0 0 0 0 0 0 0 1 0\n",
+     "calibration (KITTI): focal length must be positive, got 0"),
+])
+def test_calibration_errors_name_the_file_and_the_format(tmp_path, content, message):
+    path = tmp_path / "calib.txt"
+    path.write_text(content)
+    with pytest.raises(CalibrationError) as caught:
+        read_calibration(path)
+    assert str(caught.value).startswith(f"{path}: ") and message in str(caught.value)
+
+
+def write_storage(path, **nodes):
+    storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    for name, value in nodes.items():
+        storage.write(name, value)
+    storage.release()
+
+
+def test_opencv_q_with_a_disparity_offset_and_an_image_size_node(tmp_path):
+    rig = Calibration(700.0, 0.12, 320.0, 240.0, doffs_px=15.0)
+    path = tmp_path / "rig.yml"
+    write_storage(path, Q=rig.q_matrix(), imageSize=np.array([[640], [480]], np.float64))
+    calib = read_calibration(path)
+    assert np.isclose(calib.doffs_px, 15.0) and np.isclose(calib.baseline_m, 0.12)
+    assert (calib.cx_px, calib.cy_px, calib.image_size) == (320.0, 240.0, (640, 480))
+    assert calib.source == "OpenCV"
+    write_storage(path, Q=rig.q_matrix(), image_size=np.array([[1280], [720]], np.float64))
+    assert read_calibration(path).image_size == (1280, 720)
+
+
+def test_opencv_sizes_need_both_sides_and_p1_needs_p2(tmp_path):
+    rig = Calibration(700.0, 0.12, 320.0, 240.0)
+    p1 = np.array([[700.0, 0, 320, 0], [0, 700, 240, 0], [0, 0, 1, 0]])
+    path = tmp_path / "rig.yml"
+    write_storage(path, P1=p1, Q=rig.q_matrix(), image_width=640)  # no height, no P2: Q
+    calib = read_calibration(path)
+    assert calib.image_size is None and np.isclose(calib.baseline_m, 0.12)
+    calib.check_size(640, 480)  # no size stated: any pair fits
+    p2 = p1.copy()
+    p2[0, 3] = -700.0 * 0.3
+    write_storage(path, P1=p1, P2=p2, image_width=640, image_height=480)
+    calib = read_calibration(path)
+    assert np.isclose(calib.baseline_m, 0.3) and calib.image_size == (640, 480)
+    assert calib.source == "OpenCV"
+
+
+@pytest.mark.parametrize("q_entry, message", [((3, 2), "Q[3,2] is 0, no baseline"),
+                                              ((2, 3), "calibration (OpenCV): focal length")])
+def test_opencv_q_without_baseline_or_focal_length(tmp_path, q_entry, message):
+    q = Calibration(700.0, 0.12, 320.0, 240.0).q_matrix()
+    q[q_entry] = 0.0
+    path = tmp_path / "rig.yml"
+    write_storage(path, Q=q)
+    with pytest.raises(CalibrationError, match=re.escape(message)):
+        read_calibration(path)

@@ -84,3 +84,115 @@ def test_eval_from_a_zip_scores_what_it_holds_and_refuses_duplicate_names(tmp_pa
         archive.write(pred / "disp_0" / "000001_10.png", "disp_0/000001_10.png")
     result = invoke(["eval", tmp_path / "twice.zip", gt, "--benchmark", "2015"])
     assert result.exit_code == 1 and "are both 000000_10.png" in result.output
+
+
+def test_middlebury_folders_score_each_scene_on_all_and_non_occluded_pixels(tmp_path):
+    gt, pred = tmp_path / "gt", tmp_path / "pred"
+    for folder in (gt / "Scene1", gt / "Scene2", pred / "Scene1"):
+        folder.mkdir(parents=True)
+    write_pfm(gt / "Scene1" / "disp0GT.pfm", np.full((1, 4), 10.0, np.float32))
+    cv2.imwrite(str(gt / "Scene1" / "mask0nocc.png"), np.array([[255, 255, 128, 255]], np.uint8))
+    write_pfm(pred / "Scene1" / "disp0.pfm", np.array([[10.0, 10.0, 14.0, 10.0]], np.float32))
+    write_pfm(gt / "Scene2" / "disp0GT.pfm", np.full((1, 4), 20.0, np.float32))  # no mask
+    write_kitti_png(pred / "Scene2.png", np.array([[20.0, 20.0, 20.0, 23.0]]))
+    result = invoke(["eval", pred, gt, "--benchmark", "middlebury", "--json",
+                     "--errors", tmp_path / "errors"])
+    assert result.exit_code == 0, result.output
+    scores = json.loads(result.output)
+    assert scores["images"] == 2
+    # all: one pixel in four over 2 px in each scene; avgerr 4/4 and 3/4, the scenes' mean
+    assert scores["all"]["bad2"] == 25.0 and scores["all"]["avgerr"] == 0.875
+    # non-occluded: Scene1 only (Scene2 has no mask), its occluded 4 px error left out
+    assert scores["noc"]["bad2"] == 0.0 and scores["noc"]["avgerr"] == 0.0
+    assert sorted(p.name for p in (tmp_path / "errors").iterdir()) == ["Scene1.png",
+                                                                       "Scene2.png"]
+    (pred / "Scene2.png").unlink()
+    result = invoke(["eval", pred, gt, "--benchmark", "middlebury"])
+    assert result.exit_code == 1 and "no prediction for scene Scene2" in result.output
+    write_pfm(pred / "Scene2.pfm", np.full((2, 4), 20.0, np.float32))
+    result = invoke(["eval", pred, gt, "--benchmark", "middlebury"])
+    assert result.exit_code == 1 and "Scene2: prediction and GT sizes differ" in result.output
+
+
+def test_sceneflow_folders_are_pixel_weighted_and_take_the_truth_unsigned(tmp_path):
+    gt, pred = tmp_path / "gt", tmp_path / "pred"
+    for folder in (gt / "A", gt / "B", pred / "A", pred / "B"):
+        folder.mkdir(parents=True)
+    write_pfm(gt / "A" / "0006.pfm", np.full((1, 2), -10.0, np.float32))  # right-view sign
+    write_kitti_png(pred / "A" / "0006.png", np.array([[10.0, 12.0]]))
+    write_pfm(pred / "A" / "0006.pfm", np.full((1, 2), 99.0, np.float32))  # .png comes first
+    write_pfm(gt / "B" / "0007.pfm", np.full((1, 4), 5.0, np.float32))
+    np.save(pred / "B" / "0007.npy", np.array([[5.0, 5.0, 5.0, 13.0]], np.float32))
+    result = invoke(["eval", pred, gt, "--benchmark", "sceneflow", "--json"])
+    assert result.exit_code == 0, result.output
+    scores = json.loads(result.output)
+    assert scores["images"] == 2
+    # errors 0, 2 | 0, 0, 0, 8: 10 / 6 px over pixels (the image mean would be 1.5)
+    assert np.isclose(scores["all"]["epe"], 10 / 6)
+    assert np.isclose(scores["all"]["bad1"], 200 / 6) and np.isclose(scores["all"]["bad3"], 100 / 6)
+    (pred / "B" / "0007.npy").unlink()
+    result = invoke(["eval", pred, gt, "--benchmark", "sceneflow"])
+    assert result.exit_code == 1 and "no prediction for B/0007" in result.output
+
+
+def test_kitti_error_images_are_the_devkits_of_the_filled_estimate(tmp_path):
+    from stereo_cli.colormap import error_image
+    from stereo_cli.io import read_kitti_png
+    from stereo_cli.metrics import filled_estimate
+
+    pred, gt = kitti2015_tree(tmp_path)
+    hole = np.array([[10.0, np.nan], [10.0, 10.0]])  # a hole: filled before the image is drawn
+    write_kitti_png(pred / "disp_0" / "000001_10.png", hole)
+    result = invoke(["eval", pred, gt, "--benchmark", "2015", "--errors", tmp_path / "errors"])
+    assert result.exit_code == 0, result.output
+    for name in ("000000_10.png", "000001_10.png"):
+        expected = error_image(filled_estimate(read_kitti_png(pred / "disp_0" / name)),
+                               read_kitti_png(gt / "disp_occ_0" / name),
+                               read_kitti_png(gt / "disp_noc_0" / name))
+        written = cv2.imread(str(tmp_path / "errors" / name))[:, :, ::-1]
+        assert (written == expected).all()
+
+
+def test_kitti_eval_reads_a_folder_named_like_a_zip_and_names_what_it_cannot_read(tmp_path):
+    import zipfile
+
+    pred, gt = kitti2015_tree(tmp_path)
+    folder_zip = tmp_path / "preds.zip"
+    pred.rename(folder_zip)  # a folder whose name ends in .zip is still a folder
+    result = invoke(["eval", folder_zip, gt, "--benchmark", "2015", "--json"])
+    assert result.exit_code == 0 and json.loads(result.output)["noc"]["D1-all"] == 100 / 8
+    with zipfile.ZipFile(tmp_path / "bad.zip", "w") as archive:
+        archive.writestr("disp_0/000000_10.png", b"not a png")
+        archive.write(folder_zip / "disp_0" / "000001_10.png", "disp_0/000001_10.png")
+    result = invoke(["eval", tmp_path / "bad.zip", gt, "--benchmark", "2015"])
+    assert result.exit_code == 1 and f"{tmp_path / 'bad.zip'}:disp_0/000000_10.png" in result.output
+    (tmp_path / "notes.txt").write_text("hello")
+    result = invoke(["eval", tmp_path / "notes.txt", gt, "--benchmark", "2015"])
+    assert result.exit_code == 1 and "notes.txt: not a folder or zip of predictions" in result.output
+    result = invoke(["eval", folder_zip, tmp_path, "--benchmark", "2015"])
+    assert result.exit_code == 1 and "no disp_occ_0/ folder" in result.output
+
+
+def test_kitti_sizes_that_differ_are_named(tmp_path):
+    pred, gt = kitti2015_tree(tmp_path)
+    write_kitti_png(pred / "disp_0" / "000000_10.png", np.full((2, 3), 10.0))
+    result = invoke(["eval", pred, gt, "--benchmark", "2015"])
+    assert result.exit_code == 1
+    assert "000000_10.png: prediction is 3x2, GT is 2x2" in result.output
+
+
+def test_a_middlebury_file_uses_the_mask_beside_it_grey_or_colour(tmp_path):
+    scene = tmp_path / "Scene1"
+    scene.mkdir()
+    write_pfm(scene / "disp0GT.pfm", np.full((1, 4), 10.0, np.float32))
+    write_pfm(tmp_path / "pred.pfm", np.array([[10.0, 10.0, 14.0, 10.0]], np.float32))
+    args = ["eval", tmp_path / "pred.pfm", scene / "disp0GT.pfm", "--benchmark", "middlebury",
+            "--json"]
+    for mask in (np.array([[255, 255, 128, 255]], np.uint8),
+                 np.repeat(np.array([[255, 255, 0, 255]], np.uint8)[:, :, None], 3, axis=2)):
+        cv2.imwrite(str(scene / "mask0nocc.png"), mask)
+        scores = json.loads(invoke(args).output)
+        assert scores["all"]["bad2"] == 25.0 and scores["noc"]["bad2"] == 0.0
+    result = invoke(["eval", tmp_path, scene / "disp0GT.pfm", "--benchmark", "middlebury"])
+    assert result.exit_code == 1
+    assert "disp0GT.pfm is a file, so the prediction must be one too" in result.output

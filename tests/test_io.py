@@ -1,10 +1,13 @@
 import struct
+import subprocess
+import sys
 
 import cv2
 import numpy as np
 import pytest
 
 from stereo_cli.io import (ImageError, atomic_write, decode_kitti_png, encode_kitti_png,
+                           leftover_temporaries,
                            read_disparity, read_image_rgb, read_kitti_png, read_pfm,
                            write_kitti_png, write_npy, write_pfm)
 
@@ -89,3 +92,80 @@ def test_atomic_write_leaves_nothing_when_interrupted(tmp_path):
     with atomic_write(target) as temporary:
         temporary.write_bytes(b"whole")
     assert target.read_bytes() == b"whole" and len(list(tmp_path.iterdir())) == 1
+
+
+def killed_in_the_middle_of_writing(target):
+    """What a writer killed by SIGKILL leaves: atomic_write's temporary, never renamed."""
+    script = ("import os, sys\nfrom stereo_cli.io import atomic_write\n"
+              "with atomic_write(sys.argv[1]) as temporary:\n"
+              "    temporary.write_bytes(b'half')\n    os._exit(0)\n")
+    subprocess.run([sys.executable, "-c", script, str(target)], check=True)
+
+
+def test_leftover_temporaries_are_the_killed_writers_files_only(tmp_path):
+    target = tmp_path / "desk.png"
+    killed_in_the_middle_of_writing(target)
+    killed_in_the_middle_of_writing(target)
+    killed_in_the_middle_of_writing(tmp_path / "desk.ply")  # another output of the same stem
+    (tmp_path / ".desk.notes").write_text("the user's own")
+    (tmp_path / ".desk.abcdefgh.png").mkdir()  # a folder is never ours
+    found = leftover_temporaries(target)
+    assert len(found) == 2 and all(p.read_bytes() == b"half" for p in found)
+    assert all(p.name.startswith(".desk.") and p.suffix == ".png" for p in found)
+    assert len(leftover_temporaries(tmp_path / "desk.ply")) == 1
+    assert leftover_temporaries(tmp_path / "other.png") == []
+    assert leftover_temporaries(tmp_path / "missing" / "desk.png") == []
+
+
+def write_raw_pfm(path, header, values, dtype="<f4", tail=b""):
+    path.write_bytes(header + np.asarray(values, dtype).tobytes() + tail)
+
+
+def test_pfm_colour_width_one_scales_and_trailing_bytes(tmp_path):
+    colour = np.arange(12, dtype=np.float32).reshape(2, 2, 3)
+    write_pfm(tmp_path / "c.pfm", colour)
+    assert (tmp_path / "c.pfm").read_bytes().startswith(b"PF\n2 2\n-1\n")
+    assert (read_pfm(tmp_path / "c.pfm") == colour).all()
+    write_raw_pfm(tmp_path / "one.pfm", b"Pf\n1 2\n-1\n", [[5.0], [7.0]], tail=b"\n")
+    assert read_pfm(tmp_path / "one.pfm").tolist() == [[7.0], [5.0]]  # bottom row first
+    write_raw_pfm(tmp_path / "big.pfm", b"Pf\n2 1\n0.5\n", [1.5, 2.5], dtype=">f4")
+    assert read_pfm(tmp_path / "big.pfm").tolist() == [[1.5, 2.5]]  # any scale > 0: big-endian
+    with pytest.raises(ValueError, match="PFM holds 1 or 3 channels"):
+        write_pfm(tmp_path / "four.pfm", np.zeros((2, 2, 4), np.float32))
+
+
+@pytest.mark.parametrize("content, message", [
+    (b"pf\n1 1\n-1\n\0\0\0\0", "not a PFM file"),
+    (b"Pf\n1\n", "a PFM header needs width, height and scale"),
+    (b"Pf\n0 2\n-1\n", "a PFM of 0x2, scale -1.0"),
+    (b"Pf\n2 0\n-1\n", "a PFM of 2x0, scale -1.0"),
+    (b"Pf\n2 2\nnan\n", "a PFM of 2x2, scale nan"),
+    (b"PF\n15000 10000\n-1\n", "the header claims 15000x10000 pixels"),  # 450 M values
+    (b"Pf\n20000 20000\n-1\n", "truncated PFM"),  # 400 M values: allowed, then short
+])
+def test_bad_pfm_files_say_what_is_wrong(tmp_path, content, message):
+    path = tmp_path / "d.pfm"
+    path.write_bytes(content)
+    with pytest.raises(ImageError) as caught:
+        read_pfm(path)
+    assert str(caught.value) == f"{path}: {message}"
+
+
+def test_kitti_png_must_be_16_bit_grey(tmp_path):
+    for name, image in (("grey8.png", np.full((2, 2), 7, np.uint8)),
+                        ("rgb16.png", np.full((2, 2, 3), 7, np.uint16))):
+        cv2.imwrite(str(tmp_path / name), image)
+        with pytest.raises(ImageError) as caught:
+            read_kitti_png(tmp_path / name)
+        assert str(caught.value) == f"{tmp_path / name}: not a 16-bit grey KITTI disparity PNG"
+
+
+def test_npy_readers_take_numbers_and_bools_and_refuse_the_rest(tmp_path):
+    np.save(tmp_path / "flags.npy", np.array([[True, False]]))
+    assert read_disparity(tmp_path / "flags.npy").tolist() == [[1.0, 0.0]]
+    np.save(tmp_path / "words.npy", np.array([["a", "b"]]))
+    with pytest.raises(ImageError, match=r"words.npy: a .npy of <U1, not numbers"):
+        read_disparity(tmp_path / "words.npy")
+    np.save(tmp_path / "pickle.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with pytest.raises(ImageError, match=r"pickle.npy: not a readable .npy \(Object arrays"):
+        read_disparity(tmp_path / "pickle.npy")

@@ -95,3 +95,11 @@ def test_a_file_openvino_cannot_read_is_a_model_error(tmp_path):
     bad.write_bytes(b"not a graph")
     with pytest.raises(ModelError, match="not a loadable ONNX model"):
         load_graph(bad, "openvino")
+
+
+def test_engine_errors_become_their_first_line_cut_to_120_characters():
+    from stereo_cli.runtimes import first_line
+
+    assert first_line(RuntimeError("\n  " + "x" * 200 + "\nsecond line")) == "x" * 120
+    assert first_line(RuntimeError("short\nmore")) == "short"
+    assert first_line(RuntimeError()) == "RuntimeError"
