@@ -303,3 +303,10 @@ def test_opencv_q_without_baseline_or_focal_length(tmp_path, q_entry, message):
     write_storage(path, Q=q)
     with pytest.raises(CalibrationError, match=re.escape(message)):
         read_calibration(path)
+
+
+def test_an_opencv_file_without_q_or_projections_is_not_a_calibration(tmp_path):
+    path = tmp_path / "camera.yml"
+    write_storage(path, K=np.eye(3), image_width=640, image_height=480)  # one camera only
+    with pytest.raises(CalibrationError, match="not a calibration this tool reads"):
+        read_calibration(path)

@@ -196,3 +196,44 @@ def test_a_middlebury_file_uses_the_mask_beside_it_grey_or_colour(tmp_path):
     result = invoke(["eval", tmp_path, scene / "disp0GT.pfm", "--benchmark", "middlebury"])
     assert result.exit_code == 1
     assert "disp0GT.pfm is a file, so the prediction must be one too" in result.output
+
+
+def test_middlebury_and_sceneflow_error_images_for_nested_scenes(tmp_path):
+    from stereo_cli.colormap import error_image
+    from stereo_cli.metrics import filled_estimate
+
+    truth = np.array([[10.0, 10.0, 10.0, np.inf]], np.float32)
+    estimate = np.array([[10.0, 13.0, np.nan, 10.0]], np.float32)  # a hole, then filled
+    expected = error_image(filled_estimate(estimate), np.where(np.isinf(truth), np.nan, truth))
+    for benchmark, gt_file, pred_file, image in [
+            ("middlebury", "gt/trainingQ/Adirondack/disp0GT.pfm",
+             "pred/trainingQ/Adirondack/disp0.pfm", "trainingQ_Adirondack.png"),
+            ("sceneflow", "gt/TEST/A/0006.pfm", "pred/TEST/A/0006.pfm", "TEST_A_0006.png")]:
+        root = tmp_path / benchmark
+        for name, values in ((gt_file, truth), (pred_file, estimate)):
+            (root / name).parent.mkdir(parents=True, exist_ok=True)
+            write_pfm(root / name, values)
+        errors = root / "errors"
+        result = invoke(["eval", root / "pred", root / "gt", "--benchmark", benchmark,
+                         "--errors", errors, "--json"])
+        assert result.exit_code == 0, result.output
+        assert json.loads(result.output)["images"] == 1
+        assert [p.name for p in errors.iterdir()] == [image]
+        assert (cv2.imread(str(errors / image))[:, :, ::-1] == expected).all()
+
+
+def test_eval_messages_and_a_nested_errors_folder_made_and_reused(tmp_path):
+    pred, gt = kitti2015_tree(tmp_path)
+    errors = tmp_path / "a" / "b" / "errors"
+    for _ in range(2):  # made with its parents, then reused
+        result = invoke(["eval", pred, gt, "--benchmark", "2015", "--errors", errors])
+        assert result.exit_code == 0 and len(list(errors.iterdir())) == 2
+    result = invoke(["eval", tmp_path / "nothing", gt, "--benchmark", "2015"])
+    assert result.exit_code == 1 and "nothing: no such file or folder" in result.output
+    (tmp_path / "empty").mkdir()
+    result = invoke(["eval", pred, tmp_path / "empty", "--benchmark", "sceneflow"])
+    assert result.exit_code == 1 and "empty: no .pfm ground truth found" in result.output
+    write_pfm(tmp_path / "t.pfm", np.ones((2, 2), np.float32))
+    write_pfm(tmp_path / "p.pfm", np.ones((2, 3), np.float32))
+    result = invoke(["eval", tmp_path / "p.pfm", tmp_path / "t.pfm", "--benchmark", "sceneflow"])
+    assert result.exit_code == 1 and "t: prediction and GT sizes differ" in result.output
