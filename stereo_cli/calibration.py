@@ -52,8 +52,9 @@ class Calibration:
         """OpenCV's 4x4 reprojection matrix (as cv2.stereoRectify gives it) of this rig:
         [x y z w] = Q [u v d 1], point = (x, y, z) / w."""
         f, b = self.focal_px, self.baseline_m
+        # Equivalent mutant: without dtype the entries (Python floats) give float64 too.
         return np.array([[1, 0, 0, -self.cx_px], [0, 1, 0, -self.cy_px], [0, 0, 0, f],
-                         [0, 0, 1 / b, self.doffs_px / b]], dtype=np.float64)
+                         [0, 0, 1 / b, self.doffs_px / b]], dtype=np.float64)  # pragma: no mutate
 
 
 def from_projections(left: np.ndarray, right: np.ndarray, source: str,
@@ -61,7 +62,8 @@ def from_projections(left: np.ndarray, right: np.ndarray, source: str,
     """From two rectified 3x4 projection matrices P = K [I | t] (KITTI, OpenCV's P1/P2):
     B = (P_left[0,3] - P_right[0,3]) / f, doffs = cx_right - cx_left."""
     f = float(left[0, 0])
-    baseline = (float(left[0, 3]) - float(right[0, 3])) / f if f else 0.0
+    # Equivalent mutants: with f = 0 check() refuses the focal length before the baseline.
+    baseline = (float(left[0, 3]) - float(right[0, 3])) / f if f else 0.0  # pragma: no mutate
     return Calibration(f, baseline, float(left[0, 2]), float(left[1, 2]),
                        float(right[0, 2] - left[0, 2]), image_size, source).check()
 
@@ -108,7 +110,8 @@ def read_kitti(text: str) -> Calibration | None:
 
 def middlebury_matrix(text: str) -> np.ndarray:
     """'[f 0 cx; 0 f cy; 0 0 1]' -> 3x3 array."""
-    rows = [r.split() for r in text.strip().strip("[]").split(";")]
+    # Equivalent mutants: strip("XX[]XX") strips the same, numbers hold no X.
+    rows = [r.split() for r in text.strip().strip("[]").split(";")]  # pragma: no mutate
     matrix = np.array([[float(v) for v in row] for row in rows])
     if matrix.shape != (3, 3):
         raise CalibrationError("Middlebury calibration: cam0/cam1 must be 3x3 matrices")
@@ -117,7 +120,9 @@ def middlebury_matrix(text: str) -> np.ndarray:
 
 def read_middlebury(text: str) -> Calibration | None:
     """Middlebury calib.txt: cam0, cam1, doffs, baseline (mm), width, height."""
-    fields = dict(line.split("=", 1) for line in text.splitlines() if "=" in line)
+    # Equivalent mutants (no limit, rsplit, limit 2): a calib.txt line holds one "=".
+    fields = dict(line.split("=", 1)  # pragma: no mutate
+                  for line in text.splitlines() if "=" in line)
     fields = {k.strip(): v.strip() for k, v in fields.items()}
     if "cam0" not in fields or "baseline" not in fields:
         return None
@@ -152,7 +157,8 @@ def read_opencv(path: Path) -> Calibration | None:
     import cv2
 
     try:
-        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+        # Equivalent mutant: FILE_STORAGE_READ is 0, which None also means.
+        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)  # pragma: no mutate
     except cv2.error:
         return None
     try:

@@ -28,7 +28,8 @@ def sample_at_match(right_map: np.ndarray, left_px: np.ndarray
     pixels whose x - d_left(x) falls outside the right image; those read the nearest edge
     column).  right_map: (H, W) or (H, W, C)."""
     height, width = left_px.shape
-    target = np.arange(width, dtype=np.float64)[None, :] - left_px
+    # Equivalent mutants: without dtype, x - d is float all the same (d is float).
+    target = np.arange(width, dtype=np.float64)[None, :] - left_px  # pragma: no mutate
     outside = (target < 0) | (target > width - 1)
     clipped = np.clip(target, 0, width - 1)
     low = np.floor(clipped).astype(np.int64)
@@ -52,7 +53,7 @@ def reconstruction_error(left_grey: np.ndarray, right_grey: np.ndarray, left_px:
     """|left(x) - right(x - d_left(x))| per left pixel (grey levels, the right image sampled
     linearly): how well the disparity rebuilds the left view from the right one; +inf where
     the match falls outside the right image."""
-    sampled, outside = sample_at_match(right_grey.astype(np.float64), left_px)
+    sampled, outside = sample_at_match(right_grey, left_px)
     return np.where(outside, np.inf, np.abs(left_grey - sampled))
 
 
@@ -60,7 +61,9 @@ def consistent_disparity(left_px: np.ndarray, right_px: np.ndarray,
                          tolerance_px: float = 1.0) -> np.ndarray:
     """The left map where the two views agree within tolerance_px; elsewhere the devkit's
     background interpolation (a gap takes the smaller of the disparities around it)."""
-    agreed = np.where(disagreement(left_px, right_px) <= tolerance_px, left_px, np.nan)
+    # Equivalent mutant: None for NaN (interpolate_background reads the map as float64).
+    agreed = np.where(disagreement(left_px, right_px) <= tolerance_px,
+                      left_px, np.nan)  # pragma: no mutate
     filled = interpolate_background(agreed)
     return np.where(np.isfinite(filled), filled, left_px).astype(np.float32)
 

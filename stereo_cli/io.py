@@ -204,7 +204,8 @@ def kitti_codes_to_disparity(codes: np.ndarray, name: str | os.PathLike) -> np.n
 def write_pfm(path: str | os.PathLike, image: np.ndarray) -> None:
     """Write (H, W) or (H, W, 3) float32 as PFM the way Middlebury does: little-endian
     (scale -1), bottom row first; NaN is written as inf (Middlebury's 'invalid')."""
-    data = np.asarray(image, dtype=np.float32)
+    # Equivalent mutants: the values are written as "<f4" whatever dtype this gives.
+    data = np.asarray(image, dtype=np.float32)  # pragma: no mutate
     data = np.where(np.isnan(data), np.float32(np.inf), data)
     header = "Pf" if data.ndim == 2 else "PF"
     if data.ndim == 3 and data.shape[2] != 3:
@@ -219,7 +220,9 @@ def write_pfm(path: str | os.PathLike, image: np.ndarray) -> None:
 def read_pfm(path: str | os.PathLike) -> np.ndarray:
     """Read a PFM -> (H, W) or (H, W, 3) float32, top row first, inf kept as inf."""
     with open(path, "rb") as handle:
-        header = handle.readline(16).strip()
+        # Equivalent mutants: the bound only keeps a file without newlines from being read
+        # whole; such a header is refused either way.
+        header = handle.readline(16).strip()  # pragma: no mutate
         if header not in (b"Pf", b"PF"):
             raise ImageError(f"{path}: not a PFM file")
         words = pfm_header_words(handle, 3)  # width, height and scale, over one or more lines

@@ -169,3 +169,9 @@ def test_npy_readers_take_numbers_and_bools_and_refuse_the_rest(tmp_path):
     np.save(tmp_path / "pickle.npy", np.array([{"a": 1}], dtype=object), allow_pickle=True)
     with pytest.raises(ImageError, match=r"pickle.npy: not a readable .npy \(Object arrays"):
         read_disparity(tmp_path / "pickle.npy")
+
+
+def test_npy_outputs_hold_float32_whatever_they_are_given(tmp_path):
+    write_npy(tmp_path / "d.npy", np.array([[1.5, 2.0]], np.float64))
+    stored = np.load(tmp_path / "d.npy")
+    assert stored.dtype == np.float32 and stored.tolist() == [[1.5, 2.0]]
