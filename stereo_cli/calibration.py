@@ -83,7 +83,9 @@ def kitti_matrices(text: str) -> dict[str, np.ndarray]:
     """'NAME: v1 v2 ...' lines of a KITTI calibration file -> {NAME: values}."""
     found = {}
     for line in text.splitlines():
-        name, colon, values = line.partition(":")
+        # Equivalent mutant: rpartition splits the same (only calib_time holds two colons,
+        # and it is no matrix either way).
+        name, colon, values = line.partition(":")  # pragma: no mutate
         if not colon:
             continue
         try:

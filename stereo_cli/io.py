@@ -248,7 +248,7 @@ def pfm_header_words(handle, count: int) -> list[bytes]:
     """The next `count` whitespace-separated words (fewer at the end of the file)."""
     words: list[bytes] = []
     while len(words) < count:
-        line = handle.readline(256)
+        line = handle.readline(256)  # pragma: no mutate (a bound, as in read_pfm)
         if not line:
             break
         words += line.split()
@@ -282,9 +282,9 @@ DEPTH_SUFFIXES = (".png", ".pfm", ".npy")
 def encode_depth_png(depth_m: np.ndarray) -> np.ndarray:
     """(H, W) metres -> uint16 as the KITTI depth benchmark stores depth: round(Z * 256);
     0 = invalid (NaN, inf, <= 0) or beyond what 16 bits hold (255.99 m)."""
-    z = np.asarray(depth_m, dtype=np.float64)
-    codes = np.rint(np.where(np.isfinite(z) & (z > 0), z, 0.0) * KITTI_SCALE)
-    return np.where((codes >= 1) & (codes <= 65535), codes, 0).astype(np.uint16)
+    codes = np.rint(np.asarray(depth_m, dtype=np.float64) * KITTI_SCALE)
+    valid = np.isfinite(codes) & (codes >= 1) & (codes <= 65535)  # NaN, inf and <= 0 fail
+    return np.where(valid, codes, 0).astype(np.uint16)
 
 
 def write_depth(path: str | os.PathLike, depth_m: np.ndarray) -> None:

@@ -310,3 +310,19 @@ def test_an_opencv_file_without_q_or_projections_is_not_a_calibration(tmp_path):
     write_storage(path, K=np.eye(3), image_width=640, image_height=480)  # one camera only
     with pytest.raises(CalibrationError, match="not a calibration this tool reads"):
         read_calibration(path)
+
+
+def test_kitti_files_with_blank_lines_and_short_matrices(tmp_path):
+    path = tmp_path / "000000.txt"
+    path.write_text(f"P0: {P2}\n\nP1: {P3}\n\nP2: {P2}\nP3: {P3}\n")  # edited by hand
+    assert np.isclose(read_calibration(path).baseline_m, KITTI_BASELINE_M)
+    path.write_text(f"P2: {P2}\nP3: {P3.rsplit(' ', 1)[0]}\n")  # 11 values
+    with pytest.raises(CalibrationError, match="KITTI calibration: P2/P3 need 12 values"):
+        read_calibration(path)
+
+
+def test_oakd_json_with_a_missing_field_names_it(tmp_path):
+    path = tmp_path / "oakd.json"
+    path.write_text(json.dumps({"cx0": 1, "cx1": 1, "cy": 1, "baseline_meters": 0.1}))
+    with pytest.raises(CalibrationError, match="OAK-D calibration: missing or bad field 'fx'"):
+        read_calibration(path)

@@ -175,3 +175,33 @@ def test_npy_outputs_hold_float32_whatever_they_are_given(tmp_path):
     write_npy(tmp_path / "d.npy", np.array([[1.5, 2.0]], np.float64))
     stored = np.load(tmp_path / "d.npy")
     assert stored.dtype == np.float32 and stored.tolist() == [[1.5, 2.0]]
+
+
+def test_depth_png_codes_by_hand():
+    from stereo_cli.io import encode_depth_png
+
+    depth_m = np.array([[np.nan, np.inf, -1.0, 0.0, 0.001, 0.003],
+                        [10.0, 255.99, 65535 / 256, 256.0, 0.5, -np.inf]])
+    # round(Z * 256); 0 where invalid, where it rounds to 0, and beyond 65535
+    assert encode_depth_png(depth_m).tolist() == [[0, 0, 0, 0, 0, 1],
+                                                  [2560, 65533, 65535, 0, 128, 0]]
+
+
+def test_depth_pfm_marks_invalid_as_inf_and_disparity_readers_say_what_is_wrong(tmp_path):
+    from stereo_cli.io import write_depth
+
+    write_depth(tmp_path / "z.pfm", np.array([[1.5, np.nan]], np.float32))
+    assert read_pfm(tmp_path / "z.pfm").tolist() == [[1.5, np.inf]]
+    for name, message in (("missing.png", "no such file"),
+                          ("notes.txt", "unknown disparity file type (use .png, .pfm or .npy)"),
+                          ("colour.pfm", "expected a single-channel disparity map")):
+        if name == "notes.txt":
+            (tmp_path / name).write_text("x")
+        if name == "colour.pfm":
+            write_pfm(tmp_path / name, np.zeros((2, 2, 3), np.float32))
+        with pytest.raises(ImageError) as caught:
+            read_disparity(tmp_path / name)
+        assert str(caught.value) == f"{tmp_path / name}: {message}"
+    write_pfm(tmp_path / "d.pfm", np.array([[1.0, np.inf]], np.float32))
+    read = read_disparity(tmp_path / "d.pfm")
+    assert read.dtype == np.float32 and read[0, 0] == 1.0 and np.isnan(read[0, 1])
