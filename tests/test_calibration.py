@@ -326,3 +326,36 @@ def test_oakd_json_with_a_missing_field_names_it(tmp_path):
     path.write_text(json.dumps({"cx0": 1, "cx1": 1, "cy": 1, "baseline_meters": 0.1}))
     with pytest.raises(CalibrationError, match="OAK-D calibration: missing or bad field 'fx'"):
         read_calibration(path)
+
+
+def test_explicit_calibration_defaults_the_principal_point_to_the_image_centre():
+    from stereo_cli.calibration import explicit_calibration
+
+    centred = explicit_calibration(500.0, 0.1, 0.0, None, None, 640, 480)
+    assert (centred.cx_px, centred.cy_px, centred.doffs_px) == (319.5, 239.5, 0.0)
+    given = explicit_calibration(500.0, 0.1, 2.0, 300.0, 200.0, 640, 480)
+    assert (given.focal_px, given.baseline_m) == (500.0, 0.1)
+    assert (given.cx_px, given.cy_px, given.doffs_px) == (300.0, 200.0, 2.0)
+    with pytest.raises(CalibrationError, match="baseline must be positive"):
+        explicit_calibration(500.0, 0.0, 0.0, None, None, 640, 480)
+
+
+def test_point_cloud_keeps_positive_disparities_within_the_depth_limit():
+    calib = Calibration(100.0, 0.5, 1.0, 0.0)  # Z = 50 / d
+    disparity = np.array([[0.0, 0.5, 10.0, 50.0, np.nan]])
+    left = np.array([[[0, 0, 0], [10, 20, 30], [-5.0, 254.6, 300.0], [1, 2, 3], [9, 9, 9]]])
+    points, colours = point_cloud(disparity, left, calib, max_depth_m=5.0)
+    # d = 0.5: Z = 100 > 5 m, left out; d = 10: Z = 5 m, exactly the limit, kept
+    assert points.dtype == np.float32 and colours.dtype == np.uint8
+    assert np.allclose(points, [[(2 - 1) * 5 / 100, 0.0, 5.0], [(3 - 1) * 1 / 100, 0.0, 1.0]])
+    assert colours.tolist() == [[0, 255, 255], [1, 2, 3]]  # rounded, clipped to 0..255
+    points, _ = point_cloud(disparity, left, calib)
+    assert np.allclose(points[:, 2], [100.0, 5.0, 1.0])
+    points, _ = point_cloud(np.array([[0.5, 1.0]]), left[:, :2], calib)  # d < 1 px counts
+    assert len(points) == 2
+
+
+def test_a_missing_calibration_file_is_named(tmp_path):
+    with pytest.raises(CalibrationError) as caught:
+        read_calibration(tmp_path / "nothing.txt")
+    assert str(caught.value) == f"{tmp_path / 'nothing.txt'}: no such calibration file"
