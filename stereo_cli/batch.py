@@ -45,9 +45,8 @@ def remove_leftovers(pairs: list[Pair], outputs: BatchOutputs) -> None:
                 leftover.unlink(missing_ok=True)
 
 
-def pairs_to_run(pairs: list[Pair], outputs: BatchOutputs, shard: Shard | None = None,
-                 overwrite: bool = False, retry_failed: bool = False
-                 ) -> tuple[list[Pair], list[Pair]]:
+def pairs_to_run(pairs: list[Pair], outputs: BatchOutputs, shard: Shard | None,
+                 overwrite: bool, retry_failed: bool) -> tuple[list[Pair], list[Pair]]:
     """(to run, skipped because their output exists) among this shard's pairs; with
     retry_failed, only the pairs whose newest manifest record under the output folder says
     failed are run."""

@@ -172,3 +172,35 @@ def test_what_a_pair_writes_and_its_skipped_record(tmp_path):
                                       tmp_path / "sub/k_depth.png", tmp_path / "sub/k.ply"]
     pair = Pair(tmp_path / "l.png", tmp_path / "r.png", "sub/k")
     assert skipped_record(pair, outputs) == Record("sub/k", "sub/k.pfm", "skipped", 0.0)
+
+
+def test_run_pair_records_its_output_and_what_went_wrong(tmp_path, exported_graphs):
+    from stereo_cli.batch import BatchOutputs, read_pair, run_pair
+    from stereo_cli.commands.common import Calibrations
+    from stereo_cli.pairs import Pair
+    from stereo_cli.session import ModelOptions
+
+    make_scene(tmp_path / "in", "a", width=96)
+    left = tmp_path / "in" / "a" / "desk_left.png"
+    narrow = tmp_path / "narrow_right.png"
+    cv2.imwrite(str(narrow), cv2.imread(str(left))[:, :64])
+    options = ModelOptions(model_path=str(exported_graphs[1]))
+    model = options.load()
+    outputs = BatchOutputs(tmp_path / "out", depth=True)
+    # a calibration for the left image's size (96x72): the pair's sizes still differ
+    calib = tmp_path / "calib.json"
+    calib.write_text(json.dumps({"fx": 100.0, "cx0": 48.0, "cx1": 48.0, "cy": 36.0,
+                                 "baseline_meters": 0.1, "width": 96, "height": 72}))
+    calibrations = Calibrations(str(calib), {})
+    pair = Pair(left, narrow, "sub/a")
+    record = run_pair(pair, read_pair(pair), model, options, outputs, calibrations)
+    assert (record.pair, record.output, record.status) == ("sub/a", "sub/a.png", "failed")
+    assert "left is 96x72 but right is 64x72" in record.error
+    missing = Pair(tmp_path / "none.png", narrow, "b")
+    record = run_pair(missing, read_pair(missing), model, options, outputs, calibrations)
+    assert (record.output, record.status) == ("b.png", "failed") and "none.png" in record.error
+    good = Pair(left, tmp_path / "in" / "a" / "desk_right.png", "sub/a")
+    record = run_pair(good, read_pair(good), model, options, outputs, calibrations)
+    assert (record.output, record.status, record.error) == ("sub/a.png", "written", None)
+    assert sorted(p.name for p in (tmp_path / "out" / "sub").iterdir()) == [
+        "a.png", "a_color.png", "a_depth.png"]
