@@ -199,8 +199,24 @@ def test_run_pair_records_its_output_and_what_went_wrong(tmp_path, exported_grap
     missing = Pair(tmp_path / "none.png", narrow, "b")
     record = run_pair(missing, read_pair(missing), model, options, outputs, calibrations)
     assert (record.output, record.status) == ("b.png", "failed") and "none.png" in record.error
-    good = Pair(left, tmp_path / "in" / "a" / "desk_right.png", "sub/a")
-    record = run_pair(good, read_pair(good), model, options, outputs, calibrations)
-    assert (record.output, record.status, record.error) == ("sub/a.png", "written", None)
+    right = tmp_path / "in" / "a" / "desk_right.png"
+    for key in ("sub/a", "sub/b"):  # the second into the folder the first made
+        record = run_pair(Pair(left, right, key), read_pair(Pair(left, right, key)), model,
+                          options, outputs, calibrations)
+        assert (record.output, record.status, record.error) == (f"{key}.png", "written", None)
+        assert 0.0 < record.seconds < 60.0
     assert sorted(p.name for p in (tmp_path / "out" / "sub").iterdir()) == [
-        "a.png", "a_color.png", "a_depth.png"]
+        "a.png", "a_color.png", "a_depth.png", "b.png", "b_color.png", "b_depth.png"]
+    # depth asked for without any calibration: the disparity alone
+    bare = BatchOutputs(tmp_path / "bare", depth=True, points=True)
+    (tmp_path / "bare").mkdir()
+    record = run_pair(Pair(left, right, "c"), read_pair(Pair(left, right, "c")), model,
+                      options, bare, Calibrations(None, {}))
+    assert record.status == "written"
+    assert sorted(p.name for p in (tmp_path / "bare").iterdir()) == ["c.png", "c_color.png"]
+    # points nearer than 1 mm: none
+    near = BatchOutputs(tmp_path / "near", points=True, colour=False, max_depth_m=0.001)
+    (tmp_path / "near").mkdir()
+    run_pair(Pair(left, right, "d"), read_pair(Pair(left, right, "d")), model, options, near,
+             calibrations)
+    assert b"element vertex 0\n" in (tmp_path / "near" / "d.ply").read_bytes()

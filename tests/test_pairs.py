@@ -50,3 +50,14 @@ def test_root_itself_can_be_a_kitti_folder(tmp_path):
 def test_missing_folder_raises(tmp_path):
     with pytest.raises(FileNotFoundError):
         find_pairs(tmp_path / "nope")
+
+
+def test_halves_of_pairs_and_files_that_are_not_images_make_no_pairs(tmp_path):
+    touch_image(tmp_path / "right_only" / "image_3" / "000000_10.png")  # no image_2 beside it
+    touch_image(tmp_path / "half_scene" / "im0.png")  # Middlebury without im1
+    (tmp_path / "notes").mkdir()
+    (tmp_path / "notes" / "desk_left.txt").write_text("not an image")
+    (tmp_path / "notes" / "desk_right.txt").write_text("not an image")
+    (tmp_path / "notes" / "dir_left.png").mkdir()  # a folder with an image's name
+    touch_image(tmp_path / "notes" / "dir_right.png")
+    assert find_pairs(tmp_path) == []
