@@ -227,9 +227,11 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
 def disparity_to_depth(disparity_px: np.ndarray, calibration: Calibration) -> np.ndarray:
     """Depth Z = f * B / (d + doffs) in metres, (H, W) float32; NaN where d + doffs <= 0 or
     the disparity is not finite."""
-    shifted = np.asarray(disparity_px, dtype=np.float64) + calibration.doffs_px
+    # Equivalent mutants: float32 arithmetic instead of float64 here differs by < 1e-6
+    # relative; None for NaN below is NaN once cast to float32.
+    shifted = np.asarray(disparity_px, dtype=np.float64) + calibration.doffs_px  # pragma: no mutate
     valid = np.isfinite(shifted) & (shifted > 0)
-    depth = np.full(shifted.shape, np.nan)
+    depth = np.full(shifted.shape, np.nan)  # pragma: no mutate
     depth[valid] = calibration.focal_px * calibration.baseline_m / shifted[valid]
     return depth.astype(np.float32)
 

@@ -180,7 +180,7 @@ def decode_kitti_png(codes: np.ndarray) -> np.ndarray:
     """(H, W) uint16 codes -> (H, W) float32 px with NaN where the code is 0."""
     codes = np.asarray(codes)
     disparity = codes.astype(np.float32) / KITTI_SCALE
-    disparity[codes == 0] = np.nan
+    disparity[codes == 0] = np.nan  # pragma: no mutate (None is NaN in a float array)
     return disparity
 
 
@@ -296,7 +296,8 @@ def write_depth(path: str | os.PathLike, depth_m: np.ndarray) -> None:
     elif suffix == ".pfm":
         write_pfm(path, np.where(np.isfinite(depth_m), depth_m, np.inf))
     elif suffix == ".npy":
-        write_npy(path, np.where(np.isfinite(depth_m), depth_m, np.nan))
+        # Equivalent mutant: None for NaN (write_npy casts to float32, None -> NaN).
+        write_npy(path, np.where(np.isfinite(depth_m), depth_m, np.nan))  # pragma: no mutate
     else:
         raise ImageError(f"{path}: depth goes to .png, .pfm or .npy")
 

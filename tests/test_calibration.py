@@ -359,3 +359,10 @@ def test_a_missing_calibration_file_is_named(tmp_path):
     with pytest.raises(CalibrationError) as caught:
         read_calibration(tmp_path / "nothing.txt")
     assert str(caught.value) == f"{tmp_path / 'nothing.txt'}: no such calibration file"
+
+
+def test_depth_is_float32_with_nan_where_d_plus_doffs_is_not_positive():
+    calib = Calibration(100.0, 0.5, 0.0, 0.0, doffs_px=-1.0)  # Z = 50 / (d - 1)
+    depth = disparity_to_depth(np.array([[0.5, 1.0, 1.5, 11.0, np.nan]]), calib)
+    assert depth.dtype == np.float32
+    assert np.isnan(depth[0, [0, 1, 4]]).all() and depth[0, 2:4].tolist() == [100.0, 5.0]

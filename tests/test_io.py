@@ -205,3 +205,14 @@ def test_depth_pfm_marks_invalid_as_inf_and_disparity_readers_say_what_is_wrong(
     write_pfm(tmp_path / "d.pfm", np.array([[1.0, np.inf]], np.float32))
     read = read_disparity(tmp_path / "d.pfm")
     assert read.dtype == np.float32 and read[0, 0] == 1.0 and np.isnan(read[0, 1])
+
+
+def test_kitti_png_reads_float32_and_depth_goes_to_three_formats_only(tmp_path):
+    from stereo_cli.io import write_depth
+
+    write_kitti_png(tmp_path / "d.png", np.array([[1.5, np.nan]]))
+    read = read_kitti_png(tmp_path / "d.png")
+    assert read.dtype == np.float32 and read[0, 0] == 1.5 and np.isnan(read[0, 1])
+    with pytest.raises(ImageError) as caught:
+        write_depth(tmp_path / "z.txt", np.ones((2, 2)))
+    assert str(caught.value) == f"{tmp_path / 'z.txt'}: depth goes to .png, .pfm or .npy"

@@ -48,8 +48,15 @@ def test_root_itself_can_be_a_kitti_folder(tmp_path):
 
 
 def test_missing_folder_raises(tmp_path):
-    with pytest.raises(FileNotFoundError):
+    with pytest.raises(FileNotFoundError, match="nope: not a folder"):
         find_pairs(tmp_path / "nope")
+
+
+def test_a_png_partner_is_preferred_over_other_suffixes(tmp_path):
+    for name in ("desk_left.png", "desk_right.jpg", "desk_right.png", "desk_right.bmp"):
+        touch_image(tmp_path / name)
+    (pair,) = find_pairs(tmp_path)
+    assert pair.right.name == "desk_right.png"
 
 
 def test_halves_of_pairs_and_files_that_are_not_images_make_no_pairs(tmp_path):
