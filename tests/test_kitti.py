@@ -125,3 +125,40 @@ def test_read_submission_refuses_a_non_zip(tmp_path):
     (tmp_path / "x.zip").write_text("no")
     with pytest.raises(SubmissionError, match="not a readable zip"):
         read_submission(tmp_path / "x.zip")
+
+
+def zip_infos(*names, size=100):
+    import zipfile
+
+    infos = []
+    for name in names:
+        info = zipfile.ZipInfo(name)
+        info.file_size = size
+        infos.append(info)
+    return infos
+
+
+@pytest.mark.parametrize("name", ["../x.png", "/x.png", "\\x.png", "disp_0\\..\\..\\x.png",
+                                  "C:/x.png", "C:x.png", "disp_0/../../x.png"])
+def test_entries_outside_the_archive_root_are_refused(name):
+    from stereo_cli.kitti import SubmissionError, check_members
+
+    with pytest.raises(SubmissionError) as caught:
+        check_members(zip_infos("disp_0/000000_10.png", name))
+    assert str(caught.value) == f"{name}: an entry outside the archive's root"
+
+
+def test_member_limits_exactly_on_the_bounds():
+    from stereo_cli.kitti import MAX_ENTRIES, MAX_ENTRY_BYTES, SubmissionError, check_members
+
+    check_members(zip_infos("disp_0/a..b.png", "disp_0/x:y.png"))  # odd names, inside the root
+    check_members(zip_infos(*(f"disp_0/{i}.png" for i in range(MAX_ENTRIES))))
+    with pytest.raises(SubmissionError, match=f"^{MAX_ENTRIES + 1} entries: no submission has "
+                                              f"more than {MAX_ENTRIES}$"):
+        check_members(zip_infos(*(f"disp_0/{i}.png" for i in range(MAX_ENTRIES + 1))))
+    check_members(zip_infos("disp_0/a.png", size=MAX_ENTRY_BYTES))
+    with pytest.raises(SubmissionError, match=f"^disp_0/a.png: {MAX_ENTRY_BYTES + 1} bytes "
+                                              "uncompressed, more than a disparity PNG can be$"):
+        check_members(zip_infos("disp_0/a.png", size=MAX_ENTRY_BYTES + 1))
+    with pytest.raises(SubmissionError, match="^disp_0/a.png: two entries of that name$"):
+        check_members(zip_infos("disp_0/a.png", "disp_0/b.png", "disp_0/a.png"))
