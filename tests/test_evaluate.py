@@ -141,8 +141,17 @@ def test_kitti_error_images_are_the_devkits_of_the_filled_estimate(tmp_path):
     from stereo_cli.metrics import filled_estimate
 
     pred, gt = kitti2015_tree(tmp_path)
-    hole = np.array([[10.0, np.nan], [10.0, 10.0]])  # a hole: filled before the image is drawn
-    write_kitti_png(pred / "disp_0" / "000001_10.png", hole)
+    # frames large enough for the devkit to paint (it paints 3x3 blocks around inner pixels)
+    rng = np.random.default_rng(0)
+    for name in ("000000_10.png", "000001_10.png"):
+        truth = rng.uniform(5, 50, (6, 7))
+        noc = np.where(rng.random((6, 7)) < 0.3, np.nan, truth)
+        estimate = truth + rng.normal(0, 4, (6, 7))
+        estimate[2, 3] = np.nan  # a hole: filled before the image is drawn
+        write_kitti_png(gt / "disp_occ_0" / name, truth)
+        write_kitti_png(gt / "disp_noc_0" / name, noc)
+        cv2.imwrite(str(gt / "obj_map" / name), np.zeros((6, 7), np.uint8))
+        write_kitti_png(pred / "disp_0" / name, estimate)
     result = invoke(["eval", pred, gt, "--benchmark", "2015", "--errors", tmp_path / "errors"])
     assert result.exit_code == 0, result.output
     for name in ("000000_10.png", "000001_10.png"):
@@ -150,7 +159,7 @@ def test_kitti_error_images_are_the_devkits_of_the_filled_estimate(tmp_path):
                                read_kitti_png(gt / "disp_occ_0" / name),
                                read_kitti_png(gt / "disp_noc_0" / name))
         written = cv2.imread(str(tmp_path / "errors" / name))[:, :, ::-1]
-        assert (written == expected).all()
+        assert (written == expected).all() and len(np.unique(expected.reshape(-1, 3), axis=0)) > 3
 
 
 def test_kitti_eval_reads_a_folder_named_like_a_zip_and_names_what_it_cannot_read(tmp_path):
@@ -202,9 +211,13 @@ def test_middlebury_and_sceneflow_error_images_for_nested_scenes(tmp_path):
     from stereo_cli.colormap import error_image
     from stereo_cli.metrics import filled_estimate
 
-    truth = np.array([[10.0, 10.0, 10.0, np.inf]], np.float32)
-    estimate = np.array([[10.0, 13.0, np.nan, 10.0]], np.float32)  # a hole, then filled
+    rng = np.random.default_rng(1)  # large enough for the devkit's 3x3 blocks to be painted
+    truth = rng.uniform(5, 50, (6, 7)).astype(np.float32)
+    truth[0, 0] = np.inf  # no ground truth
+    estimate = (truth + rng.normal(0, 4, (6, 7))).astype(np.float32)
+    estimate[0, 0], estimate[3, 3] = 10.0, np.nan  # a hole, then filled
     expected = error_image(filled_estimate(estimate), np.where(np.isinf(truth), np.nan, truth))
+    assert len(np.unique(expected.reshape(-1, 3), axis=0)) > 3
     for benchmark, gt_file, pred_file, image in [
             ("middlebury", "gt/trainingQ/Adirondack/disp0GT.pfm",
              "pred/trainingQ/Adirondack/disp0.pfm", "trainingQ_Adirondack.png"),
