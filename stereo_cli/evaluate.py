@@ -102,9 +102,10 @@ def middlebury_items(pred: Path, gt: Path) -> list[tuple[str, Path, Path, Path |
     items = []
     for truth in sorted(gt.rglob("disp0GT.pfm")):
         scene = truth.parent.relative_to(gt)
-        candidates = [pred / scene / "disp0.pfm", *sorted((pred / scene).glob("disp0*.pfm")),
+        # disp0.pfm sorts first among disp0*.pfm ('.' before letters, digits and '_')
+        candidates = [*sorted((pred / scene).glob("disp0*.pfm")),
                       *sorted((pred / scene).glob("disp0*.png")), pred / f"{scene}.pfm",
-                      pred / f"{scene}.png", pred / scene.as_posix() / "disp0.png"]
+                      pred / f"{scene}.png"]
         found = next((c for c in candidates if c.is_file()), None)
         if found is None:
             raise EvaluationError(f"no prediction for scene {scene} under {pred}")

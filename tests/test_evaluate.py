@@ -95,6 +95,7 @@ def test_middlebury_folders_score_each_scene_on_all_and_non_occluded_pixels(tmp_
     write_pfm(pred / "Scene1" / "disp0.pfm", np.array([[10.0, 10.0, 14.0, 10.0]], np.float32))
     write_pfm(gt / "Scene2" / "disp0GT.pfm", np.full((1, 4), 20.0, np.float32))  # no mask
     write_kitti_png(pred / "Scene2.png", np.array([[20.0, 20.0, 20.0, 23.0]]))
+    write_pfm(pred / "Scene1" / "disp0_other.pfm", np.full((1, 4), 99.0, np.float32))  # later
     result = invoke(["eval", pred, gt, "--benchmark", "middlebury", "--json",
                      "--errors", tmp_path / "errors"])
     assert result.exit_code == 0, result.output
@@ -250,3 +251,13 @@ def test_eval_messages_and_a_nested_errors_folder_made_and_reused(tmp_path):
     write_pfm(tmp_path / "p.pfm", np.ones((2, 3), np.float32))
     result = invoke(["eval", tmp_path / "p.pfm", tmp_path / "t.pfm", "--benchmark", "sceneflow"])
     assert result.exit_code == 1 and "t: prediction and GT sizes differ" in result.output
+
+
+def test_a_middlebury_prediction_as_disp0_png_in_the_scene_folder(tmp_path):
+    (tmp_path / "gt" / "Scene3").mkdir(parents=True)
+    (tmp_path / "pred" / "Scene3").mkdir(parents=True)
+    write_pfm(tmp_path / "gt" / "Scene3" / "disp0GT.pfm", np.full((1, 4), 10.0, np.float32))
+    write_kitti_png(tmp_path / "pred" / "Scene3" / "disp0.png", np.array([[10.0, 10, 10, 14]]))
+    result = invoke(["eval", tmp_path / "pred", tmp_path / "gt", "--benchmark", "middlebury",
+                     "--json"])
+    assert result.exit_code == 0 and json.loads(result.output)["all"]["bad2"] == 25.0
