@@ -269,7 +269,7 @@ def write_rgb_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
 
 def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
     """Encode `image` (uint8 or uint16; grey or BGR) as PNG whatever the name, atomically."""
-    ok, encoded = cv2.imencode(".png", image)
+    ok, encoded = cv2.imencode(".png", image)  # pragma: no mutate (OpenCV: any case)
     if not ok:
         raise OSError(f"{path}: could not encode PNG")
     write_bytes(path, encoded.tobytes())

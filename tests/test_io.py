@@ -216,3 +216,14 @@ def test_kitti_png_reads_float32_and_depth_goes_to_three_formats_only(tmp_path):
     with pytest.raises(ImageError) as caught:
         write_depth(tmp_path / "z.txt", np.ones((2, 2)))
     assert str(caught.value) == f"{tmp_path / 'z.txt'}: depth goes to .png, .pfm or .npy"
+
+
+def test_write_disparity_by_format_and_damaged_kitti_pngs_named(tmp_path):
+    from stereo_cli.io import write_disparity
+
+    write_disparity(tmp_path / "d.npy", np.array([[1.5]], np.float32), "npy")
+    assert np.load(tmp_path / "d.npy").tolist() == [[1.5]]
+    (tmp_path / "bad.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 20)
+    with pytest.raises(ImageError) as caught:
+        read_kitti_png(tmp_path / "bad.png")
+    assert str(caught.value).startswith(f"{tmp_path / 'bad.png'}: ")
