@@ -241,10 +241,8 @@ def point_cloud(disparity_px: np.ndarray, left_rgb: np.ndarray, calibration: Cal
     """(points (N, 3) float32 metres in the left rectified camera's frame: x right, y down,
     z forward; colours (N, 3) uint8 RGB of the left image) of the pixels with disparity > 0,
     a finite depth, and depth <= max_depth_m where given."""
-    # Equivalent mutants: float32 instead of float64 here moves points by < 1e-6 relative.
-    disparity = np.asarray(disparity_px, dtype=np.float64)  # pragma: no mutate
-    depth = disparity_to_depth(disparity, calibration).astype(np.float64)  # pragma: no mutate
-    keep = np.isfinite(depth) & (np.nan_to_num(disparity) > 0)
+    depth = disparity_to_depth(disparity_px, calibration)
+    keep = np.isfinite(depth) & (np.nan_to_num(np.asarray(disparity_px)) > 0)
     if max_depth_m is not None:
         keep &= depth <= max_depth_m
     rows, columns = np.nonzero(keep)

@@ -5,10 +5,15 @@ import sys
 import cv2
 import pytest
 
-from stereo_cli.manifest import read_records
+from stereo_cli.batch import BatchOutputs, read_pair, remove_leftovers, run_pair, skipped_record
+from stereo_cli.commands.common import Calibrations
+from stereo_cli.manifest import Record, read_records
+from stereo_cli.pairs import Pair
+from stereo_cli.session import ModelOptions
 from stereo_cli.shards import shard_of
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 from tests.test_cli import run
+from tests.test_io import killed_in_the_middle_of_writing
 
 SCENES = ("a", "b", "c", "d", "e", "f", "g")
 
@@ -146,10 +151,6 @@ def test_ray_not_installed_is_one_line(scenes, tmp_path, monkeypatch):
 
 
 def test_remove_leftovers_deletes_the_temporaries_of_the_pairs_run_only(tmp_path):
-    from stereo_cli.batch import BatchOutputs, remove_leftovers
-    from stereo_cli.pairs import Pair
-    from tests.test_io import killed_in_the_middle_of_writing
-
     outputs = BatchOutputs(tmp_path, depth=True)
     (tmp_path / "a.png").write_bytes(b"finished")
     for name in ("a.png", "a_color.png", "a_depth.png", "b.png"):
@@ -163,10 +164,6 @@ def test_remove_leftovers_deletes_the_temporaries_of_the_pairs_run_only(tmp_path
 
 
 def test_what_a_pair_writes_and_its_skipped_record(tmp_path):
-    from stereo_cli.batch import BatchOutputs, skipped_record
-    from stereo_cli.manifest import Record
-    from stereo_cli.pairs import Pair
-
     outputs = BatchOutputs(tmp_path, fmt="pfm")
     assert outputs.paths("sub/k") == [tmp_path / "sub/k.pfm", tmp_path / "sub/k_color.png",
                                       tmp_path / "sub/k_depth.png", tmp_path / "sub/k.ply"]
@@ -175,11 +172,6 @@ def test_what_a_pair_writes_and_its_skipped_record(tmp_path):
 
 
 def test_run_pair_records_its_output_and_what_went_wrong(tmp_path, exported_graphs):
-    from stereo_cli.batch import BatchOutputs, read_pair, run_pair
-    from stereo_cli.commands.common import Calibrations
-    from stereo_cli.pairs import Pair
-    from stereo_cli.session import ModelOptions
-
     make_scene(tmp_path / "in", "a", width=96)
     left = tmp_path / "in" / "a" / "desk_left.png"
     narrow = tmp_path / "narrow_right.png"
@@ -192,31 +184,31 @@ def test_run_pair_records_its_output_and_what_went_wrong(tmp_path, exported_grap
     calib.write_text(json.dumps({"fx": 100.0, "cx0": 48.0, "cx1": 48.0, "cy": 36.0,
                                  "baseline_meters": 0.1, "width": 96, "height": 72}))
     calibrations = Calibrations(str(calib), {})
-    pair = Pair(left, narrow, "sub/a")
-    record = run_pair(pair, read_pair(pair), model, options, outputs, calibrations)
+
+    def run_one(left_path, right_path, key, outputs=outputs, calibrations=calibrations):
+        pair = Pair(left_path, right_path, key)
+        return run_pair(pair, read_pair(pair), model, options, outputs, calibrations)
+
+    record = run_one(left, narrow, "sub/a")
     assert (record.pair, record.output, record.status) == ("sub/a", "sub/a.png", "failed")
     assert "left is 96x72 but right is 64x72" in record.error
-    missing = Pair(tmp_path / "none.png", narrow, "b")
-    record = run_pair(missing, read_pair(missing), model, options, outputs, calibrations)
+    record = run_one(tmp_path / "none.png", narrow, "b")
     assert (record.output, record.status) == ("b.png", "failed") and "none.png" in record.error
     right = tmp_path / "in" / "a" / "desk_right.png"
     for key in ("sub/a", "sub/b"):  # the second into the folder the first made
-        record = run_pair(Pair(left, right, key), read_pair(Pair(left, right, key)), model,
-                          options, outputs, calibrations)
+        record = run_one(left, right, key)
         assert (record.output, record.status, record.error) == (f"{key}.png", "written", None)
         assert 0.0 < record.seconds < 60.0
     assert sorted(p.name for p in (tmp_path / "out" / "sub").iterdir()) == [
         "a.png", "a_color.png", "a_depth.png", "b.png", "b_color.png", "b_depth.png"]
     # depth asked for without any calibration: the disparity alone
-    bare = BatchOutputs(tmp_path / "bare", depth=True, points=True)
     (tmp_path / "bare").mkdir()
-    record = run_pair(Pair(left, right, "c"), read_pair(Pair(left, right, "c")), model,
-                      options, bare, Calibrations(None, {}))
+    record = run_one(left, right, "c", BatchOutputs(tmp_path / "bare", depth=True, points=True),
+                     Calibrations(None, {}))
     assert record.status == "written"
     assert sorted(p.name for p in (tmp_path / "bare").iterdir()) == ["c.png", "c_color.png"]
     # points nearer than 1 mm: none
-    near = BatchOutputs(tmp_path / "near", points=True, colour=False, max_depth_m=0.001)
     (tmp_path / "near").mkdir()
-    run_pair(Pair(left, right, "d"), read_pair(Pair(left, right, "d")), model, options, near,
-             calibrations)
+    run_one(left, right, "d", BatchOutputs(tmp_path / "near", points=True, colour=False,
+                                           max_depth_m=0.001))
     assert b"element vertex 0\n" in (tmp_path / "near" / "d.ply").read_bytes()

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 from plyfile import PlyData
 
 from stereo_cli import disparity_to_depth, point_cloud, read_calibration
-from stereo_cli.calibration import Calibration, CalibrationError, ply_bytes
+from stereo_cli.calibration import Calibration, CalibrationError, explicit_calibration, ply_bytes
 from stereo_cli.cli import main
 from stereo_cli.io import read_pfm
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
@@ -329,8 +329,6 @@ def test_oakd_json_with_a_missing_field_names_it(tmp_path):
 
 
 def test_explicit_calibration_defaults_the_principal_point_to_the_image_centre():
-    from stereo_cli.calibration import explicit_calibration
-
     centred = explicit_calibration(500.0, 0.1, 0.0, None, None, 640, 480)
     assert (centred.cx_px, centred.cy_px, centred.doffs_px) == (319.5, 239.5, 0.0)
     given = explicit_calibration(500.0, 0.1, 2.0, 300.0, 200.0, 640, 480)

@@ -1,11 +1,14 @@
 import json
+import zipfile
 
 import cv2
 import numpy as np
 from click.testing import CliRunner
 
 from stereo_cli.cli import main
-from stereo_cli.io import write_kitti_png, write_pfm
+from stereo_cli.colormap import error_image
+from stereo_cli.io import read_kitti_png, write_kitti_png, write_pfm
+from stereo_cli.metrics import filled_estimate
 
 
 def invoke(args):
@@ -68,8 +71,6 @@ def test_middlebury_and_sceneflow_files(tmp_path):
 
 
 def test_eval_from_a_zip_scores_what_it_holds_and_refuses_duplicate_names(tmp_path):
-    import zipfile
-
     pred, gt = kitti2015_tree(tmp_path)
     with zipfile.ZipFile(tmp_path / "sub.zip", "w") as archive:
         for png in sorted((pred / "disp_0").glob("*.png")):
@@ -137,10 +138,6 @@ def test_sceneflow_folders_are_pixel_weighted_and_take_the_truth_unsigned(tmp_pa
 
 
 def test_kitti_error_images_are_the_devkits_of_the_filled_estimate(tmp_path):
-    from stereo_cli.colormap import error_image
-    from stereo_cli.io import read_kitti_png
-    from stereo_cli.metrics import filled_estimate
-
     pred, gt = kitti2015_tree(tmp_path)
     # frames large enough for the devkit to paint (it paints 3x3 blocks around inner pixels)
     rng = np.random.default_rng(0)
@@ -164,8 +161,6 @@ def test_kitti_error_images_are_the_devkits_of_the_filled_estimate(tmp_path):
 
 
 def test_kitti_eval_reads_a_folder_named_like_a_zip_and_names_what_it_cannot_read(tmp_path):
-    import zipfile
-
     pred, gt = kitti2015_tree(tmp_path)
     folder_zip = tmp_path / "preds.zip"
     pred.rename(folder_zip)  # a folder whose name ends in .zip is still a folder
@@ -209,9 +204,6 @@ def test_a_middlebury_file_uses_the_mask_beside_it_grey_or_colour(tmp_path):
 
 
 def test_middlebury_and_sceneflow_error_images_for_nested_scenes(tmp_path):
-    from stereo_cli.colormap import error_image
-    from stereo_cli.metrics import filled_estimate
-
     rng = np.random.default_rng(1)  # large enough for the devkit's 3x3 blocks to be painted
     truth = rng.uniform(5, 50, (6, 7)).astype(np.float32)
     truth[0, 0] = np.inf  # no ground truth

@@ -6,10 +6,10 @@ import cv2
 import numpy as np
 import pytest
 
-from stereo_cli.io import (ImageError, atomic_write, decode_kitti_png, encode_kitti_png,
-                           leftover_temporaries,
-                           read_disparity, read_image_rgb, read_kitti_png, read_pfm,
-                           write_kitti_png, write_npy, write_pfm)
+from stereo_cli.io import (ImageError, atomic_write, decode_kitti_png, encode_depth_png,
+                           encode_kitti_png, leftover_temporaries, read_disparity, read_image_rgb,
+                           read_kitti_png, read_pfm, write_depth, write_disparity, write_kitti_png,
+                           write_npy, write_pfm)
 
 
 def test_kitti_codec_follows_the_devkit():
@@ -178,8 +178,6 @@ def test_npy_outputs_hold_float32_whatever_they_are_given(tmp_path):
 
 
 def test_depth_png_codes_by_hand():
-    from stereo_cli.io import encode_depth_png
-
     depth_m = np.array([[np.nan, np.inf, -1.0, 0.0, 0.001, 0.003],
                         [10.0, 255.99, 65535 / 256, 256.0, 0.5, -np.inf]])
     # round(Z * 256); 0 where invalid, where it rounds to 0, and beyond 65535
@@ -188,8 +186,6 @@ def test_depth_png_codes_by_hand():
 
 
 def test_depth_pfm_marks_invalid_as_inf_and_disparity_readers_say_what_is_wrong(tmp_path):
-    from stereo_cli.io import write_depth
-
     write_depth(tmp_path / "z.pfm", np.array([[1.5, np.nan]], np.float32))
     assert read_pfm(tmp_path / "z.pfm").tolist() == [[1.5, np.inf]]
     for name, message in (("missing.png", "no such file"),
@@ -208,8 +204,6 @@ def test_depth_pfm_marks_invalid_as_inf_and_disparity_readers_say_what_is_wrong(
 
 
 def test_kitti_png_reads_float32_and_depth_goes_to_three_formats_only(tmp_path):
-    from stereo_cli.io import write_depth
-
     write_kitti_png(tmp_path / "d.png", np.array([[1.5, np.nan]]))
     read = read_kitti_png(tmp_path / "d.png")
     assert read.dtype == np.float32 and read[0, 0] == 1.5 and np.isnan(read[0, 1])
@@ -219,8 +213,6 @@ def test_kitti_png_reads_float32_and_depth_goes_to_three_formats_only(tmp_path):
 
 
 def test_write_disparity_by_format_and_damaged_kitti_pngs_named(tmp_path):
-    from stereo_cli.io import write_disparity
-
     write_disparity(tmp_path / "d.npy", np.array([[1.5]], np.float32), "npy")
     assert np.load(tmp_path / "d.npy").tolist() == [[1.5]]
     (tmp_path / "bad.png").write_bytes(b"\x89PNG\r\n\x1a\n" + b"\0" * 20)

@@ -6,7 +6,8 @@ import pytest
 from click.testing import CliRunner
 
 from stereo_cli.cli import main
-from stereo_cli.kitti import SubmissionError, check_entries, png_bytes, read_submission
+from stereo_cli.kitti import (MAX_ENTRIES, MAX_ENTRY_BYTES, SubmissionError, check_entries,
+                              check_members, png_bytes, read_submission)
 
 
 def fake_testing_tree(root, benchmark):
@@ -128,8 +129,6 @@ def test_read_submission_refuses_a_non_zip(tmp_path):
 
 
 def zip_infos(*names, size=100):
-    import zipfile
-
     infos = []
     for name in names:
         info = zipfile.ZipInfo(name)
@@ -141,16 +140,12 @@ def zip_infos(*names, size=100):
 @pytest.mark.parametrize("name", ["../x.png", "/x.png", "\\x.png", "disp_0\\..\\..\\x.png",
                                   "C:/x.png", "C:x.png", "disp_0/../../x.png"])
 def test_entries_outside_the_archive_root_are_refused(name):
-    from stereo_cli.kitti import SubmissionError, check_members
-
     with pytest.raises(SubmissionError) as caught:
         check_members(zip_infos("disp_0/000000_10.png", name))
     assert str(caught.value) == f"{name}: an entry outside the archive's root"
 
 
 def test_member_limits_exactly_on_the_bounds():
-    from stereo_cli.kitti import MAX_ENTRIES, MAX_ENTRY_BYTES, SubmissionError, check_members
-
     check_members(zip_infos("disp_0/a..b.png", "disp_0/x:y.png"))  # odd names, inside the root
     check_members(zip_infos(*(f"disp_0/{i}.png" for i in range(MAX_ENTRIES))))
     with pytest.raises(SubmissionError, match=f"^{MAX_ENTRIES + 1} entries: no submission has "

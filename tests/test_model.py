@@ -6,7 +6,6 @@ import pytest
 import torch
 
 from export.model import PRESETS, IResNet, count_parameters
-from export.ops import correlation_1d
 from tests.conftest import REPO
 
 

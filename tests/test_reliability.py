@@ -3,7 +3,6 @@ one line on stderr, a non-zero exit, no traceback, no partial file; signals and 
 included."""
 import io
 import os
-import resource
 import shutil
 import signal
 import struct

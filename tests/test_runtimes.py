@@ -5,8 +5,8 @@ import pytest
 from stereo_cli import runtimes
 from stereo_cli.errors import ModelError
 from stereo_cli.io import read_image_rgb
-from stereo_cli.runtimes import (OnnxRuntimeGraph, load_graph, resolve_runtime,
-                                 physical_cores)
+from stereo_cli.runtimes import (OnnxRuntimeGraph, first_line, load_graph, physical_cores,
+                                 resolve_runtime)
 from stereo_cli.session import StereoModel, to_nchw
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
@@ -98,8 +98,6 @@ def test_a_file_openvino_cannot_read_is_a_model_error(tmp_path):
 
 
 def test_engine_errors_become_their_first_line_cut_to_120_characters():
-    from stereo_cli.runtimes import first_line
-
     assert first_line(RuntimeError("\n  " + "x" * 200 + "\nsecond line")) == "x" * 120
     assert first_line(RuntimeError("short\nmore")) == "short"
     assert first_line(RuntimeError()) == "RuntimeError"
