@@ -7,6 +7,7 @@ from click.testing import CliRunner
 
 from stereo_cli.cli import main
 from stereo_cli.colormap import error_image
+from stereo_cli.commands.eval_command import table
 from stereo_cli.io import read_kitti_png, write_kitti_png, write_pfm
 from stereo_cli.metrics import filled_estimate
 
@@ -47,6 +48,17 @@ def test_kitti2015_eval_table_json_and_error_images(tmp_path):
                                                                        "000001_10.png"]
     table = invoke(["eval", pred, gt, "--benchmark", "2015"])
     assert "D1-all" in table.output and "noc" in table.output
+
+
+def test_the_table_has_a_row_per_region_and_a_column_per_metric():
+    kitti = {"noc": {"D1-bg": 12.5, "D1-all": 1 / 3}, "all": {"D1-bg": 37.5, "D1-all": 2.0},
+             "images": 2}
+    assert table(kitti) == ("region       D1-bg      D1-all\n"
+                            "noc         12.500       0.333\n"
+                            "all         37.500       2.000")
+    sceneflow = {"all": {"epe": 10 / 6, "bad1": 0.0}, "images": 1}  # one region only
+    assert table(sceneflow) == ("region         epe        bad1\n"
+                                "all          1.667       0.000")
 
 
 def test_missing_prediction_is_an_error(tmp_path):

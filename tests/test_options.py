@@ -1,0 +1,85 @@
+"""The options the commands share (stereo_cli/commands/common.py): what each one parses to,
+where its bounds are, and that --help documents it."""
+import dataclasses
+import json
+import re
+
+import click
+import pytest
+from click.testing import CliRunner
+
+from stereo_cli.commands.common import calibration_options, model_options
+from stereo_cli.commands.predict_command import predict_command
+from stereo_cli.session import ModelOptions
+
+
+@click.command()
+@calibration_options
+@model_options
+def echo_options(model_options, **calibration):
+    """Prints what the decorators hand a command."""
+    click.echo(json.dumps({"model": dataclasses.asdict(model_options),
+                           "calibration": calibration}))
+
+
+def parse(*args):
+    result = CliRunner().invoke(echo_options, [str(a) for a in args])
+    assert result.exit_code == 0, result.output
+    return json.loads(result.output)
+
+
+def test_no_options_give_the_defaults():
+    parsed = parse()
+    assert ModelOptions(**parsed["model"]) == ModelOptions()
+    assert parsed["model"]["iterations"] == 2 and parsed["model"]["runtime"] == "auto"
+    assert parsed["calibration"] == {"calib_path": None, "focal_px": None, "baseline_m": None,
+                                     "doffs_px": 0.0, "cx_px": None, "cy_px": None,
+                                     "max_depth_m": None}
+
+
+def test_every_option_reaches_its_field(tmp_path):
+    parsed = parse("--iters", "3", "--model", tmp_path / "g.onnx", "--precision", "int8",
+                   "--runtime", "openvino", "--threads", "2", "--max-disp", "200",
+                   "--lr-check", "--max-memory", "1.5",
+                   "--calib", tmp_path / "calib.txt", "--focal", "700.5", "--baseline", "0.12",
+                   "--doffs", "3.5", "--cx", "320", "--cy", "240.5", "--max-depth", "5")
+    assert parsed["model"] == {
+        "model_path": str(tmp_path / "g.onnx"), "iterations": 3, "threads": 2,
+        "precision": "int8", "runtime": "openvino", "max_disp": 200.0, "lr_check": True,
+        "max_memory_bytes": 3 * 2 ** 29}
+    assert parsed["calibration"] == {
+        "calib_path": str(tmp_path / "calib.txt"), "focal_px": 700.5, "baseline_m": 0.12,
+        "doffs_px": 3.5, "cx_px": 320.0, "cy_px": 240.5, "max_depth_m": 5.0}
+
+
+@pytest.mark.parametrize("args, accepted", [
+    (["--threads", "1"], True), (["--threads", "0"], False),
+    (["--max-disp", "1"], True), (["--max-disp", "0.99"], False),
+    (["--max-memory", "0.25"], True), (["--max-memory", "0.24"], False),
+    (["--max-depth", "0.001"], True), (["--max-depth", "0"], False),
+    (["--iters", "1"], True), (["--iters", "4"], False),
+    (["--runtime", "onnxruntime"], True), (["--runtime", "tensorrt"], False),
+    (["--precision", "fp32"], True), (["--precision", "fp16"], False),
+    (["--focal", "abc"], False), (["--baseline", "abc"], False), (["--doffs", "abc"], False),
+    (["--cx", "abc"], False), (["--cy", "abc"], False),
+])
+def test_bounds_and_types(args, accepted):
+    result = CliRunner().invoke(echo_options, args)
+    assert (result.exit_code == 0) == accepted, result.output
+    if not accepted:
+        assert result.exit_code == 2 and args[0] in result.output
+
+
+def test_a_folder_is_not_a_model(tmp_path):
+    result = CliRunner().invoke(echo_options, ["--model", str(tmp_path)])
+    assert result.exit_code == 2 and "is a directory" in result.output
+
+
+def test_help_documents_every_option_and_shows_the_defaults_that_matter():
+    undocumented = [p.name for p in predict_command.params
+                    if isinstance(p, click.Option) and len(p.help or "") < 10]
+    assert undocumented == []
+    text = " ".join(CliRunner().invoke(predict_command, ["--help"]).output.split())
+    for option, default in [("--iters", "2"), ("--precision", "fp32"), ("--runtime", "auto"),
+                            ("--doffs", "0.0")]:
+        assert re.search(rf"{option} \S+ [^[]*\[default: {re.escape(default)}\]", text), option
