@@ -31,13 +31,12 @@ from stereo_cli.shards import SHARD_HELP, parse_shard
                    "needs a calibration.")
 @click.option("--points", "write_points", is_flag=True,
               help="Also write a coloured point cloud, <name>.ply; needs a calibration.")
-@click.option("--shard", "shard_text", metavar="K/N", default=None, envvar="STEREO_DISP_SHARD",
+@click.option("--shard", "shard_text", metavar="K/N", envvar="STEREO_DISP_SHARD",
               help=SHARD_HELP + "  Also from $STEREO_DISP_SHARD.")
 @click.option("--retry-failed", is_flag=True,
               help="Run only the pairs that the manifests under OUT_DIR (manifest*.jsonl) "
                    "record as failed.")
 @click.option("--ray", "ray_address", metavar="[ADDRESS]", is_flag=False, flag_value="local",
-              default=None,
               help="Run the pairs on Ray workers (pip install stereo-disp[ray]): alone, a "
                    "local cluster; with ADDRESS (e.g. ray://head:10001, auto), that cluster, "
                    "whose workers must see INPUT and OUT_DIR at the same paths.")

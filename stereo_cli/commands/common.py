@@ -35,7 +35,9 @@ def model_options(command):
     options = [
         click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]), default="2",
                      show_default=True, help="DRS-net refinements (iResNet-i1/i2/i3)."),
-        click.option("--model", "model_path", type=click.Path(dir_okay=False), default=None,
+        click.option("--model", "model_path",
+                     # dir_okay=None refuses folders as False does: an equivalent mutant
+                     type=click.Path(dir_okay=False),  # pragma: no mutate
                      help="An ONNX graph exported by export.onnx_export (default: shipped)."),
         click.option("--precision", type=click.Choice(PRECISIONS), default=DEFAULT_PRECISION,
                      show_default=True,
@@ -44,16 +46,15 @@ def model_options(command):
                      help="Engine that runs the graph; auto: OpenVINO where installed and "
                           "there are 8 pairs or more (it compiles per image size, then runs "
                           "faster), else onnxruntime.  Both give the same disparities."),
-        click.option("--threads", type=click.IntRange(min=1), default=None,
+        click.option("--threads", type=click.IntRange(min=1),
                      help="CPU threads (default: physical cores)."),
-        click.option("--max-disp", type=click.FloatRange(min=1), default=None,
+        click.option("--max-disp", type=click.FloatRange(min=1),
                      help="Largest disparity expected, px; above the network's range (160) "
                           "the pair is downscaled, run, and the result scaled back."),
         click.option("--lr-check", is_flag=True,
                      help="Match the right view too (twice the time) and refill from the "
                           "background the disparities it does not confirm."),
         click.option("--max-memory", "max_memory_gb", type=click.FloatRange(min=0.25),
-                     default=None,
                      help="Memory a pair may take, GB; a pair estimated to need more runs "
                           "downscaled (and its result scaled back).  Default: 4, or 3/4 of "
                           "the memory available if that is less."),
@@ -135,22 +136,22 @@ def check_colour_path(path: Path) -> Path:
 def calibration_options(command):
     """--calib, --focal, --baseline, --doffs, --cx, --cy, --max-depth."""
     options = [
-        click.option("--calib", "calib_path", type=click.Path(), default=None,
+        click.option("--calib", "calib_path", type=click.Path(),
                      help="Calibration of the pair: KITTI calib (P2/P3 or P_rect_02/03), "
                           "Middlebury calib.txt, OpenCV FileStorage with Q or P1/P2, or the "
                           "OAK-D JSON; told apart by content."),
-        click.option("--focal", "focal_px", type=float, default=None,
+        click.option("--focal", "focal_px", type=float,
                      help="Focal length, px (instead of --calib; with --baseline)."),
-        click.option("--baseline", "baseline_m", type=float, default=None,
+        click.option("--baseline", "baseline_m", type=float,
                      help="Baseline, metres (instead of --calib; with --focal)."),
         click.option("--doffs", "doffs_px", type=float, default=0.0, show_default=True,
                      help="cx_right - cx_left, px (with --focal/--baseline)."),
-        click.option("--cx", "cx_px", type=float, default=None,
+        click.option("--cx", "cx_px", type=float,
                      help="Principal point x, px (default: image centre)."),
-        click.option("--cy", "cy_px", type=float, default=None,
+        click.option("--cy", "cy_px", type=float,
                      help="Principal point y, px (default: image centre)."),
         click.option("--max-depth", "max_depth_m", type=click.FloatRange(min=0, min_open=True),
-                     default=None, help="Leave points farther than this (metres) out of the "
+                     help="Leave points farther than this (metres) out of the "
                                         "point cloud."),
     ]
     for option in reversed(options):

@@ -24,7 +24,7 @@ def table(result: dict) -> str:
 @click.argument("gt", type=click.Path())
 @click.option("--benchmark", type=click.Choice(BENCHMARKS), required=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON.")
-@click.option("--errors", "errors_dir", type=click.Path(file_okay=False), default=None,
+@click.option("--errors", "errors_dir", type=click.Path(file_okay=False),
               help="Write devkit-style error images into this folder.")
 @friendly_errors
 def eval_command(pred, gt, benchmark, as_json, errors_dir):

@@ -13,10 +13,10 @@ from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submiss
 
 @click.command("kitti")
 @click.argument("testing_dir", required=False, type=click.Path())
-@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="The submission zip to write.")
 @click.option("--benchmark", type=click.Choice(["2015", "2012"]), required=True)
-@click.option("--check", "check_zip", type=click.Path(dir_okay=False), default=None,
+@click.option("--check", "check_zip", type=click.Path(dir_okay=False),
               help="Validate this existing zip instead (sizes too, if TESTING_DIR is given).")
 @model_options
 @click.option("-q", "--quiet", is_flag=True)

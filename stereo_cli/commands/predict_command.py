@@ -26,18 +26,18 @@ def check_folder_of(path) -> None:
 @click.command("predict")
 @click.argument("left", type=click.Path())
 @click.argument("right", type=click.Path())
-@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Disparity file (default: LEFT's name + _disp, in the current folder).")
-@click.option("--format", "fmt", type=click.Choice(DISPARITY_FORMATS), default=None,
+@click.option("--format", "fmt", type=click.Choice(DISPARITY_FORMATS),
               help="png: KITTI 16-bit (d*256, 0 = invalid); pfm: Middlebury float; "
                    "npy: float32.  Default: from OUTPUT's suffix, else png.")
-@click.option("--color", "colour_path", type=click.Path(dir_okay=False), default=None,
+@click.option("--color", "colour_path", type=click.Path(dir_okay=False),
               help="Colour image path (default: OUTPUT's name + _color.png beside it).")
 @click.option("--no-color", "no_colour", is_flag=True, help="Do not write the colour image.")
-@click.option("--depth", "depth_path", type=click.Path(dir_okay=False), default=None,
+@click.option("--depth", "depth_path", type=click.Path(dir_okay=False),
               help="Depth in metres (needs a calibration): .png 16-bit Z*256 (0 = invalid), "
                    ".pfm float32 (inf = invalid) or .npy float32 (NaN = invalid).")
-@click.option("--points", "points_path", type=click.Path(dir_okay=False), default=None,
+@click.option("--points", "points_path", type=click.Path(dir_okay=False),
               help="Coloured point cloud, binary PLY, metres in the left camera's frame "
                    "(needs a calibration).")
 @calibration_options
