@@ -136,7 +136,9 @@ def check_colour_path(path: Path) -> Path:
 def calibration_options(command):
     """--calib, --focal, --baseline, --doffs, --cx, --cy, --max-depth."""
     options = [
-        click.option("--calib", "calib_path", type=click.Path(),
+        click.option("--calib", "calib_path",
+                     # a plain string parses the same: click.Path() only names it PATH in --help
+                     type=click.Path(),  # pragma: no mutate
                      help="Calibration of the pair: KITTI calib (P2/P3 or P_rect_02/03), "
                           "Middlebury calib.txt, OpenCV FileStorage with Q or P1/P2, or the "
                           "OAK-D JSON; told apart by content."),
