@@ -146,7 +146,7 @@ def calibration_options(command):
                      help="Focal length, px (instead of --calib; with --baseline)."),
         click.option("--baseline", "baseline_m", type=float,
                      help="Baseline, metres (instead of --calib; with --focal)."),
-        click.option("--doffs", "doffs_px", type=float, default=0.0, show_default=True,
+        click.option("--doffs", "doffs_px", default=0.0, show_default=True,  # FLOAT, from 0.0
                      help="cx_right - cx_left, px (with --focal/--baseline)."),
         click.option("--cx", "cx_px", type=float,
                      help="Principal point x, px (default: image centre)."),
