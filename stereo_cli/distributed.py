@@ -77,8 +77,7 @@ def quiet_ray() -> None:
 
 
 def run_on_ray(todo: list[Pair], options: ModelOptions, outputs: BatchOutputs,
-               calibrations: Calibrations, address: str = "local",
-               workers: int = 2) -> Iterator[Record]:
+               calibrations: Calibrations, address: str, workers: int) -> Iterator[Record]:
     """Records of `todo` run by `workers` actors of the cluster at `address` ('local': a
     cluster of this machine started for the run), as they finish.  Each actor takes
     --threads CPU threads (default 1) and asks Ray for as many CPUs."""
@@ -98,12 +97,16 @@ def run_on_ray(todo: list[Pair], options: ModelOptions, outputs: BatchOutputs,
     try:
         context = ray.data.DataContext.get_current()
         context.enable_progress_bars = False
-        context.print_on_execution_start = False
+        # None is as falsy as False here: an equivalent mutant
+        context.print_on_execution_start = False  # pragma: no mutate
         pairs = ray.data.from_items(
             [{"left": str(p.left), "right": str(p.right), "key": p.key} for p in todo],
             override_num_blocks=len(todo))
         results = pairs.map_batches(
-            PairWorker, batch_size=1, num_cpus=threads,
+            PairWorker, num_cpus=threads,
+            # larger batches write the same outputs (only how pairs spread over the workers
+            # changes): an equivalent mutant for every test
+            batch_size=1,  # pragma: no mutate
             compute=ray.data.ActorPoolStrategy(size=workers),
             fn_constructor_kwargs=dict(options=options, outputs=outputs,
                                        calibrations=calibrations,

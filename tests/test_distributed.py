@@ -1,5 +1,6 @@
 """stereo_cli/distributed.py without a cluster: the actor's work on a batch as Ray Data hands
 it over, and the address checks that run before Ray starts (test_batch.py runs the cluster)."""
+import logging
 import socket
 
 import numpy as np
@@ -7,7 +8,7 @@ import pytest
 
 from stereo_cli.batch import BatchOutputs, read_pair, run_pair
 from stereo_cli.commands.common import Calibrations
-from stereo_cli.distributed import RECORD_FIELDS, PairWorker, check_ray
+from stereo_cli.distributed import RECORD_FIELDS, PairWorker, check_ray, quiet_ray
 from stereo_cli.errors import InputError
 from stereo_cli.pairs import Pair
 from stereo_cli.session import ModelOptions
@@ -78,3 +79,10 @@ def test_check_ray_refuses_an_address_without_host_and_port(address):
     pytest.importorskip("ray")
     with pytest.raises(InputError, match="give HOST:PORT"):
         check_ray(address)
+
+
+def test_quiet_ray_leaves_only_errors_of_ray_and_ray_data():
+    pytest.importorskip("ray")
+    quiet_ray()
+    assert logging.getLogger("ray").level == logging.ERROR
+    assert logging.getLogger("ray.data").level == logging.ERROR

@@ -5,7 +5,7 @@ import onnxruntime as ort
 import pytest
 
 from stereo_cli.io import read_image_rgb
-from stereo_cli.session import InputError, StereoModel, to_nchw
+from stereo_cli.session import InputError, ModelOptions, StereoModel, to_nchw
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
 
@@ -31,3 +31,13 @@ def test_predict_at_scale_runs_the_resized_pair_and_returns_input_pixels(exporte
     assert np.array_equal(model.predict_at_scale(left, right, 1), model.run(left, right))
     with pytest.raises(InputError, match="smaller than"):
         model.predict_at_scale(left, right, 0.1)
+
+
+def test_model_options_hand_max_disp_and_the_memory_budget_to_run_scale(exported_graphs):
+    model = StereoModel(exported_graphs[2])
+    assert ModelOptions().run_scale(model, 96, 160) == 1.0
+    twice_the_range = ModelOptions(max_disp=2 * model.max_disparity_px)
+    assert twice_the_range.run_scale(model, 96, 160) == 0.5
+    two_gb = ModelOptions(max_memory_bytes=2 ** 31)  # a 2000x3000 pair fits 4 GB, not 2
+    assert 0.5 < two_gb.run_scale(model, 2000, 3000) < 1
+    assert ModelOptions(max_memory_bytes=2 ** 32).run_scale(model, 2000, 3000) == 1.0
