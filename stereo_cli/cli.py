@@ -9,11 +9,15 @@ from stereo_cli.commands.kitti_command import kitti_command
 from stereo_cli.commands.predict_command import predict_command
 
 
+GROUP_OPTIONS = ("--help", "-h", "--version")
+
+
 class PairByDefault(click.Group):
-    """`stereo-disp LEFT RIGHT ...` means `stereo-disp predict LEFT RIGHT ...`."""
+    """`stereo-disp LEFT RIGHT ...` (options before the views too) means `stereo-disp predict
+    LEFT RIGHT ...`."""
 
     def parse_args(self, ctx, args):
-        if args and args[0] not in self.commands and not args[0].startswith("-"):
+        if args and args[0] not in self.commands and args[0] not in GROUP_OPTIONS:
             args = ["predict", *args]
         return super().parse_args(ctx, args)
 

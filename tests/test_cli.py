@@ -3,6 +3,7 @@ import shutil
 import subprocess
 import sys
 
+import click
 import cv2
 import numpy as np
 import onnx
@@ -262,3 +263,24 @@ def test_a_foreign_graph_dressed_as_ours_is_refused(tmp_path):
     assert result.exit_code == 1 and "not a stereo-disp model" in result.output
     assert len(result.output.strip().splitlines()) == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["foreign.onnx"]
+
+
+def test_the_group_parses_a_pair_as_predict_and_its_own_options_as_its_own(tmp_path):
+    def invoke(args):
+        return CliRunner().invoke(main, [str(a) for a in args], prog_name="stereo-disp")
+    overview = invoke(["--help"])
+    assert overview.exit_code == 0
+    assert all(name in overview.output for name in ("batch", "kitti", "eval", "predict"))
+    assert "--iters" not in overview.output  # the group's help, not predict's
+    assert invoke(["--version"]).output.startswith("stereo-disp, version ")
+    one_view = invoke([SAMPLE_LEFT])
+    assert one_view.exit_code == 2 and one_view.output.splitlines() == [
+        "Error: Missing argument 'RIGHT'. (see stereo-disp predict --help)"]
+    bad = invoke([SAMPLE_LEFT, SAMPLE_RIGHT, "--iters", "4"])
+    assert bad.exit_code == 2 and len(bad.output.splitlines()) == 1
+    assert bad.output.endswith("(see stereo-disp predict --help)\n")
+    options_first = invoke(["--iters", "1", "-q", SAMPLE_LEFT, SAMPLE_RIGHT, "-o",
+                            tmp_path / "d.png"])
+    assert options_first.exit_code == 0 and (tmp_path / "d.png").is_file()
+    with pytest.raises(click.UsageError):  # standalone_mode=False: no exit, no message
+        main.main(["eval", "pred.png"], standalone_mode=False)
