@@ -131,7 +131,7 @@ def test_ray_workers_write_what_one_process_writes(scenes, tmp_path):
     assert "[Ray, 2 workers]" in result.output and "failed broken/x: " in result.output
     assert len(outputs_of(single)) == 14 and outputs_of(ray_out) == outputs_of(single)
     def what(folder):
-        return sorted((r.pair, r.output, r.status) for r in read_records(folder))
+        return sorted((r.pair, r.output, r.status, r.error) for r in read_records(folder))
     assert what(ray_out) == what(single)
     import ray
     assert not ray.is_initialized()  # the cluster started for the run is shut down
