@@ -23,12 +23,16 @@ class PairByDefault(click.Group):
 
     def main(self, *args, **kwargs):
         """A usage error is one line too (click would print the usage above it)."""
-        if kwargs.get("standalone_mode", True) is False:
+        if kwargs.get("standalone_mode") is False:
             return super().main(*args, **kwargs)
         try:
-            return super().main(*args, standalone_mode=False, **kwargs)
+            # standalone_mode=None is as falsy as False, and the console script and CliRunner
+            # pass no positional arguments: equivalent mutants
+            return super().main(*args, standalone_mode=False, **kwargs)  # pragma: no mutate
         except click.UsageError as error:
-            where = error.ctx.command_path if error.ctx else "stereo-disp"
+            # click sets ctx on the errors of parsing and of commands: the fallback's mutants
+            # cannot be reached
+            where = error.ctx.command_path if error.ctx else "stereo-disp"  # pragma: no mutate
             click.echo(f"Error: {error.format_message()} (see {where} --help)", err=True)
             raise SystemExit(error.exit_code) from None
         except click.ClickException as error:

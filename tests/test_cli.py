@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from onnx import TensorProto, helper
 
 from stereo_cli import predict
-from stereo_cli.cli import main
+from stereo_cli.cli import PairByDefault, main
 from stereo_cli.io import read_disparity, read_pfm
 from stereo_cli.manifest import read_records
 from stereo_cli.session import cached_model
@@ -277,10 +277,26 @@ def test_the_group_parses_a_pair_as_predict_and_its_own_options_as_its_own(tmp_p
     assert one_view.exit_code == 2 and one_view.output.splitlines() == [
         "Error: Missing argument 'RIGHT'. (see stereo-disp predict --help)"]
     bad = invoke([SAMPLE_LEFT, SAMPLE_RIGHT, "--iters", "4"])
-    assert bad.exit_code == 2 and len(bad.output.splitlines()) == 1
-    assert bad.output.endswith("(see stereo-disp predict --help)\n")
+    assert bad.exit_code == 2 and bad.stdout == "" and len(bad.stderr.splitlines()) == 1
+    assert bad.stderr.endswith("(see stereo-disp predict --help)\n")
     options_first = invoke(["--iters", "1", "-q", SAMPLE_LEFT, SAMPLE_RIGHT, "-o",
                             tmp_path / "d.png"])
     assert options_first.exit_code == 0 and (tmp_path / "d.png").is_file()
-    with pytest.raises(click.UsageError):  # standalone_mode=False: no exit, no message
+    with pytest.raises(click.UsageError, match="Missing parameter: gt"):  # no exit, no message
         main.main(["eval", "pred.png"], standalone_mode=False)
+
+
+def test_ctrl_c_while_the_arguments_are_parsed_is_one_line(monkeypatch):
+    def interrupted(self, ctx, args):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(PairByDefault, "parse_args", interrupted)
+    result = CliRunner().invoke(main, [str(SAMPLE_LEFT), str(SAMPLE_RIGHT)])
+    assert result.exit_code == 1 and result.stdout == ""
+    assert result.stderr.strip().splitlines() == ["Aborted!"]
+
+
+@pytest.mark.parametrize("args, magic", [([], b"\x89PNG"), (["--format", "pfm"], b"Pf\n")])
+def test_an_output_without_suffix_is_in_the_format_given_else_png(tmp_path, args, magic):
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "disparity", "-q", *args])
+    assert result.exit_code == 0, result.output
+    assert (tmp_path / "disparity").read_bytes().startswith(magic)

@@ -8,7 +8,8 @@ import click
 import pytest
 from click.testing import CliRunner
 
-from stereo_cli.commands.common import calibration_options, model_options
+from stereo_cli.calibration import CalibrationError
+from stereo_cli.commands.common import Calibrations, calibration_options, model_options
 from stereo_cli.commands.predict_command import predict_command
 from stereo_cli.session import ModelOptions
 
@@ -83,3 +84,9 @@ def test_help_documents_every_option_and_shows_the_defaults_that_matter():
     for option, default in [("--iters", "2"), ("--precision", "fp32"), ("--runtime", "auto"),
                             ("--doffs", "0.0")]:
         assert re.search(rf"{option} \S+ [^[]*\[default: {re.escape(default)}\]", text), option
+
+
+def test_focal_without_baseline_is_refused_in_so_many_words():
+    with pytest.raises(CalibrationError, match="^--focal and --baseline go together$"):
+        Calibrations(None, {"focal_px": 700.0, "baseline_m": None, "doffs_px": 0.0,
+                            "cx_px": None, "cy_px": None})

@@ -116,7 +116,7 @@ def format_for(output: Path, fmt: str | None) -> str:
     """The disparity format of `output`: its suffix (.png, .pfm or .npy), which --format, when
     given, must agree with; --format (else png) for a name without suffix; any other suffix
     is a user error (OpenCV would pick a lossy writer, or none, by it)."""
-    suffix = output.suffix.lower().lstrip(".")
+    suffix = output.suffix.lower().removeprefix(".")
     if not suffix:
         return fmt or "png"
     if suffix not in ("png", "pfm", "npy"):
@@ -162,7 +162,9 @@ def calibration_options(command):
 
 
 def explicit_or_none(focal_px=None, baseline_m=None, doffs_px=0.0, cx_px=None, cy_px=None,
-                     width=0, height=0):
+                     # the size only places a default principal point, which the check-only
+                     # call in Calibrations discards: other defaults are equivalent mutants
+                     width=0, height=0):  # pragma: no mutate
     """The calibration --focal/--baseline/... describe, or None when neither is given."""
     if focal_px is None and baseline_m is None:
         return None
