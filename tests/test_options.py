@@ -86,7 +86,22 @@ def test_help_documents_every_option_and_shows_the_defaults_that_matter():
         assert re.search(rf"{option} \S+ [^[]*\[default: {re.escape(default)}\]", text), option
 
 
-def test_focal_without_baseline_is_refused_in_so_many_words():
-    with pytest.raises(CalibrationError, match="^--focal and --baseline go together$"):
-        Calibrations(None, {"focal_px": 700.0, "baseline_m": None, "doffs_px": 0.0,
-                            "cx_px": None, "cy_px": None})
+def explicit(focal_px=None, baseline_m=None):
+    return {"focal_px": focal_px, "baseline_m": baseline_m, "doffs_px": 0.0, "cx_px": None,
+            "cy_px": None}
+
+
+@pytest.mark.parametrize("calib_path, given, needed, message", [
+    (None, explicit(focal_px=700.0), False, "--focal and --baseline go together"),
+    ("calib.txt", explicit(700.0, 0.1), False, "give --calib or --focal/--baseline, not both"),
+    (None, explicit(), True, "--depth and --points need --calib FILE or --focal/--baseline"),
+])
+def test_calibration_options_that_do_not_go_together_say_so(calib_path, given, needed, message):
+    with pytest.raises(CalibrationError, match=f"^{re.escape(message)}$"):
+        Calibrations(calib_path, given, needed=needed)
+
+
+def test_focal_and_baseline_put_the_principal_point_at_the_centre_of_each_pair():
+    calibration = Calibrations(None, explicit(700.0, 0.1)).for_pair("x", 641, 481)
+    assert (calibration.cx_px, calibration.cy_px) == (320.0, 240.0)
+    assert (calibration.focal_px, calibration.baseline_m) == (700.0, 0.1)

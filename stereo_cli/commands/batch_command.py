@@ -108,7 +108,8 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth,
 def run_in_process(todo, model, options, outputs, calibrations):
     """Records of the pairs run one after another in this process, the next pair read while
     one runs."""
-    with ThreadPoolExecutor(max_workers=1) as reader:
+    # one pair is read ahead at a time whatever the pool's size: other sizes are equivalent
+    with ThreadPoolExecutor(max_workers=1) as reader:  # pragma: no mutate
         pending = reader.submit(read_pair, todo[0]) if todo else None
         for index, pair in enumerate(todo):
             images = pending.result()
