@@ -146,15 +146,14 @@ def calibration_options(command):
                      help="Focal length, px (instead of --calib; with --baseline)."),
         click.option("--baseline", "baseline_m", type=float,
                      help="Baseline, metres (instead of --calib; with --focal)."),
-        click.option("--doffs", "doffs_px", default=0.0, show_default=True,  # FLOAT, from 0.0
+        click.option("--doffs", "doffs_px", default=0.0, show_default=True,  # float, as 0.0 is
                      help="cx_right - cx_left, px (with --focal/--baseline)."),
         click.option("--cx", "cx_px", type=float,
                      help="Principal point x, px (default: image centre)."),
         click.option("--cy", "cy_px", type=float,
                      help="Principal point y, px (default: image centre)."),
         click.option("--max-depth", "max_depth_m", type=click.FloatRange(min=0, min_open=True),
-                     help="Leave points farther than this (metres) out of the "
-                                        "point cloud."),
+                     help="Leave points farther than this (metres) out of the point cloud."),
     ]
     for option in reversed(options):
         command = option(command)
