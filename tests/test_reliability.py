@@ -429,6 +429,12 @@ def test_two_batches_on_one_output_folder_at_once(tmp_path):
     assert len(lines) >= len(names) and all(line.startswith("{") for line in lines)
 
 
+def as_from_a_terminal():
+    """Ctrl-C back to its default in the child: a suite started in the background (`cmd &`)
+    hands its children SIGINT ignored, and Python then leaves it ignored."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def wait_for(condition, timeout_s=120):
     deadline = time.monotonic() + timeout_s
     while not condition():
@@ -444,7 +450,8 @@ def test_a_signal_in_the_middle_of_a_batch(tmp_path, sent, exit_code, word):
     make_pairs(tmp_path / "in", names, size=(640, 480))
     out = tmp_path / "out"
     process = subprocess.Popen([EXE, "batch", tmp_path / "in", "-o", out, "-q", "--threads", "1"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=as_from_a_terminal)
     wait_for(lambda: len(list(out.rglob("desk.png"))) >= 2)
     process.send_signal(sent)
     _, stderr = process.communicate(timeout=120)
@@ -474,7 +481,8 @@ def test_a_signal_in_the_middle_of_a_kitti_submission(tmp_path, sent, exit_code,
     out.mkdir()
     process = subprocess.Popen([EXE, "kitti", testing, "-o", out / "sub.zip", "--benchmark",
                                 "2015", "-q", "--threads", "1"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=as_from_a_terminal)
     time.sleep(2.0)
     assert process.poll() is None, "finished before the signal: make the frames bigger"
     process.send_signal(sent)
