@@ -9,15 +9,13 @@ from stereo_cli.commands.kitti_command import kitti_command
 from stereo_cli.commands.predict_command import predict_command
 
 
-GROUP_OPTIONS = ("--help", "-h", "--version")
-
-
 class PairByDefault(click.Group):
     """`stereo-disp LEFT RIGHT ...` (options before the views too) means `stereo-disp predict
     LEFT RIGHT ...`."""
 
     def parse_args(self, ctx, args):
-        if args and args[0] not in self.commands and args[0] not in GROUP_OPTIONS:
+        own_options = {name for param in self.get_params(ctx) for name in param.opts}
+        if args and args[0] not in self.commands and args[0] not in own_options:
             args = ["predict", *args]
         return super().parse_args(ctx, args)
 

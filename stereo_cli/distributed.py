@@ -80,8 +80,8 @@ def run_on_ray(todo: list[Pair], options: ModelOptions, outputs: BatchOutputs,
                calibrations: Calibrations, address: str, workers: int) -> Iterator[Record]:
     """Records of `todo` run by `workers` actors of the cluster at `address` ('local': a
     cluster of this machine started for the run), as they finish.  Each actor takes
-    --threads CPU threads (default 1) and asks Ray for as many CPUs."""
-    check_ray(address)
+    --threads CPU threads (default 1) and asks Ray for as many CPUs.  The caller checks the
+    address first (check_ray), before it writes anything."""
     import ray
     threads = options.threads or 1
     options = replace(options, threads=threads)

@@ -118,7 +118,7 @@ def test_retry_failed_runs_only_the_failed_pairs(scenes, tmp_path):
 
 
 def test_ray_workers_write_what_one_process_writes(scenes, tmp_path):
-    pytest.importorskip("ray")
+    ray = pytest.importorskip("ray")
     (scenes / "broken").mkdir()
     (scenes / "broken" / "x_left.png").write_bytes(b"not an image")
     (scenes / "broken" / "x_right.png").write_bytes(b"not an image")
@@ -133,7 +133,6 @@ def test_ray_workers_write_what_one_process_writes(scenes, tmp_path):
     def what(folder):
         return sorted((r.pair, r.output, r.status, r.error) for r in read_records(folder))
     assert what(ray_out) == what(single)
-    import ray
     assert not ray.is_initialized()  # the cluster started for the run is shut down
 
 

@@ -20,7 +20,8 @@ from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
 
 def run(args):
-    return CliRunner().invoke(main, [str(a) for a in args])
+    """The command as a user runs it, named as the console script names it."""
+    return CliRunner().invoke(main, [str(a) for a in args], prog_name="stereo-disp")
 
 
 def test_installed_command_on_the_sample_pair(tmp_path):
@@ -266,20 +267,19 @@ def test_a_foreign_graph_dressed_as_ours_is_refused(tmp_path):
 
 
 def test_the_group_parses_a_pair_as_predict_and_its_own_options_as_its_own(tmp_path):
-    def invoke(args):
-        return CliRunner().invoke(main, [str(a) for a in args], prog_name="stereo-disp")
-    overview = invoke(["--help"])
+    overview = run(["--help"])
     assert overview.exit_code == 0
     assert all(name in overview.output for name in ("batch", "kitti", "eval", "predict"))
     assert "--iters" not in overview.output  # the group's help, not predict's
-    assert invoke(["--version"]).output.startswith("stereo-disp, version ")
-    one_view = invoke([SAMPLE_LEFT])
+    assert run(["-h"]).output == overview.output
+    assert run(["--version"]).output.startswith("stereo-disp, version ")
+    one_view = run([SAMPLE_LEFT])
     assert one_view.exit_code == 2 and one_view.output.splitlines() == [
         "Error: Missing argument 'RIGHT'. (see stereo-disp predict --help)"]
-    bad = invoke([SAMPLE_LEFT, SAMPLE_RIGHT, "--iters", "4"])
+    bad = run([SAMPLE_LEFT, SAMPLE_RIGHT, "--iters", "4"])
     assert bad.exit_code == 2 and bad.stdout == "" and len(bad.stderr.splitlines()) == 1
     assert bad.stderr.endswith("(see stereo-disp predict --help)\n")
-    options_first = invoke(["--iters", "1", "-q", SAMPLE_LEFT, SAMPLE_RIGHT, "-o",
+    options_first = run(["--iters", "1", "-q", SAMPLE_LEFT, SAMPLE_RIGHT, "-o",
                             tmp_path / "d.png"])
     assert options_first.exit_code == 0 and (tmp_path / "d.png").is_file()
     with pytest.raises(click.UsageError, match="Missing parameter: gt"):  # no exit, no message
@@ -290,7 +290,7 @@ def test_ctrl_c_while_the_arguments_are_parsed_is_one_line(monkeypatch):
     def interrupted(self, ctx, args):
         raise KeyboardInterrupt
     monkeypatch.setattr(PairByDefault, "parse_args", interrupted)
-    result = CliRunner().invoke(main, [str(SAMPLE_LEFT), str(SAMPLE_RIGHT)])
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT])
     assert result.exit_code == 1 and result.stdout == ""
     assert result.stderr.strip().splitlines() == ["Aborted!"]
 

@@ -15,8 +15,6 @@ from stereo_cli.session import ModelOptions
 from tests.test_batch import make_scene, outputs_of
 
 OPTIONS = ModelOptions(threads=1, runtime="onnxruntime")
-NO_CALIBRATION = {"focal_px": None, "baseline_m": None, "doffs_px": 0.0, "cx_px": None,
-                  "cy_px": None}
 
 
 def batch_of(pairs):
@@ -32,7 +30,7 @@ def test_the_actor_writes_what_run_pair_writes_and_returns_one_typed_column_per_
                 key="a/desk")
     broken = Pair(left=tmp_path / "missing_left.png", right=tmp_path / "missing_right.png",
                   key="b/missing")
-    calibrations = Calibrations(None, NO_CALIBRATION)
+    calibrations = Calibrations(None, {})  # none given
     worker = PairWorker(OPTIONS, BatchOutputs(tmp_path / "actor"), calibrations, pairs=2)
     columns = worker(batch_of([good, broken]))
 
