@@ -17,10 +17,10 @@ from stereo_cli.session import ModelOptions
 @click.command()
 @calibration_options
 @model_options
-def echo_options(model_options, **calibration):
+def echo_options(model_options, explicit_calibration, **calibration):
     """Prints what the decorators hand a command."""
     click.echo(json.dumps({"model": dataclasses.asdict(model_options),
-                           "calibration": calibration}))
+                           "explicit": explicit_calibration, "calibration": calibration}))
 
 
 def parse(*args):
@@ -33,9 +33,9 @@ def test_no_options_give_the_defaults():
     parsed = parse()
     assert ModelOptions(**parsed["model"]) == ModelOptions()
     assert parsed["model"]["iterations"] == 2 and parsed["model"]["runtime"] == "auto"
-    assert parsed["calibration"] == {"calib_path": None, "focal_px": None, "baseline_m": None,
-                                     "doffs_px": 0.0, "cx_px": None, "cy_px": None,
-                                     "max_depth_m": None}
+    assert parsed["calibration"] == {"calib_path": None, "max_depth_m": None}
+    assert parsed["explicit"] == {"focal_px": None, "baseline_m": None, "doffs_px": 0.0,
+                                  "cx_px": None, "cy_px": None}
 
 
 def test_every_option_reaches_its_field(tmp_path):
@@ -48,9 +48,10 @@ def test_every_option_reaches_its_field(tmp_path):
         "model_path": str(tmp_path / "g.onnx"), "iterations": 3, "threads": 2,
         "precision": "int8", "runtime": "openvino", "max_disp": 200.0, "lr_check": True,
         "max_memory_bytes": 3 * 2 ** 29}
-    assert parsed["calibration"] == {
-        "calib_path": str(tmp_path / "calib.txt"), "focal_px": 700.5, "baseline_m": 0.12,
-        "doffs_px": 3.5, "cx_px": 320.0, "cy_px": 240.5, "max_depth_m": 5.0}
+    assert parsed["calibration"] == {"calib_path": str(tmp_path / "calib.txt"),
+                                     "max_depth_m": 5.0}
+    assert parsed["explicit"] == {"focal_px": 700.5, "baseline_m": 0.12, "doffs_px": 3.5,
+                                  "cx_px": 320.0, "cy_px": 240.5}
 
 
 @pytest.mark.parametrize("args, accepted", [

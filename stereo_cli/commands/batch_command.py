@@ -46,9 +46,7 @@ from stereo_cli.shards import SHARD_HELP, parse_shard
 @model_options
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
 @friendly_errors
-def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, write_points,
-                  shard_text, retry_failed, ray_address, ray_workers, calib_path, focal_px,
-                  baseline_m, doffs_px, cx_px, cy_px, max_depth_m, model_options, quiet):
+def batch_command(**options):
     """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
     Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders.
 
@@ -56,9 +54,16 @@ def batch_command(input_dir, output_dir, fmt, no_colour, overwrite, write_depth,
     a bad pair is reported and skipped, and the exit code is 1 if any failed.  Each pair's
     outcome is appended to OUT_DIR/manifest.jsonl (manifest-K-of-N.jsonl for a shard).
     """
-    calibrations = Calibrations(calib_path, dict(
-        focal_px=focal_px, baseline_m=baseline_m, doffs_px=doffs_px, cx_px=cx_px, cy_px=cy_px),
-        needed=write_depth or write_points)
+    batch_folder(**options)
+
+
+def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, write_points,
+                 shard_text, retry_failed, ray_address, ray_workers, calib_path,
+                 explicit_calibration, max_depth_m, model_options, quiet) -> None:
+    """The batch command's work: find the pairs, skip those done, run the rest (here or on
+    Ray), append each outcome to the manifest, print the summary; exit 1 if any failed."""
+    calibrations = Calibrations(calib_path, explicit_calibration,
+                                needed=write_depth or write_points)
     shard = parse_shard(shard_text) if shard_text else None
     outputs = BatchOutputs(Path(output_dir), fmt, not no_colour, write_depth, write_points,
                            max_depth_m)

@@ -62,17 +62,26 @@ def model_options(command):
 
     @functools.wraps(command)
     def with_model_options(*args, **kwargs):
-        given = {name: kwargs.pop(name) for name in MODEL_OPTION_NAMES}
-        kwargs["model_options"] = ModelOptions(
-            model_path=given["model_path"], iterations=int(given["iterations"]),
-            threads=given["threads"], precision=given["precision"], runtime=given["runtime"],
-            max_disp=given["max_disp"], lr_check=given["lr_check"],
-            max_memory_bytes=gigabytes(given["max_memory_gb"]))
+        kwargs["model_options"] = model_options_from(take(kwargs, MODEL_OPTION_NAMES))
         return command(*args, **kwargs)
 
     for option in reversed(options):
         with_model_options = option(with_model_options)
     return with_model_options
+
+
+def model_options_from(given: dict) -> ModelOptions:
+    """The model options' values, as click parses them, as one session.ModelOptions."""
+    return ModelOptions(
+        model_path=given["model_path"], iterations=int(given["iterations"]),
+        threads=given["threads"], precision=given["precision"], runtime=given["runtime"],
+        max_disp=given["max_disp"], lr_check=given["lr_check"],
+        max_memory_bytes=gigabytes(given["max_memory_gb"]))
+
+
+def take(kwargs: dict, names) -> dict:
+    """Remove `names` from `kwargs` and return them as their own dict."""
+    return {name: kwargs.pop(name) for name in names}
 
 
 class Terminated(KeyboardInterrupt):
@@ -88,23 +97,28 @@ def friendly_errors(command):
     """Turn the errors a user can cause into click's one-line 'Error: ...' and exit 1;
     Ctrl-C and SIGTERM into one line and exit 130 / 143, with no partial file left."""
     @functools.wraps(command)
-    def wrapper(*args, **kwargs):
-        in_main_thread = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGTERM, raise_terminated) if in_main_thread else None
-        try:
-            return command(*args, **kwargs)
-        except USER_ERRORS as error:
-            raise click.ClickException(one_line(error)) from None
-        except Terminated:
-            click.echo("terminated; no partial file was left", err=True)
-            raise SystemExit(128 + signal.SIGTERM) from None
-        except KeyboardInterrupt:
-            click.echo("interrupted; no partial file was left", err=True)
-            raise SystemExit(128 + signal.SIGINT) from None
-        finally:
-            if in_main_thread:
-                signal.signal(signal.SIGTERM, previous)
-    return wrapper
+    def reporting_errors(*args, **kwargs):
+        return call_reporting_errors(command, *args, **kwargs)
+    return reporting_errors
+
+
+def call_reporting_errors(command, *args, **kwargs):
+    """`command(*args, **kwargs)`, a user's error turned into one line (see friendly_errors)."""
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, raise_terminated) if in_main_thread else None
+    try:
+        return command(*args, **kwargs)
+    except USER_ERRORS as error:
+        raise click.ClickException(one_line(error)) from None
+    except Terminated:
+        click.echo("terminated; no partial file was left", err=True)
+        raise SystemExit(128 + signal.SIGTERM) from None
+    except KeyboardInterrupt:
+        click.echo("interrupted; no partial file was left", err=True)
+        raise SystemExit(128 + signal.SIGINT) from None
+    finally:
+        if in_main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def colour_path_for(output: Path) -> Path:
@@ -133,8 +147,13 @@ def check_colour_path(path: Path) -> Path:
     return path
 
 
+EXPLICIT_CALIBRATION_NAMES = ("focal_px", "baseline_m", "doffs_px", "cx_px", "cy_px")
+
+
 def calibration_options(command):
-    """--calib, --focal, --baseline, --doffs, --cx, --cy, --max-depth."""
+    """--calib, --focal, --baseline, --doffs, --cx, --cy and --max-depth; the command gets
+    calib_path, max_depth_m and the other five as one dict, `explicit_calibration`
+    (the keyword arguments of explicit_or_none)."""
     options = [
         click.option("--calib", "calib_path",
                      # a plain string parses the same: click.Path() only names it PATH in --help
@@ -155,9 +174,15 @@ def calibration_options(command):
         click.option("--max-depth", "max_depth_m", type=click.FloatRange(min=0, min_open=True),
                      help="Leave points farther than this (metres) out of the point cloud."),
     ]
+
+    @functools.wraps(command)
+    def with_calibration_options(*args, **kwargs):
+        kwargs["explicit_calibration"] = take(kwargs, EXPLICIT_CALIBRATION_NAMES)
+        return command(*args, **kwargs)
+
     for option in reversed(options):
-        command = option(command)
-    return command
+        with_calibration_options = option(with_calibration_options)
+    return with_calibration_options
 
 
 def explicit_or_none(focal_px=None, baseline_m=None, doffs_px=0.0, cx_px=None, cy_px=None,

@@ -27,7 +27,7 @@ def table(result: dict) -> str:
 @click.option("--errors", "errors_dir", type=click.Path(file_okay=False),
               help="Write devkit-style error images into this folder.")
 @friendly_errors
-def eval_command(pred, gt, benchmark, as_json, errors_dir):
+def eval_command(**options):
     """Score predictions PRED against ground truth GT exactly as the devkits do.
 
     \b
@@ -39,6 +39,11 @@ def eval_command(pred, gt, benchmark, as_json, errors_dir):
     sceneflow: GT = a .pfm or a folder of them; EPE and >1/3/5 px.
     PRED: the matching file, or a folder (KITTI: NAME.png or disp_0/NAME.png, or a zip).
     """
+    print_scores(**options)
+
+
+def print_scores(pred, gt, benchmark, as_json, errors_dir) -> None:
+    """The eval command's work: score PRED against GT, print a table or JSON."""
     result = evaluate(pred, gt, benchmark, errors_dir)
     if as_json:
         click.echo(json.dumps({"benchmark": benchmark, **result}, indent=2))

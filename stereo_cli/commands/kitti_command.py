@@ -21,10 +21,16 @@ from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submiss
 @model_options
 @click.option("-q", "--quiet", is_flag=True)
 @friendly_errors
-def kitti_command(testing_dir, output, benchmark, check_zip, model_options, quiet):
+def kitti_command(**options):
     """Run every _10 pair of a KITTI testing folder and write the zip the server expects:
     2015: disp_0/000000_10.png ... 000199_10.png; 2012: 000000_10.png ... 000194_10.png at
     the root.  Checked before writing: count, names, sizes, 16-bit grey."""
+    kitti_submission(**options)
+
+
+def kitti_submission(testing_dir, output, benchmark, check_zip, model_options, quiet) -> None:
+    """The kitti command's work: check an existing zip (--check), or run every frame and
+    write the checked submission."""
     if check_zip:
         sizes = sizes_of(testing_frames(testing_dir, benchmark)) if testing_dir else None
         check_entries(read_submission(check_zip), benchmark, sizes)

@@ -44,14 +44,19 @@ def check_folder_of(path) -> None:
 @model_options
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
 @friendly_errors
-def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path, points_path,
-                    calib_path, focal_px, baseline_m, doffs_px, cx_px, cy_px, max_depth_m,
-                    model_options, quiet):
+def predict_command(**options):
     """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA).
 
     Writes the disparity (KITTI 16-bit PNG by default) and a colour image with the KITTI
     devkit colormap, scaled to the map's own maximum.
     """
+    predict_pair(**options)
+
+
+def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, points_path,
+                 calib_path, explicit_calibration, max_depth_m, model_options, quiet) -> None:
+    """The predict command's work: check every output path, run the pair, write all the
+    files or none, print one line."""
     left_path = Path(left)
     output = Path(output) if output else Path(f"{left_path.stem}_disp.{fmt or 'png'}")
     fmt = format_for(output, fmt)
@@ -59,9 +64,9 @@ def predict_command(left, right, output, fmt, colour_path, no_colour, depth_path
         check_colour_path(Path(colour_path) if colour_path else colour_path_for(output))
     left_image, right_image = read_image_rgb(left), read_image_rgb(right)
     height, width = left_image.shape[:2]
-    calibration = Calibrations(calib_path, dict(
-        focal_px=focal_px, baseline_m=baseline_m, doffs_px=doffs_px, cx_px=cx_px, cy_px=cy_px),
-        needed=bool(depth_path or points_path)).for_pair(left_path.stem, width, height)
+    calibration = Calibrations(calib_path, explicit_calibration,
+                               needed=bool(depth_path or points_path)
+                               ).for_pair(left_path.stem, width, height)
     if depth_path and Path(depth_path).suffix.lower() not in DEPTH_SUFFIXES:
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
     for path in (output, colour, depth_path, points_path):
