@@ -269,10 +269,17 @@ def write_rgb_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
 
 def write_png(path: str | os.PathLike, image: np.ndarray) -> None:
     """Encode `image` (uint8 or uint16; grey or BGR) as PNG whatever the name, atomically."""
+    write_bytes(path, encode_png(image))
+
+
+def encode_png(image: np.ndarray) -> bytes:
+    """The PNG file of `image` (uint8 or uint16; grey or BGR), in memory."""
     ok, encoded = cv2.imencode(".png", image)  # pragma: no mutate (OpenCV: any case)
     if not ok:
-        raise OSError(f"{path}: could not encode PNG")
-    write_bytes(path, encoded.tobytes())
+        # OpenCV's PNG writer fails only where it raises (a dtype PNG cannot hold): the
+        # message's mutants cannot be reached
+        raise OSError("could not encode PNG")  # pragma: no mutate
+    return encoded.tobytes()
 
 
 DISPARITY_FORMATS = ("png", "pfm", "npy")

@@ -5,12 +5,11 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-import cv2
 import numpy as np
 
 from stereo_cli.errors import one_line
 from stereo_cli.io import (ImageError, atomic_write, decode_image, encode_kitti_png,
-                           read_file_bytes)
+                           encode_png, read_file_bytes)
 from stereo_cli.kitti_layout import KITTI
 
 BENCHMARKS = tuple(KITTI)
@@ -66,10 +65,7 @@ def testing_frames(testing_dir: str | Path, benchmark: str) -> list[Frame]:
 
 def png_bytes(disparity_px: np.ndarray) -> bytes:
     """The KITTI 16-bit PNG of a disparity map, in memory."""
-    ok, data = cv2.imencode(".png", encode_kitti_png(disparity_px))
-    if not ok:
-        raise SubmissionError("could not encode PNG")
-    return data.tobytes()
+    return encode_png(encode_kitti_png(disparity_px))
 
 
 def check_entries(entries: dict[str, bytes], benchmark: str,
@@ -91,9 +87,9 @@ def check_entries(entries: dict[str, bytes], benchmark: str,
         except ImageError:
             raise SubmissionError(f"{member}: not a PNG") from None
         if image.dtype != np.uint16 or image.ndim != 2:
-            raise SubmissionError(f"{member}: must be 16-bit greyscale, is "
-                                  f"{image.dtype} with {1 if image.ndim == 2 else image.shape[2]}"
-                                  f" channels")
+            channels = 1 if image.ndim == 2 else image.shape[2]
+            raise SubmissionError(f"{member}: must be 16-bit greyscale, is {image.dtype}, "
+                                  f"{channels} channel(s)")
         name = member[len(prefix):]
         if sizes is not None and (image.shape[1], image.shape[0]) != sizes[name]:
             raise SubmissionError(f"{member}: is {image.shape[1]}x{image.shape[0]}, its test "

@@ -1,3 +1,4 @@
+import re
 import zipfile
 
 import cv2
@@ -157,3 +158,96 @@ def test_member_limits_exactly_on_the_bounds():
         check_members(zip_infos("disp_0/a.png", size=MAX_ENTRY_BYTES + 1))
     with pytest.raises(SubmissionError, match="^disp_0/a.png: two entries of that name$"):
         check_members(zip_infos("disp_0/a.png", "disp_0/b.png", "disp_0/a.png"))
+
+
+def good_entries(benchmark="2015", shape=(4, 4)):
+    prefix = "disp_0/" if benchmark == "2015" else ""
+    count = 200 if benchmark == "2015" else 195
+    return {f"{prefix}{i:06d}_10.png": png_bytes(np.ones(shape)) for i in range(count)}
+
+
+def test_check_refuses_entries_beyond_the_frames_and_names_the_first():
+    entries = good_entries()
+    check_entries(entries, "2015")
+    entries["disp_0/000000_11.png"] = entries["disp_0/000000_10.png"]
+    entries["disp_0/000000_10.txt"] = b"notes"
+    with pytest.raises(SubmissionError, match=r"^unexpected entries in the submission "
+                                              r"\(first: disp_0/000000_10.txt\)$"):
+        check_entries(entries, "2015")
+
+
+@pytest.mark.parametrize("image, kind", [
+    (np.ones((4, 4, 3), np.uint8), "uint8, 3 channel(s)"),
+    (np.ones((4, 4), np.uint8), "uint8, 1 channel(s)"),
+    (np.ones((4, 4, 3), np.uint16), "uint16, 3 channel(s)"),
+])
+def test_check_says_what_a_wrong_entry_is(image, kind):
+    entries = good_entries("2012")
+    entries["000010_10.png"] = cv2.imencode(".png", image)[1].tobytes()
+    with pytest.raises(SubmissionError) as caught:
+        check_entries(entries, "2012")
+    assert str(caught.value) == f"000010_10.png: must be 16-bit greyscale, is {kind}"
+    entries["000010_10.png"] = b"\x89PNG but not"
+    with pytest.raises(SubmissionError, match="^000010_10.png: not a PNG$"):
+        check_entries(entries, "2012")
+
+
+def test_write_submission_checks_the_sizes_and_deflates(tmp_path):
+    from stereo_cli.kitti import write_submission
+
+    sizes = {f"{i:06d}_10.png": (4, 4) for i in range(200)}
+    entries = good_entries()
+    write_submission(tmp_path / "s.zip", entries, "2015", sizes)
+    with zipfile.ZipFile(tmp_path / "s.zip") as archive:
+        assert {info.compress_type for info in archive.infolist()} == {zipfile.ZIP_DEFLATED}
+        assert read_submission(tmp_path / "s.zip") == entries
+    sizes["000199_10.png"] = (5, 4)
+    with pytest.raises(SubmissionError, match="^disp_0/000199_10.png: is 4x4, its test image "
+                                              "is 5x4$"):
+        write_submission(tmp_path / "t.zip", entries, "2015", sizes)
+    assert not (tmp_path / "t.zip").exists()
+
+
+def test_testing_folders_that_are_not_there_say_what_is_wanted(tmp_path):
+    from stereo_cli.kitti import testing_frames
+
+    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path / 'none'))}: not a folder$"):
+        testing_frames(tmp_path / "none", "2015")
+    (tmp_path / "image_2").mkdir()  # the left views without the right ones
+    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path))}: no image_2/ and image_3/ for "
+                                              "KITTI 2015$"):
+        testing_frames(tmp_path, "2015")
+    (tmp_path / "colored_1").mkdir()
+    (tmp_path / "image_0").mkdir()
+    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path))}: no colored_0/ and colored_1/ or "
+                                              "image_0/ and image_1/ for KITTI 2012$"):
+        testing_frames(tmp_path, "2012")
+
+
+def test_a_damaged_test_image_is_named(tmp_path):
+    testing = fake_testing_tree(tmp_path / "testing", "2012")
+    (testing / "colored_0" / "000007_10.png").write_bytes(b"\x89PNG\r\n\x1a\n damaged")
+    from stereo_cli.kitti import testing_frames
+
+    with pytest.raises(SubmissionError) as caught:
+        testing_frames(testing, "2012")
+    assert str(caught.value).startswith(f"{testing / 'colored_0' / '000007_10.png'}: ")
+
+
+def test_unreadable_zips_say_why(tmp_path):
+    (tmp_path / "x.zip").write_text("no")
+    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path / 'x.zip'))}: not a readable zip "
+                                              r"\(File is not a zip file\)$"):
+        read_submission(tmp_path / "x.zip")
+    with zipfile.ZipFile(tmp_path / "noname.zip", "w") as archive:
+        archive.writestr(zipfile.ZipInfo(""), b"x")
+    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path / 'noname.zip'))}: an entry without a "
+                                              "name$"):
+        read_submission(tmp_path / "noname.zip")
+    write_zip(tmp_path / "crc.zip", {"disp_0/000000_10.png": b"x" * 64})
+    data = bytearray((tmp_path / "crc.zip").read_bytes())
+    data[data.index(b"x" * 64)] = ord("y")  # stored, so the byte is in the clear: a bad CRC
+    (tmp_path / "crc.zip").write_bytes(bytes(data))
+    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path / 'crc.zip'))}: not a readable zip "
+                                              r"\(Bad CRC-32 for file 'disp_0/000000_10.png'\)$"):
+        read_submission(tmp_path / "crc.zip")
