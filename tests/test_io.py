@@ -9,7 +9,7 @@ import pytest
 from stereo_cli.io import (ImageError, atomic_write, decode_kitti_png, encode_depth_png,
                            encode_kitti_png, leftover_temporaries, read_disparity, read_image_rgb,
                            read_kitti_png, read_pfm, write_depth, write_disparity, write_kitti_png,
-                           write_npy, write_pfm)
+                           to_rgb_float, write_npy, write_pfm)
 
 
 def test_kitti_codec_follows_the_devkit():
@@ -219,3 +219,30 @@ def test_write_disparity_by_format_and_damaged_kitti_pngs_named(tmp_path):
     with pytest.raises(ImageError) as caught:
         read_kitti_png(tmp_path / "bad.png")
     assert str(caught.value).startswith(f"{tmp_path / 'bad.png'}: ")
+
+
+def test_to_rgb_float_by_hand():
+    grey16 = to_rgb_float(np.array([[257 * 10, 65535]], np.uint16))
+    assert grey16.dtype == np.float32 and grey16.shape == (1, 2, 3)
+    np.testing.assert_array_equal(grey16[0], [[10, 10, 10], [255, 255, 255]])
+    np.testing.assert_array_equal(to_rgb_float(np.full((1, 1, 1), 7, np.uint8)), [[[7, 7, 7]]])
+    floats = to_rgb_float(np.array([[[12.5, 0.25, 300.0]]]))  # float64: kept as given, 0..255
+    assert floats.dtype == np.float32
+    np.testing.assert_array_equal(floats, [[[12.5, 0.25, 300.0]]])
+    rgba = np.array([[[1, 2, 3, 4]]], np.uint8)
+    np.testing.assert_array_equal(to_rgb_float(rgba), [[[1, 2, 3]]])
+    np.testing.assert_array_equal(to_rgb_float(rgba, bgr=True), [[[3, 2, 1]]])
+    np.testing.assert_array_equal(to_rgb_float(np.array([[[1.0, 2.0, 3.0]]], np.float16),
+                                               bgr=True), [[[3, 2, 1]]])
+
+
+@pytest.mark.parametrize("image, message", [
+    (np.zeros((2, 2), np.int32), "unsupported pixel type int32"),
+    (np.zeros((2, 2), bool), "unsupported pixel type bool"),
+    (np.zeros((2, 2, 2), np.uint8), r"unsupported image shape \(2, 2, 2\)"),
+    (np.zeros((2, 2, 3, 1), np.uint8), r"unsupported image shape \(2, 2, 3, 1\)"),
+    (np.zeros(4, np.uint8), r"unsupported image shape \(4,\)"),
+])
+def test_to_rgb_float_refuses_what_is_not_an_image(image, message):
+    with pytest.raises(ImageError, match=f"^{message}$"):
+        to_rgb_float(image)

@@ -158,6 +158,20 @@ def test_each_bad_image_is_one_line_and_leaves_nothing(inputs, tmp_path, left, m
     assert files_under(tmp_path) == []
 
 
+def test_the_header_check_refuses_only_sizes_over_the_limit():
+    """In this process, exactly on MAX_IMAGE_PIXELS: 10000x10000 passes the header check
+    (and then fails to decode, the pixels are not there), 10000x10001 is refused by it."""
+    from stereo_cli.io import MAX_IMAGE_PIXELS, ImageError, decode_image
+
+    assert MAX_IMAGE_PIXELS == 10000 * 10000
+    with pytest.raises(ImageError, match="^at.png: not a readable image"):
+        decode_image(np.frombuffer(png_claiming(10000, 10000), np.uint8), "at.png")
+    with pytest.raises(ImageError) as caught:
+        decode_image(np.frombuffer(png_claiming(10000, 10001), np.uint8), "over.png")
+    assert str(caught.value) == ("over.png: the header claims 10000x10001 pixels, more than "
+                                 "100 megapixels")
+
+
 def test_decompression_bombs_are_refused_before_any_large_allocation(inputs, tmp_path):
     probe = ("import resource, subprocess, sys; subprocess.run(sys.argv[1:]); "
              "print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)")
