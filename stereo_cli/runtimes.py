@@ -33,12 +33,23 @@ def physical_cores() -> int:
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     try:
         siblings = Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list").read_text()
+    except OSError:
+        siblings = None
+    return cores_of(usable, siblings)
+
+
+def cores_of(usable: int | None, siblings: str | None) -> int:
+    """Physical cores among `usable` logical CPUs, given cpu0's thread_siblings_list ('0,4'
+    or '0-1': two threads per core; None: not known, each CPU a core); at least 1."""
+    try:
+        if not siblings:
+            raise ValueError("no siblings list")
         per_core = len([part for part in siblings.strip().split(",") if part])
         if "-" in siblings:
             low, high = siblings.strip().split("-")
             per_core = int(high) - int(low) + 1
-        return max(1, usable // max(per_core, 1))
-    except (OSError, ValueError):
+        return max(1, (usable or 1) // max(per_core, 1))
+    except ValueError:
         return max(1, usable or 1)
 
 

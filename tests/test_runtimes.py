@@ -1,12 +1,14 @@
 """The two engines: the same graph gives the same disparities in onnxruntime and OpenVINO."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from stereo_cli import runtimes
 from stereo_cli.errors import ModelError
 from stereo_cli.io import read_image_rgb
-from stereo_cli.runtimes import (OnnxRuntimeGraph, first_line, load_graph, physical_cores,
-                                 resolve_runtime)
+from stereo_cli.runtimes import (OnnxRuntimeGraph, cores_of, first_line, load_graph,
+                                 physical_cores, resolve_runtime)
 from stereo_cli.session import StereoModel, to_nchw
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
@@ -48,8 +50,65 @@ def test_the_single_pair_command_runs_onnxruntime_unless_told(tmp_path):
     assert "openvino)" in line("--runtime", "openvino")
 
 
-def test_physical_cores_is_at_least_one():
-    assert physical_cores() >= 1
+@pytest.mark.parametrize("usable, siblings, cores", [
+    (8, "0,4\n", 4),   # two hyper-threads per core, listed
+    (8, "0-1\n", 4),   # two, as a range
+    (8, "0-3\n", 2),   # four per core
+    (8, "0\n", 8),     # no hyper-threading
+    (1, "0-1\n", 1),   # one CPU of a core allowed: still one core
+    (8, None, 8),      # no topology file
+    (8, "", 8),
+    (8, "0-x\n", 8),  # unreadable: every CPU a core
+    (None, "0-1\n", 1),
+    (None, None, 1),
+])
+def test_physical_cores_from_the_siblings_list_by_hand(usable, siblings, cores):
+    assert cores_of(usable, siblings) == cores
+
+
+def test_physical_cores_reads_this_machine(monkeypatch):
+    monkeypatch.setattr(runtimes.os, "sched_getaffinity", lambda pid: set(range(6)))
+    siblings = Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list")
+    expected = cores_of(6, siblings.read_text() if siblings.exists() else None)
+    assert physical_cores() == expected
+    monkeypatch.setattr(runtimes.Path, "read_text", lambda self: "0-2\n")
+    assert physical_cores() == 2
+
+
+def test_onnxruntime_sessions_get_our_settings():
+    import onnxruntime as ort
+
+    options = runtimes.session_options(3)
+    assert options.graph_optimization_level == ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED
+    assert (options.intra_op_num_threads, options.inter_op_num_threads) == (3, 1)
+    assert options.log_severity_level == 3
+    assert options.get_session_config_entry("session.set_denormal_as_zero") == "1"
+    assert runtimes.session_options().intra_op_num_threads == physical_cores()
+
+
+def test_openvino_compiles_in_float32_with_the_threads_asked_for():
+    pytest.importorskip("openvino")
+    from stereo_cli.session import bundled_model_path
+
+    graph = runtimes.OpenVinoGraph(bundled_model_path(1), threads=1)
+    assert graph.input_names == ["left", "right"] and graph.metadata["stereo_disp.format"] == "1"
+    compiled = graph.request_for((1, 3, 32, 32)).get_compiled_model()
+    import openvino as ov
+
+    assert compiled.get_property("INFERENCE_PRECISION_HINT") == ov.Type.f32
+    assert compiled.get_property("INFERENCE_NUM_THREADS") == 1
+    assert str(compiled.get_property("PERFORMANCE_HINT")) == "LATENCY"
+    assert compiled.get_property("CPU_DENORMALS_OPTIMIZATION") is True
+
+
+def test_onnxruntime_graph_reads_the_metadata_and_inputs():
+    from stereo_cli.session import bundled_model_path
+
+    graph = OnnxRuntimeGraph(bundled_model_path(1), threads=1)
+    assert graph.input_names == ["left", "right"]
+    assert graph.metadata["stereo_disp.iterations"] == "1"
+    left = np.zeros((1, 3, 32, 48), np.float32)
+    assert graph(left, left).shape == (1, 1, 32, 48)
 
 
 def test_openvino_gives_onnxruntimes_disparities(exported_graphs):

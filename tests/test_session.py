@@ -1,11 +1,16 @@
-"""The CLI's onnxruntime session settings change speed, not results."""
+"""The model session: settings that change speed, not results; the scale a pair runs at;
+what a model and a bad pair say."""
+import re
+
 import cv2
 import numpy as np
 import onnxruntime as ort
 import pytest
 
 from stereo_cli.io import read_image_rgb
-from stereo_cli.session import InputError, ModelOptions, StereoModel, to_nchw
+from stereo_cli.errors import ModelError
+from stereo_cli.session import (InputError, ModelOptions, StereoModel, bundled_model_path,
+                                bundled_models_dir, to_nchw)
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
 
@@ -41,3 +46,111 @@ def test_model_options_hand_max_disp_and_the_memory_budget_to_run_scale(exported
     two_gb = ModelOptions(max_memory_bytes=2 ** 31)  # a 2000x3000 pair fits 4 GB, not 2
     assert 0.5 < two_gb.run_scale(model, 2000, 3000) < 1
     assert ModelOptions(max_memory_bytes=2 ** 32).run_scale(model, 2000, 3000) == 1.0
+
+
+@pytest.fixture(scope="module")
+def shipped_i1():
+    """The shipped i1 graph in onnxruntime, one thread: the fastest real model."""
+    return StereoModel(bundled_model_path(1), runtime="onnxruntime", threads=1)
+
+
+def test_a_shipped_graph_says_what_it_is(shipped_i1):
+    assert shipped_i1.describe() == "iresnet-eighth-i1.onnx (eighth, i1, fp32, onnxruntime)"
+    assert (shipped_i1.iterations, shipped_i1.max_disparity_px, shipped_i1.min_size) == \
+        (1, 160.0, 16)
+    assert shipped_i1.precision == "fp32" and shipped_i1.runtime == "onnxruntime"
+    assert bundled_model_path(3).name == "iresnet-eighth-i3.onnx"
+    assert bundled_model_path().name == "iresnet-eighth-i2.onnx"
+    assert bundled_models_dir() == bundled_model_path().parent
+
+
+def test_models_that_are_not_there_are_named(tmp_path, monkeypatch):
+    from stereo_cli import session
+
+    monkeypatch.setattr(session, "bundled_models_dir", lambda: tmp_path)
+    with pytest.raises(ModelError) as caught:
+        bundled_model_path(2, "int8")
+    assert str(caught.value) == ("no shipped model for 2 iterations (int8) at "
+                                 f"{tmp_path / 'iresnet-eighth-i2-int8.onnx'}")
+    with pytest.raises(ModelError, match=f"^{re.escape(str(tmp_path / 'x.onnx'))}: no such "
+                                         "model file$"):
+        StereoModel(tmp_path / "x.onnx")
+
+
+def test_pairs_the_model_cannot_take_say_why(shipped_i1):
+    grey = np.zeros((20, 30, 3), np.float32)
+    with pytest.raises(InputError) as caught:
+        shipped_i1.check_pair(grey, grey[:, :29])
+    assert str(caught.value) == "left is 30x20 but right is 29x20: a rectified pair has one size"
+    shipped_i1.check_pair(grey[:16, :16], grey[:16, :16])  # exactly the smallest size
+    for small in (grey[:15, :16], grey[:16, :15]):
+        with pytest.raises(InputError) as caught:
+            shipped_i1.check_pair(small, small)
+        height, width = small.shape[:2]
+        assert str(caught.value) == f"image is {width}x{height}; the model needs at least 16x16"
+
+
+def test_run_scale_by_hand(shipped_i1):
+    big = 2 ** 40  # memory is never the limit
+    assert shipped_i1.run_scale(96, 160, None, big) == 1.0
+    assert shipped_i1.run_scale(96, 160, 160.0, big) == 1.0  # on the range: not scaled
+    assert shipped_i1.run_scale(96, 160, 100.0, big) == 1.0
+    assert shipped_i1.run_scale(96, 160, 240.0, big) == pytest.approx(2 / 3)
+    assert shipped_i1.run_scale(96, 160, 640.0, big) == 0.25
+    with pytest.raises(InputError) as caught:  # 20 px high: any downscale goes below 16
+        shipped_i1.run_scale(20, 100_000, None, 2 ** 29)
+    assert str(caught.value) == ("a 100000x20 pair needs more than 0.5 GB even downscaled; "
+                                 "give --max-memory GB")
+
+
+def test_predict_at_half_scale_by_hand(shipped_i1):
+    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :162], read_image_rgb(SAMPLE_RIGHT)[:96, :162]
+    half = shipped_i1.run(cv2.resize(left, (81, 48), interpolation=cv2.INTER_AREA),
+                          cv2.resize(right, (81, 48), interpolation=cv2.INTER_AREA))
+    expected = cv2.resize(half, (162, 96), interpolation=cv2.INTER_LINEAR) * 2
+    np.testing.assert_allclose(shipped_i1.predict_at_scale(left, right, 0.5), expected,
+                               atol=1e-4)
+    with pytest.raises(InputError, match="^left is 162x96 but right is 161x96"):
+        shipped_i1.predict_at_scale(left, right[:, :161], 0.5)
+    with pytest.raises(InputError) as caught:
+        shipped_i1.predict_at_scale(left, right, 0.1)
+    assert str(caught.value) == "scale 0.1 makes the 162x96 pair smaller than 16x16"
+
+
+def test_predict_runs_at_the_scale_max_disp_asks_for(shipped_i1):
+    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :160], read_image_rgb(SAMPLE_RIGHT)[:96, :160]
+    np.testing.assert_array_equal(shipped_i1.predict(left, right, max_disp=320.0),
+                                  shipped_i1.predict_at_scale(left, right, 0.5))
+    np.testing.assert_array_equal(shipped_i1.predict(left, right), shipped_i1.run(left, right))
+
+
+def test_model_options_hand_every_setting_to_the_model(shipped_i1):
+    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :160], read_image_rgb(SAMPLE_RIGHT)[:96, :160]
+    options = ModelOptions(max_disp=320.0, lr_check=True, max_memory_bytes=2 ** 40)
+    np.testing.assert_array_equal(options.predict(shipped_i1, left, right),
+                                  shipped_i1.predict(left, right, 320.0, True, 2 ** 40))
+    assert not np.array_equal(options.predict(shipped_i1, left, right),
+                              shipped_i1.predict(left, right, 320.0, False, 2 ** 40))
+    loaded = ModelOptions(iterations=3, runtime="onnxruntime", threads=1).load(pairs=1)
+    assert loaded.describe() == "iresnet-eighth-i3.onnx (eighth, i3, fp32, onnxruntime)"
+    with pytest.raises(ModelError, match=r"^no shipped model for 2 iterations \(int8\)"):
+        ModelOptions(precision="int8").load()
+    given = ModelOptions(model_path=str(bundled_model_path(1)), iterations=3,
+                         runtime="onnxruntime").load()
+    assert given.path == bundled_model_path(1)
+
+
+def test_to_nchw_by_hand():
+    image = np.arange(2 * 3 * 3, dtype=np.float64).reshape(2, 3, 3)  # (H, W, C)
+    nchw = to_nchw(image)
+    assert nchw.shape == (1, 3, 2, 3) and nchw.dtype == np.float32
+    assert nchw.flags["C_CONTIGUOUS"]
+    assert nchw[0, 2, 1, 0] == image[1, 0, 2] == 11
+
+
+def test_the_python_api_reuses_one_model_per_configuration():
+    from stereo_cli.session import cached_model
+
+    first = cached_model(None, 1, 1, "fp32", "onnxruntime")
+    assert cached_model(None, 1, 1, "fp32", "onnxruntime") is first
+    assert cached_model(None, 2, 1, "fp32", "onnxruntime") is not first
