@@ -364,3 +364,30 @@ def test_depth_is_float32_with_nan_where_d_plus_doffs_is_not_positive():
     depth = disparity_to_depth(np.array([[0.5, 1.0, 1.5, 11.0, np.nan]]), calib)
     assert depth.dtype == np.float32
     assert np.isnan(depth[0, [0, 1, 4]]).all() and depth[0, 2:4].tolist() == [100.0, 5.0]
+
+
+def test_a_single_pair_takes_its_calibration_from_a_kitti_calib_folder_by_frame(tmp_path):
+    image = cv2.imread(str(SAMPLE_LEFT))[:128, :256]
+    cv2.imwrite(str(tmp_path / "000007_10.png"), image)
+    cv2.imwrite(str(tmp_path / "right.png"), np.roll(image, -4, 1))
+    (tmp_path / "calib").mkdir()
+    (tmp_path / "calib" / "000007.txt").write_text(f"P2: {P2}\nP3: {P3}\n")
+    result = run([tmp_path / "000007_10.png", tmp_path / "right.png", "-o", tmp_path / "d.pfm",
+                  "--calib", tmp_path / "calib", "--depth", tmp_path / "z.pfm", "-q"])
+    assert result.exit_code == 0, result.output
+    disparity, depth = read_pfm(tmp_path / "d.pfm"), read_pfm(tmp_path / "z.pfm")
+    valid = disparity > 1
+    assert np.allclose(depth[valid], 721.5377 * KITTI_BASELINE_M / disparity[valid], rtol=1e-4)
+    (tmp_path / "calib" / "000007.txt").rename(tmp_path / "calib" / "000008.txt")
+    missing = run([tmp_path / "000007_10.png", tmp_path / "right.png", "-o",
+                   tmp_path / "e.pfm", "--calib", tmp_path / "calib", "--depth",
+                   tmp_path / "y.pfm"])
+    assert missing.exit_code == 1 and "000007.txt" in missing.output
+
+
+def test_depth_goes_to_a_known_suffix_before_anything_runs(tmp_path):
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png", "--focal", "700",
+                  "--baseline", "0.1", "--depth", tmp_path / "z.tif"])
+    assert result.exit_code == 1
+    assert result.output == f"Error: {tmp_path / 'z.tif'}: depth goes to .png, .pfm or .npy\n"
+    assert list(tmp_path.iterdir()) == []

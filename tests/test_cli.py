@@ -300,3 +300,33 @@ def test_an_output_without_suffix_is_in_the_format_given_else_png(tmp_path, args
     result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "disparity", "-q", *args])
     assert result.exit_code == 0, result.output
     assert (tmp_path / "disparity").read_bytes().startswith(magic)
+
+
+@pytest.mark.parametrize("args, written", [
+    ([], ["desk_left_disp.png", "desk_left_disp_color.png"]),
+    (["--format", "pfm"], ["desk_left_disp.pfm", "desk_left_disp_color.png"]),
+    (["--no-color", "--format", "npy"], ["desk_left_disp.npy"]),
+])
+def test_without_an_output_name_the_files_go_to_the_current_folder(tmp_path, monkeypatch, args,
+                                                                   written):
+    monkeypatch.chdir(tmp_path)
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "--iters", "1", *args])
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == written
+    assert result.output.endswith(f"-> {', '.join(written)}\n")
+    assert read_disparity(tmp_path / written[0]).shape == (480, 640)
+
+
+def test_the_line_printed_names_the_pair_the_model_and_the_seconds_it_took(tmp_path):
+    import re
+    import time
+
+    started = time.perf_counter()
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png", "--iters", "1",
+                  "--runtime", "onnxruntime", "--no-color"])
+    took = time.perf_counter() - started
+    assert result.exit_code == 0, result.output
+    line = re.fullmatch(r"desk_left\.png 640x480  iresnet-eighth-i1\.onnx \(eighth, i1, fp32, "
+                        r"onnxruntime\)  (\d+\.\d\d) s  -> (.*)\n", result.output)
+    assert line, result.output
+    assert 0 < float(line[1]) <= took + 0.005 and line[2] == str(tmp_path / "d.png")

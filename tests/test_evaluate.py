@@ -46,8 +46,10 @@ def test_kitti2015_eval_table_json_and_error_images(tmp_path):
     assert scores["all"]["D1-all"] == 300 / 8
     assert sorted(p.name for p in (tmp_path / "errors").iterdir()) == ["000000_10.png",
                                                                        "000001_10.png"]
-    table = invoke(["eval", pred, gt, "--benchmark", "2015"])
-    assert "D1-all" in table.output and "noc" in table.output
+    assert scores["benchmark"] == "2015"
+    assert result.output == json.dumps(scores, indent=2) + "\n"  # two-space indented
+    printed = invoke(["eval", pred, gt, "--benchmark", "2015"])
+    assert printed.output == f"2015: 2 image(s)\n{table(scores)}\n"
 
 
 def test_the_table_has_a_row_per_region_and_a_column_per_metric():

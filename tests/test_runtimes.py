@@ -160,3 +160,17 @@ def test_engine_errors_become_their_first_line_cut_to_120_characters():
     assert first_line(RuntimeError("\n  " + "x" * 200 + "\nsecond line")) == "x" * 120
     assert first_line(RuntimeError("short\nmore")) == "short"
     assert first_line(RuntimeError()) == "RuntimeError"
+
+
+@pytest.mark.parametrize("runtime", ["onnxruntime", "openvino", "auto"])
+def test_load_graph_hands_the_threads_to_the_engine(runtime):
+    from stereo_cli.session import bundled_model_path
+
+    if runtime != "onnxruntime":
+        pytest.importorskip("openvino")
+    graph = load_graph(bundled_model_path(1), runtime, threads=3, pairs=100)
+    if graph.name == "onnxruntime":
+        assert graph.session.get_session_options().intra_op_num_threads == 3
+    else:
+        assert graph.config["INFERENCE_NUM_THREADS"] == 3
+    assert graph.name == ("onnxruntime" if runtime == "onnxruntime" else "openvino")
