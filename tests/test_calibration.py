@@ -145,9 +145,10 @@ def test_command_writes_depth_and_points_that_agree_with_the_disparity(tmp_path)
     calib = middlebury_calib(tmp_path, 640, 480)
     out = tmp_path / "d.pfm"
     result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", out, "--calib", calib, "--depth",
-                  tmp_path / "z.png", "--points", tmp_path / "c.ply", "--max-depth", "30"])
+                  tmp_path / "z.png", "--points", tmp_path / "c.ply", "--max-depth", "2"])
     assert result.exit_code == 0, result.output
-    assert "z.png" in result.output and "c.ply" in result.output
+    written = [out, tmp_path / "d_color.png", tmp_path / "z.png", tmp_path / "c.ply"]
+    assert result.output.endswith(f"-> {', '.join(map(str, written))}\n")
     run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", out, "--calib", calib, "--depth", tmp_path / "z.npy",
          "--depth", tmp_path / "z.pfm", "--no-color"])
     disparity = read_pfm(out)
@@ -159,7 +160,9 @@ def test_command_writes_depth_and_points_that_agree_with_the_disparity(tmp_path)
     assert np.allclose(codes[valid] / 256.0, expected[valid], rtol=0.005)
     assert np.allclose(read_pfm(tmp_path / "z.pfm"), expected, rtol=1e-5)
     vertex = PlyData.read(str(tmp_path / "c.ply"))["vertex"]
-    assert 0 < vertex.count <= (expected <= 30).sum() and vertex["z"].max() <= 30
+    # 2 m leaves the far half of the desk out (depth 50 / (d + 3) m)
+    assert 0 < vertex.count <= (expected <= 2).sum() < expected.size / 2
+    assert vertex["z"].max() <= 2
 
 
 def test_batch_matches_kitti_calibrations_by_frame(tmp_path):

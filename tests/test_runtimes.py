@@ -145,7 +145,9 @@ def test_int8_graphs_run_in_onnxruntime_under_auto(exported_graphs, tmp_path):
 
     target = quantize_graph(exported_graphs[1], tmp_path / "i1-int8.onnx",
                             calibration_feeds(count_synthetic=1, size_hw=(64, 128)))
-    assert isinstance(load_graph(target, "auto"), OnnxRuntimeGraph)
+    graph = load_graph(target, "auto", threads=3)
+    assert isinstance(graph, OnnxRuntimeGraph)
+    assert graph.session.get_session_options().intra_op_num_threads == 3
 
 
 def test_a_file_openvino_cannot_read_is_a_model_error(tmp_path):
