@@ -148,7 +148,9 @@ class StereoModel:
         interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
         disparity = self.run(cv2.resize(left, resized, interpolation=interpolation),
                              cv2.resize(right, resized, interpolation=interpolation))
-        back = cv2.resize(disparity, (width, height), interpolation=cv2.INTER_LINEAR)
+        # interpolation=None means OpenCV's default, INTER_LINEAR: an equivalent mutant
+        back = cv2.resize(disparity, (width, height),
+                          interpolation=cv2.INTER_LINEAR)  # pragma: no mutate
         return back * np.float32(width / resized[0])
 
 

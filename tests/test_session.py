@@ -154,3 +154,12 @@ def test_the_python_api_reuses_one_model_per_configuration():
     first = cached_model(None, 1, 1, "fp32", "onnxruntime")
     assert cached_model(None, 1, 1, "fp32", "onnxruntime") is first
     assert cached_model(None, 2, 1, "fp32", "onnxruntime") is not first
+
+
+def test_a_pair_may_shrink_to_exactly_the_smallest_size(shipped_i1, monkeypatch):
+    from stereo_cli import session
+
+    monkeypatch.setattr(session, "scale_to_fit", lambda height, width, budget: 0.5)
+    assert shipped_i1.run_scale(32, 400) == 0.5  # 32 px high at 0.5: 16, the smallest
+    with pytest.raises(InputError, match="^a 400x31 pair needs more than"):
+        shipped_i1.run_scale(31, 400)
