@@ -214,3 +214,45 @@ def test_run_pair_records_its_output_and_what_went_wrong(tmp_path, exported_grap
     run_one(left, right, "d", BatchOutputs(tmp_path / "near", points=True, colour=False,
                                            max_depth_m=0.001))
     assert b"element vertex 0\n" in (tmp_path / "near" / "d.ply").read_bytes()
+
+
+def test_the_summary_line_and_the_progress_bar_on_stderr(scenes, tmp_path):
+    import re
+
+    out = tmp_path / "out"
+    same = ["--threads", "1", "--runtime", "onnxruntime", "--no-color"]
+    first = run(["batch", scenes, "-o", out, *same])
+    assert first.exit_code == 0, first.output
+    assert first.stderr == "pairs\n"  # click's bar, one label line where stderr is no terminal
+    assert re.fullmatch(r"7 pairs: 7 written, 0 skipped \(output exists\), 0 failed, "
+                        r"\d+\.\d\d pairs/s  \[iresnet-eighth-i2\.onnx \(eighth, i2, fp32, "
+                        r"onnxruntime\)\]\n", first.stdout), first.stdout
+    again = run(["batch", scenes, "-o", out, *same, "-q"])
+    assert again.exit_code == 0 and again.stderr == ""
+    assert again.stdout == "7 pairs: 0 written, 7 skipped (output exists), 0 failed\n"
+    (out / "a" / "desk.png").write_bytes(b"stale")
+    redone = run(["batch", scenes, "-o", out, *same, "-q", "--overwrite"])
+    assert redone.stdout.startswith("7 pairs: 7 written, 0 skipped (output exists), 0 failed")
+    assert cv2.imread(str(out / "a" / "desk.png"), cv2.IMREAD_UNCHANGED).shape == (72, 96)
+
+
+@pytest.mark.parametrize("flags", [["--depth"], ["--points"], ["--depth", "--points"]])
+def test_depth_or_points_without_a_calibration_stop_before_any_pair(scenes, tmp_path, flags):
+    result = run(["batch", scenes, "-o", tmp_path / "out", *flags])
+    assert result.exit_code == 1 and not (tmp_path / "out").exists()
+    assert result.output == ("Error: --depth and --points need --calib FILE or "
+                             "--focal/--baseline\n")
+
+
+def test_batch_points_leave_out_what_is_beyond_max_depth(scenes, tmp_path):
+    import numpy as np
+    from plyfile import PlyData
+
+    calibration = ["--focal", "100", "--baseline", "0.1", "--points", "-q", "--no-color"]
+    assert run(["batch", scenes / "a", "-o", tmp_path / "all", *calibration]).exit_code == 0
+    every = PlyData.read(str(tmp_path / "all" / "desk.ply"))["vertex"]["z"]
+    cut = float(np.median(every))
+    assert run(["batch", scenes / "a", "-o", tmp_path / "near", *calibration,
+                "--max-depth", str(cut)]).exit_code == 0
+    near = PlyData.read(str(tmp_path / "near" / "desk.ply"))["vertex"]["z"]
+    assert near.max() <= cut and 0 < len(near) < len(every)

@@ -251,3 +251,34 @@ def test_unreadable_zips_say_why(tmp_path):
     with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path / 'crc.zip'))}: not a readable zip "
                                               r"\(Bad CRC-32 for file 'disp_0/000000_10.png'\)$"):
         read_submission(tmp_path / "crc.zip")
+
+
+def test_kitti_says_what_it_checked_and_what_it_needs(tmp_path):
+    testing = fake_testing_tree(tmp_path / "testing", "2012")
+    write_zip(tmp_path / "s.zip", {f"{i:06d}_10.png": png_bytes(np.ones((20, 36) if i % 2
+                                                                        else (18, 40)))
+                                   for i in range(195)})
+    alone = CliRunner().invoke(main, ["kitti", "--check", str(tmp_path / "s.zip"),
+                                      "--benchmark", "2012"])
+    assert alone.exit_code == 0
+    assert alone.output == (f"{tmp_path / 's.zip'}: a valid KITTI 2012 submission (sizes not "
+                            "checked: give TESTING_DIR)\n")
+    sized = CliRunner().invoke(main, ["kitti", str(testing), "--check", str(tmp_path / "s.zip"),
+                                      "--benchmark", "2012"])
+    assert sized.output == f"{tmp_path / 's.zip'}: a valid KITTI 2012 submission\n"
+    for args in ([str(testing)], ["-o", str(tmp_path / "t.zip")]):
+        usage = CliRunner().invoke(main, ["kitti", *args, "--benchmark", "2012"],
+                                   prog_name="stereo-disp")
+        assert usage.exit_code == 2 and usage.output == (
+            "Error: give TESTING_DIR and -o submission.zip (or --check ZIP) "
+            "(see stereo-disp kitti --help)\n")
+
+
+def test_a_submission_run_shows_its_progress_on_stderr_only(tmp_path):
+    testing = fake_testing_tree(tmp_path / "testing", "2012")
+    args = ["kitti", str(testing), "--benchmark", "2012", "--runtime", "onnxruntime"]
+    shown = CliRunner().invoke(main, [*args, "-o", str(tmp_path / "a.zip")])
+    assert shown.exit_code == 0 and shown.stderr == "frames\n"
+    assert shown.stdout.startswith(f"{tmp_path / 'a.zip'}: 195 disparity maps, ")
+    quiet = CliRunner().invoke(main, [*args, "-o", str(tmp_path / "b.zip"), "-q"])
+    assert quiet.exit_code == 0 and quiet.output == ""

@@ -106,3 +106,14 @@ def test_focal_and_baseline_put_the_principal_point_at_the_centre_of_each_pair()
     calibration = Calibrations(None, explicit(700.0, 0.1)).for_pair("x", 641, 481)
     assert (calibration.cx_px, calibration.cy_px) == (320.0, 240.0)
     assert (calibration.focal_px, calibration.baseline_m) == (700.0, 0.1)
+
+
+def test_progress_bars_go_to_stderr_with_their_eta_and_not_at_all_when_quiet():
+    import sys
+
+    from stereo_cli.commands.common import progress_bar
+
+    bar = progress_bar("pairs", False, length=3, show_pos=True)
+    assert (bar.label, bar.show_eta, bar.show_pos, bar.hidden) == ("pairs", True, True, False)
+    assert bar.file is sys.stderr and bar.length == 3
+    assert progress_bar("frames", True, iterable=[1, 2]).hidden is True

@@ -10,7 +10,7 @@ import click
 
 from stereo_cli.batch import BatchOutputs, pairs_to_run, read_pair, run_pair, skipped_record
 from stereo_cli.commands.common import (Calibrations, calibration_options, friendly_errors,
-                                        model_options)
+                                        model_options, progress_bar)
 from stereo_cli.errors import InputError
 from stereo_cli.io import DISPARITY_FORMATS
 from stereo_cli.manifest import Record, append_record, manifest_path
@@ -80,8 +80,7 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, 
     for pair in done:
         append_record(manifest, skipped_record(pair, outputs))
     started = time.perf_counter()
-    with click.progressbar(length=len(todo), label="pairs", show_eta=True, show_pos=True,
-                           hidden=quiet, file=click.get_text_stream("stderr")) as bar:
+    with progress_bar("pairs", quiet, length=len(todo), show_pos=True) as bar:
         if ray_address and todo:
             records = run_on_ray(todo, model_options, outputs, calibrations, ray_address,
                                  ray_workers)

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import functools
 import signal
+import sys
 import threading
 from pathlib import Path
 
@@ -119,6 +120,13 @@ def call_reporting_errors(command, *args, **kwargs):
     finally:
         if in_main_thread:
             signal.signal(signal.SIGTERM, previous)
+
+
+def progress_bar(label: str, quiet: bool, **options):
+    """click's progress bar with its ETA, on stderr (stdout keeps the command's results);
+    none with -q.  `options`: the items or `length=`, and click's other settings."""
+    return click.progressbar(label=label, show_eta=True, hidden=quiet, file=sys.stderr,
+                             **options)
 
 
 def colour_path_for(output: Path) -> Path:

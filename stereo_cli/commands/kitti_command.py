@@ -5,7 +5,7 @@ from pathlib import Path
 
 import click
 
-from stereo_cli.commands.common import friendly_errors, model_options
+from stereo_cli.commands.common import friendly_errors, model_options, progress_bar
 from stereo_cli.io import read_image_rgb
 from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submission, sizes_of,
                               testing_frames, write_submission)
@@ -42,8 +42,7 @@ def kitti_submission(testing_dir, output, benchmark, check_zip, model_options, q
     frames = testing_frames(testing_dir, benchmark)
     model = model_options.load(pairs=len(frames))
     entries = {}
-    with click.progressbar(frames, label="frames", show_eta=True, hidden=quiet,
-                           file=click.get_text_stream("stderr")) as bar:
+    with progress_bar("frames", quiet, iterable=frames) as bar:
         for frame in bar:
             disparity = model_options.predict(model, read_image_rgb(frame.left),
                                               read_image_rgb(frame.right))
