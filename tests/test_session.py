@@ -103,12 +103,14 @@ def test_run_scale_by_hand(shipped_i1):
                                  "give --max-memory GB")
 
 
-def test_predict_at_half_scale_by_hand(shipped_i1):
+def test_predict_at_a_smaller_scale_by_hand(shipped_i1):
+    """0.6: 162x96 runs at 97x58 (rounded), area-averaged; back bilinear, times 162/97.
+    (At exactly 0.5 bilinear and area averaging give the same pixels.)"""
     left, right = read_image_rgb(SAMPLE_LEFT)[:96, :162], read_image_rgb(SAMPLE_RIGHT)[:96, :162]
-    half = shipped_i1.run(cv2.resize(left, (81, 48), interpolation=cv2.INTER_AREA),
-                          cv2.resize(right, (81, 48), interpolation=cv2.INTER_AREA))
-    expected = cv2.resize(half, (162, 96), interpolation=cv2.INTER_LINEAR) * 2
-    np.testing.assert_allclose(shipped_i1.predict_at_scale(left, right, 0.5), expected,
+    small = shipped_i1.run(cv2.resize(left, (97, 58), interpolation=cv2.INTER_AREA),
+                           cv2.resize(right, (97, 58), interpolation=cv2.INTER_AREA))
+    expected = cv2.resize(small, (162, 96), interpolation=cv2.INTER_LINEAR) * (162 / 97)
+    np.testing.assert_allclose(shipped_i1.predict_at_scale(left, right, 0.6), expected,
                                atol=1e-4)
     with pytest.raises(InputError, match="^left is 162x96 but right is 161x96"):
         shipped_i1.predict_at_scale(left, right[:, :161], 0.5)
