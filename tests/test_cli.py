@@ -335,3 +335,20 @@ def test_the_line_printed_names_the_pair_the_model_and_the_seconds_it_took(tmp_p
                         r"onnxruntime\)  (\d+\.\d\d) s  -> (.*)\n", result.output)
     assert line, result.output
     assert 0 < float(line[1]) <= took + 0.005 and line[2] == str(tmp_path / "d.png")
+
+
+def test_a_command_run_outside_the_main_thread_leaves_the_signals_alone(tmp_path):
+    """Python allows signal handlers in the main thread only: a command run in another thread
+    (an application's worker) must not try to install its SIGTERM handler there."""
+    import threading
+
+    from stereo_cli.io import write_pfm
+
+    write_pfm(tmp_path / "gt.pfm", np.full((4, 4), 2.0, np.float32))
+    results = []
+    worker = threading.Thread(target=lambda: results.append(
+        run(["eval", tmp_path / "gt.pfm", tmp_path / "gt.pfm", "--benchmark", "sceneflow"])))
+    worker.start()
+    worker.join()
+    assert results[0].exit_code == 0, results[0].output
+    assert results[0].output.startswith("sceneflow: 1 image(s)\n")

@@ -98,17 +98,17 @@ def friendly_errors(command):
     """Turn the errors a user can cause into click's one-line 'Error: ...' and exit 1;
     Ctrl-C and SIGTERM into one line and exit 130 / 143, with no partial file left."""
     @functools.wraps(command)
-    def reporting_errors(*args, **kwargs):
-        return call_reporting_errors(command, *args, **kwargs)
+    def reporting_errors(**options):  # click hands a command its parameters by name
+        return call_reporting_errors(command, **options)
     return reporting_errors
 
 
-def call_reporting_errors(command, *args, **kwargs):
-    """`command(*args, **kwargs)`, a user's error turned into one line (see friendly_errors)."""
+def call_reporting_errors(command, **options):
+    """`command(**options)`, a user's error turned into one line (see friendly_errors)."""
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, raise_terminated) if in_main_thread else None
     try:
-        return command(*args, **kwargs)
+        return command(**options)
     except USER_ERRORS as error:
         raise click.ClickException(one_line(error)) from None
     except Terminated:
