@@ -256,3 +256,25 @@ def test_batch_points_leave_out_what_is_beyond_max_depth(scenes, tmp_path):
                 "--max-depth", str(cut)]).exit_code == 0
     near = PlyData.read(str(tmp_path / "near" / "desk.ply"))["vertex"]["z"]
     assert near.max() <= cut and 0 < len(near) < len(every)
+
+
+@pytest.mark.parametrize("clock, rate", [((100.0, 104.0), ", 1.75 pairs/s"), ((100.0, 100.0), "")])
+def test_the_rate_is_pairs_written_per_second_of_the_run(scenes, tmp_path, monkeypatch, clock,
+                                                         rate):
+    from types import SimpleNamespace
+
+    from stereo_cli.commands import batch_command
+
+    readings = iter(clock)  # the run's start, then its end
+    monkeypatch.setattr(batch_command, "time", SimpleNamespace(perf_counter=lambda: next(readings)))
+    result = run(["batch", scenes, "-o", tmp_path / "out", "-q", "--no-color", "--runtime",
+                  "onnxruntime"])
+    assert result.exit_code == 0, result.output
+    assert result.stdout.startswith(f"7 pairs: 7 written, 0 skipped (output exists), 0 failed"
+                                    f"{rate}  [")
+
+
+def test_a_short_batch_runs_in_onnxruntime_under_auto(scenes, tmp_path):
+    pytest.importorskip("openvino")  # without it, auto is onnxruntime whatever the count
+    result = run(["batch", scenes / "a", "-o", tmp_path / "out", "-q", "--no-color"])
+    assert result.exit_code == 0 and result.stdout.endswith(", fp32, onnxruntime)]\n")
