@@ -278,3 +278,12 @@ def test_a_short_batch_runs_in_onnxruntime_under_auto(scenes, tmp_path):
     pytest.importorskip("openvino")  # without it, auto is onnxruntime whatever the count
     result = run(["batch", scenes / "a", "-o", tmp_path / "out", "-q", "--no-color"])
     assert result.exit_code == 0 and result.stdout.endswith(", fp32, onnxruntime)]\n")
+
+
+def test_a_ray_batch_with_nothing_left_to_do_names_no_engine(scenes, tmp_path):
+    pytest.importorskip("ray")
+    out = tmp_path / "out"
+    assert run(["batch", scenes, "-o", out, "-q", "--no-color"]).exit_code == 0
+    result = run(["batch", scenes, "-o", out, "-q", "--no-color", "--ray"])  # no cluster needed
+    assert result.exit_code == 0
+    assert result.stdout == "7 pairs: 0 written, 7 skipped (output exists), 0 failed\n"

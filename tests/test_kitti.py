@@ -279,6 +279,8 @@ def test_a_submission_run_shows_its_progress_on_stderr_only(tmp_path):
     args = ["kitti", str(testing), "--benchmark", "2012", "--runtime", "onnxruntime"]
     shown = CliRunner().invoke(main, [*args, "-o", str(tmp_path / "a.zip")])
     assert shown.exit_code == 0 and shown.stderr == "frames\n"
-    assert shown.stdout.startswith(f"{tmp_path / 'a.zip'}: 195 disparity maps, ")
+    size_mb = (tmp_path / "a.zip").stat().st_size / 1e6
+    assert shown.stdout.startswith(f"{tmp_path / 'a.zip'}: 195 disparity maps, "
+                                   f"{size_mb:.1f} MB, checked  [iresnet-eighth-i2.onnx ")
     quiet = CliRunner().invoke(main, [*args, "-o", str(tmp_path / "b.zip"), "-q"])
     assert quiet.exit_code == 0 and quiet.output == ""
