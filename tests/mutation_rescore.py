@@ -4,8 +4,8 @@ mutmut forks its workers from a process that has run the suite, and the engines'
 do not survive the fork: mutants whose tests run OpenVINO or Ray read "timeout" or
 "segfault", and the tests that run the installed command in a subprocess never see a mutant.
 This runs each mutant in a fresh copy of a commit instead: the mutant's diff (`mutmut show`)
-applied with GNU patch, PYTHONPATH and a `stereo-disp` on PATH pointing at the copy, and the
-given test files run with -x in a new process.
+patched in where its lines occur exactly once, PYTHONPATH and a `stereo-disp` on PATH
+pointing at the copy, and the given test files run with -x in a new process.
 
     python -m tests.mutation_rescore PROJECT COMMIT_DIR OUT.jsonl < mutants.tsv
 
@@ -37,18 +37,47 @@ def diff_of(project: Path, name: str) -> str | None:
 
 
 def apply(diff: str, work: Path) -> bool:
-    """Patch by context; `mutmut show` prints a method's diff dedented, so retry indented."""
-    path = re.search(r"^--- (?:a/)?(\S+)", diff, re.MULTILINE).group(1)
-    for indent in ("", "    ", "        "):
-        lines = [line if line.startswith(("--- ", "+++ ", "@@")) or not line[1:].strip()
-                 else line[0] + indent + line[1:] for line in diff.splitlines()]
-        patched = subprocess.run(["patch", "-p0", "-F3", "--no-backup-if-mismatch", "-s", "-f",
-                                  str(work / path)], input="\n".join(lines) + "\n",
-                                 capture_output=True, text=True, check=False)
-        if patched.returncode == 0:
-            return True
-        subprocess.run(["git", "checkout", "-q", "--", path], cwd=work, check=True)
-    return False
+    """Put the mutant's lines in place of the lines its hunk replaces, where those occur
+    exactly once in the file (with their context, else alone; compared without indentation:
+    `mutmut show` prints a method dedented but its docstring's lines as they are).  False
+    where the code has changed since."""
+    path = work / re.search(r"^--- (?:a/)?(\S+)", diff, re.MULTILINE).group(1)
+    text = path.read_text().split("\n")
+    for hunk in re.split(r"^@@.*@@\n", diff.split("\n", 2)[2], flags=re.MULTILINE)[1:]:
+        lines = [line or " " for line in hunk.rstrip("\n").split("\n")]
+        starts = places(text, [line[1:] for line in lines if line[0] in " -"])
+        if len(starts) != 1:  # the context has changed since: the removed lines alone, then
+            lines = [line for line in lines if line[0] != " "]
+            starts = places(text, [line[1:] for line in lines if line[0] == "-"])
+        if len(starts) != 1:
+            return False
+        start = starts[0]
+        old = [line[1:] for line in lines if line[0] in " -"]
+        first = next((k for k, line in enumerate(line for line in lines if line[0] in " -")
+                      if line[0] == "-"), 0)
+        shift = indentation(text[start + first]) - indentation(old[first])
+        replaced, at = [], start
+        for line in lines:
+            if line[0] == " ":
+                replaced.append(text[at])
+            elif line[0] == "+":
+                body = line[1:]
+                replaced.append(" " * (indentation(body) + shift) + body.lstrip()
+                                if body.strip() else "")
+            at += line[0] in " -"
+        text[start:start + len(old)] = replaced
+    path.write_text("\n".join(text))
+    return True
+
+
+def places(text: list[str], block: list[str]) -> list[int]:
+    """Where `block` occurs in `text`, line by line, indentation aside."""
+    return [start for start in range(len(text) - len(block) + 1) if block
+            and all(text[start + k].strip() == line.strip() for k, line in enumerate(block))]
+
+
+def indentation(line: str) -> int:
+    return len(line) - len(line.lstrip())
 
 
 def score(project: Path, commit_dir: Path, name: str, tests: list[str], only: str) -> str:
