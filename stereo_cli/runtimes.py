@@ -41,16 +41,15 @@ def physical_cores() -> int:
 def cores_of(usable: int | None, siblings: str | None) -> int:
     """Physical cores among `usable` logical CPUs, given cpu0's thread_siblings_list ('0,4'
     or '0-1': two threads per core; None: not known, each CPU a core); at least 1."""
+    usable = usable or 1
     try:
-        if not siblings:
-            raise ValueError("no siblings list")
-        per_core = len([part for part in siblings.strip().split(",") if part])
+        per_core = len([part for part in (siblings or "").strip().split(",") if part])
         if "-" in siblings:
             low, high = siblings.strip().split("-")
             per_core = int(high) - int(low) + 1
-        return max(1, (usable or 1) // max(per_core, 1))
-    except ValueError:
-        return max(1, usable or 1)
+    except (TypeError, ValueError):  # no list, or one we cannot read: each CPU a core
+        per_core = 1
+    return max(1, usable // max(per_core, 1))
 
 
 def openvino_installed() -> bool:

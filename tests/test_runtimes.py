@@ -61,6 +61,9 @@ def test_the_single_pair_command_runs_onnxruntime_unless_told(tmp_path):
     (8, "0-x\n", 8),  # unreadable: every CPU a core
     (None, "0-1\n", 1),
     (None, None, 1),
+    (None, "0\n", 1),
+    (8, "4-5\n", 4),    # a range away from 0 (another CPU's list)
+    (8, "0-1,4-5\n", 8),  # not a form cpu0 has: every CPU a core
 ])
 def test_physical_cores_from_the_siblings_list_by_hand(usable, siblings, cores):
     assert cores_of(usable, siblings) == cores
@@ -71,7 +74,11 @@ def test_physical_cores_reads_this_machine(monkeypatch):
     siblings = Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list")
     expected = cores_of(6, siblings.read_text() if siblings.exists() else None)
     assert physical_cores() == expected
-    monkeypatch.setattr(runtimes.Path, "read_text", lambda self: "0-2\n")
+    def only_the_siblings_list(path):
+        if str(path) != "/sys/devices/system/cpu/cpu0/topology/thread_siblings_list":
+            raise FileNotFoundError(path)
+        return "0-2\n"
+    monkeypatch.setattr(runtimes.Path, "read_text", only_the_siblings_list)
     assert physical_cores() == 2
 
 

@@ -123,10 +123,10 @@ def call_reporting_errors(command, **options):
 
 
 def progress_bar(label: str, quiet: bool, **options):
-    """click's progress bar with its ETA, on stderr (stdout keeps the command's results);
-    none with -q.  `options`: the items or `length=`, and click's other settings."""
-    return click.progressbar(label=label, show_eta=True, hidden=quiet, file=sys.stderr,
-                             **options)
+    """click's progress bar (with its ETA, click's default) on stderr, as stdout keeps the
+    command's results; none with -q.  `options`: the items or `length=`, and click's other
+    settings."""
+    return click.progressbar(label=label, hidden=quiet, file=sys.stderr, **options)
 
 
 def colour_path_for(output: Path) -> Path:
