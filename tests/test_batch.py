@@ -287,3 +287,14 @@ def test_a_ray_batch_with_nothing_left_to_do_names_no_engine(scenes, tmp_path):
     result = run(["batch", scenes, "-o", out, "-q", "--no-color", "--ray"])  # no cluster needed
     assert result.exit_code == 0
     assert result.stdout == "7 pairs: 0 written, 7 skipped (output exists), 0 failed\n"
+
+
+def test_a_shard_run_again_counts_its_pairs_as_skipped(scenes, tmp_path):
+    out = tmp_path / "out"
+    first = run(["batch", scenes, "-o", out, "-q", "--no-color", "--shard", "1/3"])
+    count = int(first.stdout.split(" of ")[0])
+    assert count > 0 and first.stdout.startswith(f"{count} of 7 pairs (shard 1/3): {count} "
+                                                 "written")
+    again = run(["batch", scenes, "-o", out, "-q", "--no-color", "--shard", "1/3"])
+    assert again.stdout == (f"{count} of 7 pairs (shard 1/3): 0 written, {count} skipped "
+                            "(output exists), 0 failed\n")

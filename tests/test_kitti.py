@@ -284,3 +284,17 @@ def test_a_submission_run_shows_its_progress_on_stderr_only(tmp_path):
                                    f"{size_mb:.1f} MB, checked  [iresnet-eighth-i2.onnx ")
     quiet = CliRunner().invoke(main, [*args, "-o", str(tmp_path / "b.zip"), "-q"])
     assert quiet.exit_code == 0 and quiet.output == ""
+
+
+def test_a_prediction_of_the_wrong_size_stops_the_submission(tmp_path, monkeypatch):
+    """The size check is the last guard against a padding or cropping bug: a map that is not
+    its test image's size is refused and no zip is written."""
+    from stereo_cli.session import ModelOptions
+
+    testing = fake_testing_tree(tmp_path / "testing", "2012")
+    monkeypatch.setattr(ModelOptions, "predict", lambda self, model, left, right:
+                        np.ones((left.shape[0], left.shape[1] - 1), np.float32))
+    result = CliRunner().invoke(main, ["kitti", str(testing), "-o", str(tmp_path / "s.zip"),
+                                       "--benchmark", "2012", "-q", "--runtime", "onnxruntime"])
+    assert result.exit_code == 1 and not (tmp_path / "s.zip").exists()
+    assert result.output == "Error: 000000_10.png: is 39x18, its test image is 40x18\n"
