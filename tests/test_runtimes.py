@@ -25,8 +25,10 @@ def test_resolve_runtime_prefers_openvino_only_where_installed(monkeypatch):
     # too few pairs to repay OpenVINO's compilation: onnxruntime, unless asked for
     assert resolve_runtime("auto", pairs=1) == "onnxruntime"
     assert resolve_runtime("openvino", pairs=1) == "openvino"
-    with pytest.raises(ModelError, match="unknown runtime 'tensorrt'"):
+    with pytest.raises(ModelError) as caught:
         resolve_runtime("tensorrt")
+    assert str(caught.value) == ("unknown runtime 'tensorrt'; choose one of auto, onnxruntime, "
+                                 "openvino")
 
 
 def test_without_openvino_auto_loads_onnxruntime(exported_graphs, monkeypatch):

@@ -165,3 +165,13 @@ def test_a_pair_may_shrink_to_exactly_the_smallest_size(shipped_i1, monkeypatch)
     assert shipped_i1.run_scale(32, 400) == 0.5  # 32 px high at 0.5: 16, the smallest
     with pytest.raises(InputError, match="^a 400x31 pair needs more than"):
         shipped_i1.run_scale(31, 400)
+
+
+def test_predict_at_a_larger_scale_by_hand(shipped_i1):
+    """1.5: 162x96 runs at 243x144, bilinear both ways, times 162/243."""
+    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :162], read_image_rgb(SAMPLE_RIGHT)[:96, :162]
+    large = shipped_i1.run(cv2.resize(left, (243, 144), interpolation=cv2.INTER_LINEAR),
+                           cv2.resize(right, (243, 144), interpolation=cv2.INTER_LINEAR))
+    expected = cv2.resize(large, (162, 96), interpolation=cv2.INTER_LINEAR) * (162 / 243)
+    np.testing.assert_allclose(shipped_i1.predict_at_scale(left, right, 1.5), expected,
+                               atol=1e-4)
