@@ -246,3 +246,21 @@ def test_to_rgb_float_by_hand():
 def test_to_rgb_float_refuses_what_is_not_an_image(image, message):
     with pytest.raises(ImageError, match=f"^{message}$"):
         to_rgb_float(image)
+
+
+def test_a_npy_is_read_as_float32_numbers_only(tmp_path):
+    np.save(tmp_path / "d.npy", np.array([[1.5, 2.25]], np.float64))
+    read = read_disparity(tmp_path / "d.npy")
+    assert read.dtype == np.float32 and read.tolist() == [[1.5, 2.25]]
+    np.save(tmp_path / "s.npy", np.array(["abc"]))
+    with pytest.raises(ImageError) as caught:
+        read_disparity(tmp_path / "s.npy")
+    assert str(caught.value) == f"{tmp_path / 's.npy'}: a .npy of <U3, not numbers"
+
+
+def test_the_writers_name_what_they_cannot_write(tmp_path):
+    with pytest.raises(ValueError, match="^PFM holds 1 or 3 channels$"):
+        write_pfm(tmp_path / "x.pfm", np.zeros((2, 2, 2), np.float32))
+    with pytest.raises(ValueError, match="^unknown disparity format 'tif'$"):
+        write_disparity(tmp_path / "x.tif", np.zeros((2, 2), np.float32), "tif")
+    assert list(tmp_path.iterdir()) == []
