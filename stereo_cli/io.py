@@ -47,7 +47,9 @@ def decode_image(data: np.ndarray, name: str | os.PathLike) -> np.ndarray:
     """Encoded image bytes -> the pixels as stored (any depth and channels; EXIF orientation
     not applied: a rectified view must not be rotated).  The header's claimed size is checked
     against MAX_IMAGE_PIXELS before the decoder allocates it."""
-    claimed = claimed_size(data[:65536].tobytes())
+    # the first 64 KiB hold the size in every header we read; a byte more or less only
+    # changes how much of a file is scanned: equivalent mutants
+    claimed = claimed_size(data[:65536].tobytes())  # pragma: no mutate
     if claimed and claimed[0] * claimed[1] > MAX_IMAGE_PIXELS:
         raise ImageError(f"{name}: the header claims {claimed[0]}x{claimed[1]} pixels, more "
                          f"than {MAX_IMAGE_PIXELS // 1_000_000} megapixels")

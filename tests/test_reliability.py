@@ -170,6 +170,8 @@ def test_the_header_check_refuses_only_sizes_over_the_limit():
         decode_image(np.frombuffer(png_claiming(10000, 10001), np.uint8), "over.png")
     assert str(caught.value) == ("over.png: the header claims 10000x10001 pixels, more than "
                                  "100 megapixels")
+    with pytest.raises(ImageError, match="^wide.png: the header claims 100001x1000 pixels"):
+        decode_image(np.frombuffer(png_claiming(100001, 1000), np.uint8), "wide.png")
 
 
 def test_decompression_bombs_are_refused_before_any_large_allocation(inputs, tmp_path):
