@@ -172,6 +172,9 @@ def test_the_header_check_refuses_only_sizes_over_the_limit():
                                  "100 megapixels")
     with pytest.raises(ImageError, match="^wide.png: the header claims 100001x1000 pixels"):
         decode_image(np.frombuffer(png_claiming(100001, 1000), np.uint8), "wide.png")
+    with pytest.raises(ImageError) as caught:  # no bytes: not handed to the decoder at all
+        decode_image(np.zeros(0, np.uint8), "empty.png")
+    assert str(caught.value) == "empty.png: not a readable image"
 
 
 def test_decompression_bombs_are_refused_before_any_large_allocation(inputs, tmp_path):
