@@ -1,3 +1,4 @@
+import re
 import struct
 import subprocess
 import sys
@@ -264,3 +265,12 @@ def test_the_writers_name_what_they_cannot_write(tmp_path):
     with pytest.raises(ValueError, match="^unknown disparity format 'tif'$"):
         write_disparity(tmp_path / "x.tif", np.zeros((2, 2), np.float32), "tif")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_zip_of_arrays_named_npy_is_refused_in_one_line(tmp_path):
+    with open(tmp_path / "z.npy", "wb") as handle:
+        np.savez(handle, a=np.zeros(2))
+    with pytest.raises(ImageError) as caught:
+        read_disparity(tmp_path / "z.npy")
+    assert re.fullmatch(rf"{re.escape(str(tmp_path / 'z.npy'))}: a \.npy of <class '[\w.]*NpzFile'>, "
+                        "not numbers", str(caught.value)), str(caught.value)
