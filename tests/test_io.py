@@ -272,5 +272,6 @@ def test_a_zip_of_arrays_named_npy_is_refused_in_one_line(tmp_path):
         np.savez(handle, a=np.zeros(2))
     with pytest.raises(ImageError) as caught:
         read_disparity(tmp_path / "z.npy")
-    assert re.fullmatch(rf"{re.escape(str(tmp_path / 'z.npy'))}: a \.npy of <class '[\w.]*NpzFile'>, "
-                        "not numbers", str(caught.value)), str(caught.value)
+    named = re.escape(str(tmp_path / "z.npy"))
+    assert re.fullmatch(rf"{named}: a \.npy of <class '[\w.]*NpzFile'>, not numbers",
+                        str(caught.value)), str(caught.value)
