@@ -103,15 +103,22 @@ def test_run_scale_by_hand(shipped_i1):
                                  "give --max-memory GB")
 
 
-def test_predict_at_a_smaller_scale_by_hand(shipped_i1):
-    """0.6: 162x96 runs at 97x58 (rounded), area-averaged; back bilinear, times 162/97.
-    (At exactly 0.5 bilinear and area averaging give the same pixels.)"""
+@pytest.mark.parametrize("scale, size, down", [
+    (0.6, (97, 58), cv2.INTER_AREA),     # rounded; area-averaged down (at exactly 0.5 area
+    (1.5, (243, 144), cv2.INTER_LINEAR),  # averaging and bilinear give the same pixels)
+])
+def test_predict_at_scale_by_hand(shipped_i1, scale, size, down):
+    """162x96 runs at `size`, resized by `down`; back bilinear, times 162 / its width."""
     left, right = read_image_rgb(SAMPLE_LEFT)[:96, :162], read_image_rgb(SAMPLE_RIGHT)[:96, :162]
-    small = shipped_i1.run(cv2.resize(left, (97, 58), interpolation=cv2.INTER_AREA),
-                           cv2.resize(right, (97, 58), interpolation=cv2.INTER_AREA))
-    expected = cv2.resize(small, (162, 96), interpolation=cv2.INTER_LINEAR) * (162 / 97)
-    np.testing.assert_allclose(shipped_i1.predict_at_scale(left, right, 0.6), expected,
+    scaled = shipped_i1.run(cv2.resize(left, size, interpolation=down),
+                            cv2.resize(right, size, interpolation=down))
+    expected = cv2.resize(scaled, (162, 96), interpolation=cv2.INTER_LINEAR) * (162 / size[0])
+    np.testing.assert_allclose(shipped_i1.predict_at_scale(left, right, scale), expected,
                                atol=1e-4)
+
+
+def test_predict_at_scale_names_the_input_sizes(shipped_i1):
+    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :162], read_image_rgb(SAMPLE_RIGHT)[:96, :162]
     with pytest.raises(InputError, match="^left is 162x96 but right is 161x96"):
         shipped_i1.predict_at_scale(left, right[:, :161], 0.5)
     with pytest.raises(InputError) as caught:
@@ -165,13 +172,3 @@ def test_a_pair_may_shrink_to_exactly_the_smallest_size(shipped_i1, monkeypatch)
     assert shipped_i1.run_scale(32, 400) == 0.5  # 32 px high at 0.5: 16, the smallest
     with pytest.raises(InputError, match="^a 400x31 pair needs more than"):
         shipped_i1.run_scale(31, 400)
-
-
-def test_predict_at_a_larger_scale_by_hand(shipped_i1):
-    """1.5: 162x96 runs at 243x144, bilinear both ways, times 162/243."""
-    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :162], read_image_rgb(SAMPLE_RIGHT)[:96, :162]
-    large = shipped_i1.run(cv2.resize(left, (243, 144), interpolation=cv2.INTER_LINEAR),
-                           cv2.resize(right, (243, 144), interpolation=cv2.INTER_LINEAR))
-    expected = cv2.resize(large, (162, 96), interpolation=cv2.INTER_LINEAR) * (162 / 243)
-    np.testing.assert_allclose(shipped_i1.predict_at_scale(left, right, 1.5), expected,
-                               atol=1e-4)
