@@ -28,11 +28,15 @@ OPENVINO_SHAPES_KEPT = 6
 OPENVINO_MIN_PAIRS = 8
 
 
+# Linux's list of the logical CPUs that share cpu0's core ('0,4', '0-1'; '0' without SMT).
+SIBLINGS_LIST = Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list")
+
+
 def physical_cores() -> int:
     """Cores this process may use, counting hyper-threads once where Linux tells."""
     usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     try:
-        siblings = Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list").read_text()
+        siblings = SIBLINGS_LIST.read_text()
     except OSError:
         siblings = None
     return cores_of(usable, siblings)
@@ -41,15 +45,16 @@ def physical_cores() -> int:
 def cores_of(usable: int | None, siblings: str | None) -> int:
     """Physical cores among `usable` logical CPUs, given cpu0's thread_siblings_list ('0,4'
     or '0-1': two threads per core; None: not known, each CPU a core); at least 1."""
-    usable = usable or 1
+    listed = (siblings or "").strip()
     try:
-        per_core = len([part for part in (siblings or "").strip().split(",") if part])
-        if "-" in siblings:
-            low, high = siblings.strip().split("-")
+        if "-" in listed:
+            low, high = listed.split("-")
             per_core = int(high) - int(low) + 1
-    except (TypeError, ValueError):  # no list, or one we cannot read: each CPU a core
+        else:
+            per_core = len([part for part in listed.split(",") if part])
+    except ValueError:  # a form we cannot read: each CPU a core
         per_core = 1
-    return max(1, usable // max(per_core, 1))
+    return max(1, (usable or 1) // max(per_core, 1))
 
 
 def openvino_installed() -> bool:

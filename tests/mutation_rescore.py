@@ -82,11 +82,11 @@ def indentation(line: str) -> int:
 
 def score(project: Path, commit_dir: Path, name: str, tests: list[str], only: str) -> str:
     diff = diff_of(project, name)
-    work = Path(tempfile.mkdtemp(prefix="rescore-"))
+    scratch = Path(tempfile.mkdtemp(prefix="rescore-"))
+    work = scratch / "copy"
     try:
         subprocess.run(["git", "-c", "advice.detachedHead=false", "clone", "-q", "--shared",
-                        str(commit_dir), str(work / "copy")], check=True)
-        work = work / "copy"
+                        str(commit_dir), str(work)], check=True)
         if diff is None or not apply(diff, work):
             return "n/a"
         bin_dir = work / ".bin"
@@ -106,7 +106,7 @@ def score(project: Path, commit_dir: Path, name: str, tests: list[str], only: st
             return "timeout"
         return {0: "survived", 1: "killed"}.get(run.returncode, f"exit {run.returncode}")
     finally:
-        shutil.rmtree(work.parent if work.name == "copy" else work, ignore_errors=True)
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def main() -> None:

@@ -1,5 +1,6 @@
 """`stereo-disp batch` over many machines: shards, manifests, --retry-failed, Ray workers."""
 import json
+import re
 import sys
 
 import cv2
@@ -217,8 +218,6 @@ def test_run_pair_records_its_output_and_what_went_wrong(tmp_path, exported_grap
 
 
 def test_the_summary_line_and_the_progress_bar_on_stderr(scenes, tmp_path):
-    import re
-
     out = tmp_path / "out"
     same = ["--threads", "1", "--runtime", "onnxruntime", "--no-color"]
     first = run(["batch", scenes, "-o", out, *same])

@@ -1,4 +1,5 @@
 """The command as a user runs it: the installed `stereo-disp` and its errors."""
+import re
 import shutil
 import subprocess
 import sys
@@ -323,7 +324,6 @@ def test_without_an_output_name_the_files_go_to_the_current_folder(tmp_path, mon
 
 
 def test_the_line_printed_names_the_pair_the_model_and_the_seconds_it_took(tmp_path):
-    import re
     import time
 
     started = time.perf_counter()

@@ -8,7 +8,13 @@ from click.testing import CliRunner
 
 from stereo_cli.cli import main
 from stereo_cli.kitti import (MAX_ENTRIES, MAX_ENTRY_BYTES, SubmissionError, check_entries,
-                              check_members, png_bytes, read_submission)
+                              check_members, expected_names, png_bytes, read_submission)
+from stereo_cli.kitti_layout import KITTI
+
+
+def frame_shape(index):
+    """(height, width) of frame `index` of the fake testing folder."""
+    return (20, 36) if index % 2 else (18, 40)
 
 
 def fake_testing_tree(root, benchmark):
@@ -19,7 +25,7 @@ def fake_testing_tree(root, benchmark):
     for folder in folders:
         (root / folder).mkdir(parents=True)
     for i in range(count):
-        size = (20, 36) if i % 2 else (18, 40)
+        size = frame_shape(i)
         image = rng.integers(0, 255, (*size, 3), dtype=np.uint8)
         for folder in folders:
             cv2.imwrite(str(root / folder / f"{i:06d}_10.png"), image)
@@ -160,10 +166,11 @@ def test_member_limits_exactly_on_the_bounds():
         check_members(zip_infos("disp_0/a.png", "disp_0/b.png", "disp_0/a.png"))
 
 
-def good_entries(benchmark="2015", shape=(4, 4)):
-    prefix = "disp_0/" if benchmark == "2015" else ""
-    count = 200 if benchmark == "2015" else 195
-    return {f"{prefix}{i:06d}_10.png": png_bytes(np.ones(shape)) for i in range(count)}
+def good_entries(benchmark="2015", shape_of=lambda index: (4, 4)):
+    """A submission the server accepts: every frame, ones of `shape_of(its index)`."""
+    prefix = KITTI[benchmark].submission_prefix
+    return {prefix + name: png_bytes(np.ones(shape_of(index)))
+            for index, name in enumerate(expected_names(benchmark))}
 
 
 def test_check_refuses_entries_beyond_the_frames_and_names_the_first():
@@ -195,7 +202,7 @@ def test_check_says_what_a_wrong_entry_is(image, kind):
 def test_write_submission_checks_the_sizes_and_deflates(tmp_path):
     from stereo_cli.kitti import write_submission
 
-    sizes = {f"{i:06d}_10.png": (4, 4) for i in range(200)}
+    sizes = dict.fromkeys(expected_names("2015"), (4, 4))
     entries = good_entries()
     write_submission(tmp_path / "s.zip", entries, "2015", sizes)
     with zipfile.ZipFile(tmp_path / "s.zip") as archive:
@@ -211,15 +218,16 @@ def test_write_submission_checks_the_sizes_and_deflates(tmp_path):
 def test_testing_folders_that_are_not_there_say_what_is_wanted(tmp_path):
     from stereo_cli.kitti import testing_frames
 
-    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path / 'none'))}: not a folder$"):
+    here = re.escape(str(tmp_path))
+    with pytest.raises(SubmissionError, match=f"^{here}/none: not a folder$"):
         testing_frames(tmp_path / "none", "2015")
     (tmp_path / "image_2").mkdir()  # the left views without the right ones
-    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path))}: no image_2/ and image_3/ for "
-                                              "KITTI 2015$"):
+    with pytest.raises(SubmissionError, match=f"^{here}: no image_2/ and image_3/ for KITTI "
+                                              "2015$"):
         testing_frames(tmp_path, "2015")
     (tmp_path / "colored_1").mkdir()
     (tmp_path / "image_0").mkdir()
-    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path))}: no colored_0/ and colored_1/ or "
+    with pytest.raises(SubmissionError, match=f"^{here}: no colored_0/ and colored_1/ or "
                                               "image_0/ and image_1/ for KITTI 2012$"):
         testing_frames(tmp_path, "2012")
 
@@ -235,29 +243,27 @@ def test_a_damaged_test_image_is_named(tmp_path):
 
 
 def test_unreadable_zips_say_why(tmp_path):
+    here = re.escape(str(tmp_path))
     (tmp_path / "x.zip").write_text("no")
-    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path / 'x.zip'))}: not a readable zip "
+    with pytest.raises(SubmissionError, match=f"^{here}/x.zip: not a readable zip "
                                               r"\(File is not a zip file\)$"):
         read_submission(tmp_path / "x.zip")
     with zipfile.ZipFile(tmp_path / "noname.zip", "w") as archive:
         archive.writestr(zipfile.ZipInfo(""), b"x")
-    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path / 'noname.zip'))}: an entry without a "
-                                              "name$"):
+    with pytest.raises(SubmissionError, match=f"^{here}/noname.zip: an entry without a name$"):
         read_submission(tmp_path / "noname.zip")
     write_zip(tmp_path / "crc.zip", {"disp_0/000000_10.png": b"x" * 64})
     data = bytearray((tmp_path / "crc.zip").read_bytes())
     data[data.index(b"x" * 64)] = ord("y")  # stored, so the byte is in the clear: a bad CRC
     (tmp_path / "crc.zip").write_bytes(bytes(data))
-    with pytest.raises(SubmissionError, match=f"^{re.escape(str(tmp_path / 'crc.zip'))}: not a readable zip "
+    with pytest.raises(SubmissionError, match=f"^{here}/crc.zip: not a readable zip "
                                               r"\(Bad CRC-32 for file 'disp_0/000000_10.png'\)$"):
         read_submission(tmp_path / "crc.zip")
 
 
 def test_kitti_says_what_it_checked_and_what_it_needs(tmp_path):
     testing = fake_testing_tree(tmp_path / "testing", "2012")
-    write_zip(tmp_path / "s.zip", {f"{i:06d}_10.png": png_bytes(np.ones((20, 36) if i % 2
-                                                                        else (18, 40)))
-                                   for i in range(195)})
+    write_zip(tmp_path / "s.zip", good_entries("2012", frame_shape))
     alone = CliRunner().invoke(main, ["kitti", "--check", str(tmp_path / "s.zip"),
                                       "--benchmark", "2012"])
     assert alone.exit_code == 0

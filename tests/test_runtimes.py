@@ -73,11 +73,13 @@ def test_physical_cores_from_the_siblings_list_by_hand(usable, siblings, cores):
 
 def test_physical_cores_reads_this_machine(monkeypatch):
     monkeypatch.setattr(runtimes.os, "sched_getaffinity", lambda pid: set(range(6)))
-    siblings = Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list")
+    siblings = runtimes.SIBLINGS_LIST
+    assert siblings == Path("/sys/devices/system/cpu/cpu0/topology/thread_siblings_list")
     expected = cores_of(6, siblings.read_text() if siblings.exists() else None)
     assert physical_cores() == expected
+
     def only_the_siblings_list(path):
-        if str(path) != "/sys/devices/system/cpu/cpu0/topology/thread_siblings_list":
+        if path != siblings:
             raise FileNotFoundError(path)
         return "0-2\n"
     monkeypatch.setattr(runtimes.Path, "read_text", only_the_siblings_list)
@@ -96,14 +98,12 @@ def test_onnxruntime_sessions_get_our_settings():
 
 
 def test_openvino_compiles_in_float32_with_the_threads_asked_for():
-    pytest.importorskip("openvino")
+    ov = pytest.importorskip("openvino")
     from stereo_cli.session import bundled_model_path
 
     graph = runtimes.OpenVinoGraph(bundled_model_path(1), threads=1)
     assert graph.input_names == ["left", "right"] and graph.metadata["stereo_disp.format"] == "1"
     compiled = graph.request_for((1, 3, 32, 32)).get_compiled_model()
-    import openvino as ov
-
     assert compiled.get_property("INFERENCE_PRECISION_HINT") == ov.Type.f32
     assert compiled.get_property("INFERENCE_NUM_THREADS") == 1
     assert str(compiled.get_property("PERFORMANCE_HINT")) == "LATENCY"

@@ -48,6 +48,11 @@ def test_model_options_hand_max_disp_and_the_memory_budget_to_run_scale(exported
     assert ModelOptions(max_memory_bytes=2 ** 32).run_scale(model, 2000, 3000) == 1.0
 
 
+def sample_pair(width):
+    """The sample pair's top-left 96 rows by `width` columns."""
+    return read_image_rgb(SAMPLE_LEFT)[:96, :width], read_image_rgb(SAMPLE_RIGHT)[:96, :width]
+
+
 @pytest.fixture(scope="module")
 def shipped_i1():
     """The shipped i1 graph in onnxruntime, one thread: the fastest real model."""
@@ -109,7 +114,7 @@ def test_run_scale_by_hand(shipped_i1):
 ])
 def test_predict_at_scale_by_hand(shipped_i1, scale, size, down):
     """162x96 runs at `size`, resized by `down`; back bilinear, times 162 / its width."""
-    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :162], read_image_rgb(SAMPLE_RIGHT)[:96, :162]
+    left, right = sample_pair(162)
     scaled = shipped_i1.run(cv2.resize(left, size, interpolation=down),
                             cv2.resize(right, size, interpolation=down))
     expected = cv2.resize(scaled, (162, 96), interpolation=cv2.INTER_LINEAR) * (162 / size[0])
@@ -118,7 +123,7 @@ def test_predict_at_scale_by_hand(shipped_i1, scale, size, down):
 
 
 def test_predict_at_scale_names_the_input_sizes(shipped_i1):
-    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :162], read_image_rgb(SAMPLE_RIGHT)[:96, :162]
+    left, right = sample_pair(162)
     with pytest.raises(InputError, match="^left is 162x96 but right is 161x96"):
         shipped_i1.predict_at_scale(left, right[:, :161], 0.5)
     with pytest.raises(InputError) as caught:
@@ -127,14 +132,14 @@ def test_predict_at_scale_names_the_input_sizes(shipped_i1):
 
 
 def test_predict_runs_at_the_scale_max_disp_asks_for(shipped_i1):
-    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :160], read_image_rgb(SAMPLE_RIGHT)[:96, :160]
+    left, right = sample_pair(160)
     np.testing.assert_array_equal(shipped_i1.predict(left, right, max_disp=320.0),
                                   shipped_i1.predict_at_scale(left, right, 0.5))
     np.testing.assert_array_equal(shipped_i1.predict(left, right), shipped_i1.run(left, right))
 
 
 def test_model_options_hand_every_setting_to_the_model(shipped_i1):
-    left, right = read_image_rgb(SAMPLE_LEFT)[:96, :160], read_image_rgb(SAMPLE_RIGHT)[:96, :160]
+    left, right = sample_pair(160)
     options = ModelOptions(max_disp=320.0, lr_check=True, max_memory_bytes=2 ** 40)
     np.testing.assert_array_equal(options.predict(shipped_i1, left, right),
                                   shipped_i1.predict(left, right, 320.0, True, 2 ** 40))

@@ -60,15 +60,21 @@ def model_options(command):
                           "downscaled (and its result scaled back).  Default: 4, or 3/4 of "
                           "the memory available if that is less."),
     ]
+    return with_options_as_one(command, options, MODEL_OPTION_NAMES, "model_options",
+                               model_options_from)
 
+
+def with_options_as_one(command, options, names, argument, make=dict):
+    """`command` with the click `options`, whose values named `names` reach it as one
+    keyword `argument`, `make` of the dict of them."""
     @functools.wraps(command)
-    def with_model_options(*args, **kwargs):
-        kwargs["model_options"] = model_options_from(take(kwargs, MODEL_OPTION_NAMES))
-        return command(*args, **kwargs)
+    def gathering(**kwargs):  # click hands a command its parameters by name
+        kwargs[argument] = make({name: kwargs.pop(name) for name in names})
+        return command(**kwargs)
 
     for option in reversed(options):
-        with_model_options = option(with_model_options)
-    return with_model_options
+        gathering = option(gathering)
+    return gathering
 
 
 def model_options_from(given: dict) -> ModelOptions:
@@ -78,11 +84,6 @@ def model_options_from(given: dict) -> ModelOptions:
         threads=given["threads"], precision=given["precision"], runtime=given["runtime"],
         max_disp=given["max_disp"], lr_check=given["lr_check"],
         max_memory_bytes=gigabytes(given["max_memory_gb"]))
-
-
-def take(kwargs: dict, names) -> dict:
-    """Remove `names` from `kwargs` and return them as their own dict."""
-    return {name: kwargs.pop(name) for name in names}
 
 
 class Terminated(KeyboardInterrupt):
@@ -182,15 +183,8 @@ def calibration_options(command):
         click.option("--max-depth", "max_depth_m", type=click.FloatRange(min=0, min_open=True),
                      help="Leave points farther than this (metres) out of the point cloud."),
     ]
-
-    @functools.wraps(command)
-    def with_calibration_options(*args, **kwargs):
-        kwargs["explicit_calibration"] = take(kwargs, EXPLICIT_CALIBRATION_NAMES)
-        return command(*args, **kwargs)
-
-    for option in reversed(options):
-        with_calibration_options = option(with_calibration_options)
-    return with_calibration_options
+    return with_options_as_one(command, options, EXPLICIT_CALIBRATION_NAMES,
+                               "explicit_calibration")
 
 
 def explicit_or_none(focal_px=None, baseline_m=None, doffs_px=0.0, cx_px=None, cy_px=None,

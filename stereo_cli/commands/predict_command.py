@@ -64,9 +64,9 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
         check_colour_path(Path(colour_path) if colour_path else colour_path_for(output))
     left_image, right_image = read_image_rgb(left), read_image_rgb(right)
     height, width = left_image.shape[:2]
-    calibration = Calibrations(calib_path, explicit_calibration,
-                               needed=bool(depth_path or points_path)
-                               ).for_pair(left_path.stem, width, height)
+    calibrations = Calibrations(calib_path, explicit_calibration,
+                                needed=bool(depth_path or points_path))
+    calibration = calibrations.for_pair(left_path.stem, width, height)
     if depth_path and Path(depth_path).suffix.lower() not in DEPTH_SUFFIXES:
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
     for path in (output, colour, depth_path, points_path):
