@@ -1,12 +1,13 @@
-"""Accuracy table: the shipped graphs against OpenCV SGBM.
+"""Accuracy table: every method (`--method`) and the shipped graphs against OpenCV SGBM.
 
     python -m bench.accuracy [--models models/*.onnx] [--no-int8] [--scales 1 1.5] [--lr-check]
-                             [--json] [--errors DIR]
+                             [--runtimes onnxruntime] [--json] [--errors DIR]
 
-Rows: each shipped graph (with --scales, also run on the pair resized by each factor; with
---lr-check, also with the left-right consistency check), INT8 versions of them made on the
-fly (`bench/variants.py`), and SGBM (the issue's parameters, holes filled as the KITTI devkit
-fills them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384)
+Rows: each shipped graph as `iresnet` (with --scales, also run on the pair resized by each
+factor; with --lr-check, also with the left-right consistency check), INT8 versions of them
+made on the fly (`bench/variants.py`), `sgbm-fused` over each i2 graph, `sgbm` (the product's
+SGBM, its range from a coarse pass), and the issues' reference SGBM (80 disparities, holes
+filled as the KITTI devkit fills them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384)
 EPE, >1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
 bad-3 over its valid ground truth; where the OAK-D pairs lie beside the checkout
 (shared/data/oakd, real pairs without ground truth), the photometric proxy over them: the mean
@@ -24,13 +25,14 @@ from pathlib import Path
 
 import numpy as np
 
-from bench.sgbm import sgbm_filled
+from bench.sgbm import reference_kept, sgbm_filled
 from bench.variants import (REAL_CALIBRATION, graph_runtimes,
                             installed_runtimes, int8_graphs, shipped_graphs)
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.consistency import (disagreement, left_right_checked,
                                     reconstruction_error, right_view_disparity)
 from stereo_cli.metrics import endpoint_metrics
+from stereo_cli.methods import ClassicalMethod, FusedMethod
 from stereo_cli.runtimes import RUNTIMES
 from stereo_cli.session import StereoModel
 
@@ -95,6 +97,11 @@ def graph_method(model: StereoModel, scale: float = 1.0, checked: bool = False):
     return lambda left, right: left_right_checked(match, left, right)
 
 
+def method_function(method):
+    """A stereo_cli.methods object as a (left, right) -> disparity function."""
+    return lambda left, right: method.predict(left.astype(np.float32), right.astype(np.float32))
+
+
 def accuracy_rows(model_paths: list[str], validation_count: int = 32,
                   scales: tuple[float, ...] = (1.0,), lr_check: bool = False,
                   runtimes: tuple[str, ...] = ("auto",)) -> list[dict]:
@@ -104,38 +111,42 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
     moto_left, moto_right, moto_truth = motorcycle()
     real = oakd_pairs()
     rows = []
+
+    def add_row(run, method: str, label: str) -> None:
+        moto = run(moto_left, moto_right)
+        rows.append({"method": method, "synthetic": pooled(synthetic, run),
+                     "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
+                     "oakd": photometric_proxy(real, run) if real else None, "label": label})
     for path, runtime in graph_runtimes(model_paths, list(runtimes)):
         model = StereoModel(path, runtime=runtime)
         variants = [(scale, False) for scale in scales] + ([(1.0, True)] if lr_check else [])
         for scale, checked in variants:
             run = graph_method(model, scale, checked)
-            moto = run(moto_left, moto_right)
             suffix = (f" at scale {scale:g}" if scale != 1 else "") + \
                 (", left-right checked" if checked else "")
             label = Path(path).stem + (f"_x{scale:g}" if scale != 1 else "") + \
                 ("_lr" if checked else "") + \
                 ("" if runtime == runtimes[0] else f"_{runtime}")  # first engine: plain names
-            rows.append({"method": f"{Path(path).name} ({model.runtime}){suffix}",
-                         "synthetic": pooled(synthetic, run),
-                         "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
-                         "oakd": photometric_proxy(real, run) if real else None,
-                         "label": label})
+            add_row(run, f"iresnet: {Path(path).name} ({model.runtime}){suffix}", label)
+        if model.iterations == 2 and model.precision == "fp32":
+            add_row(method_function(FusedMethod(model)),
+                    f"sgbm-fused: {Path(path).name} ({model.runtime})",
+                    "sgbm-fused" + ("" if runtime == runtimes[0] else f"_{runtime}"))
+    add_row(method_function(ClassicalMethod()), "sgbm (its range from a coarse pass)", "sgbm")
 
-    def sgbm(left, right):
+    def reference(left, right):
         return sgbm_filled(np.clip(left, 0, 255).astype(np.uint8),
-                           np.clip(right, 0, 255).astype(np.uint8), 80)
-    moto = sgbm(moto_left, moto_right)
-    rows.append({"method": "OpenCV SGBM (3-way, 80 disp)", "synthetic": pooled(synthetic, sgbm),
-                 "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
-                 "oakd": photometric_proxy(real, sgbm) if real else None, "label": "sgbm"})
+                           np.clip(right, 0, 255).astype(np.uint8))
+    add_row(reference, "reference: OpenCV SGBM (3-way, 80 disp)", "sgbm-reference")
     return rows
 
 
-def region_masks(left_rgb: np.ndarray, truth: np.ndarray) -> dict[str, np.ndarray]:
+def region_masks(left_rgb: np.ndarray, truth: np.ndarray,
+                 sgbm_kept: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Where stereo is hard, over the valid ground truth: 'depth edges' (within 3 px of a
     jump of more than 2 px between neighbouring GT values), 'low texture' (the rest, where
     the 7x7 standard deviation of the left grey image is under 4 of 255), 'textured' (the
-    rest)."""
+    rest); with sgbm_kept, also 'kept by SGBM' and 'SGBM holes' (overlapping the others)."""
     import cv2
 
     valid = np.isfinite(truth)
@@ -148,8 +159,11 @@ def region_masks(left_rgb: np.ndarray, truth: np.ndarray) -> dict[str, np.ndarra
     mean = cv2.blur(grey, (7, 7))
     std = np.sqrt(np.maximum(cv2.blur(grey * grey, (7, 7)) - mean * mean, 0))
     low = (std < 4) & ~edges
-    return {"depth edges": valid & edges, "low texture": valid & low,
-            "textured": valid & ~edges & ~low}
+    regions = {"depth edges": valid & edges, "low texture": valid & low,
+               "textured": valid & ~edges & ~low}
+    if sgbm_kept is not None:
+        regions.update({"kept by SGBM": valid & sgbm_kept, "SGBM holes": valid & ~sgbm_kept})
+    return regions
 
 
 def error_report(name: str, estimate: np.ndarray, truth: np.ndarray,
@@ -172,6 +186,32 @@ def error_report(name: str, estimate: np.ndarray, truth: np.ndarray,
                     f"| {np.abs(error).mean():.2f} | {100 * (np.abs(error) > 2).mean():.1f} "
                     f"| {error.mean():+.2f} |")
     return rows
+
+
+def side_by_side(truth: np.ndarray, estimates: dict[str, np.ndarray], path: Path,
+                 width_px: int = 370) -> None:
+    """One PNG: the ground truth, then each labelled estimate, in the devkit colormap and one
+    colour scale (the truth's maximum), each shrunk to width_px, two per row."""
+    import cv2
+
+    from stereo_cli.colormap import disparity_to_colour
+    from stereo_cli.io import write_rgb_png
+
+    top = float(np.nanmax(truth))
+    tiles = []
+    for label, disparity in {"ground truth": truth, **estimates}.items():
+        colour = disparity_to_colour(np.nan_to_num(disparity, nan=0.0), top)
+        height = int(round(colour.shape[0] * width_px / colour.shape[1]))
+        tile = cv2.resize(colour, (width_px, height), interpolation=cv2.INTER_AREA)
+        tile = np.ascontiguousarray(tile)
+        cv2.rectangle(tile, (0, 0), (10 * len(label) + 10, 22), (255, 255, 255), -1)
+        cv2.putText(tile, label, (5, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+        tiles.append(tile)
+    if len(tiles) % 2:
+        tiles.append(np.full_like(tiles[0], 255))
+    rows = [np.hstack(tiles[i:i + 2]) for i in range(0, len(tiles), 2)]
+    write_rgb_png(path, np.vstack(rows))
 
 
 def markdown(rows: list[dict]) -> str:
@@ -198,6 +238,9 @@ def main() -> None:
     parser.add_argument("--errors", default=None, metavar="DIR",
                         help="write the motorcycle disparity and error images of each method "
                              "to DIR and print errors by region")
+    parser.add_argument("--picture", default=None, metavar="PNG",
+                        help="write the motorcycle's ground truth and each method's estimate "
+                             "side by side, in one colour scale")
     parser.add_argument("--scales", nargs="+", type=float, default=[1.0],
                         help="also run each graph on the pair resized by these factors "
                              "(a test-time lever; the default runs the pair as it is)")
@@ -215,9 +258,14 @@ def main() -> None:
                              tuple(args.runtimes or installed_runtimes()))
     estimates = {row.pop("label"): row.pop("moto_estimate") for row in rows}
     print(json.dumps(rows, indent=2) if args.json else markdown(rows))
+    if args.picture:
+        names = {"sgbm-reference": "OpenCV SGBM", "iresnet-eighth-i2": "iresnet (i2)",
+                 "sgbm-fused": "sgbm-fused", "sgbm-refined": "sgbm-refined"}
+        side_by_side(motorcycle()[2], {name: estimates[label] for label, name in names.items()
+                                       if label in estimates}, Path(args.picture))
     if args.errors:
-        left, _, truth = motorcycle()
-        regions = region_masks(left, truth)
+        left, right, truth = motorcycle()
+        regions = region_masks(left, truth, reference_kept(left, right))
         print("\n| method | motorcycle region | % of GT pixels | EPE | bad-2 % | mean signed "
               "error px |\n|---|---|---|---|---|---|")
         for label, estimate in estimates.items():

@@ -1,19 +1,20 @@
-"""The OpenCV SGBM reference of the issues, holes filled as the KITTI devkit fills them."""
+"""The OpenCV SGBM reference of the issues (80 disparities, a 5 px block, speckle window 100,
+whatever the pair), holes filled as the KITTI devkit fills them.  The product's own SGBM,
+with its parameters and range fitted to each pair, is stereo_cli.methods.classical."""
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
-from stereo_cli.metrics import interpolate_background
+from stereo_cli.methods.classical import (SgbmParameters, background_filled, matcher_for,
+                                          to_sgbm_image)
+
+REFERENCE_DISPARITIES = 80
 
 
-def sgbm_matcher(num_disparities: int = 80, block_size: int = 5, channels: int = 3):
-    """StereoSGBM with the issue's parameters (3-way mode)."""
-    area = channels * block_size * block_size
-    return cv2.StereoSGBM_create(minDisparity=0, numDisparities=num_disparities,
-                                 blockSize=block_size, P1=8 * area, P2=32 * area,
-                                 disp12MaxDiff=1, uniquenessRatio=10, speckleWindowSize=100,
-                                 speckleRange=2, mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+def sgbm_matcher(num_disparities: int = REFERENCE_DISPARITIES, block_size: int = 5,
+                 channels: int = 3):
+    """StereoSGBM with the issues' fixed parameters (3-way mode)."""
+    return matcher_for(SgbmParameters(num_disparities, block_size, channels, 100))
 
 
 def sgbm_raw(matcher, left_u8: np.ndarray, right_u8: np.ndarray) -> np.ndarray:
@@ -24,8 +25,16 @@ def sgbm_raw(matcher, left_u8: np.ndarray, right_u8: np.ndarray) -> np.ndarray:
     return disparity
 
 
-def sgbm_filled(left_u8: np.ndarray, right_u8: np.ndarray, num_disparities: int = 80
-                ) -> np.ndarray:
-    """SGBM disparity with the devkit's background interpolation applied."""
+def sgbm_filled(left_u8: np.ndarray, right_u8: np.ndarray,
+                num_disparities: int = REFERENCE_DISPARITIES) -> np.ndarray:
+    """The reference SGBM's disparity with the devkit's background interpolation applied;
+    left_u8, right_u8 as OpenCV reads them (RGB and BGR give the same costs)."""
     matcher = sgbm_matcher(num_disparities, channels=1 if left_u8.ndim == 2 else 3)
-    return interpolate_background(sgbm_raw(matcher, left_u8, right_u8)).astype(np.float32)
+    return background_filled(sgbm_raw(matcher, left_u8, right_u8))
+
+
+def reference_kept(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the pixels the reference SGBM keeps (its left-right check and filters)."""
+    left_u8, right_u8 = to_sgbm_image(left), to_sgbm_image(right)
+    matcher = sgbm_matcher(channels=1 if left_u8.ndim == 2 else 3)
+    return np.isfinite(sgbm_raw(matcher, left_u8, right_u8))

@@ -1,6 +1,6 @@
-"""Speed table: latency and peak memory of the shipped graphs (fp32 and INT8; in onnxruntime
-and, where installed, OpenVINO), OpenCV SGBM and PyTorch eager, then `stereo-disp batch`
-throughput.
+"""Speed table: latency and peak memory of each method (`--method`: iresnet, sgbm-fused, sgbm;
+with SGBM's share of the time), the shipped graphs (fp32 and INT8; in onnxruntime and, where
+installed, OpenVINO), OpenCV SGBM and PyTorch eager, then `stereo-disp batch` throughput.
 
     python -m bench.speed [--repeats 10] [--rounds 3] [--sizes 375x1242 480x640 1110x1282]
 
@@ -24,6 +24,7 @@ from concurrent.futures import ProcessPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
 
+from stereo_cli.methods import METHODS
 from stereo_cli.runtimes import RUNTIMES
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -56,7 +57,23 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
     import numpy as np
 
     left, right = sample_pair(height, width)
-    if kind == "onnx":
+    sgbm_share = None
+    if kind == "method":
+        from stereo_cli.methods import ModelOptions, fitting_range
+        from stereo_cli.methods.classical import (classical_matches, coarse_range,
+                                                  disparity_range)
+
+        method = ModelOptions(method=target, threads=threads, runtime=runtime).load()
+        lf, rf = left[:, :, ::-1].astype(np.float32), right[:, :, ::-1].astype(np.float32)
+        times = time_it(lambda: method.predict(lf, rf), repeats)
+        if target != "iresnet":  # SGBM alone, over the range the method searched
+            estimate = method.network.predict(lf, rf) if target == "sgbm-fused" else None
+            searched = fitting_range(disparity_range(estimate) if estimate is not None
+                                     else coarse_range(lf, rf), width)
+            alone = time_it(lambda: classical_matches(lf, rf, searched), repeats)
+            sgbm_share = statistics.median(alone) / statistics.median(times)
+        name = f"--method {target} ({method.describe()})"
+    elif kind == "onnx":
         from stereo_cli.session import StereoModel
 
         model = StereoModel(target, threads=threads, runtime=runtime)
@@ -92,7 +109,8 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
         times = time_it(run, repeats)
         name = f"PyTorch eager i2 ({Path(target).name})"
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    return {"method": name, "size": f"{height}x{width}", "times": times, "peak_mb": peak_mb}
+    return {"method": name, "size": f"{height}x{width}", "times": times, "peak_mb": peak_mb,
+            "sgbm_share": sgbm_share}
 
 
 def batch_throughput(pairs: int, height: int, width: int, threads: int | None) -> dict:
@@ -165,6 +183,8 @@ def main() -> None:
         jobs = []
         for size in args.sizes:
             height, width = (int(v) for v in size.split("x"))
+            jobs += [("method", m, height, width, runtime) for m in METHODS
+                     for runtime in (args.runtimes or installed_runtimes())[:1]]
             jobs += [("onnx", m, height, width, runtime) for m, runtime in engines]
             jobs += [("sgbm", d, height, width) for d in ("128", "192")]
             if checkpoints and not args.no_torch:
@@ -182,11 +202,14 @@ def main() -> None:
                 kept = rows.setdefault(job, {**row, "times": []})
                 kept["times"] += row["times"]
                 kept["peak_mb"] = max(kept["peak_mb"], row["peak_mb"])
-    print("| method | size (HxW) | median s | min s | peak MB |")
-    print("|---|---|---|---|---|")
+                kept.setdefault("shares", []).append(row["sgbm_share"])
+    print("| method | size (HxW) | median s | min s | peak MB | SGBM's share |")
+    print("|---|---|---|---|---|---|")
     for row in rows.values():
+        shares = [share for share in row["shares"] if share is not None]
+        share = f"{100 * statistics.median(shares):.0f} %" if shares else "-"
         print(f"| {row['method']} | {row['size']} | {statistics.median(row['times']):.3f} "
-              f"| {min(row['times']):.3f} | {row['peak_mb']:.0f} |")
+              f"| {min(row['times']):.3f} | {row['peak_mb']:.0f} | {share} |")
     if args.batch_pairs:
         height, width = (int(v) for v in args.sizes[0].split("x"))
         result = batch_throughput(args.batch_pairs, height, width, args.threads)

@@ -13,7 +13,7 @@ from stereo_cli.errors import one_line
 from stereo_cli.io import leftover_temporaries, read_image_rgb, write_disparity, write_rgb_png
 from stereo_cli.manifest import Record, failed_pairs
 from stereo_cli.pairs import Pair
-from stereo_cli.session import ModelOptions, StereoModel
+from stereo_cli.methods import ModelOptions
 from stereo_cli.shards import Shard
 
 
@@ -67,7 +67,7 @@ def read_pair(pair: Pair):
         return error
 
 
-def run_pair(pair: Pair, images, model: StereoModel, options: ModelOptions,
+def run_pair(pair: Pair, images, model, options: ModelOptions,
              outputs: BatchOutputs, calibrations: Calibrations) -> Record:
     """Run one pair (its images from read_pair) and write its outputs, each file atomically;
     a failure a user can cause is returned in the record, not raised."""

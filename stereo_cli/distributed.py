@@ -21,7 +21,7 @@ from stereo_cli.commands.common import Calibrations
 from stereo_cli.errors import InputError
 from stereo_cli.manifest import Record
 from stereo_cli.pairs import Pair
-from stereo_cli.session import ModelOptions
+from stereo_cli.methods import ModelOptions
 
 RECORD_FIELDS = ("pair", "output", "status", "seconds", "error")
 

@@ -3,7 +3,6 @@ pair."""
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -152,33 +151,6 @@ class StereoModel:
         back = cv2.resize(disparity, (width, height),
                           interpolation=cv2.INTER_LINEAR)  # pragma: no mutate
         return back * np.float32(width / resized[0])
-
-
-@dataclass(frozen=True)
-class ModelOptions:
-    """How a command runs its pairs: which graph, in which engine, and how each pair is
-    fitted to it (the --model, --iters, --precision, --runtime, --threads, --max-disp,
-    --lr-check and --max-memory options).  Plain data, so that it travels to worker
-    processes."""
-    model_path: str | None = None
-    iterations: int = DEFAULT_ITERATIONS
-    threads: int | None = None
-    precision: str = DEFAULT_PRECISION
-    runtime: str = "auto"
-    max_disp: float | None = None
-    lr_check: bool = False
-    max_memory_bytes: int | None = None
-
-    def load(self, pairs: int | None = None) -> StereoModel:
-        """The model, loaded once for a run of `pairs` pairs."""
-        return StereoModel(self.model_path, self.iterations, self.threads, self.precision,
-                           self.runtime, pairs)
-
-    def predict(self, model: StereoModel, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        return model.predict(left, right, self.max_disp, self.lr_check, self.max_memory_bytes)
-
-    def run_scale(self, model: StereoModel, height: int, width: int) -> float:
-        return model.run_scale(height, width, self.max_disp, self.max_memory_bytes)
 
 
 def to_nchw(image: np.ndarray) -> np.ndarray:

@@ -4,7 +4,8 @@
 
 Run it when the shipped model changes (tests/test_golden.py says so): it writes
 tests/golden/synthetic-iN.png (the disparity of iresnet-eighth-iN.onnx on
-examples/synthetic_{left,right}.png, onnxruntime, as a KITTI 16-bit PNG) and
+examples/synthetic_{left,right}.png, onnxruntime, as a KITTI 16-bit PNG),
+tests/golden/synthetic-METHOD.png for the other methods (stereo_cli.methods; i2) and
 tests/golden/graphs.json (the SHA-256 of each graph it used).  The accuracy floor of
 test_golden.py is fixed and is not rewritten here.
 """
@@ -15,12 +16,20 @@ import json
 from pathlib import Path
 
 from stereo_cli.io import read_image_rgb, write_kitti_png
+from stereo_cli.methods import METHODS, method_for
 from stereo_cli.session import StereoModel, bundled_model_path
 
 ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = ROOT / "tests" / "golden"
 LEFT, RIGHT = ROOT / "examples" / "synthetic_left.png", ROOT / "examples" / "synthetic_right.png"
 ITERATIONS = (1, 2, 3)
+OTHER_METHODS = tuple(method for method in METHODS if method != "iresnet")
+
+
+def golden_path(method: str = "iresnet", iterations: int = 2) -> Path:
+    """The golden output of `method` (the network's with `iterations` refinements)."""
+    name = f"i{iterations}" if method == "iresnet" else method
+    return GOLDEN / f"synthetic-{name}.png"
 
 
 def graph_digest(iterations: int) -> str:
@@ -32,10 +41,14 @@ def main() -> None:
     digests = {}
     for iterations in ITERATIONS:
         model = StereoModel(iterations=iterations, runtime="onnxruntime", threads=1)
-        write_kitti_png(GOLDEN / f"synthetic-i{iterations}.png", model.predict(left, right))
+        write_kitti_png(golden_path("iresnet", iterations), model.predict(left, right))
         digests[f"i{iterations}"] = graph_digest(iterations)
+    network = StereoModel(runtime="onnxruntime", threads=1)
+    for method in OTHER_METHODS:
+        write_kitti_png(golden_path(method), method_for(method, network).predict(left, right))
     (GOLDEN / "graphs.json").write_text(json.dumps(digests, indent=1) + "\n")
-    print(f"wrote {GOLDEN.relative_to(ROOT)}/: synthetic-i1..i3.png, graphs.json")
+    print(f"wrote {GOLDEN.relative_to(ROOT)}/: synthetic-i1..i3.png, "
+          f"{', '.join(f'synthetic-{m}.png' for m in OTHER_METHODS)}, graphs.json")
 
 
 if __name__ == "__main__":

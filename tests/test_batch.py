@@ -10,7 +10,7 @@ from stereo_cli.batch import BatchOutputs, read_pair, remove_leftovers, run_pair
 from stereo_cli.commands.common import Calibrations
 from stereo_cli.manifest import Record, read_records
 from stereo_cli.pairs import Pair
-from stereo_cli.session import ModelOptions
+from stereo_cli.methods import ModelOptions
 from stereo_cli.shards import shard_of
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 from tests.test_cli import run
@@ -224,8 +224,8 @@ def test_the_summary_line_and_the_progress_bar_on_stderr(scenes, tmp_path):
     assert first.exit_code == 0, first.output
     assert first.stderr == "pairs\n"  # click's bar, one label line where stderr is no terminal
     assert re.fullmatch(r"7 pairs: 7 written, 0 skipped \(output exists\), 0 failed, "
-                        r"\d+\.\d\d pairs/s  \[iresnet-eighth-i2\.onnx \(eighth, i2, fp32, "
-                        r"onnxruntime\)\]\n", first.stdout), first.stdout
+                        r"\d+\.\d\d pairs/s  \[sgbm-fused: OpenCV SGBM \+ iresnet-eighth-i2\.onnx "
+                        r"\(eighth, i2, fp32, onnxruntime\)\]\n", first.stdout), first.stdout
     again = run(["batch", scenes, "-o", out, *same, "-q"])
     assert again.exit_code == 0 and again.stderr == ""
     assert again.stdout == "7 pairs: 0 written, 7 skipped (output exists), 0 failed\n"

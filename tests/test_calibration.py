@@ -212,7 +212,7 @@ def test_depth_needs_a_calibration_and_focal_needs_a_baseline(tmp_path):
     assert result.exit_code == 1 and "--focal and --baseline go together" in result.output
     assert list(tmp_path.iterdir()) == []
     result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png", "--focal", "400",
-                  "--baseline", "0.1", "--depth", tmp_path / "z.npy"])
+                  "--baseline", "0.1", "--depth", tmp_path / "z.npy", "--method", "iresnet"])
     assert result.exit_code == 0
     depth = np.load(tmp_path / "z.npy")
     disparity = cv2.imread(str(tmp_path / "d.png"), cv2.IMREAD_UNCHANGED) / 256.0

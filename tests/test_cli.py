@@ -58,11 +58,12 @@ def test_formats_iterations_and_quiet(tmp_path):
 def test_max_disp_runs_downscaled_and_scales_back(tmp_path):
     left = cv2.imread(str(SAMPLE_LEFT)).astype(np.float32)
     right = cv2.imread(str(SAMPLE_RIGHT)).astype(np.float32)
-    full = predict(left, right)
-    half = predict(left, right, max_disp=320)  # twice the network's 160 px range
+    full = predict(left, right, method="iresnet")
+    half = predict(left, right, max_disp=320, method="iresnet")  # twice the network's range
     assert half.shape == full.shape == (480, 640)
     small = predict(cv2.resize(left, (320, 240), interpolation=cv2.INTER_AREA),
-                    cv2.resize(right, (320, 240), interpolation=cv2.INTER_AREA))
+                    cv2.resize(right, (320, 240), interpolation=cv2.INTER_AREA),
+                    method="iresnet")
     expected = cv2.resize(small, (640, 480), interpolation=cv2.INTER_LINEAR) * 2
     assert np.allclose(half, expected, atol=1e-3)
 
@@ -72,7 +73,7 @@ def test_lr_check_refills_what_the_right_view_does_not_confirm(tmp_path):
     from stereo_cli.io import read_image_rgb
 
     result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.npy", "--lr-check",
-                  "--no-color", "--quiet", "--runtime", "onnxruntime"])
+                  "--no-color", "--quiet", "--runtime", "onnxruntime", "--method", "iresnet"])
     assert result.exit_code == 0, result.output
     model = cached_model(None, 2, None, "fp32", "onnxruntime")  # the same engine
     left, right = read_image_rgb(SAMPLE_LEFT), read_image_rgb(SAMPLE_RIGHT)
@@ -328,7 +329,7 @@ def test_the_line_printed_names_the_pair_the_model_and_the_seconds_it_took(tmp_p
 
     started = time.perf_counter()
     result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png", "--iters", "1",
-                  "--runtime", "onnxruntime", "--no-color"])
+                  "--runtime", "onnxruntime", "--no-color", "--method", "iresnet"])
     took = time.perf_counter() - started
     assert result.exit_code == 0, result.output
     line = re.fullmatch(r"desk_left\.png 640x480  iresnet-eighth-i1\.onnx \(eighth, i1, fp32, "

@@ -19,8 +19,10 @@ from click.testing import CliRunner
 from stereo_cli import predict
 from stereo_cli.cli import main
 from stereo_cli.io import decode_kitti_png, read_disparity, read_image_rgb
+from stereo_cli.methods import DEFAULT_METHOD
 from tests.conftest import REPO
-from tests.make_golden import GOLDEN, ITERATIONS, LEFT, RIGHT, graph_digest
+from tests.make_golden import (GOLDEN, ITERATIONS, LEFT, RIGHT, OTHER_METHODS, golden_path,
+                               graph_digest)
 from tests.test_kitti import fake_testing_tree
 
 TRUTH = REPO / "examples" / "synthetic_disp.png"
@@ -37,14 +39,15 @@ def errors(disparity):
     return float(error.mean()), float((error > 3).mean() * 100)
 
 
-def golden(iterations=2):
-    return read_disparity(GOLDEN / f"synthetic-i{iterations}.png")
+def golden(iterations=2, method="iresnet"):
+    return read_disparity(golden_path(method, iterations))
 
 
-def assert_matches_golden(disparity, iterations=2):
-    difference = np.abs(disparity - golden(iterations))
+def assert_matches_golden(disparity, iterations=2, method="iresnet"):
+    difference = np.abs(disparity - golden(iterations, method))
     assert difference.max() <= GOLDEN_TOLERANCE_PX, (
-        f"i{iterations} moved by up to {difference.max():.3f} px (mean {difference.mean():.4f})")
+        f"{method} i{iterations} moved by up to {difference.max():.3f} px "
+        f"(mean {difference.mean():.4f})")
 
 
 def test_the_golden_outputs_belong_to_the_shipped_graphs():
@@ -64,36 +67,53 @@ def test_the_example_pair_is_colour_and_its_truth_dense():
 
 @pytest.mark.parametrize("runtime", ["onnxruntime", "openvino"])
 def test_python_api_above_the_floor_and_on_the_golden_output(runtime):
-    disparity = predict(LEFT, RIGHT, runtime=runtime, threads=1)
+    disparity = predict(LEFT, RIGHT, runtime=runtime, threads=1, method="iresnet")
     epe, bad3 = errors(disparity)
     assert epe <= FLOOR_EPE_PX and bad3 <= FLOOR_BAD3_PERCENT, (epe, bad3)
     assert_matches_golden(disparity)
-    arrays = predict(read_image_rgb(LEFT), read_image_rgb(RIGHT), runtime=runtime, threads=1)
+    arrays = predict(read_image_rgb(LEFT), read_image_rgb(RIGHT), runtime=runtime, threads=1,
+                     method="iresnet")
     assert_matches_golden(arrays)  # arrays are RGB, files are read as RGB
+
+
+@pytest.mark.parametrize("method", OTHER_METHODS)
+def test_every_method_above_the_floor_and_on_its_golden_output(method):
+    disparity = predict(LEFT, RIGHT, runtime="onnxruntime", threads=1, method=method)
+    epe, bad3 = errors(disparity)
+    assert epe <= FLOOR_EPE_PX and bad3 <= FLOOR_BAD3_PERCENT, (epe, bad3)
+    assert_matches_golden(disparity, method=method)
+
+
+def test_the_fused_method_at_least_as_accurate_as_sgbm_alone():
+    fused = errors(predict(LEFT, RIGHT, runtime="onnxruntime", threads=1, method="sgbm-fused"))
+    sgbm = errors(predict(LEFT, RIGHT, method="sgbm"))
+    assert fused[0] <= sgbm[0] and fused[1] <= sgbm[1], (fused, sgbm)
 
 
 def test_every_refinement_count_on_its_golden_output():
     for iterations in ITERATIONS:
-        assert_matches_golden(predict(LEFT, RIGHT, iterations=iterations,
+        assert_matches_golden(predict(LEFT, RIGHT, iterations=iterations, method="iresnet",
                                       runtime="onnxruntime", threads=1), iterations)
 
 
-def test_the_floor_and_the_golden_catch_broken_pipelines():
+@pytest.mark.parametrize("method", ["iresnet", *OTHER_METHODS])
+def test_the_floor_and_the_golden_catch_broken_pipelines(method):
     left, right = read_image_rgb(LEFT), read_image_rgb(RIGHT)
-    broken = {
-        "0..1": predict(left / 255, right / 255, runtime="onnxruntime", threads=1),
-        "swapped": predict(right, left, runtime="onnxruntime", threads=1),
-    }
-    for name, disparity in broken.items():
-        assert errors(disparity)[0] > 3 * FLOOR_EPE_PX, name
-    bgr = predict(left[..., ::-1], right[..., ::-1], runtime="onnxruntime", threads=1)
+
+    def run_method(a, b):
+        return predict(a, b, runtime="onnxruntime", threads=1, method=method)
+    assert errors(run_method(right, left))[0] > 3 * FLOOR_EPE_PX  # the views swapped
+    if method == "iresnet":
+        assert errors(run_method(left / 255, right / 255))[0] > 3 * FLOOR_EPE_PX
+    if method != "sgbm":  # SGBM matches image gradients, whose scale and order it ignores
+        for wrong in (run_method(left / 255, right / 255),
+                      run_method(left[..., ::-1], right[..., ::-1])):
+            with pytest.raises(AssertionError):
+                assert_matches_golden(wrong, method=method)
+    shifted = run_method(np.pad(left, ((1, 0), (0, 0), (0, 0)), mode="edge")[:-1],  # a row off
+                         np.pad(right, ((1, 0), (0, 0), (0, 0)), mode="edge")[:-1])
     with pytest.raises(AssertionError):
-        assert_matches_golden(bgr)
-    shifted = predict(np.pad(left, ((1, 0), (0, 0), (0, 0)), mode="edge")[:-1],
-                      np.pad(right, ((1, 0), (0, 0), (0, 0)), mode="edge")[:-1],
-                      runtime="onnxruntime", threads=1)
-    with pytest.raises(AssertionError):
-        assert_matches_golden(shifted)
+        assert_matches_golden(shifted, method=method)
 
 
 def run(args):
@@ -104,10 +124,15 @@ def test_the_pair_command_writes_the_golden_output(tmp_path):
     result = run([LEFT, RIGHT, "-o", tmp_path / "d.pfm", "--runtime", "onnxruntime",
                   "--threads", "1", "--no-color"])
     assert result.exit_code == 0, result.output
-    assert_matches_golden(read_disparity(tmp_path / "d.pfm"))
-    result = run([LEFT, RIGHT, "-o", tmp_path / "d.png", "--runtime", "openvino", "--iters", "3"])
+    assert_matches_golden(read_disparity(tmp_path / "d.pfm"), method=DEFAULT_METHOD)
+    result = run([LEFT, RIGHT, "-o", tmp_path / "d.png", "--runtime", "openvino", "--iters", "3",
+                  "--method", "iresnet"])
     assert result.exit_code == 0
     assert_matches_golden(read_disparity(tmp_path / "d.png"), 3)
+    for method in OTHER_METHODS:
+        result = run([LEFT, RIGHT, "-o", tmp_path / f"{method}.png", "--method", method])
+        assert result.exit_code == 0, result.output
+        assert_matches_golden(read_disparity(tmp_path / f"{method}.png"), method=method)
 
 
 def test_batch_writes_the_golden_output(tmp_path):
@@ -116,7 +141,8 @@ def test_batch_writes_the_golden_output(tmp_path):
         (tmp_path / "in" / "scene" / f"pair_{side}.png").write_bytes(source.read_bytes())
     result = run(["batch", tmp_path / "in", "-o", tmp_path / "out", "-q", "--format", "npy"])
     assert result.exit_code == 0, result.output
-    assert_matches_golden(np.load(tmp_path / "out" / "scene" / "pair.npy"))
+    assert_matches_golden(np.load(tmp_path / "out" / "scene" / "pair.npy"),
+                          method=DEFAULT_METHOD)
 
 
 def test_a_kitti_submission_holds_the_golden_output_for_its_frame(tmp_path):
@@ -131,4 +157,4 @@ def test_a_kitti_submission_holds_the_golden_output_for_its_frame(tmp_path):
     disparity = decode_kitti_png(codes)
     epe, _ = errors(disparity)
     assert epe <= FLOOR_EPE_PX  # image_2 is the left view
-    assert_matches_golden(disparity)
+    assert_matches_golden(disparity, method=DEFAULT_METHOD)

@@ -287,7 +287,8 @@ def test_a_submission_run_shows_its_progress_on_stderr_only(tmp_path):
     assert shown.exit_code == 0 and shown.stderr == "frames\n"
     size_mb = (tmp_path / "a.zip").stat().st_size / 1e6
     assert shown.stdout.startswith(f"{tmp_path / 'a.zip'}: 195 disparity maps, "
-                                   f"{size_mb:.1f} MB, checked  [iresnet-eighth-i2.onnx ")
+                                   f"{size_mb:.1f} MB, checked  [sgbm-fused: OpenCV SGBM + "
+                                   "iresnet-eighth-i2.onnx ")
     quiet = CliRunner().invoke(main, [*args, "-o", str(tmp_path / "b.zip"), "-q"])
     assert quiet.exit_code == 0 and quiet.output == ""
 
@@ -295,7 +296,7 @@ def test_a_submission_run_shows_its_progress_on_stderr_only(tmp_path):
 def test_a_prediction_of_the_wrong_size_stops_the_submission(tmp_path, monkeypatch):
     """The size check is the last guard against a padding or cropping bug: a map that is not
     its test image's size is refused and no zip is written."""
-    from stereo_cli.session import ModelOptions
+    from stereo_cli.methods import ModelOptions
 
     testing = fake_testing_tree(tmp_path / "testing", "2012")
     monkeypatch.setattr(ModelOptions, "predict", lambda self, model, left, right:

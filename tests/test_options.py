@@ -11,7 +11,7 @@ from click.testing import CliRunner
 from stereo_cli.calibration import CalibrationError
 from stereo_cli.commands.common import Calibrations, calibration_options, model_options
 from stereo_cli.commands.predict_command import predict_command
-from stereo_cli.session import ModelOptions
+from stereo_cli.methods import ModelOptions
 
 
 @click.command()
@@ -39,13 +39,13 @@ def test_no_options_give_the_defaults():
 
 
 def test_every_option_reaches_its_field(tmp_path):
-    parsed = parse("--iters", "3", "--model", tmp_path / "g.onnx", "--precision", "int8",
+    parsed = parse("--method", "iresnet", "--iters", "3", "--model", tmp_path / "g.onnx", "--precision", "int8",
                    "--runtime", "openvino", "--threads", "2", "--max-disp", "200",
                    "--lr-check", "--max-memory", "1.5",
                    "--calib", tmp_path / "calib.txt", "--focal", "700.5", "--baseline", "0.12",
                    "--doffs", "3.5", "--cx", "320", "--cy", "240.5", "--max-depth", "5")
     assert parsed["model"] == {
-        "model_path": str(tmp_path / "g.onnx"), "iterations": 3, "threads": 2,
+        "method": "iresnet", "model_path": str(tmp_path / "g.onnx"), "iterations": 3, "threads": 2,
         "precision": "int8", "runtime": "openvino", "max_disp": 200.0, "lr_check": True,
         "max_memory_bytes": 3 * 2 ** 29}
     assert parsed["calibration"] == {"calib_path": str(tmp_path / "calib.txt"),
@@ -60,6 +60,8 @@ def test_every_option_reaches_its_field(tmp_path):
     (["--max-memory", "0.25"], True), (["--max-memory", "0.24"], False),
     (["--max-depth", "0.001"], True), (["--max-depth", "0"], False),
     (["--iters", "1"], True), (["--iters", "4"], False),
+    (["--method", "sgbm"], True), (["--method", "sgbm-fused"], True),
+    (["--method", "iresnet"], True), (["--method", "bm"], False),
     (["--runtime", "onnxruntime"], True), (["--runtime", "tensorrt"], False),
     (["--precision", "fp32"], True), (["--precision", "fp16"], False),
     (["--focal", "abc"], False), (["--baseline", "abc"], False), (["--doffs", "abc"], False),

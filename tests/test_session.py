@@ -9,7 +9,8 @@ import pytest
 
 from stereo_cli.io import read_image_rgb
 from stereo_cli.errors import ModelError
-from stereo_cli.session import (InputError, ModelOptions, StereoModel, bundled_model_path,
+from stereo_cli.methods import ModelOptions
+from stereo_cli.session import (InputError, StereoModel, bundled_model_path,
                                 bundled_models_dir, to_nchw)
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
@@ -140,17 +141,19 @@ def test_predict_runs_at_the_scale_max_disp_asks_for(shipped_i1):
 
 def test_model_options_hand_every_setting_to_the_model(shipped_i1):
     left, right = sample_pair(160)
-    options = ModelOptions(max_disp=320.0, lr_check=True, max_memory_bytes=2 ** 40)
+    options = ModelOptions(max_disp=320.0, lr_check=True, max_memory_bytes=2 ** 40,
+                           method="iresnet")
     np.testing.assert_array_equal(options.predict(shipped_i1, left, right),
                                   shipped_i1.predict(left, right, 320.0, True, 2 ** 40))
     assert not np.array_equal(options.predict(shipped_i1, left, right),
                               shipped_i1.predict(left, right, 320.0, False, 2 ** 40))
-    loaded = ModelOptions(iterations=3, runtime="onnxruntime", threads=1).load(pairs=1)
+    loaded = ModelOptions(iterations=3, runtime="onnxruntime", threads=1,
+                          method="iresnet").load(pairs=1)
     assert loaded.describe() == "iresnet-eighth-i3.onnx (eighth, i3, fp32, onnxruntime)"
     with pytest.raises(ModelError, match=r"^no shipped model for 2 iterations \(int8\)"):
         ModelOptions(precision="int8").load()
     given = ModelOptions(model_path=str(bundled_model_path(1)), iterations=3,
-                         runtime="onnxruntime").load()
+                         runtime="onnxruntime", method="iresnet").load()
     assert given.path == bundled_model_path(1)
 
 

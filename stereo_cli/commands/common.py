@@ -17,8 +17,8 @@ from stereo_cli.evaluate import EvaluationError
 from stereo_cli.io import ImageError, write_bytes, write_depth
 from stereo_cli.kitti import SubmissionError
 from stereo_cli.runtimes import RUNTIMES
-from stereo_cli.session import (DEFAULT_PRECISION, PRECISIONS, InputError, ModelError,
-                                ModelOptions)
+from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions
+from stereo_cli.session import DEFAULT_PRECISION, PRECISIONS, InputError, ModelError
 
 # Exceptions a user can cause; each becomes one line and exit code 1, never a traceback.
 # Our own types and OSError only: any other exception is a bug and shows its traceback.
@@ -26,14 +26,19 @@ USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, CalibrationE
                EvaluationError, OSError)
 
 
-MODEL_OPTION_NAMES = ("iterations", "model_path", "precision", "runtime", "threads",
+MODEL_OPTION_NAMES = ("method", "iterations", "model_path", "precision", "runtime", "threads",
                       "max_disp", "lr_check", "max_memory_gb")
 
 
 def model_options(command):
-    """--iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check and
+    """--method, --iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check and
     --max-memory, given to the command as one `model_options` (session.ModelOptions)."""
     options = [
+        click.option("--method", type=click.Choice(METHODS), default=DEFAULT_METHOD,
+                     show_default=True,
+                     help="sgbm-fused: OpenCV's SGBM where its left-right check keeps a "
+                          "match, the network in its holes; iresnet: the network alone; "
+                          "sgbm: OpenCV's SGBM alone (holes filled from the background)."),
         click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]), default="2",
                      show_default=True, help="DRS-net refinements (iResNet-i1/i2/i3)."),
         click.option("--model", "model_path",
@@ -80,7 +85,7 @@ def with_options_as_one(command, options, names, argument, make=dict):
 def model_options_from(given: dict) -> ModelOptions:
     """The model options' values, as click parses them, as one session.ModelOptions."""
     return ModelOptions(
-        model_path=given["model_path"], iterations=int(given["iterations"]),
+        method=given["method"], model_path=given["model_path"], iterations=int(given["iterations"]),
         threads=given["threads"], precision=given["precision"], runtime=given["runtime"],
         max_disp=given["max_disp"], lr_check=given["lr_check"],
         max_memory_bytes=gigabytes(given["max_memory_gb"]))

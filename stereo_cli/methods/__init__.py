@@ -1,0 +1,133 @@
+"""The ways a pair becomes a disparity map (`--method`), behind one interface.
+
+    iresnet      the paper's network alone (stereo_cli.session)
+    sgbm         OpenCV's SGBM alone, holes filled as the KITTI devkit fills them
+    sgbm-fused   SGBM where its left-right check keeps a match, the network in its holes
+                 (stereo_cli.methods.fusion), SGBM's range taken from the network's estimate
+
+Each method object has `predict(left, right, max_disp, lr_check, max_memory_bytes)`,
+`run_scale(height, width, ...)` and `describe()`, as session.StereoModel has.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from stereo_cli.consistency import left_right_checked
+from stereo_cli.errors import InputError, ModelError
+from stereo_cli.methods.classical import (DISPARITY_STEP_PX, classical_matches, coarse_range,
+                                          disparity_range)
+from stereo_cli.methods.fusion import fused_disparity
+from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel
+
+METHODS = ("iresnet", "sgbm", "sgbm-fused")
+# Chosen by the rule in docs/methods.md over bench/accuracy.py's real pairs.
+DEFAULT_METHOD = "sgbm-fused"
+NETWORK_METHODS = ("iresnet", "sgbm-fused")
+
+
+def fitting_range(num_disparities: int, width: int) -> int:
+    """num_disparities, lowered to the largest multiple of 16 below the image's width."""
+    widest = (width - 1) // DISPARITY_STEP_PX * DISPARITY_STEP_PX
+    if widest < DISPARITY_STEP_PX:
+        raise InputError(f"image is {width} px wide: SGBM needs more than "
+                         f"{DISPARITY_STEP_PX}")
+    return min(num_disparities, widest)
+
+
+class ClassicalMethod:
+    """`--method sgbm`: SGBM over the scene's range (estimated by SGBM on the pair shrunk
+    4x, within max_disp), its holes filled from the background."""
+
+    runtime = "opencv"
+
+    def describe(self) -> str:
+        return "OpenCV SGBM (3-way)"
+
+    def run_scale(self, height: int, width: int, max_disp: float | None = None,
+                  max_memory_bytes: int | None = None) -> float:
+        return 1.0
+
+    def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
+        """(H, W) float32 px.  lr_check changes nothing: SGBM checks both views itself."""
+        num_disparities = fitting_range(coarse_range(left, right, max_disp), left.shape[1])
+        return classical_matches(left, right, num_disparities).filled()
+
+
+class FusedMethod:
+    """`--method sgbm-fused`: the network first, SGBM over the range its estimate gives,
+    then stereo_cli.methods.fusion."""
+
+    def __init__(self, network: StereoModel):
+        self.network = network
+
+    @property
+    def runtime(self) -> str:
+        return self.network.runtime
+
+    def describe(self) -> str:
+        return f"sgbm-fused: OpenCV SGBM + {self.network.describe()}"
+
+    def run_scale(self, height: int, width: int, max_disp: float | None = None,
+                  max_memory_bytes: int | None = None) -> float:
+        return self.network.run_scale(height, width, max_disp, max_memory_bytes)
+
+    def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
+        """(H, W) float32 px; with lr_check the whole method also runs on the mirrored
+        views and what the two disagree on is refilled (stereo_cli.consistency)."""
+        def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            network_px = self.network.predict(a, b, max_disp, False, max_memory_bytes)
+            num_disparities = fitting_range(disparity_range(network_px, max_disp), a.shape[1])
+            return fused_disparity(classical_matches(a, b, num_disparities), network_px)
+        self.network.check_pair(left, right)
+        return left_right_checked(match, left, right) if lr_check else match(left, right)
+
+
+def method_for(method: str, network: StereoModel | None):
+    """The object that runs `method`; `network` is the loaded graph the method needs (None
+    for sgbm)."""
+    if method == "iresnet":
+        return network
+    if method == "sgbm":
+        return ClassicalMethod()
+    if method == "sgbm-fused":
+        return FusedMethod(network)
+    raise InputError(f"unknown method {method!r}: one of {', '.join(METHODS)}")
+
+
+@dataclass(frozen=True)
+class ModelOptions:
+    """How a command runs its pairs: which method, which graph, in which engine, and how
+    each pair is fitted to it (the --method, --model, --iters, --precision, --runtime,
+    --threads, --max-disp, --lr-check and --max-memory options).  Plain data, so that it
+    travels to worker processes."""
+    model_path: str | None = None
+    iterations: int = DEFAULT_ITERATIONS
+    threads: int | None = None
+    precision: str = DEFAULT_PRECISION
+    runtime: str = "auto"
+    max_disp: float | None = None
+    lr_check: bool = False
+    max_memory_bytes: int | None = None
+    method: str = DEFAULT_METHOD
+
+    def load(self, pairs: int | None = None):
+        """The method, its graph loaded once for a run of `pairs` pairs."""
+        if self.method not in METHODS:
+            raise InputError(f"unknown method {self.method!r}: one of {', '.join(METHODS)}")
+        if self.method not in NETWORK_METHODS:
+            if self.model_path:
+                raise ModelError(f"--method {self.method} runs no graph: leave out --model")
+            return method_for(self.method, None)
+        return method_for(self.method, StereoModel(self.model_path, self.iterations,
+                                                   self.threads, self.precision,
+                                                   self.runtime, pairs))
+
+    def predict(self, model, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        return model.predict(left, right, self.max_disp, self.lr_check, self.max_memory_bytes)
+
+    def run_scale(self, model, height: int, width: int) -> float:
+        return model.run_scale(height, width, self.max_disp, self.max_memory_bytes)

@@ -1,0 +1,163 @@
+"""Classical matches: OpenCV's semi-global block matching (SGBM, 3-way), left-right checked.
+
+One function, `classical_matches`, serves both the command (`--method sgbm`, `sgbm-fused`,
+`sgbm-refined`) and training (the refiner's input), so that both see the very same estimate.
+Maps are (H, W) float32 px; `kept` is where SGBM's own checks (left-right within 1 px,
+uniqueness, speckle filter) keep a match.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from stereo_cli.errors import InputError
+from stereo_cli.metrics import interpolate_background
+
+DISPARITY_STEP_PX = 16  # SGBM's numDisparities is a multiple of 16
+# The range rule: the estimate's 99.5th percentile x 1.1 + 4 px, up to a multiple of 16.
+RANGE_PERCENTILE = 99.5
+RANGE_MARGIN = 1.1
+RANGE_PAD_PX = 4.0
+# Without a network, the range is first estimated by SGBM on the pair shrunk this much.
+COARSE_SCALE = 0.25
+LR_TOLERANCE_PX = 1  # SGBM's disp12MaxDiff: the left-right check
+BLOCK_SIZE_PX = 5
+SMALL_IMAGE_BLOCK_SIZE_PX = 3  # below SMALL_IMAGE_PX on the short side
+SMALL_IMAGE_PX = 240
+# The speckle filter's window, px, for a 640x480 image; it scales with the image's area.
+SPECKLE_WINDOW_AT_VGA = 100
+
+
+@dataclass(frozen=True)
+class SgbmParameters:
+    """What StereoSGBM_create is given (P1, P2 from the block and the channels)."""
+    num_disparities: int
+    block_size: int
+    channels: int
+    speckle_window: int
+
+    @property
+    def p1(self) -> int:
+        return 8 * self.channels * self.block_size ** 2
+
+    @property
+    def p2(self) -> int:
+        return 32 * self.channels * self.block_size ** 2
+
+
+@dataclass(frozen=True)
+class ClassicalMatches:
+    """SGBM's estimate of a pair: `disparity_px` (H, W) float32 with NaN where no match was
+    kept, `kept` (H, W) bool, and the range it searched."""
+    disparity_px: np.ndarray
+    kept: np.ndarray
+    num_disparities: int
+
+    def filled(self) -> np.ndarray:
+        """(H, W) float32: the holes filled as the KITTI devkit fills them (0 where a whole
+        column had no match)."""
+        return background_filled(self.disparity_px)
+
+
+def background_filled(disparity_px: np.ndarray) -> np.ndarray:
+    """(H, W) float32 with NaN holes filled by the devkit's background interpolation; 0 where
+    nothing can fill them."""
+    return np.nan_to_num(interpolate_background(disparity_px), nan=0.0).astype(np.float32)
+
+
+def disparity_range(estimate_px: np.ndarray, max_disp: float | None = None) -> int:
+    """SGBM's numDisparities for a scene whose disparities `estimate_px` estimates: its
+    99.5th percentile x 1.1 + 4 px, up to a multiple of 16, at least 16, and at most
+    max_disp (itself up to a multiple of 16).  SGBM errs more with a range wider than the
+    scene's."""
+    finite = estimate_px[np.isfinite(estimate_px)]
+    top = float(np.percentile(finite, RANGE_PERCENTILE)) if finite.size else 0.0
+    wanted = up_to_step(max(top, 0.0) * RANGE_MARGIN + RANGE_PAD_PX)
+    return min(wanted, up_to_step(max_disp)) if max_disp else wanted
+
+
+def up_to_step(disparity_px: float) -> int:
+    """The multiple of 16 at or above disparity_px, at least 16."""
+    return max(DISPARITY_STEP_PX,
+               int(np.ceil(disparity_px / DISPARITY_STEP_PX)) * DISPARITY_STEP_PX)
+
+
+def sgbm_parameters(height: int, width: int, channels: int, num_disparities: int
+                    ) -> SgbmParameters:
+    """SGBM's parameters for an image of that size and channel count: a 5 px block (3 px on
+    images under 240 px), P1 = 8 C b^2, P2 = 32 C b^2, the speckle window scaled with the
+    image's area.  Raises InputError for a range or an image SGBM cannot take."""
+    if num_disparities % DISPARITY_STEP_PX or num_disparities <= 0:
+        raise InputError(f"SGBM searches a positive multiple of 16 disparities, not "
+                         f"{num_disparities}")
+    block = SMALL_IMAGE_BLOCK_SIZE_PX if min(height, width) < SMALL_IMAGE_PX else BLOCK_SIZE_PX
+    if min(height, width) < 2 * block + 1:
+        raise InputError(f"image is {width}x{height}: too small for SGBM's {block}x{block} "
+                         "block")
+    if num_disparities >= width:
+        raise InputError(f"a disparity range of {num_disparities} px does not fit an image "
+                         f"{width} px wide: give a smaller --max-disp")
+    speckle = max(1, int(round(SPECKLE_WINDOW_AT_VGA * height * width / (640 * 480))))
+    return SgbmParameters(num_disparities, block, channels, speckle)
+
+
+def matcher_for(parameters: SgbmParameters):
+    """OpenCV's StereoSGBM, 3-way, left-right checked within 1 px."""
+    return cv2.StereoSGBM_create(
+        minDisparity=0, numDisparities=parameters.num_disparities,
+        blockSize=parameters.block_size, P1=parameters.p1, P2=parameters.p2,
+        disp12MaxDiff=LR_TOLERANCE_PX, uniquenessRatio=10,
+        speckleWindowSize=parameters.speckle_window, speckleRange=2,
+        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+
+
+def to_sgbm_image(image: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float RGB 0..255 (or uint8, or (H, W) grey) -> what SGBM reads: uint8,
+    one channel where the three are equal (a grey camera), else three (BGR order, as
+    OpenCV's costs do not depend on it)."""
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        image = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+    if image.ndim == 3 and image.shape[2] == 3 and \
+            np.array_equal(image[..., 0], image[..., 1]) and \
+            np.array_equal(image[..., 0], image[..., 2]):
+        return np.ascontiguousarray(image[..., 0])
+    return np.ascontiguousarray(image)
+
+
+def classical_matches(left: np.ndarray, right: np.ndarray, num_disparities: int
+                      ) -> ClassicalMatches:
+    """SGBM on a rectified pair (see to_sgbm_image for the inputs) over disparities
+    0..num_disparities - 1."""
+    left_u8, right_u8 = to_sgbm_image(left), to_sgbm_image(right)
+    if left_u8.shape != right_u8.shape:
+        raise InputError(f"left is {left_u8.shape[1]}x{left_u8.shape[0]} but right is "
+                         f"{right_u8.shape[1]}x{right_u8.shape[0]}: a rectified pair has "
+                         "one size")
+    height, width = left_u8.shape[:2]
+    channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
+    parameters = sgbm_parameters(height, width, channels, num_disparities)
+    fixed_point = matcher_for(parameters).compute(left_u8, right_u8)  # int16, px x 16
+    kept = fixed_point >= 0
+    disparity = np.where(kept, fixed_point.astype(np.float32) / 16.0, np.float32(np.nan))
+    return ClassicalMatches(disparity.astype(np.float32), kept, num_disparities)
+
+
+def coarse_range(left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                 widest_px: float = 160.0) -> int:
+    """The range rule of `disparity_range` applied to SGBM's own estimate on the pair shrunk
+    by COARSE_SCALE (searched up to max_disp, else widest_px): a scene range without a
+    network, at a sixteenth of the pixels."""
+    height, width = np.asarray(left).shape[:2]
+    size = (max(1, int(round(width * COARSE_SCALE))), max(1, int(round(height * COARSE_SCALE))))
+    small_left = cv2.resize(np.asarray(left, np.float32), size, interpolation=cv2.INTER_AREA)
+    small_right = cv2.resize(np.asarray(right, np.float32), size, interpolation=cv2.INTER_AREA)
+    widest_small = up_to_step((max_disp or widest_px) * COARSE_SCALE)
+    widest_small = min(widest_small, (size[0] - 1) // DISPARITY_STEP_PX * DISPARITY_STEP_PX)
+    if widest_small < DISPARITY_STEP_PX:  # too small to shrink: search what fits
+        return min(up_to_step(max_disp or widest_px),
+                   max(DISPARITY_STEP_PX, (width - 1) // DISPARITY_STEP_PX * DISPARITY_STEP_PX))
+    coarse = classical_matches(small_left, small_right, widest_small)
+    return disparity_range(coarse.disparity_px / COARSE_SCALE, max_disp)

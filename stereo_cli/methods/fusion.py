@@ -1,0 +1,23 @@
+"""Fusion of classical matches and the network's estimate (`--method sgbm-fused`).
+
+SGBM is pixel-precise where its left-right check keeps a match; the network is complete and
+smooth but fattens foreground edges into the occlusions, which is where SGBM's holes are.  So:
+SGBM where kept; in its holes, the network's estimate, but never nearer than what the
+devkit's background fill of SGBM's map gives there (occluded pixels lie behind their
+neighbours).  Maps are (H, W) float32 px.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from stereo_cli.methods.classical import ClassicalMatches
+from stereo_cli.metrics import interpolate_background
+
+
+def fused_disparity(classical: ClassicalMatches, network_px: np.ndarray) -> np.ndarray:
+    """(H, W) float32: classical.disparity_px where kept; elsewhere the smaller of the
+    network's disparity and the background fill of the kept matches (the network's alone
+    where nothing fills the hole)."""
+    background = interpolate_background(classical.disparity_px)  # NaN where unfillable
+    hole = np.fmin(np.asarray(network_px, np.float64), background)  # fmin: NaN -> network
+    return np.where(classical.kept, classical.disparity_px, hole).astype(np.float32)

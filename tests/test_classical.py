@@ -1,0 +1,94 @@
+"""stereo_cli.methods.classical: SGBM's parameters, its range rule, and its matches on a pair
+whose disparity is known."""
+import numpy as np
+import pytest
+
+from stereo_cli.errors import InputError
+from stereo_cli.methods.classical import (ClassicalMatches, background_filled,
+                                          classical_matches, coarse_range, disparity_range,
+                                          sgbm_parameters, to_sgbm_image, up_to_step)
+
+
+def shifted_pair(disparity_px: int, height=120, width=200, seed=0):
+    """A random-texture pair whose left view is the right one moved `disparity_px` to the
+    right: true disparity `disparity_px` wherever the left pixel has a partner."""
+    rng = np.random.default_rng(seed)
+    right = rng.uniform(0, 255, (height, width + disparity_px)).astype(np.float32)
+    right = np.repeat(right[:, :, None], 3, axis=2)
+    left = right[:, :width]
+    return np.ascontiguousarray(left), np.ascontiguousarray(right[:, disparity_px:])
+
+
+def test_up_to_step_by_hand():
+    assert [up_to_step(d) for d in (0, 1, 16, 16.01, 47.9, 80)] == [16, 16, 16, 32, 48, 80]
+
+
+def test_the_range_rule_by_hand():
+    # 99.5th percentile of 0..199 is 198.005: x 1.1 + 4 = 221.8 -> 224
+    estimate = np.arange(200, dtype=np.float32).reshape(10, 20)
+    assert disparity_range(estimate) == 224
+    assert disparity_range(estimate, max_disp=100) == 112  # within --max-disp, up to 16
+    assert disparity_range(np.full((4, 4), 10.0)) == 16  # 15 px
+    assert disparity_range(np.full((4, 4), 11.0)) == 32  # 16.1 px
+    with_holes = np.full((4, 4), np.nan, np.float32)
+    with_holes[0, 0] = 40.0
+    assert disparity_range(with_holes) == 48  # 48 px exactly
+    assert disparity_range(np.full((4, 4), np.nan)) == 16
+
+
+def test_parameters_follow_the_image_and_its_channels():
+    vga = sgbm_parameters(480, 640, 3, 96)
+    assert (vga.block_size, vga.p1, vga.p2, vga.speckle_window) == (5, 600, 2400, 100)
+    grey = sgbm_parameters(480, 640, 1, 96)
+    assert (grey.p1, grey.p2) == (200, 800)
+    small = sgbm_parameters(200, 320, 1, 64)
+    assert (small.block_size, small.p1, small.speckle_window) == (3, 72, 21)  # 20.8
+    assert sgbm_parameters(960, 1280, 1, 64).speckle_window == 400
+
+
+@pytest.mark.parametrize("size, num, message", [
+    ((480, 640), 40, "multiple of 16 disparities, not 40"),
+    ((480, 640), 0, "multiple of 16 disparities, not 0"),
+    ((480, 96), 96, "a disparity range of 96 px does not fit an image 96 px wide"),
+    ((6, 200), 16, "too small for SGBM's 3x3 block"),
+])
+def test_what_sgbm_cannot_take_is_one_clear_error(size, num, message):
+    with pytest.raises(InputError, match=message):
+        sgbm_parameters(*size, 1, num)
+
+
+def test_a_grey_camera_is_matched_on_one_channel():
+    grey = np.full((4, 5, 3), 7.6, np.float32)
+    assert to_sgbm_image(grey).shape == (4, 5) and to_sgbm_image(grey)[0, 0] == 8
+    colour = grey.copy()
+    colour[0, 0, 2] = 300.0
+    converted = to_sgbm_image(colour)
+    assert converted.shape == (4, 5, 3) and converted.dtype == np.uint8
+    assert converted[0, 0, 2] == 255  # clipped
+
+
+def test_kept_matches_agree_with_the_truth_on_a_textured_pair():
+    left, right = shifted_pair(12)
+    matches = classical_matches(left, right, 32)
+    assert matches.num_disparities == 32
+    assert matches.kept.dtype == bool and matches.kept.shape == (120, 200)
+    assert np.array_equal(matches.kept, np.isfinite(matches.disparity_px))
+    inner = matches.kept[:, 40:-10]  # left of column 32 SGBM cannot search the whole range
+    assert inner.mean() > 0.95
+    kept = matches.disparity_px[:, 40:-10][inner]
+    assert np.mean(np.abs(kept - 12) <= 0.5) > 0.98
+
+
+def test_the_holes_are_filled_from_the_background():
+    disparity = np.array([[np.nan, 5, np.nan, 9, np.nan]], np.float32)
+    matches = ClassicalMatches(disparity, np.isfinite(disparity), 16)
+    np.testing.assert_array_equal(matches.filled(), [[5, 5, 5, 9, 9]])
+    assert background_filled(np.full((2, 2), np.nan)).tolist() == [[0, 0], [0, 0]]
+
+
+def test_the_coarse_range_covers_the_scene_without_a_network():
+    left, right = shifted_pair(40, height=240, width=320)
+    # 40 x 1.1 + 4 = 48; the shrunk pair's outliers may lift its 99.5th percentile a step
+    assert coarse_range(left, right) in (48, 64)
+    assert coarse_range(left, right, max_disp=30) == 32
+    assert coarse_range(*shifted_pair(100, height=240, width=320)) in (128, 144)

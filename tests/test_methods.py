@@ -1,0 +1,112 @@
+"""stereo_cli.methods: each --method behind one interface, and what each refuses."""
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from stereo_cli.cli import main
+from stereo_cli.errors import InputError, ModelError
+from stereo_cli.io import read_disparity, read_image_rgb
+from stereo_cli.methods import (METHODS, ClassicalMethod, FusedMethod, ModelOptions,
+                                fitting_range, method_for)
+from stereo_cli.methods.classical import classical_matches, disparity_range
+from stereo_cli.methods.fusion import fused_disparity
+from stereo_cli.session import StereoModel, bundled_model_path
+from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
+
+
+@pytest.fixture(scope="module")
+def network():
+    return StereoModel(bundled_model_path(1), runtime="onnxruntime", threads=1)
+
+
+@pytest.fixture(scope="module")
+def desk():
+    return read_image_rgb(SAMPLE_LEFT), read_image_rgb(SAMPLE_RIGHT)
+
+
+def test_fitting_range_by_hand():
+    assert fitting_range(96, 640) == 96
+    assert fitting_range(96, 90) == 80  # the largest multiple of 16 below 90
+    assert fitting_range(32, 33) == 32
+    with pytest.raises(InputError, match="image is 16 px wide"):
+        fitting_range(16, 16)
+
+
+def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk):
+    left, right = desk
+    fused = FusedMethod(network).predict(left, right)
+    network_px = network.predict(left, right)
+    classical = classical_matches(left, right, disparity_range(network_px))
+    np.testing.assert_array_equal(fused, fused_disparity(classical, network_px))
+    assert fused.shape == (480, 640) and fused.dtype == np.float32
+    kept = classical.kept
+    assert 0.5 < kept.mean() < 1  # SGBM keeps most of the desk, not all
+    np.testing.assert_array_equal(fused[kept], classical.disparity_px[kept])
+
+
+def test_lr_check_runs_the_whole_method_on_both_views(network, desk):
+    left, right = desk
+    plain = FusedMethod(network).predict(left, right)
+    checked = FusedMethod(network).predict(left, right, lr_check=True)
+    changed = np.mean(np.abs(checked - plain) > 1e-3)
+    assert 0 < changed < 0.5
+
+
+def test_sgbm_alone_searches_the_range_its_coarse_pass_finds(desk):
+    left, right = desk
+    disparity = ClassicalMethod().predict(left, right)
+    assert disparity.shape == (480, 640) and np.isfinite(disparity).all()
+    narrow = ClassicalMethod().predict(left, right, max_disp=16)
+    assert narrow.max() < 16 <= disparity.max()
+
+
+def test_each_method_has_its_object_and_its_description(network):
+    assert method_for("iresnet", network) is network
+    assert method_for("sgbm", None).describe() == "OpenCV SGBM (3-way)"
+    assert method_for("sgbm-fused", network).describe() == \
+        "sgbm-fused: OpenCV SGBM + iresnet-eighth-i1.onnx (eighth, i1, fp32, onnxruntime)"
+    assert set(METHODS) == {"iresnet", "sgbm", "sgbm-fused"}
+    with pytest.raises(InputError, match="unknown method 'bm'"):
+        method_for("bm", network)
+
+
+def test_sgbm_takes_no_graph():
+    with pytest.raises(ModelError, match="--method sgbm runs no graph: leave out --model"):
+        ModelOptions(method="sgbm", model_path="models/iresnet-eighth-i2.onnx").load()
+    assert isinstance(ModelOptions(method="sgbm").load(), ClassicalMethod)
+
+
+def run(args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def test_bad_input_for_a_method_is_one_line_and_writes_nothing(tmp_path):
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.png", "--method", "sgbm",
+                  "--model", bundled_model_path(2)])
+    assert result.exit_code == 1
+    assert result.output == "Error: --method sgbm runs no graph: leave out --model\n"
+    narrow = [cv2.imread(str(path))[:, :16] for path in (SAMPLE_LEFT, SAMPLE_RIGHT)]
+    for side, image in zip(("l", "r"), narrow):
+        cv2.imwrite(str(tmp_path / f"{side}.png"), image)
+    for method in ("sgbm", "sgbm-fused"):
+        result = run([tmp_path / "l.png", tmp_path / "r.png", "-o", tmp_path / "d.png",
+                      "--method", method])
+        assert result.exit_code == 1
+        assert result.output == "Error: image is 16 px wide: SGBM needs more than 16\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["l.png", "r.png"]
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_writes_every_output(method, tmp_path):
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.pfm", "--method", method,
+                  "--focal", "400", "--baseline", "0.1", "--depth", tmp_path / "z.npy",
+                  "--points", tmp_path / "p.ply", "--runtime", "onnxruntime", "--iters", "1"])
+    assert result.exit_code == 0, result.output
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["d.pfm", "d_color.png", "p.ply", "z.npy"]
+    disparity = read_disparity(tmp_path / "d.pfm")
+    depth = np.load(tmp_path / "z.npy")
+    positive = disparity > 0
+    assert positive.mean() > 0.9
+    np.testing.assert_allclose(depth[positive], 40.0 / disparity[positive], rtol=1e-5)
