@@ -59,9 +59,9 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
     left, right = sample_pair(height, width)
     sgbm_share = None
     if kind == "method":
-        from stereo_cli.methods import ModelOptions, fitting_range
+        from stereo_cli.methods import ModelOptions
         from stereo_cli.methods.classical import (classical_matches, coarse_range,
-                                                  disparity_range)
+                                                  disparity_range, fitting_range)
 
         method = ModelOptions(method=target, threads=threads, runtime=runtime).load()
         lf, rf = left[:, :, ::-1].astype(np.float32), right[:, :, ::-1].astype(np.float32)

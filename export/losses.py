@@ -68,6 +68,27 @@ def iresnet_loss(outputs: dict[str, list], disparity_px: torch.Tensor, step: int
     return loss, parts
 
 
+def refiner_loss(outputs: dict[str, list], disparity_px: torch.Tensor, reach_px: float
+                 ) -> tuple[torch.Tensor, dict[str, float]]:
+    """L1 of the refiner's outputs at each scale (REFINED_WEIGHTS, every iteration) over the
+    pixels whose initial estimate is within reach_px of the truth: the errors a refinement
+    can reach.  Where SGBM is wholly wrong the refiner is not asked to override it (on our
+    synthetic scenes that would teach it to distrust SGBM more than real images warrant).
+    Returns (loss, {'initial': the initial estimate's L1 there, 'refined': the last full-
+    resolution one})."""
+    initial = outputs["initial"][0]
+    reachable = torch.isfinite(disparity_px) & ((initial - disparity_px).abs() <= reach_px)
+    truth = torch.where(reachable, disparity_px, torch.nan)
+    targets = [downsample_ground_truth(truth, 2 ** scale) for scale in (0, 1, 2)]
+    loss = disparity_px.new_zeros(())
+    parts = {"initial": float(masked_l1(initial, truth).detach())}
+    for iteration in outputs["refined"]:
+        for weight, prediction, target in zip(REFINED_WEIGHTS, iteration, targets):
+            loss = loss + weight * masked_l1(prediction, target)
+        parts["refined"] = float(masked_l1(iteration[0], truth).detach())
+    return loss, parts
+
+
 # Self-supervised terms for pairs without ground truth (after Monodepth, Godard et al. 2017).
 SSIM_SHARE = 0.85  # photometric error = 0.85 * (1 - SSIM) / 2 + 0.15 * |difference|
 SMOOTHNESS_WEIGHT = 0.1  # edge-aware smoothness, relative to the photometric term

@@ -1,4 +1,5 @@
-"""iResNet (Liang et al., CVPR 2018): Stem, DES-net, DRS-net, and presets of feature widths.
+"""iResNet (Liang et al., CVPR 2018): Stem, DES-net, DRS-net, and presets of feature widths;
+and SgbmRefiner, the paper's stem and DRS-net refining OpenCV's SGBM instead of DES-net.
 
 Written as the paper draws it (its Figure 2 and layer table; docs/architecture.md maps them
 to this file): each sub-network one module, concatenations built with torch.cat and then
@@ -27,16 +28,27 @@ SIZE_MULTIPLE = 64
 DISPARITY_UNIT = 20.0
 
 
+# A refiner's input height and width must be multiples of this: two stride-2 stages in the
+# stem and two in DRS-net need 4, and an exported graph needs its 1/2-scale width to be a
+# multiple of DRS-net's correlation tile (export/ops.py; 16 columns at these widths).
+REFINER_SIZE_MULTIPLE = 32
+
+
 @dataclass(frozen=True)
 class Preset:
     """A network configuration: a multiplier on the feature widths of the stem and DES-net,
-    another (by default the same) on DRS-net's; correlation ranges fixed."""
+    another (by default the same) on DRS-net's; correlation ranges fixed.  `initialiser`
+    says what DRS-net refines: DES-net's estimate (the paper's IResNet) or SGBM's
+    (SgbmRefiner, which has no DES-net), with SGBM's left-right mask as one more input of
+    DRS-net's first layer when `mask_input`."""
 
     name: str
     width: float
     corr_range: int = 40  # DES-net correlation, at 1/4 scale
     refine_corr_range: int = 20  # DRS-net correlation, at 1/2 scale
     refine_width: float | None = None  # DRS-net's own multiplier; None: `width`
+    initialiser: str = "des-net"  # or "sgbm"
+    mask_input: bool = False
 
     def channels(self, paper_channels: int) -> int:
         """Width of a stem or DES-net layer that has `paper_channels` in the paper's network."""
@@ -58,6 +70,10 @@ PRESETS = {
         # The stem and DES-net of `eighth` with a DRS-net four times as wide (issue 11's
         # capacity A/B): the refinement stage gets the width, the 1/4-scale trunk stays cheap.
         Preset("eighth-drs-half", 0.125, refine_width=0.5),
+        # `--method sgbm-refined`: the stem and DRS-net of `eighth` (so the shipped weights
+        # fit) over SGBM's estimate, with and without its mask (the A/B of the model card).
+        Preset("sgbm-refiner-eighth", 0.125, initialiser="sgbm", mask_input=True),
+        Preset("sgbm-refiner-eighth-nomask", 0.125, initialiser="sgbm"),
     )
 }
 
@@ -181,7 +197,8 @@ class DRSNet(nn.Module):
         self.refine_corr_range = p.refine_corr_range
         corr_ch = 2 * p.refine_corr_range + 1
         self.c_conv1 = conv(stem(64), c(16), 3)
-        self.r_conv0 = conv(2 * stem(32) + 1, c(32), 3)
+        # the left features, the disparity, the reconstruction error (and the mask)
+        self.r_conv0 = conv(2 * stem(32) + 1 + int(p.mask_input), c(32), 3)
         self.r_conv1 = conv(c(32), c(64), 3, 2)
         self.r_conv1_1 = conv(corr_ch + c(64), c(64), 3)
         self.r_conv2 = conv(c(64), c(128), 3, 2)
@@ -196,22 +213,23 @@ class DRSNet(nn.Module):
         self.r_iconv0 = conv(2 * c(32) + 1, c(32), 3, leaky=False)
         self.r_res0 = conv(c(32), 1, 3, leaky=False)
 
-    def forward(self, stem: dict[str, torch.Tensor], disparity: torch.Tensor
-                ) -> list[torch.Tensor]:
+    def forward(self, stem: dict[str, torch.Tensor], disparity: torch.Tensor,
+                mask: torch.Tensor | None = None) -> list[torch.Tensor]:
         """One refinement of `disparity` (N, 1, H, W) px.
 
         Feature constancy: the right features warped by the disparity, their difference from
         the left features (the reconstruction error), and the correlation of the two views'
-        c_conv1 features, with the left features and the disparity itself, go into an
-        encoder-decoder that predicts residuals at full, 1/2 and 1/4 scale.  Returns the
-        refined disparities [full, 1/2, 1/4]; only the full one is clamped at 0.
+        c_conv1 features, with the left features and the disparity itself (and, for a
+        refiner of SGBM, its left-right mask (N, 1, H, W) 0/1), go into an encoder-decoder
+        that predicts residuals at full, 1/2 and 1/4 scale.  Returns the refined disparities
+        [full, 1/2, 1/4]; only the full one is clamped at 0.
         """
         r_corr = correlation_1d(self.c_conv1(stem["conv1a"]), self.c_conv1(stem["conv1b"]),
                                 self.refine_corr_range)
         warped_right = warp_right_to_left(stem["up_12b"], disparity)
         reconstruction_error = torch.abs(stem["up_12a"] - warped_right)
-        r_conv0 = self.r_conv0(torch.cat(
-            (stem["up_12a"], disparity / DISPARITY_UNIT, reconstruction_error), dim=1))
+        inputs = (stem["up_12a"], disparity / DISPARITY_UNIT, reconstruction_error)
+        r_conv0 = self.r_conv0(torch.cat(inputs if mask is None else (*inputs, mask), dim=1))
         r_conv1_1 = self.r_conv1_1(torch.cat((r_corr, self.r_conv1(r_conv0)), dim=1))
         r_conv2_1 = self.r_conv2_1(self.r_conv2(r_conv1_1))
         r_res2 = self.r_res2(r_conv2_1)
@@ -279,11 +297,68 @@ class IResNet(nn.Module):
         return out["refined"][-1][0]
 
 
-def count_parameters(model: IResNet) -> dict[str, int]:
+class SgbmRefiner(nn.Module):
+    """The paper's refinement over a classical estimate (`--method sgbm-refined`): the stem
+    and DRS-net of IResNet, with SGBM's disparity (its holes filled from the background) in
+    place of DES-net's, run `iterations` times with shared weights.  It starts as the
+    identity: its residual heads are zero until trained (`start_unchanged`).  Inputs RGB
+    0..255, (N, 3, H, W) with H, W multiples of REFINER_SIZE_MULTIPLE; initial_px, kept
+    (N, 1, H, W): SGBM's filled disparity in px and its left-right mask (1 = kept)."""
+
+    def __init__(self, preset: Preset | str = "sgbm-refiner-eighth"):
+        super().__init__()
+        self.preset = PRESETS[preset] if isinstance(preset, str) else preset
+        self.stem = Stem(self.preset)
+        self.drs_net = DRSNet(self.preset)
+        kaiming_init(self)
+        with torch.no_grad():
+            for layer in (self.stem.conv1[0], self.stem.conv2[0]):
+                layer.weight -= layer.weight.mean(dim=(2, 3), keepdim=True)
+        start_unchanged(self.drs_net)
+        self.register_buffer("input_mean", torch.tensor(INPUT_MEAN_RGB), persistent=False)
+
+    def normalise(self, image: torch.Tensor) -> torch.Tensor:
+        return image / 255.0 - self.input_mean.view(1, 3, 1, 1)
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor, initial_px: torch.Tensor,
+                kept: torch.Tensor, iterations: int = 1) -> dict[str, list[torch.Tensor]]:
+        """{'initial': [initial_px], 'refined': one list [full, 1/2, 1/4] per iteration}."""
+        stem = self.stem(self.normalise(left), self.normalise(right))
+        mask = kept if self.preset.mask_input else None
+        disparity = torch.clamp(initial_px, min=0.0)
+        refined = []
+        for _ in range(iterations):
+            scales = self.drs_net(stem, disparity, mask)
+            refined.append(scales)
+            disparity = scales[0]
+        return {"initial": [initial_px], "refined": refined}
+
+    def disparity(self, left: torch.Tensor, right: torch.Tensor, initial_px: torch.Tensor,
+                  kept: torch.Tensor, iterations: int = 1) -> torch.Tensor:
+        """The refined disparity (N, 1, H, W) px, >= 0."""
+        return self.forward(left, right, initial_px, kept, iterations)["refined"][-1][0]
+
+
+def start_unchanged(drs_net: DRSNet) -> None:
+    """Zero DRS-net's residual heads: every refinement then returns its input (clamped at 0),
+    the start of a refiner that must learn only where to change a good estimate."""
+    with torch.no_grad():
+        for head in (drs_net.r_res0, drs_net.r_res1, drs_net.r_res2):
+            head.weight.zero_()
+            head.bias.zero_()
+
+
+def build_model(preset: Preset | str) -> nn.Module:
+    """IResNet, or SgbmRefiner for a preset whose initialiser is SGBM."""
+    preset = PRESETS[preset] if isinstance(preset, str) else preset
+    return SgbmRefiner(preset) if preset.initialiser == "sgbm" else IResNet(preset)
+
+
+def count_parameters(model: nn.Module) -> dict[str, int]:
     """Parameter counts: stem + DES-net ('des_net'), DRS-net ('drs_net') and 'total'."""
     def count(module: nn.Module) -> int:
         return sum(t.numel() for t in module.parameters())
-    des = count(model.stem) + count(model.des_net)
+    des = count(model.stem) + (count(model.des_net) if hasattr(model, "des_net") else 0)
     drs = count(model.drs_net)
     return {"des_net": des, "drs_net": drs, "total": des + drs}
 
@@ -293,7 +368,7 @@ def main() -> None:
     parser.add_argument("--preset", choices=sorted(PRESETS), default="paper")
     parser.add_argument("--json", action="store_true", help="print the counts as JSON")
     args = parser.parse_args()
-    counts = count_parameters(IResNet(args.preset))
+    counts = count_parameters(build_model(args.preset))
     if args.json:
         print(json.dumps({"preset": asdict(PRESETS[args.preset]), **counts}))
     else:

@@ -1,10 +1,14 @@
 """Export a checkpoint to ONNX graphs with the refinement unrolled 1, 2 and 3 times.
 
     python -m export.onnx_export --checkpoint models/iresnet-eighth.pt --out-dir models
+    python -m export.onnx_export --checkpoint models/sgbm-refiner-eighth.pt --out-dir models
 
-Each graph takes `left`, `right`: (N, 3, H, W) float32 RGB in 0..255 (dynamic N, H, W; any
-H, W >= 16) and returns `disparity`: (N, 1, H, W) float32 px >= 0.  Normalisation, padding to
-a multiple of 64 and cropping back all happen inside the graph.
+Each iResNet graph takes `left`, `right`: (N, 3, H, W) float32 RGB in 0..255 (dynamic N, H, W;
+any H, W >= 16) and returns `disparity`: (N, 1, H, W) float32 px >= 0.  An SGBM refiner's
+(`sgbm-refiner-*-iN.onnx`, for `--method sgbm-refined`) also takes `initial` and `kept`
+(N, 1, H, W): SGBM's filled disparity and its left-right mask.  Normalisation, padding
+and cropping back all happen inside the graph; metadata_props say which method a graph
+serves and what it needs as its initial estimate.
 """
 from __future__ import annotations
 
@@ -18,11 +22,26 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from export.deploy import inference_form
-from export.model import SIZE_MULTIPLE, IResNet
+from export.model import (REFINER_SIZE_MULTIPLE, SIZE_MULTIPLE, IResNet, SgbmRefiner,
+                          build_model)
 
 OPSET = 17
 INPUT_CONVENTION = ("left, right: (N, 3, H, W) float32 RGB 0..255, rectified, H, W >= 16; "
                     "disparity: (N, 1, H, W) float32, pixels of the input, >= 0")
+REFINER_INPUT_CONVENTION = INPUT_CONVENTION + (
+    "; initial: (N, 1, H, W) float32 px, SGBM's disparity with its holes filled from the "
+    "background (stereo_cli.methods.classical.classical_estimate); kept: (N, 1, H, W) "
+    "float32, 1 where SGBM's left-right check kept a match, else 0")
+REFINER_INPUTS = ["left", "right", "initial", "kept"]
+
+
+def padded(tensor: torch.Tensor, multiple: int) -> torch.Tensor:
+    """`tensor` (N, C, H, W) padded right and bottom with edge values to multiples of
+    `multiple`."""
+    height, width = tensor.shape[2], tensor.shape[3]
+    pad_h = (multiple - height % multiple) % multiple
+    pad_w = (multiple - width % multiple) % multiple
+    return F.pad(tensor, (0, pad_w, 0, pad_h), mode="replicate")
 
 
 class PaddedIResNet(nn.Module):
@@ -35,56 +54,89 @@ class PaddedIResNet(nn.Module):
 
     def forward(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
         height, width = left.shape[2], left.shape[3]
-        pad_h = (SIZE_MULTIPLE - height % SIZE_MULTIPLE) % SIZE_MULTIPLE
-        pad_w = (SIZE_MULTIPLE - width % SIZE_MULTIPLE) % SIZE_MULTIPLE
-        left = F.pad(left, (0, pad_w, 0, pad_h), mode="replicate")
-        right = F.pad(right, (0, pad_w, 0, pad_h), mode="replicate")
-        disparity = self.model.disparity(left, right, self.iterations)
+        disparity = self.model.disparity(padded(left, SIZE_MULTIPLE),
+                                         padded(right, SIZE_MULTIPLE), self.iterations)
         return disparity[:, :, :height, :width]
 
 
-def load_checkpoint(path: str | Path) -> tuple[IResNet, dict]:
-    """Model (eval mode) and the checkpoint's metadata (recipe, step, validation...)."""
+class PaddedRefiner(nn.Module):
+    """An SGBM refiner for any input size: its four inputs padded to a multiple of 16 (edge
+    values), `iterations` refinements, the result cropped back."""
+
+    def __init__(self, model: SgbmRefiner, iterations: int):
+        super().__init__()
+        self.model, self.iterations = model, iterations
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor, initial: torch.Tensor,
+                kept: torch.Tensor) -> torch.Tensor:
+        height, width = left.shape[2], left.shape[3]
+        inputs = [padded(t, REFINER_SIZE_MULTIPLE) for t in (left, right, initial, kept)]
+        return self.model.disparity(*inputs, self.iterations)[:, :, :height, :width]
+
+
+def graph_name(model: nn.Module, iterations: int) -> str:
+    """iresnet-eighth-i2.onnx; sgbm-refiner-eighth-i2.onnx."""
+    preset = model.preset.name
+    return (f"{preset}" if isinstance(model, SgbmRefiner) else f"iresnet-{preset}") + \
+        f"-i{iterations}.onnx"
+
+
+def load_checkpoint(path: str | Path) -> tuple[nn.Module, dict]:
+    """Model (IResNet or SgbmRefiner, eval mode) and the checkpoint's metadata (recipe, step,
+    validation...)."""
     checkpoint = torch.load(path, map_location="cpu", weights_only=False)
-    model = IResNet(checkpoint["recipe"]["preset"])
+    model = build_model(checkpoint["recipe"]["preset"])
     model.load_state_dict(checkpoint["model"])
     model.eval()
     info = {k: v for k, v in checkpoint.items() if k not in ("model", "optimizer", "history")}
     return model, info
 
 
-def graph_metadata(model: IResNet, iterations: int, info: dict) -> dict[str, str]:
-    """What the CLI shows a user about a graph (stored in ONNX metadata_props)."""
+def graph_metadata(model: nn.Module, iterations: int, info: dict) -> dict[str, str]:
+    """What the CLI shows a user about a graph (stored in ONNX metadata_props), and which
+    method it serves with which initial estimate."""
+    refiner = isinstance(model, SgbmRefiner)
     return {
         "stereo_disp.format": "1",
-        "stereo_disp.network": "iResNet (Liang et al., CVPR 2018)",
+        "stereo_disp.network": ("the stem and DRS-net of iResNet over SGBM" if refiner else
+                                "iResNet") + " (Liang et al., CVPR 2018)",
+        "stereo_disp.method": "sgbm-refined" if refiner else "iresnet",
+        "stereo_disp.initialiser": model.preset.initialiser,
         "stereo_disp.preset": model.preset.name,
         "stereo_disp.iterations": str(iterations),
         "stereo_disp.max_disparity_px": str(4 * model.preset.corr_range),
         "stereo_disp.min_size": "16",
-        "stereo_disp.input": INPUT_CONVENTION,
+        "stereo_disp.input": REFINER_INPUT_CONVENTION if refiner else INPUT_CONVENTION,
         "stereo_disp.recipe": json.dumps(info.get("recipe", {})),
         "stereo_disp.steps": str(info.get("step", 0)),
         "stereo_disp.validation": json.dumps(info.get("validation")),
     }
 
 
-def export_graph(model: IResNet, iterations: int, path: str | Path, metadata: dict[str, str],
+def export_graph(model: nn.Module, iterations: int, path: str | Path, metadata: dict[str, str],
                  opset: int = OPSET) -> Path:
-    """Write one graph of the deployment form (TorchScript exporter: the parity test decided,
-    docs/architecture.md)."""
+    """Write one graph: iResNet's deployment form (TorchScript exporter: the parity test
+    decided, docs/architecture.md); a refiner's training form (its stem and DRS-net are a
+    small share of iResNet's time)."""
     import onnx
 
     path = Path(path)
-    wrapper = PaddedIResNet(inference_form(model), iterations).eval()
     example = torch.rand(1, 3, 64, 128) * 255
+    if isinstance(model, SgbmRefiner):
+        wrapper = PaddedRefiner(model, iterations).eval()
+        examples = (example, example.clone(), torch.rand(1, 1, 64, 128) * 20,
+                    (torch.rand(1, 1, 64, 128) > 0.2).float())
+        names = REFINER_INPUTS
+    else:
+        wrapper = PaddedIResNet(inference_form(model), iterations).eval()
+        examples, names = (example, example.clone()), ["left", "right"]
     temporary = path.with_suffix(".tmp.onnx")
     with torch.no_grad():
         torch.onnx.export(
-            wrapper, (example, example.clone()), str(temporary), dynamo=False,
-            opset_version=opset, input_names=["left", "right"], output_names=["disparity"],
+            wrapper, examples, str(temporary), dynamo=False,
+            opset_version=opset, input_names=names, output_names=["disparity"],
             dynamic_axes={name: {0: "batch", 2: "height", 3: "width"}
-                          for name in ("left", "right", "disparity")})
+                          for name in (*names, "disparity")})
     graph = onnx.load(str(temporary))
     for key, value in metadata.items():
         entry = graph.metadata_props.add()
@@ -105,15 +157,23 @@ def max_parity_error(model: IResNet, iterations: int, graph_path: str | Path,
     generator = torch.Generator().manual_seed(seed)
     left = torch.rand(1, 3, height, width, generator=generator) * 255
     right = torch.roll(left, shifts=-8, dims=3)
+    inputs = {"left": left, "right": right}
+    if isinstance(model, SgbmRefiner):
+        inputs["initial"] = 8 + torch.rand(1, 1, height, width, generator=generator)
+        inputs["kept"] = (torch.rand(1, 1, height, width, generator=generator) > 0.2).float()
+        wrapper = PaddedRefiner(model, iterations)
+    else:
+        wrapper = PaddedIResNet(model, iterations)
     with torch.no_grad():
-        expected = PaddedIResNet(model, iterations)(left, right).numpy()
+        expected = wrapper(*inputs.values()).numpy()
     session = ort.InferenceSession(str(graph_path), providers=["CPUExecutionProvider"])
-    actual = session.run(None, {"left": left.numpy(), "right": right.numpy()})[0]
+    actual = session.run(None, {name: t.numpy() for name, t in inputs.items()})[0]
     return float(np.abs(actual - expected).max())
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description="Export iResNet ONNX graphs (i1, i2, i3).")
+    parser = argparse.ArgumentParser(description="Export iResNet or SGBM-refiner ONNX graphs "
+                                                 "(i1, i2, i3).")
     parser.add_argument("--checkpoint", required=True)
     parser.add_argument("--out-dir", default="models")
     parser.add_argument("--iterations", type=int, nargs="+", default=[1, 2, 3])
@@ -125,7 +185,7 @@ def main() -> None:
     out_dir = Path(args.out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     for iterations in args.iterations:
-        path = out_dir / f"iresnet-{model.preset.name}-i{iterations}.onnx"
+        path = out_dir / graph_name(model, iterations)
         export_graph(model, iterations, path, graph_metadata(model, iterations, info),
                      args.opset)
         line = f"{path}  {path.stat().st_size / 1e6:.2f} MB"

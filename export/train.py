@@ -22,9 +22,11 @@ import torch
 import torch.distributed as dist
 from torch.utils.data import DataLoader, Sampler
 
+from export.data.augment import AugmentConfig
+from export.data.classical import WithClassicalEstimate
 from export.data.sources import MixedStereo, SyntheticValidation, parse_source
-from export.losses import iresnet_loss, self_supervised_loss
-from export.model import PRESETS, IResNet
+from export.losses import iresnet_loss, refiner_loss, self_supervised_loss
+from export.model import PRESETS, IResNet, SgbmRefiner, build_model, start_unchanged
 from stereo_cli.metrics import endpoint_metrics
 
 # Options a resumed run may change (extend it, decay it, move it to another data mix).
@@ -50,6 +52,12 @@ class Recipe:
     photometric_weight: float = 0.0  # self-supervised loss on pairs without ground truth
     bf16: bool = False  # forward pass under bfloat16 autocast (CPUs with AMX or AVX-512 BF16)
     seed: int = 0
+    max_disparity_px: float = 192.0  # of the scenes we render (synthetic, photos)
+    reach_px: float = 16.0  # a refiner's loss: pixels whose initial error is within this
+    # Per-view gain, gamma, blur and noise in the scenes we render, and the paper's chromatic
+    # augmentation: off for an SGBM refiner, as they defeat SGBM far more than real cameras
+    # do (the model card: its kept pixels within 1 px, 95 % without, 51 % with).
+    view_differences: bool = True
 
 
 # The paper's training recipe (Section 4.1 of Liang et al.: Adam, lr 1e-4 halved at 20k, 35k
@@ -76,6 +84,15 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help="steps at which the learning rate halves")
     parser.add_argument("--steps", type=int, default=None, help="stop after this many steps")
     parser.add_argument("--weight-decay", type=float, default=0.0)
+    parser.add_argument("--max-disparity", dest="max_disparity_px", type=float, default=None,
+                        help="largest disparity of the scenes we render, px (default 192)")
+    parser.add_argument("--no-view-differences", dest="view_differences", action="store_false",
+                        default=None,
+                        help="render both views alike (no per-view gain, gamma, blur, noise) "
+                             "and skip the chromatic augmentation")
+    parser.add_argument("--reach", dest="reach_px", type=float, default=None,
+                        help="an SGBM refiner's loss counts the pixels whose initial error "
+                             "is within this, px (default 16)")
     parser.add_argument("--curriculum-steps", type=int, default=None,
                         help="steps over which the loss moves from 1/32 to full scale")
     parser.add_argument("--photometric-weight", type=float, default=None,
@@ -119,7 +136,8 @@ def recipe_from_args(args: argparse.Namespace) -> Recipe:
     if args.crop:
         recipe.crop = tuple(args.crop)
     apply_given(recipe, args, ("batch", "lr", "milestones", "steps", "curriculum_steps",
-                               "photometric_weight", "bf16"))
+                               "photometric_weight", "bf16", "max_disparity_px", "reach_px",
+                               "view_differences"))
     if any(side % 64 for side in recipe.crop):
         raise ValueError("--crop H W must be multiples of 64")
     return recipe
@@ -150,14 +168,25 @@ def learning_rate(recipe: Recipe, step: int) -> float:
     return recipe.lr * 0.5 ** sum(step >= m for m in recipe.milestones)
 
 
+def network_inputs(batch: dict, device: torch.device, refiner: bool) -> tuple:
+    """The model's tensor inputs from a batch: (left, right), and for an SGBM refiner also
+    (initial, kept); images channels_last."""
+    images = tuple(batch[side].to(device, memory_format=torch.channels_last)
+                   for side in ("left", "right"))
+    if not refiner:
+        return images
+    return (*images, batch["initial"].to(device), batch["kept"].to(device))
+
+
 def validate(model: torch.nn.Module, loader: DataLoader, device: torch.device,
              iterations: int) -> dict[str, float]:
     """EPE, >1 px and >3 px (%) of the final output over the fixed synthetic set."""
     model.eval()
     predictions, truths = [], []
+    refiner = isinstance(model, SgbmRefiner)
     with torch.no_grad():
         for batch in loader:
-            out = model.disparity(batch["left"].to(device), batch["right"].to(device), iterations)
+            out = model.disparity(*network_inputs(batch, device, refiner), iterations)
             predictions.append(out.cpu().numpy())
             truths.append(batch["disparity"].numpy())
     model.train()
@@ -218,6 +247,20 @@ def load_matching(model: torch.nn.Module, state_dict: dict[str, torch.Tensor]) -
     return [name for name in own if name not in taken]
 
 
+def widen_first_layer(layer: torch.nn.Conv2d, trained: torch.Tensor | None) -> bool:
+    """Copy a trained first-layer weight that has one input channel fewer into `layer` (the
+    refiner's r_conv0, which also reads SGBM's mask), the extra channel's weights zero: the
+    layer then computes what it did before the mask was added.  False when it does not fit."""
+    if trained is None or trained.shape[1] + 1 != layer.weight.shape[1] or \
+            trained.shape[0] != layer.weight.shape[0] or \
+            trained.shape[2:] != layer.weight.shape[2:]:
+        return False
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.weight[:, :trained.shape[1]] = trained
+    return True
+
+
 def make_optimizer(model: IResNet, recipe: Recipe) -> torch.optim.Optimizer:
     """Adam; weight decay (when asked) on DES-net's encoder weights only."""
     encoder = [p for n, p in model.named_parameters()
@@ -252,14 +295,18 @@ def training_loss(net: torch.nn.Module, batch: dict, device: torch.device, recip
                   step: int) -> tuple[torch.Tensor, dict[str, float]]:
     """The recipe's loss on one batch: supervised L1 and, when weighted, the photometric
     loss of the samples without ground truth."""
-    left, right = (batch[side].to(device, memory_format=torch.channels_last)
-                   for side in ("left", "right"))
+    refiner = PRESETS[recipe.preset].initialiser == "sgbm"
+    inputs = network_inputs(batch, device, refiner)
+    left, right = inputs[:2]
     disparity = batch["disparity"].to(device)
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=recipe.bf16):
-        outputs = net(left, right, recipe.refine_iterations)
+        outputs = net(*inputs, recipe.refine_iterations)
     outputs = {key: [[d.float() for d in scales] if isinstance(scales, list) else scales.float()
                      for scales in value] for key, value in outputs.items()}
-    loss, parts = iresnet_loss(outputs, disparity, step, recipe.curriculum_steps)
+    if refiner:
+        loss, parts = refiner_loss(outputs, disparity, recipe.reach_px)
+    else:
+        loss, parts = iresnet_loss(outputs, disparity, step, recipe.curriculum_steps)
     if recipe.photometric_weight:
         unlabelled = ~torch.isfinite(disparity).flatten(1).any(dim=1)
         loss = loss + recipe.photometric_weight * self_supervised_loss(
@@ -313,10 +360,15 @@ def set_up(args: argparse.Namespace) -> Run:
     torch.manual_seed(recipe.seed)
     # channels_last: the same arithmetic, faster training steps on CPU (oneDNN's NHWC
     # convolutions; measured in the model card).
-    model = IResNet(recipe.preset).to(device, memory_format=torch.channels_last)
+    model = build_model(recipe.preset).to(device, memory_format=torch.channels_last)
     if args.init:
-        fresh = load_matching(model, torch.load(args.init, map_location="cpu",
-                                                weights_only=False)["model"])
+        initial_weights = torch.load(args.init, map_location="cpu", weights_only=False)["model"]
+        fresh = load_matching(model, initial_weights)
+        if isinstance(model, SgbmRefiner):
+            first = "drs_net.r_conv0.0.weight"
+            if widen_first_layer(model.drs_net.r_conv0[0], initial_weights.get(first)):
+                fresh.remove(first)
+            start_unchanged(model.drs_net)  # trained heads corrected DES-net, not SGBM
         if rank == 0:
             print(f"--init {args.init}: {len(fresh)} tensors left at their initialisation"
                   + (f" ({', '.join(fresh[:4])}{', ...' if len(fresh) > 4 else ''})"
@@ -328,13 +380,20 @@ def set_up(args: argparse.Namespace) -> Run:
         optimizer.load_state_dict(resume["optimizer"])
         state = {k: resume[k] for k in state}
     net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
-    dataset = MixedStereo([parse_source(s) for s in recipe.data], recipe.crop, recipe.seed)
+    dataset = MixedStereo([parse_source(s) for s in recipe.data], recipe.crop, recipe.seed,
+                          augment=AugmentConfig() if recipe.view_differences else None,
+                          max_disparity_px=recipe.max_disparity_px,
+                          photometric=recipe.view_differences)
+    validation = SyntheticValidation(args.val_count, recipe.crop, recipe.max_disparity_px,
+                                     recipe.view_differences)
+    if isinstance(model, SgbmRefiner):
+        dataset, validation = WithClassicalEstimate(dataset), WithClassicalEstimate(validation)
     loader = DataLoader(dataset, batch_size=recipe.batch,
                         sampler=StreamSampler(state["step"] * recipe.batch * world, rank, world),
                         num_workers=args.workers, persistent_workers=args.workers > 0,
                         worker_init_fn=leave_signals_to_the_trainer,
                         prefetch_factor=4 if args.workers > 0 else None)
-    val_loader = DataLoader(SyntheticValidation(args.val_count, recipe.crop), batch_size=4)
+    val_loader = DataLoader(validation, batch_size=4)
     return Run(args, recipe, device, rank, world, model, net, optimizer, state, loader,
                val_loader, Path(args.checkpoint))
 

@@ -30,7 +30,7 @@ def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None
             runtime: str = "auto", max_memory_gb: float | None = None,
             method: str = DEFAULT_METHOD) -> np.ndarray:
     """Disparity (H, W) float32 px of a rectified pair by `method` (one of METHODS:
-    'sgbm-fused', 'iresnet', 'sgbm'; stereo_cli.methods).
+    'sgbm-fused', 'iresnet', 'sgbm', 'sgbm-refined'; stereo_cli.methods).
 
     left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255.
     A pair estimated to need more than max_memory_gb (default: 4 GB, or 3/4 of what is
@@ -43,7 +43,8 @@ def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None
             return read_image_rgb(image)
         return to_rgb_float(image)
     network = cached_model(str(model) if model else None, iterations, threads, precision,
-                           runtime) if method in NETWORK_METHODS else None
+                           runtime, NETWORK_METHODS[method]) if method in NETWORK_METHODS \
+        else None
     memory = int(max_memory_gb * 2 ** 30) if max_memory_gb else None
     return method_for(method, network).predict(load(left), load(right), max_disp, lr_check,
                                                memory)

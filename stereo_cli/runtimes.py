@@ -113,9 +113,24 @@ class OnnxRuntimeGraph:
         self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
         self.input_names = [i.name for i in self.session.get_inputs()]
 
-    def __call__(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """left, right: (N, 3, H, W) float32 -> disparity (N, 1, H, W) float32."""
-        return self.session.run(["disparity"], {"left": left, "right": right})[0]
+    def __call__(self, left: np.ndarray, right: np.ndarray, *maps: np.ndarray) -> np.ndarray:
+        """left, right: (N, 3, H, W) float32 (and a refiner's `maps`, its further inputs in
+        order, (N, 1, H, W)) -> disparity (N, 1, H, W) float32."""
+        return self.session.run(["disparity"], feeds(self.input_names, left, right, maps))[0]
+
+
+def feeds(input_names: list[str], left: np.ndarray, right: np.ndarray, maps) -> dict:
+    """{input name: array}: left, right, then the graph's other inputs in its order."""
+    others = [name for name in input_names if name not in ("left", "right")]
+    return {"left": left, "right": right, **dict(zip(others, maps))}
+
+
+def input_shape(name: str, image_shape: tuple[int, ...]) -> list[int]:
+    """The shape of input `name` when the images are (N, 3, H, W): the images', or (N, 1, H,
+    W) for a refiner's disparity and mask inputs."""
+    if name in ("left", "right"):
+        return list(image_shape)
+    return [image_shape[0], 1, *image_shape[2:]]
 
 
 class OpenVinoGraph:
@@ -152,7 +167,7 @@ class OpenVinoGraph:
             return self.requests[shape]
         model = self.model.clone()
         try:
-            model.reshape({name: list(shape) for name in self.input_names})
+            model.reshape({name: input_shape(name, shape) for name in self.input_names})
             request = self.core.compile_model(model, "CPU", self.config).create_infer_request()
         except Exception as error:  # OpenVINO reports what it cannot compile as RuntimeError
             raise ModelError(f"OpenVINO cannot compile this graph for inputs {shape} "
@@ -162,10 +177,10 @@ class OpenVinoGraph:
             self.requests.popitem(last=False)
         return request
 
-    def __call__(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """left, right: (N, 3, H, W) float32 -> disparity (N, 1, H, W) float32."""
+    def __call__(self, left: np.ndarray, right: np.ndarray, *maps: np.ndarray) -> np.ndarray:
+        """As OnnxRuntimeGraph's."""
         request = self.request_for(tuple(left.shape))
-        request.infer({"left": left, "right": right})
+        request.infer(feeds(self.input_names, left, right, maps))
         return request.get_output_tensor(0).data.copy()
 
 

@@ -1,5 +1,6 @@
 """The ONNX model: find it, load it once in a CPU runtime (stereo_cli.runtimes), run it on a
-pair."""
+pair.  A graph serves one method (its metadata says which): `iresnet` (inputs left, right) or
+`sgbm-refined` (left, right and SGBM's estimate: initial, kept)."""
 from __future__ import annotations
 
 import os
@@ -19,6 +20,10 @@ DEFAULT_ITERATIONS = 2
 OUR_METADATA = {"stereo_disp.format", "stereo_disp.preset", "stereo_disp.iterations",
                 "stereo_disp.max_disparity_px"}
 DEFAULT_PRESET = "eighth"  # the preset of the graphs shipped in models/
+# The graph inputs of each method whose graph it is, and the shipped graphs' name prefix.
+GRAPH_INPUTS = {"iresnet": ["left", "right"],
+                "sgbm-refined": ["left", "right", "initial", "kept"]}
+GRAPH_PREFIX = {"iresnet": "iresnet", "sgbm-refined": "sgbm-refiner"}
 PRECISIONS = ("fp32", "int8")
 # int8 becomes the default only when bench/accuracy.py shows it within 0.05 px EPE of fp32.
 DEFAULT_PRECISION = "fp32"
@@ -32,12 +37,15 @@ def bundled_models_dir() -> Path:
 
 
 def bundled_model_path(iterations: int = DEFAULT_ITERATIONS,
-                       precision: str = DEFAULT_PRECISION) -> Path:
-    """Path of the shipped graph with `iterations` refinements at `precision`."""
+                       precision: str = DEFAULT_PRECISION, method: str = "iresnet") -> Path:
+    """Path of the shipped graph of `method` with `iterations` refinements at `precision`."""
     suffix = "" if precision == "fp32" else f"-{precision}"
-    path = bundled_models_dir() / f"iresnet-{DEFAULT_PRESET}-i{iterations}{suffix}.onnx"
+    name = f"{GRAPH_PREFIX[method]}-{DEFAULT_PRESET}-i{iterations}{suffix}.onnx"
+    path = bundled_models_dir() / name
     if not path.is_file():
-        raise ModelError(f"no shipped model for {iterations} iterations ({precision}) at {path}")
+        what = "" if method == "iresnet" else f"{method} "
+        raise ModelError(f"no shipped {what}model for {iterations} iterations ({precision}) "
+                         f"at {path}")
     return path
 
 
@@ -49,14 +57,18 @@ class StereoModel:
     def __init__(self, path: str | os.PathLike | None = None,
                  iterations: int = DEFAULT_ITERATIONS, threads: int | None = None,
                  precision: str = DEFAULT_PRECISION, runtime: str = "auto",
-                 pairs: int | None = None):
-        self.path = Path(path) if path else bundled_model_path(iterations, precision)
+                 pairs: int | None = None, method: str = "iresnet"):
+        self.path = Path(path) if path else bundled_model_path(iterations, precision, method)
         if not self.path.is_file():
             raise ModelError(f"{self.path}: no such model file")
         self.graph = load_graph(self.path, runtime, threads, pairs)
         self.metadata = self.graph.metadata
-        if not OUR_METADATA <= set(self.metadata) or self.graph.input_names != ["left", "right"]:
+        serves = self.metadata.get("stereo_disp.method", "iresnet")  # older graphs: iresnet
+        if not OUR_METADATA <= set(self.metadata) or \
+                self.graph.input_names != GRAPH_INPUTS.get(serves):
             raise ModelError(f"{self.path}: an ONNX graph, but not a stereo-disp model")
+        if serves != method:
+            raise ModelError(f"{self.path}: a graph for --method {serves}, not {method}")
 
     @property
     def runtime(self) -> str:
@@ -95,10 +107,12 @@ class StereoModel:
             raise InputError(f"image is {width}x{height}; the model needs at least "
                              f"{self.min_size}x{self.min_size}")
 
-    def run(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """left, right: (H, W, 3) float32 RGB 0..255 -> (H, W) float32 disparity px."""
+    def run(self, left: np.ndarray, right: np.ndarray, *maps: np.ndarray) -> np.ndarray:
+        """left, right: (H, W, 3) float32 RGB 0..255 (a refiner's graph also takes `maps`,
+        (H, W) float32 each: initial px, kept 0/1) -> (H, W) float32 disparity px."""
         self.check_pair(left, right)
-        output = self.graph(to_nchw(left), to_nchw(right))
+        output = self.graph(to_nchw(left), to_nchw(right),
+                            *(np.ascontiguousarray(m[None, None], np.float32) for m in maps))
         if output.shape != (1, 1, *left.shape[:2]):  # a foreign graph dressed as ours
             raise ModelError(f"{self.path}: gives {output.shape} for a pair of "
                              f"{left.shape[1]}x{left.shape[0]}, not one disparity map of its "
@@ -160,6 +174,7 @@ def to_nchw(image: np.ndarray) -> np.ndarray:
 
 @lru_cache(maxsize=4)
 def cached_model(path: str | None, iterations: int, threads: int | None,
-                 precision: str = DEFAULT_PRECISION, runtime: str = "auto") -> StereoModel:
+                 precision: str = DEFAULT_PRECISION, runtime: str = "auto",
+                 method: str = "iresnet") -> StereoModel:
     """Sessions are expensive to create: the Python API reuses one per configuration."""
-    return StereoModel(path, iterations, threads, precision, runtime)
+    return StereoModel(path, iterations, threads, precision, runtime, method=method)

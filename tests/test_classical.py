@@ -6,7 +6,8 @@ import pytest
 from stereo_cli.errors import InputError
 from stereo_cli.methods.classical import (ClassicalMatches, background_filled,
                                           classical_matches, coarse_range, disparity_range,
-                                          sgbm_parameters, to_sgbm_image, up_to_step)
+                                          sgbm_parameters, to_sgbm_image, to_sgbm_pair,
+                                          up_to_step)
 
 
 def shifted_pair(disparity_px: int, height=120, width=200, seed=0):
@@ -65,6 +66,16 @@ def test_a_grey_camera_is_matched_on_one_channel():
     converted = to_sgbm_image(colour)
     assert converted.shape == (4, 5, 3) and converted.dtype == np.uint8
     assert converted[0, 0, 2] == 255  # clipped
+
+
+def test_a_grey_view_beside_a_colour_one_is_matched_in_colour():
+    left, right = shifted_pair(8)
+    tinted = right.copy()
+    tinted[..., 0] += 1  # the right view alone is not grey
+    grey_left, colour_right = to_sgbm_pair(left, tinted)
+    assert grey_left.shape == colour_right.shape == (120, 200, 3)
+    assert to_sgbm_pair(left, right)[0].shape == (120, 200)
+    assert classical_matches(left, tinted, 16).kept.mean() > 0.8
 
 
 def test_kept_matches_agree_with_the_truth_on_a_textured_pair():

@@ -102,10 +102,10 @@ class PhotoSceneSource:
     separated by commas), rendered straight at the crop size."""
 
     def __init__(self, crop_hw: tuple[int, int], folders: str | None = None,
-                 max_disparity_px: float = 192.0):
+                 max_disparity_px: float = 192.0, photometric: bool = True):
         self.folders = tuple(f for f in (folders or "").split(",") if f)
         self.config = SceneConfig(height=crop_hw[0], width=crop_hw[1],
-                                  max_disparity_px=max_disparity_px)
+                                  max_disparity_px=max_disparity_px, photometric=photometric)
 
     def sample(self, rng: np.random.Generator) -> StereoSample:
         seed = int(rng.integers(TRAINING_SEED_LIMIT))
@@ -117,11 +117,12 @@ class SyntheticSource:
     the corpus's world (`corpus_scenes.py`: more objects, cut-outs, ground planes)."""
 
     def __init__(self, crop_hw: tuple[int, int], max_disparity_px: float = 192.0,
-                 corpus: str | None = None):
+                 corpus: str | None = None, photometric: bool = True):
         self.corpus = corpus
         objects = dict(min_objects=6, max_objects=16) if corpus else {}
         self.config = SceneConfig(height=crop_hw[0], width=crop_hw[1],
-                                  max_disparity_px=max_disparity_px, **objects)
+                                  max_disparity_px=max_disparity_px, photometric=photometric,
+                                  **objects)
 
     def sample(self, rng: np.random.Generator) -> StereoSample:
         seed = int(rng.integers(TRAINING_SEED_LIMIT))
@@ -130,14 +131,17 @@ class SyntheticSource:
         return render_scene(seed, self.config)
 
 
-def make_source(spec: SourceSpec, crop_hw: tuple[int, int]):
-    """The source object for one spec."""
+def make_source(spec: SourceSpec, crop_hw: tuple[int, int], max_disparity_px: float = 192.0,
+                photometric: bool = True):
+    """The source object for one spec (the scenes we render reach max_disparity_px, their
+    views differ in gain, gamma, blur and noise when `photometric`)."""
     if spec.kind == "synthetic":
-        return SyntheticSource(crop_hw, corpus=spec.path)
+        return SyntheticSource(crop_hw, max_disparity_px, corpus=spec.path,
+                               photometric=photometric)
     if spec.kind == "rendered":
         return RenderedSource(spec.path, crop_hw)
     if spec.kind == "photos":
-        return PhotoSceneSource(crop_hw, spec.path)
+        return PhotoSceneSource(crop_hw, spec.path, max_disparity_px, photometric)
     if spec.kind == "unlabelled":
         return UnlabelledSource(spec.path, crop_hw)
     return FileSource(spec, crop_hw)
@@ -155,8 +159,9 @@ class MixedStereo(Dataset):
     """Weighted mix of sources; item i draws its source and content from seed + i."""
 
     def __init__(self, specs: list[SourceSpec], crop_hw: tuple[int, int], seed: int = 0,
-                 length: int = 10 ** 9, augment: AugmentConfig | None = AugmentConfig()):
-        self.sources = [make_source(s, crop_hw) for s in specs]
+                 length: int = 10 ** 9, augment: AugmentConfig | None = AugmentConfig(),
+                 max_disparity_px: float = 192.0, photometric: bool = True):
+        self.sources = [make_source(s, crop_hw, max_disparity_px, photometric) for s in specs]
         weights = np.array([s.weight for s in specs], dtype=np.float64)
         self.probabilities = weights / weights.sum()
         self.seed, self.length, self.augment = seed, length, augment
@@ -185,9 +190,11 @@ class MixedStereo(Dataset):
 class SyntheticValidation(Dataset):
     """A fixed synthetic validation set: scenes from seeds no training draw uses."""
 
-    def __init__(self, count: int, crop_hw: tuple[int, int]):
+    def __init__(self, count: int, crop_hw: tuple[int, int], max_disparity_px: float = 192.0,
+                 photometric: bool = True):
         self.count = count
-        self.config = SceneConfig(height=crop_hw[0], width=crop_hw[1])
+        self.config = SceneConfig(height=crop_hw[0], width=crop_hw[1],
+                                  max_disparity_px=max_disparity_px, photometric=photometric)
 
     def __len__(self) -> int:
         return self.count

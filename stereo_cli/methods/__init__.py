@@ -4,6 +4,8 @@
     sgbm         OpenCV's SGBM alone, holes filled as the KITTI devkit fills them
     sgbm-fused   SGBM where its left-right check keeps a match, the network in its holes
                  (stereo_cli.methods.fusion), SGBM's range taken from the network's estimate
+    sgbm-refined SGBM's estimate refined by the paper's DRS-net (its own trained graph,
+                 `sgbm-refiner-*.onnx`), with SGBM's left-right mask as an input
 
 Each method object has `predict(left, right, max_disp, lr_check, max_memory_bytes)`,
 `run_scale(height, width, ...)` and `describe()`, as session.StereoModel has.
@@ -16,24 +18,17 @@ import numpy as np
 
 from stereo_cli.consistency import left_right_checked
 from stereo_cli.errors import InputError, ModelError
-from stereo_cli.methods.classical import (DISPARITY_STEP_PX, classical_matches, coarse_range,
-                                          disparity_range)
+from stereo_cli.methods.classical import (classical_estimate, classical_matches,
+                                          disparity_range, fitting_range)
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel
 
-METHODS = ("iresnet", "sgbm", "sgbm-fused")
+METHODS = ("iresnet", "sgbm", "sgbm-fused", "sgbm-refined")
 # Chosen by the rule in docs/methods.md over bench/accuracy.py's real pairs.
 DEFAULT_METHOD = "sgbm-fused"
-NETWORK_METHODS = ("iresnet", "sgbm-fused")
-
-
-def fitting_range(num_disparities: int, width: int) -> int:
-    """num_disparities, lowered to the largest multiple of 16 below the image's width."""
-    widest = (width - 1) // DISPARITY_STEP_PX * DISPARITY_STEP_PX
-    if widest < DISPARITY_STEP_PX:
-        raise InputError(f"image is {width} px wide: SGBM needs more than "
-                         f"{DISPARITY_STEP_PX}")
-    return min(num_disparities, widest)
+# The methods that run a graph, and the method whose graph it is.
+NETWORK_METHODS = {"iresnet": "iresnet", "sgbm-fused": "iresnet",
+                   "sgbm-refined": "sgbm-refined"}
 
 
 class ClassicalMethod:
@@ -52,8 +47,7 @@ class ClassicalMethod:
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
         """(H, W) float32 px.  lr_check changes nothing: SGBM checks both views itself."""
-        num_disparities = fitting_range(coarse_range(left, right, max_disp), left.shape[1])
-        return classical_matches(left, right, num_disparities).filled()
+        return classical_estimate(left, right, max_disp).filled()
 
 
 class FusedMethod:
@@ -86,6 +80,35 @@ class FusedMethod:
         return left_right_checked(match, left, right) if lr_check else match(left, right)
 
 
+class RefinedMethod:
+    """`--method sgbm-refined`: SGBM over its coarse pass's range (as `sgbm`), then the
+    refiner's graph on the pair, SGBM's filled disparity and its left-right mask."""
+
+    def __init__(self, refiner: StereoModel):
+        self.refiner = refiner
+
+    @property
+    def runtime(self) -> str:
+        return self.refiner.runtime
+
+    def describe(self) -> str:
+        return f"sgbm-refined: OpenCV SGBM + {self.refiner.describe()}"
+
+    def run_scale(self, height: int, width: int, max_disp: float | None = None,
+                  max_memory_bytes: int | None = None) -> float:
+        return 1.0
+
+    def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
+        """(H, W) float32 px; lr_check as for sgbm-fused."""
+        def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            classical = classical_estimate(a, b, max_disp)
+            return self.refiner.run(a, b, classical.filled(),
+                                    classical.kept.astype(np.float32))
+        self.refiner.check_pair(left, right)
+        return left_right_checked(match, left, right) if lr_check else match(left, right)
+
+
 def method_for(method: str, network: StereoModel | None):
     """The object that runs `method`; `network` is the loaded graph the method needs (None
     for sgbm)."""
@@ -95,6 +118,8 @@ def method_for(method: str, network: StereoModel | None):
         return ClassicalMethod()
     if method == "sgbm-fused":
         return FusedMethod(network)
+    if method == "sgbm-refined":
+        return RefinedMethod(network)
     raise InputError(f"unknown method {method!r}: one of {', '.join(METHODS)}")
 
 
@@ -122,9 +147,9 @@ class ModelOptions:
             if self.model_path:
                 raise ModelError(f"--method {self.method} runs no graph: leave out --model")
             return method_for(self.method, None)
-        return method_for(self.method, StereoModel(self.model_path, self.iterations,
-                                                   self.threads, self.precision,
-                                                   self.runtime, pairs))
+        return method_for(self.method, StereoModel(
+            self.model_path, self.iterations, self.threads, self.precision, self.runtime,
+            pairs, method=NETWORK_METHODS[self.method]))
 
     def predict(self, model, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return model.predict(left, right, self.max_disp, self.lr_check, self.max_memory_bytes)

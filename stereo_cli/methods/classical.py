@@ -115,7 +115,7 @@ def matcher_for(parameters: SgbmParameters):
 
 def to_sgbm_image(image: np.ndarray) -> np.ndarray:
     """(H, W, 3) float RGB 0..255 (or uint8, or (H, W) grey) -> what SGBM reads: uint8,
-    one channel where the three are equal (a grey camera), else three (BGR order, as
+    one channel where the three are equal (a grey camera), else three (in the given order:
     OpenCV's costs do not depend on it)."""
     image = np.asarray(image)
     if image.dtype != np.uint8:
@@ -127,11 +127,21 @@ def to_sgbm_image(image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
+def to_sgbm_pair(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Both views as SGBM reads them (to_sgbm_image), with one channel count: grey only
+    when both views are grey."""
+    left_u8, right_u8 = to_sgbm_image(left), to_sgbm_image(right)
+    if left_u8.ndim != right_u8.ndim:
+        left_u8, right_u8 = (np.ascontiguousarray(np.repeat(v[:, :, None], 3, axis=2))
+                             if v.ndim == 2 else v for v in (left_u8, right_u8))
+    return left_u8, right_u8
+
+
 def classical_matches(left: np.ndarray, right: np.ndarray, num_disparities: int
                       ) -> ClassicalMatches:
     """SGBM on a rectified pair (see to_sgbm_image for the inputs) over disparities
     0..num_disparities - 1."""
-    left_u8, right_u8 = to_sgbm_image(left), to_sgbm_image(right)
+    left_u8, right_u8 = to_sgbm_pair(left, right)
     if left_u8.shape != right_u8.shape:
         raise InputError(f"left is {left_u8.shape[1]}x{left_u8.shape[0]} but right is "
                          f"{right_u8.shape[1]}x{right_u8.shape[0]}: a rectified pair has "
@@ -143,6 +153,24 @@ def classical_matches(left: np.ndarray, right: np.ndarray, num_disparities: int
     kept = fixed_point >= 0
     disparity = np.where(kept, fixed_point.astype(np.float32) / 16.0, np.float32(np.nan))
     return ClassicalMatches(disparity.astype(np.float32), kept, num_disparities)
+
+
+def fitting_range(num_disparities: int, width: int) -> int:
+    """num_disparities, lowered to the largest multiple of 16 below the image's width."""
+    widest = (width - 1) // DISPARITY_STEP_PX * DISPARITY_STEP_PX
+    if widest < DISPARITY_STEP_PX:
+        raise InputError(f"image is {width} px wide: SGBM needs more than "
+                         f"{DISPARITY_STEP_PX}")
+    return min(num_disparities, widest)
+
+
+def classical_estimate(left: np.ndarray, right: np.ndarray, max_disp: float | None = None
+                       ) -> ClassicalMatches:
+    """SGBM over the scene's range as its own coarse pass finds it (within max_disp and the
+    image's width): what `sgbm` and `sgbm-refined` start from, in the command and in
+    training alike."""
+    num_disparities = coarse_range(left, right, max_disp)
+    return classical_matches(left, right, fitting_range(num_disparities, np.shape(left)[1]))
 
 
 def coarse_range(left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
