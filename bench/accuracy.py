@@ -26,13 +26,13 @@ from pathlib import Path
 import numpy as np
 
 from bench.sgbm import reference_kept, sgbm_filled
-from bench.variants import (REAL_CALIBRATION, graph_runtimes,
+from bench.variants import (REAL_CALIBRATION, graph_method, graph_runtimes,
                             installed_runtimes, int8_graphs, shipped_graphs)
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.consistency import (disagreement, left_right_checked,
                                     reconstruction_error, right_view_disparity)
 from stereo_cli.metrics import endpoint_metrics
-from stereo_cli.methods import ClassicalMethod, FusedMethod
+from stereo_cli.methods import ClassicalMethod, FusedMethod, RefinedMethod
 from stereo_cli.runtimes import RUNTIMES
 from stereo_cli.session import StereoModel
 
@@ -118,6 +118,13 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
                      "motorcycle": scores(moto, moto_truth), "moto_estimate": moto,
                      "oakd": photometric_proxy(real, run) if real else None, "label": label})
     for path, runtime in graph_runtimes(model_paths, list(runtimes)):
+        engine = "" if runtime == runtimes[0] else f"_{runtime}"  # first engine: plain names
+        if graph_method(path) == "sgbm-refined":
+            refiner = StereoModel(path, runtime=runtime, method="sgbm-refined")
+            add_row(method_function(RefinedMethod(refiner)),
+                    f"sgbm-refined: {Path(path).name} ({refiner.runtime})",
+                    ("sgbm-refined" if refiner.iterations == 2 else Path(path).stem) + engine)
+            continue
         model = StereoModel(path, runtime=runtime)
         variants = [(scale, False) for scale in scales] + ([(1.0, True)] if lr_check else [])
         for scale, checked in variants:

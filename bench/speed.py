@@ -154,7 +154,8 @@ def batch_throughput(pairs: int, height: int, width: int, threads: int | None) -
 def main() -> None:
     import tempfile
 
-    from bench.variants import graph_runtimes, installed_runtimes, int8_graphs, shipped_graphs
+    from bench.variants import (graph_method, graph_runtimes, installed_runtimes, int8_graphs,
+                                shipped_graphs)
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=10, help="timed runs per row and round")
@@ -179,7 +180,8 @@ def main() -> None:
             # starts from its parent's (Linux keeps ru_maxrss across fork and exec).
             with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
                 models = models + pool.submit(int8_graphs, models, folder).result()
-        engines = graph_runtimes(models, args.runtimes or installed_runtimes())
+        engines = graph_runtimes([m for m in models if graph_method(m) == "iresnet"],
+                                 args.runtimes or installed_runtimes())
         jobs = []
         for size in args.sizes:
             height, width = (int(v) for v in size.split("x"))

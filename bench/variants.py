@@ -12,7 +12,14 @@ REAL_CALIBRATION = ROOT.parent / "shared" / "data" / "oakd"
 
 
 def shipped_graphs() -> list[str]:
-    return sorted(glob.glob(str(ROOT / "models" / "iresnet-*.onnx")))
+    """The shipped iResNet graphs, then the SGBM refiner's."""
+    return sorted(glob.glob(str(ROOT / "models" / "iresnet-*.onnx"))) + \
+        sorted(glob.glob(str(ROOT / "models" / "sgbm-refiner-*.onnx")))
+
+
+def graph_method(path: str | Path) -> str:
+    """The method a shipped or exported graph serves, by its name (export.onnx_export)."""
+    return "sgbm-refined" if Path(path).name.startswith("sgbm-refiner") else "iresnet"
 
 
 def int8_graphs(graphs: list[str], folder: str | Path) -> list[str]:
@@ -23,7 +30,7 @@ def int8_graphs(graphs: list[str], folder: str | Path) -> list[str]:
     real = (str(REAL_CALIBRATION),) if REAL_CALIBRATION.is_dir() else ()
     feeds = calibration_feeds(16, real)
     return [str(quantize_graph(g, Path(folder) / (Path(g).stem + "-int8.onnx"), feeds))
-            for g in graphs if "int8" not in Path(g).name]
+            for g in graphs if "int8" not in Path(g).name and graph_method(g) == "iresnet"]
 
 
 def installed_runtimes() -> list[str]:

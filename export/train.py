@@ -377,7 +377,8 @@ def set_up(args: argparse.Namespace) -> Run:
     state = {"step": 0, "wall_seconds": 0.0, "validation": None, "history": []}
     if resume:
         model.load_state_dict(resume["model"])
-        optimizer.load_state_dict(resume["optimizer"])
+        if "optimizer" in resume:  # a shipped checkpoint (export/ship.py) has none:
+            optimizer.load_state_dict(resume["optimizer"])  # Adam's moments start afresh
         state = {k: resume[k] for k in state}
     net = torch.nn.parallel.DistributedDataParallel(model) if world > 1 else model
     dataset = MixedStereo([parse_source(s) for s in recipe.data], recipe.crop, recipe.seed,

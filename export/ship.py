@@ -1,0 +1,95 @@
+"""Ship a trained checkpoint into models/, light enough for every clone to carry.
+
+    python -m export.ship runs/sgbm-refiner.pt --out-dir models [--log runs/x.csv]
+
+Writes, for a checkpoint of preset P:
+- P.pt (iResNet: iresnet-P.pt): the weights, recipe, step count and validation history,
+  without the optimiser's state (two thirds of a checkpoint's bytes): `--resume` from it
+  starts Adam's moments afresh (export/train.py), and the step count, schedule and data
+  stream carry on;
+- the ONNX graphs i1, i2, i3 (export/onnx_export.py), each checked against PyTorch;
+- P-train.csv: the training log thinned to every THIN-th step plus every validation row.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+from pathlib import Path
+
+import torch
+
+from export.onnx_export import export_graph, graph_metadata, graph_name, load_checkpoint
+from export.onnx_export import max_parity_error
+
+LOG_THINNING = 10  # one training-log row in this many steps is shipped (validations: all)
+PARITY_SIZES = ((375, 1242), (100, 203), (64, 64))
+PARITY_TOLERANCE_PX = 1e-3
+
+
+def slim_checkpoint(checkpoint: dict) -> dict:
+    """The checkpoint without its optimiser state."""
+    return {key: value for key, value in checkpoint.items() if key != "optimizer"}
+
+
+def thinned_rows(rows: list[list[str]], every: int = LOG_THINNING) -> list[list[str]]:
+    """The header, then each row whose step is a multiple of `every` or that holds a
+    validation (its last column filled), and the last row."""
+    header, body = rows[0], [row for row in rows[1:] if row]
+    kept = [row for row in body if int(row[0]) % every == 0 or row[-1] != ""]
+    if body and (not kept or kept[-1] is not body[-1]):
+        kept.append(body[-1])
+    return [header, *kept]
+
+
+def write_atomically(path: Path, write) -> None:
+    """`write(temporary path)`, then rename it to `path`."""
+    temporary = path.with_name(path.name + ".tmp")
+    write(temporary)
+    os.replace(temporary, path)
+
+
+def ship(checkpoint_path: Path, out_dir: Path, log_path: Path | None) -> list[Path]:
+    """Write the slim checkpoint, the checked graphs and the thinned log; returns them."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    model, info = load_checkpoint(checkpoint_path)
+    stem = graph_name(model, 1).removesuffix("-i1.onnx")
+    written = []
+    for iterations in (1, 2, 3):
+        path = out_dir / graph_name(model, iterations)
+        export_graph(model, iterations, path, graph_metadata(model, iterations, info))
+        worst = max(max_parity_error(model, iterations, path, h, w) for h, w in PARITY_SIZES)
+        if worst > PARITY_TOLERANCE_PX:
+            raise RuntimeError(f"{path}: differs from PyTorch by {worst:.2e} px")
+        written.append(path)
+    checkpoint = torch.load(checkpoint_path, map_location="cpu", weights_only=False)
+    target = out_dir / f"{stem}.pt"
+    write_atomically(target, lambda tmp: torch.save(slim_checkpoint(checkpoint), tmp))
+    written.append(target)
+    log_path = log_path or checkpoint_path.with_suffix(".csv")
+    if log_path.is_file():
+        with open(log_path, newline="") as handle:
+            rows = thinned_rows(list(csv.reader(handle)))
+        target = out_dir / f"{stem}-train.csv"
+
+        def write_log(tmp: Path) -> None:
+            with open(tmp, "w", newline="") as handle:
+                csv.writer(handle).writerows(rows)
+        write_atomically(target, write_log)
+        written.append(target)
+    return written
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("checkpoint", type=Path)
+    parser.add_argument("--out-dir", type=Path, default=Path("models"))
+    parser.add_argument("--log", type=Path, default=None,
+                        help="the run's CSV log (default: beside the checkpoint)")
+    args = parser.parse_args()
+    for path in ship(args.checkpoint, args.out_dir, args.log):
+        print(f"{path}  {path.stat().st_size / 1e6:.2f} MB")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,49 @@
+"""export/ship.py: a checkpoint shipped light (no optimiser state, thinned log) still runs as
+graphs and still resumes."""
+import torch
+
+from export.ship import ship, slim_checkpoint, thinned_rows
+from export.train import train
+from stereo_cli.methods import ModelOptions
+from stereo_cli.io import read_image_rgb
+from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
+
+
+def test_thinning_keeps_every_tenth_step_the_validations_and_the_last_by_hand():
+    header = ["step", "loss", "val_epe"]
+    rows = [header] + [[str(step), "1.0", "2.5" if step == 13 else ""]
+                       for step in range(1, 24)]
+    kept = thinned_rows(rows, every=10)
+    assert kept[0] == header
+    assert [row[0] for row in kept[1:]] == ["10", "13", "20", "23"]
+    assert thinned_rows([header, ["10", "1", ""]], every=10) == [header, ["10", "1", ""]]
+
+
+def test_slim_drops_only_the_optimiser():
+    checkpoint = {"model": {"w": 1}, "optimizer": {"state": 2}, "recipe": {}, "step": 5}
+    assert slim_checkpoint(checkpoint) == {"model": {"w": 1}, "recipe": {}, "step": 5}
+
+
+def test_a_shipped_refiner_runs_and_resumes(tmp_path):
+    run = tmp_path / "run.pt"
+    common = ["--preset", "sgbm-refiner-eighth", "--data", "photos", "--crop", "64", "128",
+              "--batch", "1", "--workers", "0", "--val-count", "2", "--no-progress",
+              "--no-view-differences", "--max-disparity", "32", "--val-every", "2"]
+    train([*common, "--init", str(REPO / "models" / "iresnet-eighth.pt"), "--steps", "3",
+           "--checkpoint", str(run)])
+    written = ship(run, tmp_path / "models", None)
+    names = sorted(path.name for path in written)
+    assert names == ["sgbm-refiner-eighth-i1.onnx", "sgbm-refiner-eighth-i2.onnx",
+                     "sgbm-refiner-eighth-i3.onnx", "sgbm-refiner-eighth-train.csv",
+                     "sgbm-refiner-eighth.pt"]
+    shipped = torch.load(tmp_path / "models" / "sgbm-refiner-eighth.pt", weights_only=False)
+    assert "optimizer" not in shipped and shipped["step"] == 3
+    lines = (tmp_path / "models" / "sgbm-refiner-eighth-train.csv").read_text().splitlines()
+    assert [line.split(",")[0] for line in lines[1:]] == ["2", "3"]  # validations, the last
+    method = ModelOptions(method="sgbm-refined", runtime="onnxruntime", model_path=str(
+        tmp_path / "models" / "sgbm-refiner-eighth-i2.onnx")).load()
+    left, right = read_image_rgb(SAMPLE_LEFT), read_image_rgb(SAMPLE_RIGHT)
+    assert method.predict(left, right).shape == (480, 640)
+    state = train([*common, "--resume", str(tmp_path / "models" / "sgbm-refiner-eighth.pt"),
+                   "--steps", "5", "--checkpoint", str(tmp_path / "resumed.pt")])
+    assert state["step"] == 5
