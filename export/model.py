@@ -47,7 +47,7 @@ class Preset:
     corr_range: int = 40  # DES-net correlation, at 1/4 scale
     refine_corr_range: int = 20  # DRS-net correlation, at 1/2 scale
     refine_width: float | None = None  # DRS-net's own multiplier; None: `width`
-    initialiser: str = "des-net"  # or "sgbm"
+    initialiser: str = "des-net"  # or "sgbm", or "sgbm-fused" (SGBM + the network's estimate)
     mask_input: bool = False
 
     def channels(self, paper_channels: int) -> int:
@@ -74,6 +74,8 @@ PRESETS = {
         # fit) over SGBM's estimate, with and without its mask (the A/B of the model card).
         Preset("sgbm-refiner-eighth", 0.125, initialiser="sgbm", mask_input=True),
         Preset("sgbm-refiner-eighth-nomask", 0.125, initialiser="sgbm"),
+        # the same over `--method sgbm-fused`'s map (SGBM where kept, the network in its holes)
+        Preset("fused-refiner-eighth", 0.125, initialiser="sgbm-fused", mask_input=True),
     )
 }
 
@@ -299,8 +301,9 @@ class IResNet(nn.Module):
 
 class SgbmRefiner(nn.Module):
     """The paper's refinement over a classical estimate (`--method sgbm-refined`): the stem
-    and DRS-net of IResNet, with SGBM's disparity (its holes filled from the background) in
-    place of DES-net's, run `iterations` times with shared weights.  It starts as the
+    and DRS-net of IResNet, with SGBM's disparity (its holes filled from the background, or
+    for the `sgbm-fused` initialiser, from the network) in place of DES-net's, run
+    `iterations` times with shared weights.  It starts as the
     identity: its residual heads are zero until trained (`start_unchanged`).  Inputs RGB
     0..255, (N, 3, H, W) with H, W multiples of REFINER_SIZE_MULTIPLE; initial_px, kept
     (N, 1, H, W): SGBM's filled disparity in px and its left-right mask (1 = kept)."""
@@ -351,7 +354,7 @@ def start_unchanged(drs_net: DRSNet) -> None:
 def build_model(preset: Preset | str) -> nn.Module:
     """IResNet, or SgbmRefiner for a preset whose initialiser is SGBM."""
     preset = PRESETS[preset] if isinstance(preset, str) else preset
-    return SgbmRefiner(preset) if preset.initialiser == "sgbm" else IResNet(preset)
+    return IResNet(preset) if preset.initialiser == "des-net" else SgbmRefiner(preset)
 
 
 def count_parameters(model: nn.Module) -> dict[str, int]:

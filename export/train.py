@@ -295,7 +295,7 @@ def training_loss(net: torch.nn.Module, batch: dict, device: torch.device, recip
                   step: int) -> tuple[torch.Tensor, dict[str, float]]:
     """The recipe's loss on one batch: supervised L1 and, when weighted, the photometric
     loss of the samples without ground truth."""
-    refiner = PRESETS[recipe.preset].initialiser == "sgbm"
+    refiner = PRESETS[recipe.preset].initialiser != "des-net"
     inputs = network_inputs(batch, device, refiner)
     left, right = inputs[:2]
     disparity = batch["disparity"].to(device)
@@ -388,7 +388,9 @@ def set_up(args: argparse.Namespace) -> Run:
     validation = SyntheticValidation(args.val_count, recipe.crop, recipe.max_disparity_px,
                                      recipe.view_differences)
     if isinstance(model, SgbmRefiner):
-        dataset, validation = WithClassicalEstimate(dataset), WithClassicalEstimate(validation)
+        initialiser = model.preset.initialiser
+        dataset = WithClassicalEstimate(dataset, initialiser)
+        validation = WithClassicalEstimate(validation, initialiser)
     loader = DataLoader(dataset, batch_size=recipe.batch,
                         sampler=StreamSampler(state["step"] * recipe.batch * world, rank, world),
                         num_workers=args.workers, persistent_workers=args.workers > 0,

@@ -18,8 +18,8 @@ import numpy as np
 
 from stereo_cli.consistency import left_right_checked
 from stereo_cli.errors import InputError, ModelError
-from stereo_cli.methods.classical import (classical_estimate, classical_matches,
-                                          disparity_range, fitting_range)
+from stereo_cli.methods.classical import (ClassicalMatches, classical_estimate,
+                                          classical_matches, disparity_range, fitting_range)
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel
 
@@ -68,14 +68,20 @@ class FusedMethod:
                   max_memory_bytes: int | None = None) -> float:
         return self.network.run_scale(height, width, max_disp, max_memory_bytes)
 
+    def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                 max_memory_bytes: int | None = None) -> tuple[np.ndarray, ClassicalMatches]:
+        """(the fused map (H, W) float32 px, SGBM's matches it was made from)."""
+        network_px = self.network.predict(left, right, max_disp, False, max_memory_bytes)
+        num_disparities = fitting_range(disparity_range(network_px, max_disp), left.shape[1])
+        classical = classical_matches(left, right, num_disparities)
+        return fused_disparity(classical, network_px), classical
+
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
         """(H, W) float32 px; with lr_check the whole method also runs on the mirrored
         views and what the two disagree on is refilled (stereo_cli.consistency)."""
         def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            network_px = self.network.predict(a, b, max_disp, False, max_memory_bytes)
-            num_disparities = fitting_range(disparity_range(network_px, max_disp), a.shape[1])
-            return fused_disparity(classical_matches(a, b, num_disparities), network_px)
+            return self.estimate(a, b, max_disp, max_memory_bytes)[0]
         self.network.check_pair(left, right)
         return left_right_checked(match, left, right) if lr_check else match(left, right)
 
