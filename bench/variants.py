@@ -14,12 +14,12 @@ REAL_CALIBRATION = ROOT.parent / "shared" / "data" / "oakd"
 def shipped_graphs() -> list[str]:
     """The shipped iResNet graphs, then the SGBM refiner's."""
     return sorted(glob.glob(str(ROOT / "models" / "iresnet-*.onnx"))) + \
-        sorted(glob.glob(str(ROOT / "models" / "sgbm-refiner-*.onnx")))
+        sorted(glob.glob(str(ROOT / "models" / "*-refiner-*.onnx")))
 
 
 def graph_method(path: str | Path) -> str:
     """The method a shipped or exported graph serves, by its name (export.onnx_export)."""
-    return "sgbm-refined" if Path(path).name.startswith("sgbm-refiner") else "iresnet"
+    return "sgbm-refined" if "-refiner-" in Path(path).name else "iresnet"
 
 
 def int8_graphs(graphs: list[str], folder: str | Path) -> list[str]:

@@ -7,7 +7,9 @@ Writes, for a checkpoint of preset P:
   without the optimiser's state (two thirds of a checkpoint's bytes): `--resume` from it
   starts Adam's moments afresh (export/train.py), and the step count, schedule and data
   stream carry on;
-- the ONNX graphs i1, i2, i3 (export/onnx_export.py), each checked against PyTorch;
+- the ONNX graphs i1, i2, i3 (export/onnx_export.py), each checked against PyTorch, whose
+  weights (the same tensors in all three) are stored once, in P.weights beside them, as ONNX
+  external data that onnxruntime and OpenVINO read from there;
 - P-train.csv: the training log thinned to every THIN-th step plus every validation row.
 """
 from __future__ import annotations
@@ -42,6 +44,36 @@ def thinned_rows(rows: list[list[str]], every: int = LOG_THINNING) -> list[list[
     return [header, *kept]
 
 
+def share_weights(graph_paths: list[Path], weights_path: Path) -> None:
+    """Rewrite the graphs so that the initialisers they all hold, byte for byte under one
+    name, live once in `weights_path` (ONNX external data, located relative to the graphs,
+    which must share its folder); the others stay inside each graph."""
+    import onnx
+    from onnx.external_data_helper import set_external_data
+
+    graphs = [onnx.load(str(path)) for path in graph_paths]
+    tables = [{t.name: t for t in graph.graph.initializer if t.raw_data} for graph in graphs]
+    shared = sorted(name for name in tables[0]
+                    if all(name in table and table[name].raw_data == tables[0][name].raw_data
+                           for table in tables[1:]))
+    offsets, offset = {}, 0
+    temporary = weights_path.with_name(weights_path.name + ".tmp")
+    with open(temporary, "wb") as handle:
+        for name in shared:
+            data = tables[0][name].raw_data
+            offsets[name] = (offset, len(data))
+            handle.write(data)
+            offset += len(data)
+    os.replace(temporary, weights_path)
+    for path, graph, table in zip(graph_paths, graphs, tables):
+        for name in shared:
+            tensor = table[name]
+            set_external_data(tensor, weights_path.name, *offsets[name])
+            tensor.data_location = onnx.TensorProto.EXTERNAL
+            tensor.ClearField("raw_data")
+        write_atomically(path, lambda tmp, graph=graph: onnx.save(graph, str(tmp)))
+
+
 def write_atomically(path: Path, write) -> None:
     """`write(temporary path)`, then rename it to `path`."""
     temporary = path.with_name(path.name + ".tmp")
@@ -62,6 +94,9 @@ def ship(checkpoint_path: Path, out_dir: Path, log_path: Path | None) -> list[Pa
         if worst > PARITY_TOLERANCE_PX:
             raise RuntimeError(f"{path}: differs from PyTorch by {worst:.2e} px")
         written.append(path)
+    weights = out_dir / f"{stem}.weights"
+    share_weights(written, weights)
+    written.append(weights)
     checkpoint = torch.load(checkpoint_path, map_location="cpu", weights_only=False)
     target = out_dir / f"{stem}.pt"
     write_atomically(target, lambda tmp: torch.save(slim_checkpoint(checkpoint), tmp))

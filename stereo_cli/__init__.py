@@ -17,7 +17,8 @@ import numpy as np
 from stereo_cli.calibration import (Calibration, disparity_to_depth, point_cloud,
                                     read_calibration)
 from stereo_cli.io import read_image_rgb, to_rgb_float
-from stereo_cli.methods import DEFAULT_METHOD, METHODS, NETWORK_METHODS, method_for
+from stereo_cli.methods import (DEFAULT_METHOD, METHODS, NETWORK_METHODS, method_for,
+                                starts_from_the_network)
 from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel, cached_model
 
 __all__ = ["predict", "METHODS", "StereoModel", "Calibration", "read_calibration", "disparity_to_depth",
@@ -42,9 +43,11 @@ def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None
         if isinstance(image, (str, os.PathLike)):
             return read_image_rgb(image)
         return to_rgb_float(image)
-    network = cached_model(str(model) if model else None, iterations, threads, precision,
-                           runtime, NETWORK_METHODS[method]) if method in NETWORK_METHODS \
+    graph = cached_model(str(model) if model else None, iterations, threads, precision,
+                         runtime, NETWORK_METHODS[method]) if method in NETWORK_METHODS \
         else None
+    network = cached_model(None, DEFAULT_ITERATIONS, threads, "fp32", runtime) \
+        if graph is not None and starts_from_the_network(graph) else None
     memory = int(max_memory_gb * 2 ** 30) if max_memory_gb else None
-    return method_for(method, network).predict(load(left), load(right), max_disp, lr_check,
-                                               memory)
+    return method_for(method, graph, network).predict(load(left), load(right), max_disp,
+                                                      lr_check, memory)

@@ -20,10 +20,11 @@ DEFAULT_ITERATIONS = 2
 OUR_METADATA = {"stereo_disp.format", "stereo_disp.preset", "stereo_disp.iterations",
                 "stereo_disp.max_disparity_px"}
 DEFAULT_PRESET = "eighth"  # the preset of the graphs shipped in models/
-# The graph inputs of each method whose graph it is, and the shipped graphs' name prefix.
+SHIPPED_REFINER = "fused-refiner-eighth"  # the preset of the sgbm-refined graphs shipped
+# The graph inputs of each method whose graph it is, and the shipped graphs' names before -iN.
 GRAPH_INPUTS = {"iresnet": ["left", "right"],
                 "sgbm-refined": ["left", "right", "initial", "kept"]}
-GRAPH_PREFIX = {"iresnet": "iresnet", "sgbm-refined": "sgbm-refiner"}
+SHIPPED_GRAPHS = {"iresnet": f"iresnet-{DEFAULT_PRESET}", "sgbm-refined": SHIPPED_REFINER}
 PRECISIONS = ("fp32", "int8")
 # int8 becomes the default only when bench/accuracy.py shows it within 0.05 px EPE of fp32.
 DEFAULT_PRECISION = "fp32"
@@ -40,7 +41,7 @@ def bundled_model_path(iterations: int = DEFAULT_ITERATIONS,
                        precision: str = DEFAULT_PRECISION, method: str = "iresnet") -> Path:
     """Path of the shipped graph of `method` with `iterations` refinements at `precision`."""
     suffix = "" if precision == "fp32" else f"-{precision}"
-    name = f"{GRAPH_PREFIX[method]}-{DEFAULT_PRESET}-i{iterations}{suffix}.onnx"
+    name = f"{SHIPPED_GRAPHS[method]}-i{iterations}{suffix}.onnx"
     path = bundled_models_dir() / name
     if not path.is_file():
         what = "" if method == "iresnet" else f"{method} "

@@ -65,7 +65,7 @@ def test_each_method_has_its_object_and_its_description(network):
     assert method_for("sgbm", None).describe() == "OpenCV SGBM (3-way)"
     assert method_for("sgbm-fused", network).describe() == \
         "sgbm-fused: OpenCV SGBM + iresnet-eighth-i1.onnx (eighth, i1, fp32, onnxruntime)"
-    assert set(METHODS) == {"iresnet", "sgbm", "sgbm-fused"}
+    assert set(METHODS) == {"iresnet", "sgbm", "sgbm-fused", "sgbm-refined"}
     with pytest.raises(InputError, match="unknown method 'bm'"):
         method_for("bm", network)
 
@@ -109,3 +109,24 @@ def test_every_method_writes_every_output(method, tmp_path):
     positive = disparity > 0
     assert positive.mean() > 0.9
     np.testing.assert_allclose(depth[positive], 40.0 / disparity[positive], rtol=1e-5)
+
+
+def test_batch_and_kitti_take_every_method_without_a_graph(tmp_path):
+    from tests.test_batch import SCENES, make_scene
+    from tests.test_kitti import fake_testing_tree
+
+    for name in SCENES[:3]:
+        make_scene(tmp_path / "in", name)
+    result = run(["batch", tmp_path / "in", "-o", tmp_path / "out", "--method", "sgbm",
+                  "--depth", "--focal", "100", "--baseline", "0.1", "--shard", "1/1"])
+    assert result.exit_code == 0, result.output
+    assert "[OpenCV SGBM (3-way)]" in result.output
+    for name in SCENES[:3]:
+        assert (tmp_path / "out" / name / "desk.png").is_file()
+        assert (tmp_path / "out" / name / "desk_depth.png").is_file()
+    testing = fake_testing_tree(tmp_path / "testing", "2012")
+    result = run(["kitti", testing, "--benchmark", "2012", "-o", tmp_path / "sub.zip",
+                  "--method", "sgbm"])
+    assert result.exit_code == 0, result.output
+    assert run(["kitti", "--check", tmp_path / "sub.zip", "--benchmark", "2012",
+                testing]).exit_code == 0

@@ -2,7 +2,14 @@
 graphs and still resumes."""
 import torch
 
-from export.ship import ship, slim_checkpoint, thinned_rows
+import shutil
+
+import numpy as np
+import pytest
+
+from export.ship import share_weights, ship, slim_checkpoint, thinned_rows
+from stereo_cli.errors import ModelError
+from stereo_cli.session import StereoModel
 from export.train import train
 from stereo_cli.methods import ModelOptions
 from stereo_cli.io import read_image_rgb
@@ -35,7 +42,7 @@ def test_a_shipped_refiner_runs_and_resumes(tmp_path):
     names = sorted(path.name for path in written)
     assert names == ["sgbm-refiner-eighth-i1.onnx", "sgbm-refiner-eighth-i2.onnx",
                      "sgbm-refiner-eighth-i3.onnx", "sgbm-refiner-eighth-train.csv",
-                     "sgbm-refiner-eighth.pt"]
+                     "sgbm-refiner-eighth.pt", "sgbm-refiner-eighth.weights"]
     shipped = torch.load(tmp_path / "models" / "sgbm-refiner-eighth.pt", weights_only=False)
     assert "optimizer" not in shipped and shipped["step"] == 3
     lines = (tmp_path / "models" / "sgbm-refiner-eighth-train.csv").read_text().splitlines()
@@ -47,3 +54,25 @@ def test_a_shipped_refiner_runs_and_resumes(tmp_path):
     state = train([*common, "--resume", str(tmp_path / "models" / "sgbm-refiner-eighth.pt"),
                    "--steps", "5", "--checkpoint", str(tmp_path / "resumed.pt")])
     assert state["step"] == 5
+
+
+@pytest.mark.parametrize("runtime", ["onnxruntime", "openvino"])
+def test_graphs_sharing_one_weights_file_give_what_they_gave(tmp_path, runtime):
+    paths = []
+    for iterations in (1, 3):
+        source = REPO / "models" / f"iresnet-eighth-i{iterations}.onnx"
+        paths.append(tmp_path / source.name)
+        shutil.copy(source, paths[-1])
+    weights = tmp_path / "iresnet-eighth.weights"
+    share_weights(paths, weights)
+    shipped = (REPO / "models" / "iresnet-eighth-i1.onnx").stat().st_size
+    assert weights.stat().st_size > 0.9 * shipped  # the weights, once
+    assert all(path.stat().st_size < 0.1 * shipped for path in paths)
+    left, right = read_image_rgb(SAMPLE_LEFT)[:96], read_image_rgb(SAMPLE_RIGHT)[:96]
+    for path in paths:
+        np.testing.assert_array_equal(
+            StereoModel(path, runtime=runtime).predict(left, right),
+            StereoModel(REPO / "models" / path.name, runtime=runtime).predict(left, right))
+    weights.unlink()
+    with pytest.raises(ModelError, match="not a loadable ONNX model"):
+        StereoModel(paths[0], runtime=runtime)

@@ -4,8 +4,9 @@
     sgbm         OpenCV's SGBM alone, holes filled as the KITTI devkit fills them
     sgbm-fused   SGBM where its left-right check keeps a match, the network in its holes
                  (stereo_cli.methods.fusion), SGBM's range taken from the network's estimate
-    sgbm-refined SGBM's estimate refined by the paper's DRS-net (its own trained graph,
-                 `sgbm-refiner-*.onnx`), with SGBM's left-right mask as an input
+    sgbm-refined an initial estimate refined by the paper's DRS-net (its own trained graph,
+                 whose metadata names the initial estimate it was trained on: SGBM's, or
+                 sgbm-fused's), with SGBM's left-right mask as an input
 
 Each method object has `predict(left, right, max_disp, lr_check, max_memory_bytes)`,
 `run_scale(height, width, ...)` and `describe()`, as session.StereoModel has.
@@ -87,18 +88,29 @@ class FusedMethod:
 
 
 class RefinedMethod:
-    """`--method sgbm-refined`: SGBM over its coarse pass's range (as `sgbm`), then the
-    refiner's graph on the pair, SGBM's filled disparity and its left-right mask."""
+    """`--method sgbm-refined`: the initial estimate the refiner's graph was trained on
+    (SGBM over its coarse pass's range, holes filled, as `sgbm`; or `sgbm-fused`'s map, which
+    needs `network`), then the refiner's graph on the pair, that estimate and SGBM's
+    left-right mask."""
 
-    def __init__(self, refiner: StereoModel):
+    def __init__(self, refiner: StereoModel, network: StereoModel | None = None):
         self.refiner = refiner
+        self.initialiser = refiner.metadata.get("stereo_disp.initialiser", "sgbm")
+        if self.initialiser not in ("sgbm", "sgbm-fused"):
+            raise ModelError(f"{refiner.path}: refines an initial estimate this version does "
+                             f"not make ({self.initialiser})")
+        if self.initialiser == "sgbm-fused" and network is None:
+            raise ModelError(f"{refiner.path}: refines sgbm-fused's map, which needs the "
+                             "network's graph")
+        self.fused = FusedMethod(network) if self.initialiser == "sgbm-fused" else None
 
     @property
     def runtime(self) -> str:
         return self.refiner.runtime
 
     def describe(self) -> str:
-        return f"sgbm-refined: OpenCV SGBM + {self.refiner.describe()}"
+        start = self.fused.describe() if self.fused else "OpenCV SGBM"
+        return f"sgbm-refined: {self.refiner.describe()} over {start}"
 
     def run_scale(self, height: int, width: int, max_disp: float | None = None,
                   max_memory_bytes: int | None = None) -> float:
@@ -108,25 +120,44 @@ class RefinedMethod:
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
         """(H, W) float32 px; lr_check as for sgbm-fused."""
         def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            classical = classical_estimate(a, b, max_disp)
-            return self.refiner.run(a, b, classical.filled(),
-                                    classical.kept.astype(np.float32))
+            if self.fused:
+                initial, classical = self.fused.estimate(a, b, max_disp, max_memory_bytes)
+            else:
+                classical = classical_estimate(a, b, max_disp)
+                initial = classical.filled()
+            return self.refiner.run(a, b, initial, classical.kept.astype(np.float32))
         self.refiner.check_pair(left, right)
         return left_right_checked(match, left, right) if lr_check else match(left, right)
 
 
-def method_for(method: str, network: StereoModel | None):
-    """The object that runs `method`; `network` is the loaded graph the method needs (None
-    for sgbm)."""
+def method_for(method: str, graph: StereoModel | None, network: StereoModel | None = None):
+    """The object that runs `method`; `graph` is the loaded graph the method runs (None for
+    sgbm): the network's, or for sgbm-refined the refiner's, with `network` where the
+    refiner starts from sgbm-fused."""
+    network = graph if method != "sgbm-refined" else network
     if method == "iresnet":
-        return network
+        return graph
     if method == "sgbm":
         return ClassicalMethod()
     if method == "sgbm-fused":
         return FusedMethod(network)
     if method == "sgbm-refined":
-        return RefinedMethod(network)
+        return RefinedMethod(graph, network)
     raise InputError(f"unknown method {method!r}: one of {', '.join(METHODS)}")
+
+
+def initial_network(graph: StereoModel, threads: int | None = None, runtime: str = "auto",
+                    pairs: int | None = None) -> StereoModel | None:
+    """The shipped network a refiner's graph needs for its initial estimate (the graph it
+    was trained with: i2, fp32), or None."""
+    if not starts_from_the_network(graph):
+        return None
+    return StereoModel(None, DEFAULT_ITERATIONS, threads, "fp32", runtime, pairs)
+
+
+def starts_from_the_network(graph: StereoModel) -> bool:
+    """Whether a refiner's graph starts from sgbm-fused's map, so needs the network too."""
+    return graph.metadata.get("stereo_disp.initialiser") == "sgbm-fused"
 
 
 @dataclass(frozen=True)
@@ -153,9 +184,10 @@ class ModelOptions:
             if self.model_path:
                 raise ModelError(f"--method {self.method} runs no graph: leave out --model")
             return method_for(self.method, None)
-        return method_for(self.method, StereoModel(
-            self.model_path, self.iterations, self.threads, self.precision, self.runtime,
-            pairs, method=NETWORK_METHODS[self.method]))
+        graph = StereoModel(self.model_path, self.iterations, self.threads, self.precision,
+                            self.runtime, pairs, method=NETWORK_METHODS[self.method])
+        return method_for(self.method, graph, initial_network(graph, self.threads,
+                                                              self.runtime, pairs))
 
     def predict(self, model, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return model.predict(left, right, self.max_disp, self.lr_check, self.max_memory_bytes)
