@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass
 import torch
 import torch.nn as nn
 
-from export.ops import correlation_1d, downsample_disparity, warp_right_to_left
+from export.ops import correlation_1d, correlation_tile, downsample_disparity, warp_right_to_left
 
 # Per-channel mean of the input after /255 (RGB), as DispNet-family models subtract it.
 INPUT_MEAN_RGB = (0.411, 0.432, 0.450)
@@ -28,10 +28,6 @@ SIZE_MULTIPLE = 64
 DISPARITY_UNIT = 20.0
 
 
-# A refiner's input height and width must be multiples of this: two stride-2 stages in the
-# stem and two in DRS-net need 4, and an exported graph needs its 1/2-scale width to be a
-# multiple of DRS-net's correlation tile (export/ops.py; 16 columns at these widths).
-REFINER_SIZE_MULTIPLE = 32
 
 
 @dataclass(frozen=True)
@@ -305,7 +301,7 @@ class SgbmRefiner(nn.Module):
     for the `sgbm-fused` initialiser, from the network) in place of DES-net's, run
     `iterations` times with shared weights.  It starts as the
     identity: its residual heads are zero until trained (`start_unchanged`).  Inputs RGB
-    0..255, (N, 3, H, W) with H, W multiples of REFINER_SIZE_MULTIPLE; initial_px, kept
+    0..255, (N, 3, H, W) with H, W multiples of refiner_size_multiple; initial_px, kept
     (N, 1, H, W): SGBM's filled disparity in px and its left-right mask (1 = kept)."""
 
     def __init__(self, preset: Preset | str = "sgbm-refiner-eighth"):
@@ -349,6 +345,14 @@ def start_unchanged(drs_net: DRSNet) -> None:
         for head in (drs_net.r_res0, drs_net.r_res1, drs_net.r_res2):
             head.weight.zero_()
             head.bias.zero_()
+
+
+def refiner_size_multiple(preset: Preset) -> int:
+    """What a refiner's input height and width must be multiples of: two stride-2 stages in
+    the stem and two in DRS-net need 4, and an exported graph needs its 1/2-scale width to be
+    a multiple of DRS-net's correlation tile (export/ops.py; 16 columns at eighth width)."""
+    tile = correlation_tile(preset.refine_channels(16), preset.refine_corr_range)
+    return max(4, 2 * tile)
 
 
 def build_model(preset: Preset | str) -> nn.Module:

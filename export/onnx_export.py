@@ -22,8 +22,8 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from export.deploy import inference_form
-from export.model import (REFINER_SIZE_MULTIPLE, SIZE_MULTIPLE, IResNet, SgbmRefiner,
-                          build_model)
+from export.model import (SIZE_MULTIPLE, IResNet, SgbmRefiner, build_model,
+                          refiner_size_multiple)
 
 OPSET = 17
 INPUT_CONVENTION = ("left, right: (N, 3, H, W) float32 RGB 0..255, rectified, H, W >= 16; "
@@ -60,8 +60,8 @@ class PaddedIResNet(nn.Module):
 
 
 class PaddedRefiner(nn.Module):
-    """An SGBM refiner for any input size: its four inputs padded to a multiple of 16 (edge
-    values), `iterations` refinements, the result cropped back."""
+    """An SGBM refiner for any input size: its four inputs padded (edge values) to a multiple
+    of refiner_size_multiple, `iterations` refinements, the result cropped back."""
 
     def __init__(self, model: SgbmRefiner, iterations: int):
         super().__init__()
@@ -70,7 +70,8 @@ class PaddedRefiner(nn.Module):
     def forward(self, left: torch.Tensor, right: torch.Tensor, initial: torch.Tensor,
                 kept: torch.Tensor) -> torch.Tensor:
         height, width = left.shape[2], left.shape[3]
-        inputs = [padded(t, REFINER_SIZE_MULTIPLE) for t in (left, right, initial, kept)]
+        multiple = refiner_size_multiple(self.model.preset)
+        inputs = [padded(t, multiple) for t in (left, right, initial, kept)]
         return self.model.disparity(*inputs, self.iterations)[:, :, :height, :width]
 
 
