@@ -32,7 +32,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from export.model import (DISPARITY_UNIT, DESNet, DRSNet, IResNet, Stem, refined_scales)
+from export.model import (DISPARITY_UNIT, DESNet, DRSNet, IResNet, SgbmRefiner, Stem,
+                          refined_scales)
 from export.ops import correlation_1d, warp_right_to_left
 
 
@@ -94,12 +95,17 @@ class InferenceDESNet(DESNet):
 class InferenceDRSNet(DRSNet):
     """DRS-net whose iteration invariants are computed once per pair (`invariants`)."""
 
-    def invariants(self, stem: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-        """(r_conv0's share of up_12a, r_conv1_1's share of r_corr), before activations."""
+    def invariants(self, stem: dict[str, torch.Tensor], mask: torch.Tensor | None = None
+                   ) -> tuple[torch.Tensor, torch.Tensor]:
+        """(r_conv0's share of up_12a (and of a refiner's mask, its last input channel),
+        r_conv1_1's share of r_corr), before activations."""
         r_corr = correlation_1d(self.c_conv1(stem["conv1a"]), self.c_conv1(stem["conv1b"]),
                                 self.refine_corr_range)
-        return (conv_share(self.r_conv0[0], stem["up_12a"], 0, True),
-                conv_share(self.r_conv1_1[0], r_corr, 0, True))
+        r_conv0_share = conv_share(self.r_conv0[0], stem["up_12a"], 0, True)
+        if mask is not None:
+            r_conv0_share = r_conv0_share + conv_share(
+                self.r_conv0[0], mask, 2 * stem["up_12a"].shape[1] + 1, False)
+        return r_conv0_share, conv_share(self.r_conv1_1[0], r_corr, 0, True)
 
     def forward(self, stem: dict[str, torch.Tensor], disparity: torch.Tensor,
                 invariants: tuple[torch.Tensor, torch.Tensor]) -> list[torch.Tensor]:
@@ -142,6 +148,28 @@ class InferenceIResNet(IResNet):
             refined.append(scales)
             disparity = scales[0]
         return {"initial": initial, "refined": refined}
+
+
+class InferenceSgbmRefiner(SgbmRefiner):
+    """SgbmRefiner built from the inference parts; the DRS-net's invariants (the mask's share
+    among them) once per pair."""
+
+    def __init__(self, preset):
+        super().__init__(preset)
+        self.stem = InferenceStem(self.preset)
+        self.drs_net = InferenceDRSNet(self.preset)
+
+    def forward(self, left: torch.Tensor, right: torch.Tensor, initial_px: torch.Tensor,
+                kept: torch.Tensor, iterations: int = 1) -> dict[str, list[torch.Tensor]]:
+        stem = self.stem(self.normalise(left), self.normalise(right))
+        invariants = self.drs_net.invariants(stem, kept if self.preset.mask_input else None)
+        disparity = torch.clamp(initial_px, min=0.0)
+        refined = []
+        for _ in range(iterations):
+            scales = self.drs_net(stem, disparity, invariants)
+            refined.append(scales)
+            disparity = scales[0]
+        return {"initial": [initial_px], "refined": refined}
 
 
 def phase_taps(kernel: int, stride: int, padding: int) -> tuple[int, int]:
@@ -245,9 +273,10 @@ def subpixel_conv(layer: nn.ConvTranspose2d, activation: nn.Module | None = None
     return nn.Sequential(*parts, PixelShuffle(layer.out_channels, stride))
 
 
-def inference_form(model: IResNet) -> nn.Module:
+def inference_form(model: IResNet | SgbmRefiner) -> nn.Module:
     """The inference form of a trained `model` (rewrites 1-3 above), in the model's mode."""
-    fast = InferenceIResNet(model.preset)
+    kind = InferenceSgbmRefiner if isinstance(model, SgbmRefiner) else InferenceIResNet
+    fast = kind(model.preset)
     fast.load_state_dict(model.state_dict())
     fast.train(model.training)
     return subpixel_form(fast)

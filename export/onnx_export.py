@@ -116,15 +116,14 @@ def graph_metadata(model: nn.Module, iterations: int, info: dict) -> dict[str, s
 
 def export_graph(model: nn.Module, iterations: int, path: str | Path, metadata: dict[str, str],
                  opset: int = OPSET) -> Path:
-    """Write one graph: iResNet's deployment form (TorchScript exporter: the parity test
-    decided, docs/architecture.md); a refiner's training form (its stem and DRS-net are a
-    small share of iResNet's time)."""
+    """Write one graph of the deployment form (TorchScript exporter: the parity test decided,
+    docs/architecture.md)."""
     import onnx
 
     path = Path(path)
     example = torch.rand(1, 3, 64, 128) * 255
     if isinstance(model, SgbmRefiner):
-        wrapper = PaddedRefiner(model, iterations).eval()
+        wrapper = PaddedRefiner(inference_form(model), iterations).eval()
         examples = (example, example.clone(), torch.rand(1, 1, 64, 128) * 20,
                     (torch.rand(1, 1, 64, 128) > 0.2).float())
         names = REFINER_INPUTS
@@ -168,7 +167,8 @@ def max_parity_error(model: IResNet, iterations: int, graph_path: str | Path,
     with torch.no_grad():
         expected = wrapper(*inputs.values()).numpy()
     session = ort.InferenceSession(str(graph_path), providers=["CPUExecutionProvider"])
-    actual = session.run(None, {name: t.numpy() for name, t in inputs.items()})[0]
+    names = [i.name for i in session.get_inputs()]  # a refiner without the mask has no kept
+    actual = session.run(None, {name: inputs[name].numpy() for name in names})[0]
     return float(np.abs(actual - expected).max())
 
 

@@ -21,9 +21,11 @@ OUR_METADATA = {"stereo_disp.format", "stereo_disp.preset", "stereo_disp.iterati
                 "stereo_disp.max_disparity_px"}
 DEFAULT_PRESET = "eighth"  # the preset of the graphs shipped in models/
 SHIPPED_REFINER = "fused-refiner-eighth"  # the preset of the sgbm-refined graphs shipped
-# The graph inputs of each method whose graph it is, and the shipped graphs' names before -iN.
-GRAPH_INPUTS = {"iresnet": ["left", "right"],
-                "sgbm-refined": ["left", "right", "initial", "kept"]}
+# The graph inputs of each method whose graph it is (a refiner without the mask input has no
+# `kept`), and the shipped graphs' names before -iN.
+GRAPH_INPUTS = {"iresnet": (["left", "right"],),
+                "sgbm-refined": (["left", "right", "initial", "kept"],
+                                 ["left", "right", "initial"])}
 SHIPPED_GRAPHS = {"iresnet": f"iresnet-{DEFAULT_PRESET}", "sgbm-refined": SHIPPED_REFINER}
 PRECISIONS = ("fp32", "int8")
 # int8 becomes the default only when bench/accuracy.py shows it within 0.05 px EPE of fp32.
@@ -66,7 +68,7 @@ class StereoModel:
         self.metadata = self.graph.metadata
         serves = self.metadata.get("stereo_disp.method", "iresnet")  # older graphs: iresnet
         if not OUR_METADATA <= set(self.metadata) or \
-                self.graph.input_names != GRAPH_INPUTS.get(serves):
+                self.graph.input_names not in GRAPH_INPUTS.get(serves, ()):
             raise ModelError(f"{self.path}: an ONNX graph, but not a stereo-disp model")
         if serves != method:
             raise ModelError(f"{self.path}: a graph for --method {serves}, not {method}")
