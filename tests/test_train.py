@@ -164,13 +164,16 @@ def test_the_paper_preset_defaults_to_the_papers_recipe_and_flags_replace_it():
 
 
 def test_stop_on_signals_collects_them_and_restores_the_handlers():
-    import os
     import signal
 
     from export.train import stop_on_signals
 
     before = signal.getsignal(signal.SIGTERM)
     with stop_on_signals() as requested:
-        os.kill(os.getpid(), signal.SIGTERM)
-        assert requested == [signal.SIGTERM]
+        # The handler called as Python calls it, not by a real signal: late in the whole
+        # suite, with the engines' thread pools of earlier tests alive, a SIGTERM sent to
+        # this process crashed it (a real SIGTERM to a real run: the subprocess tests here).
+        signal.getsignal(signal.SIGTERM)(signal.SIGTERM, None)
+        signal.getsignal(signal.SIGINT)(signal.SIGINT, None)
+        assert requested == [signal.SIGTERM, signal.SIGINT]
     assert signal.getsignal(signal.SIGTERM) is before
