@@ -32,7 +32,8 @@ from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.consistency import (disagreement, left_right_checked,
                                     reconstruction_error, right_view_disparity)
 from stereo_cli.metrics import endpoint_metrics
-from stereo_cli.methods import ClassicalMethod, FusedMethod, RefinedMethod
+from stereo_cli.methods import (DEFAULT_ITERATIONS_OF, ClassicalMethod, FusedMethod,
+                                RefinedMethod, initial_network)
 from stereo_cli.runtimes import RUNTIMES
 from stereo_cli.session import StereoModel
 
@@ -121,9 +122,11 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
         engine = "" if runtime == runtimes[0] else f"_{runtime}"  # first engine: plain names
         if graph_method(path) == "sgbm-refined":
             refiner = StereoModel(path, runtime=runtime, method="sgbm-refined")
-            add_row(method_function(RefinedMethod(refiner)),
+            method = RefinedMethod(refiner, initial_network(refiner, runtime=runtime))
+            add_row(method_function(method),
                     f"sgbm-refined: {Path(path).name} ({refiner.runtime})",
-                    ("sgbm-refined" if refiner.iterations == 2 else Path(path).stem) + engine)
+                    ("sgbm-refined" if refiner.iterations == DEFAULT_ITERATIONS_OF["sgbm-refined"]
+                     else Path(path).stem) + engine)
             continue
         model = StereoModel(path, runtime=runtime)
         variants = [(scale, False) for scale in scales] + ([(1.0, True)] if lr_check else [])

@@ -67,8 +67,8 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
         lf, rf = left[:, :, ::-1].astype(np.float32), right[:, :, ::-1].astype(np.float32)
         times = time_it(lambda: method.predict(lf, rf), repeats)
         if target != "iresnet":  # SGBM alone, over the range the method searched
-            estimate = method.network.predict(lf, rf) if target == "sgbm-fused" else None
-            searched = fitting_range(disparity_range(estimate) if estimate is not None
+            fused = method if target == "sgbm-fused" else getattr(method, "fused", None)
+            searched = fitting_range(disparity_range(fused.network.predict(lf, rf)) if fused
                                      else coarse_range(lf, rf), width)
             alone = time_it(lambda: classical_matches(lf, rf, searched), repeats)
             sgbm_share = statistics.median(alone) / statistics.median(times)

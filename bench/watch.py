@@ -19,7 +19,7 @@ import torch
 from bench.accuracy import method_function, oakd_pairs, photometric_proxy, pooled
 from export.data.sources import SyntheticValidation
 from export.onnx_export import export_graph, graph_metadata, graph_name, load_checkpoint
-from stereo_cli.methods import ClassicalMethod, FusedMethod, RefinedMethod
+from stereo_cli.methods import ClassicalMethod, FusedMethod, RefinedMethod, initial_network
 from stereo_cli.session import StereoModel
 
 CROP = (256, 512)
@@ -61,9 +61,9 @@ def main() -> None:
                 path = Path(folder) / graph_name(model, iterations)
                 export_graph(model, iterations, path, graph_metadata(model, iterations, info))
                 refiner = StereoModel(path, runtime="onnxruntime", method="sgbm-refined")
+                method = RefinedMethod(refiner, initial_network(refiner, runtime="onnxruntime"))
                 print(row(f"{checkpoint.name} step {info['step']}, i{iterations}",
-                          method_function(RefinedMethod(refiner)), synthetic, real),
-                      flush=True)
+                          method_function(method), synthetic, real), flush=True)
     if not args.no_bars:
         network = StereoModel(runtime="onnxruntime")
         print(row("sgbm-fused (shipped i2)", method_function(FusedMethod(network)),

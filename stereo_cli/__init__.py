@@ -17,15 +17,15 @@ import numpy as np
 from stereo_cli.calibration import (Calibration, disparity_to_depth, point_cloud,
                                     read_calibration)
 from stereo_cli.io import read_image_rgb, to_rgb_float
-from stereo_cli.methods import (DEFAULT_METHOD, METHODS, NETWORK_METHODS, method_for,
-                                starts_from_the_network)
+from stereo_cli.methods import (DEFAULT_ITERATIONS_OF, DEFAULT_METHOD, METHODS,
+                                NETWORK_METHODS, method_for, starts_from_the_network)
 from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel, cached_model
 
 __all__ = ["predict", "METHODS", "StereoModel", "Calibration", "read_calibration", "disparity_to_depth",
            "point_cloud"]
 
 
-def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None = None,
+def predict(left, right, iterations: int | None = None, model: str | None = None,
             threads: int | None = None, max_disp: float | None = None,
             precision: str = DEFAULT_PRECISION, lr_check: bool = False,
             runtime: str = "auto", max_memory_gb: float | None = None,
@@ -43,7 +43,9 @@ def predict(left, right, iterations: int = DEFAULT_ITERATIONS, model: str | None
         if isinstance(image, (str, os.PathLike)):
             return read_image_rgb(image)
         return to_rgb_float(image)
-    graph = cached_model(str(model) if model else None, iterations, threads, precision,
+    graph = cached_model(str(model) if model else None,
+                         iterations or DEFAULT_ITERATIONS_OF.get(method, DEFAULT_ITERATIONS),
+                         threads, precision,
                          runtime, NETWORK_METHODS[method]) if method in NETWORK_METHODS \
         else None
     network = cached_model(None, DEFAULT_ITERATIONS, threads, "fp32", runtime) \

@@ -32,7 +32,7 @@ def parse(*args):
 def test_no_options_give_the_defaults():
     parsed = parse()
     assert ModelOptions(**parsed["model"]) == ModelOptions()
-    assert parsed["model"]["iterations"] == 2 and parsed["model"]["runtime"] == "auto"
+    assert parsed["model"]["iterations"] is None and parsed["model"]["runtime"] == "auto"
     assert parsed["calibration"] == {"calib_path": None, "max_depth_m": None}
     assert parsed["explicit"] == {"focal_px": None, "baseline_m": None, "doffs_px": 0.0,
                                   "cx_px": None, "cy_px": None}
@@ -84,9 +84,11 @@ def test_help_documents_every_option_and_shows_the_defaults_that_matter():
                     if isinstance(p, click.Option) and len(p.help or "") < 10]
     assert undocumented == []
     text = " ".join(CliRunner().invoke(predict_command, ["--help"]).output.split())
-    for option, default in [("--iters", "2"), ("--precision", "fp32"), ("--runtime", "auto"),
-                            ("--doffs", "0.0")]:
+    for option, default in [("--method", "sgbm-fused"), ("--precision", "fp32"),
+                            ("--runtime", "auto"), ("--doffs", "0.0")]:
         assert re.search(rf"{option} \S+ [^[]*\[default: {re.escape(default)}\]", text), option
+    assert re.search(r"--iters \[1\|2\|3\] DRS-net refinements \(iResNet-i1/i2/i3\); default 2, "
+                     r"and 1 for sgbm-refined", text)
 
 
 def explicit(focal_px=None, baseline_m=None):

@@ -39,8 +39,9 @@ def model_options(command):
                      help="sgbm-fused: OpenCV's SGBM where its left-right check keeps a "
                           "match, the network in its holes; iresnet: the network alone; "
                           "sgbm: OpenCV's SGBM alone (holes filled from the background)."),
-        click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]), default="2",
-                     show_default=True, help="DRS-net refinements (iResNet-i1/i2/i3)."),
+        click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]),
+                     help="DRS-net refinements (iResNet-i1/i2/i3); default 2, and 1 for "
+                          "sgbm-refined (as its refiner was trained)."),
         click.option("--model", "model_path",
                      # dir_okay=None refuses folders as False does: an equivalent mutant
                      type=click.Path(dir_okay=False),  # pragma: no mutate
@@ -85,7 +86,7 @@ def with_options_as_one(command, options, names, argument, make=dict):
 def model_options_from(given: dict) -> ModelOptions:
     """The model options' values, as click parses them, as one session.ModelOptions."""
     return ModelOptions(
-        method=given["method"], model_path=given["model_path"], iterations=int(given["iterations"]),
+        method=given["method"], model_path=given["model_path"], iterations=int(given["iterations"]) if given["iterations"] else None,
         threads=given["threads"], precision=given["precision"], runtime=given["runtime"],
         max_disp=given["max_disp"], lr_check=given["lr_check"],
         max_memory_bytes=gigabytes(given["max_memory_gb"]))

@@ -27,6 +27,10 @@ from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoMode
 METHODS = ("iresnet", "sgbm", "sgbm-fused", "sgbm-refined")
 # Chosen by the rule in docs/methods.md over bench/accuracy.py's real pairs.
 DEFAULT_METHOD = "sgbm-fused"
+# The refinements each method's graph runs unless --iters says otherwise: the refiner was
+# trained with one pass, and one scores better than two on the proxies (the model card).
+DEFAULT_ITERATIONS_OF = {"iresnet": DEFAULT_ITERATIONS, "sgbm-fused": DEFAULT_ITERATIONS,
+                         "sgbm-refined": 1}
 # The methods that run a graph, and the method whose graph it is.
 NETWORK_METHODS = {"iresnet": "iresnet", "sgbm-fused": "iresnet",
                    "sgbm-refined": "sgbm-refined"}
@@ -167,7 +171,7 @@ class ModelOptions:
     --threads, --max-disp, --lr-check and --max-memory options).  Plain data, so that it
     travels to worker processes."""
     model_path: str | None = None
-    iterations: int = DEFAULT_ITERATIONS
+    iterations: int | None = None  # None: the method's default (DEFAULT_ITERATIONS_OF)
     threads: int | None = None
     precision: str = DEFAULT_PRECISION
     runtime: str = "auto"
@@ -184,7 +188,8 @@ class ModelOptions:
             if self.model_path:
                 raise ModelError(f"--method {self.method} runs no graph: leave out --model")
             return method_for(self.method, None)
-        graph = StereoModel(self.model_path, self.iterations, self.threads, self.precision,
+        iterations = self.iterations or DEFAULT_ITERATIONS_OF[self.method]
+        graph = StereoModel(self.model_path, iterations, self.threads, self.precision,
                             self.runtime, pairs, method=NETWORK_METHODS[self.method])
         return method_for(self.method, graph, initial_network(graph, self.threads,
                                                               self.runtime, pairs))
