@@ -41,6 +41,8 @@ def interpolate_background(disparity_px: np.ndarray) -> np.ndarray:
     before, after = nearest_valid(d, axis=1)
     inner = np.fmin(before, after)  # fmin: a missing side gives the other side's value
     d = np.where(np.isfinite(d), d, inner)
+    if np.isfinite(d).all():  # every row had a valid pixel: the column pass changes nothing
+        return d
     above, below = nearest_valid(d, axis=0)
     outer = np.where(np.isnan(above), below, np.where(np.isnan(below), above, np.nan))
     return np.where(np.isfinite(d), d, outer)
