@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.sgbm import reference_kept, sgbm_filled
-from bench.variants import (REAL_CALIBRATION, graph_method, graph_runtimes,
+from bench.variants import (REAL_CALIBRATION, graph_runtimes, served_method,
                             installed_runtimes, int8_graphs, shipped_graphs)
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.consistency import (disagreement, left_right_checked,
@@ -120,7 +120,7 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
                      "oakd": photometric_proxy(real, run) if real else None, "label": label})
     for path, runtime in graph_runtimes(model_paths, list(runtimes)):
         engine = "" if runtime == runtimes[0] else f"_{runtime}"  # first engine: plain names
-        if graph_method(path) == "sgbm-refined":
+        if served_method(path) == "sgbm-refined":
             refiner = StereoModel(path, runtime=runtime, method="sgbm-refined")
             method = RefinedMethod(refiner, initial_network(refiner, runtime=runtime))
             add_row(method_function(method),

@@ -154,7 +154,7 @@ def batch_throughput(pairs: int, height: int, width: int, threads: int | None) -
 def main() -> None:
     import tempfile
 
-    from bench.variants import (graph_method, graph_runtimes, installed_runtimes, int8_graphs,
+    from bench.variants import (graph_runtimes, installed_runtimes, int8_graphs, served_method,
                                 shipped_graphs)
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -180,7 +180,7 @@ def main() -> None:
             # starts from its parent's (Linux keeps ru_maxrss across fork and exec).
             with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
                 models = models + pool.submit(int8_graphs, models, folder).result()
-        engines = graph_runtimes([m for m in models if graph_method(m) == "iresnet"],
+        engines = graph_runtimes([m for m in models if served_method(m) == "iresnet"],
                                  args.runtimes or installed_runtimes())
         jobs = []
         for size in args.sizes:

@@ -17,7 +17,7 @@ def shipped_graphs() -> list[str]:
         sorted(glob.glob(str(ROOT / "models" / "*-refiner-*.onnx")))
 
 
-def graph_method(path: str | Path) -> str:
+def served_method(path: str | Path) -> str:
     """The method a shipped or exported graph serves, by its name (export.onnx_export)."""
     return "sgbm-refined" if "-refiner-" in Path(path).name else "iresnet"
 
@@ -30,7 +30,7 @@ def int8_graphs(graphs: list[str], folder: str | Path) -> list[str]:
     real = (str(REAL_CALIBRATION),) if REAL_CALIBRATION.is_dir() else ()
     feeds = calibration_feeds(16, real)
     return [str(quantize_graph(g, Path(folder) / (Path(g).stem + "-int8.onnx"), feeds))
-            for g in graphs if "int8" not in Path(g).name and graph_method(g) == "iresnet"]
+            for g in graphs if "int8" not in Path(g).name and served_method(g) == "iresnet"]
 
 
 def installed_runtimes() -> list[str]:

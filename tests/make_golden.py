@@ -16,7 +16,7 @@ import json
 from pathlib import Path
 
 from stereo_cli.io import read_image_rgb, write_kitti_png
-from stereo_cli.methods import METHODS, method_for
+from stereo_cli.methods import METHODS, ModelOptions
 from stereo_cli.session import StereoModel, bundled_model_path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -43,9 +43,9 @@ def main() -> None:
         model = StereoModel(iterations=iterations, runtime="onnxruntime", threads=1)
         write_kitti_png(golden_path("iresnet", iterations), model.predict(left, right))
         digests[f"i{iterations}"] = graph_digest(iterations)
-    network = StereoModel(runtime="onnxruntime", threads=1)
-    for method in OTHER_METHODS:
-        write_kitti_png(golden_path(method), method_for(method, network).predict(left, right))
+    for method in OTHER_METHODS:  # each method's own graphs at its default refinements
+        run = ModelOptions(method=method, runtime="onnxruntime", threads=1).load()
+        write_kitti_png(golden_path(method), run.predict(left, right))
     (GOLDEN / "graphs.json").write_text(json.dumps(digests, indent=1) + "\n")
     print(f"wrote {GOLDEN.relative_to(ROOT)}/: synthetic-i1..i3.png, "
           f"{', '.join(f'synthetic-{m}.png' for m in OTHER_METHODS)}, graphs.json")

@@ -196,3 +196,19 @@ def test_the_presets_name_their_initialiser():
     assert PRESETS["paper"].initialiser == "des-net" and not PRESETS["paper"].mask_input
     assert PRESETS["sgbm-refiner-eighth"].mask_input
     assert PRESETS["sgbm-refiner-eighth-nomask"].initialiser == "sgbm"
+
+
+def test_the_shipped_refiner_runs_one_refinement_by_default_over_sgbm_fused():
+    method = ModelOptions(method="sgbm-refined", runtime="onnxruntime").load()
+    assert method.refiner.path == bundled_model_path(1, method="sgbm-refined")
+    assert method.refiner.path.name == "fused-refiner-eighth-i1.onnx"
+    assert method.initialiser == "sgbm-fused" and method.fused is not None
+    assert ModelOptions(method="sgbm-refined", iterations=3).load().refiner.iterations == 3
+
+
+def test_the_refined_method_refuses_a_network_graph_given_as_its_refiner():
+    from stereo_cli.methods import method_for
+
+    network = StereoModel(bundled_model_path(1), runtime="onnxruntime")
+    with pytest.raises(ModelError, match="not a graph for --method sgbm-refined$"):
+        method_for("sgbm-refined", network, network)

@@ -99,6 +99,8 @@ class RefinedMethod:
 
     def __init__(self, refiner: StereoModel, network: StereoModel | None = None):
         self.refiner = refiner
+        if refiner.metadata.get("stereo_disp.method") != "sgbm-refined":
+            raise ModelError(f"{refiner.path}: not a graph for --method sgbm-refined")
         self.initialiser = refiner.metadata.get("stereo_disp.initialiser", "sgbm")
         if self.initialiser not in ("sgbm", "sgbm-fused"):
             raise ModelError(f"{refiner.path}: refines an initial estimate this version does "
