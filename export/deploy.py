@@ -33,7 +33,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from export.model import (DISPARITY_UNIT, DESNet, DRSNet, IResNet, SgbmRefiner, Stem,
-                          refined_scales)
+                          refined_scales, refinements)
 from export.ops import correlation_1d, warp_right_to_left
 
 
@@ -141,13 +141,8 @@ class InferenceIResNet(IResNet):
         stem = self.stem(self.normalise(left), self.normalise(right))
         initial = self.des_net(stem)
         invariants = self.drs_net.invariants(stem)
-        disparity = torch.clamp(initial[0], min=0.0)
-        refined = []
-        for _ in range(iterations):
-            scales = self.drs_net(stem, disparity, invariants)
-            refined.append(scales)
-            disparity = scales[0]
-        return {"initial": initial, "refined": refined}
+        return {"initial": initial,
+                "refined": refinements(self.drs_net, stem, initial[0], iterations, invariants)}
 
 
 class InferenceSgbmRefiner(SgbmRefiner):
@@ -163,13 +158,8 @@ class InferenceSgbmRefiner(SgbmRefiner):
                 kept: torch.Tensor, iterations: int = 1) -> dict[str, list[torch.Tensor]]:
         stem = self.stem(self.normalise(left), self.normalise(right))
         invariants = self.drs_net.invariants(stem, kept if self.preset.mask_input else None)
-        disparity = torch.clamp(initial_px, min=0.0)
-        refined = []
-        for _ in range(iterations):
-            scales = self.drs_net(stem, disparity, invariants)
-            refined.append(scales)
-            disparity = scales[0]
-        return {"initial": [initial_px], "refined": refined}
+        return {"initial": [initial_px],
+                "refined": refinements(self.drs_net, stem, initial_px, iterations, invariants)}
 
 
 def phase_taps(kernel: int, stride: int, padding: int) -> tuple[int, int]:

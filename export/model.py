@@ -240,6 +240,21 @@ class DRSNet(nn.Module):
         return refined_scales(disparity, r_res0, r_res1, r_res2)
 
 
+def refinements(drs_net: nn.Module, stem: dict[str, torch.Tensor], initial_px: torch.Tensor,
+                iterations: int, context: object = None) -> list[list[torch.Tensor]]:
+    """DRS-net `iterations` times with the same weights (iResNet-i2, -i3), from the initial
+    disparity clamped at 0, each pass refining the last: one list [full, 1/2, 1/4] per pass.
+    `context` is DRS-net's third argument (a refiner's mask; the inference form's
+    invariants)."""
+    disparity = torch.clamp(initial_px, min=0.0)
+    refined = []
+    for _ in range(iterations):
+        scales = drs_net(stem, disparity, context)
+        refined.append(scales)
+        disparity = scales[0]
+    return refined
+
+
 def refined_scales(disparity: torch.Tensor, r_res0: torch.Tensor, r_res1: torch.Tensor,
                    r_res2: torch.Tensor) -> list[torch.Tensor]:
     """The DRS-net's outputs: the input disparity (no gradient through it, as in the
@@ -278,13 +293,8 @@ class IResNet(nn.Module):
         [full, 1/2, 1/4] per DRS iteration}; the answer is out['refined'][-1][0]."""
         stem = self.stem(self.normalise(left), self.normalise(right))
         initial = self.des_net(stem)
-        disparity = torch.clamp(initial[0], min=0.0)
-        refined = []
-        for _ in range(iterations):  # DRS-net again, same weights (iResNet-i2, -i3)
-            scales = self.drs_net(stem, disparity)
-            refined.append(scales)
-            disparity = scales[0]
-        return {"initial": initial, "refined": refined}
+        return {"initial": initial,
+                "refined": refinements(self.drs_net, stem, initial[0], iterations)}
 
     def disparity(self, left: torch.Tensor, right: torch.Tensor, iterations: int = 2
                   ) -> torch.Tensor:
@@ -324,13 +334,8 @@ class SgbmRefiner(nn.Module):
         """{'initial': [initial_px], 'refined': one list [full, 1/2, 1/4] per iteration}."""
         stem = self.stem(self.normalise(left), self.normalise(right))
         mask = kept if self.preset.mask_input else None
-        disparity = torch.clamp(initial_px, min=0.0)
-        refined = []
-        for _ in range(iterations):
-            scales = self.drs_net(stem, disparity, mask)
-            refined.append(scales)
-            disparity = scales[0]
-        return {"initial": [initial_px], "refined": refined}
+        return {"initial": [initial_px],
+                "refined": refinements(self.drs_net, stem, initial_px, iterations, mask)}
 
     def disparity(self, left: torch.Tensor, right: torch.Tensor, initial_px: torch.Tensor,
                   kept: torch.Tensor, iterations: int = 1) -> torch.Tensor:
