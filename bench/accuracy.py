@@ -7,7 +7,8 @@ Rows: each shipped graph as `iresnet` (with --scales, also run on the pair resiz
 factor; with --lr-check, also with the left-right consistency check), INT8 versions of them
 made on the fly (`bench/variants.py`), `sgbm-fused` over each i2 graph, `sgbm` (the product's
 SGBM, its range from a coarse pass), and the issues' reference SGBM (80 disparities, holes
-filled as the KITTI devkit fills them).  Columns: synthetic validation set (the training loop's fixed scenes, 192x384)
+filled as the KITTI devkit fills them).  Columns: synthetic validation set (the training
+loop's fixed scenes, 192x384)
 EPE, >1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
 bad-3 over its valid ground truth; where the OAK-D pairs lie beside the checkout
 (shared/data/oakd, real pairs without ground truth), the photometric proxy over them: the mean
@@ -144,10 +145,7 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
                     "sgbm-fused" + ("" if runtime == runtimes[0] else f"_{runtime}"))
     add_row(method_function(ClassicalMethod()), "sgbm (its range from a coarse pass)", "sgbm")
 
-    def reference(left, right):
-        return sgbm_filled(np.clip(left, 0, 255).astype(np.uint8),
-                           np.clip(right, 0, 255).astype(np.uint8))
-    add_row(reference, "reference: OpenCV SGBM (3-way, 80 disp)", "sgbm-reference")
+    add_row(sgbm_filled, "reference: OpenCV SGBM (3-way, 80 disp)", "sgbm-reference")
     return rows
 
 

@@ -46,6 +46,11 @@ class Preset:
     initialiser: str = "des-net"  # or "sgbm", or "sgbm-fused" (SGBM + the network's estimate)
     mask_input: bool = False
 
+    @property
+    def is_refiner(self) -> bool:
+        """A refiner of a classical estimate (SgbmRefiner), not the paper's whole network."""
+        return self.initialiser != "des-net"
+
     def channels(self, paper_channels: int) -> int:
         """Width of a stem or DES-net layer that has `paper_channels` in the paper's network."""
         return max(4, int(round(paper_channels * self.width)))
@@ -363,7 +368,7 @@ def refiner_size_multiple(preset: Preset) -> int:
 def build_model(preset: Preset | str) -> nn.Module:
     """IResNet, or SgbmRefiner for a preset whose initialiser is SGBM."""
     preset = PRESETS[preset] if isinstance(preset, str) else preset
-    return IResNet(preset) if preset.initialiser == "des-net" else SgbmRefiner(preset)
+    return SgbmRefiner(preset) if preset.is_refiner else IResNet(preset)
 
 
 def count_parameters(model: nn.Module) -> dict[str, int]:

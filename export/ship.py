@@ -21,8 +21,8 @@ from pathlib import Path
 
 import torch
 
-from export.onnx_export import export_graph, graph_metadata, graph_name, load_checkpoint
-from export.onnx_export import max_parity_error
+from export.onnx_export import (export_graph, graph_metadata, graph_name, load_checkpoint,
+                                max_parity_error)
 
 LOG_THINNING = 10  # one training-log row in this many steps is shipped (validations: all)
 PARITY_SIZES = ((375, 1242), (100, 203), (64, 64))

@@ -295,7 +295,7 @@ def training_loss(net: torch.nn.Module, batch: dict, device: torch.device, recip
                   step: int) -> tuple[torch.Tensor, dict[str, float]]:
     """The recipe's loss on one batch: supervised L1 and, when weighted, the photometric
     loss of the samples without ground truth."""
-    refiner = PRESETS[recipe.preset].initialiser != "des-net"
+    refiner = PRESETS[recipe.preset].is_refiner
     inputs = network_inputs(batch, device, refiner)
     left, right = inputs[:2]
     disparity = batch["disparity"].to(device)
@@ -390,7 +390,7 @@ def set_up(args: argparse.Namespace) -> Run:
     if isinstance(model, SgbmRefiner):
         initialiser = model.preset.initialiser
         dataset = WithClassicalEstimate(dataset, initialiser)
-        validation = WithClassicalEstimate(validation, initialiser)
+        validation = WithClassicalEstimate(validation, initialiser, remember=True)
     loader = DataLoader(dataset, batch_size=recipe.batch,
                         sampler=StreamSampler(state["step"] * recipe.batch * world, rank, world),
                         num_workers=args.workers, persistent_workers=args.workers > 0,

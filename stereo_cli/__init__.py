@@ -17,12 +17,11 @@ import numpy as np
 from stereo_cli.calibration import (Calibration, disparity_to_depth, point_cloud,
                                     read_calibration)
 from stereo_cli.io import read_image_rgb, to_rgb_float
-from stereo_cli.methods import (DEFAULT_ITERATIONS_OF, DEFAULT_METHOD, METHODS,
-                                NETWORK_METHODS, method_for, starts_from_the_network)
-from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel, cached_model
+from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions, cached_method
+from stereo_cli.session import DEFAULT_PRECISION, StereoModel
 
-__all__ = ["predict", "METHODS", "StereoModel", "Calibration", "read_calibration", "disparity_to_depth",
-           "point_cloud"]
+__all__ = ["predict", "METHODS", "StereoModel", "Calibration", "read_calibration",
+           "disparity_to_depth", "point_cloud"]
 
 
 def predict(left, right, iterations: int | None = None, model: str | None = None,
@@ -36,20 +35,14 @@ def predict(left, right, iterations: int | None = None, model: str | None = None
     left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255.
     A pair estimated to need more than max_memory_gb (default: 4 GB, or 3/4 of what is
     free) runs downscaled, its result scaled back.
-    The runtime ('auto': OpenVINO where installed, else onnxruntime) loads the graph once
-    per (model, iterations, threads, precision, runtime) and reuses it.
+    The runtime ('auto': OpenVINO where installed, else onnxruntime) loads the graphs once
+    per (method, model, iterations, threads, precision, runtime) and reuses them.
     """
     def load(image):
         if isinstance(image, (str, os.PathLike)):
             return read_image_rgb(image)
         return to_rgb_float(image)
-    graph = cached_model(str(model) if model else None,
-                         iterations or DEFAULT_ITERATIONS_OF.get(method, DEFAULT_ITERATIONS),
-                         threads, precision,
-                         runtime, NETWORK_METHODS[method]) if method in NETWORK_METHODS \
-        else None
-    network = cached_model(None, DEFAULT_ITERATIONS, threads, "fp32", runtime) \
-        if graph is not None and starts_from_the_network(graph) else None
-    memory = int(max_memory_gb * 2 ** 30) if max_memory_gb else None
-    return method_for(method, graph, network).predict(load(left), load(right), max_disp,
-                                                      lr_check, memory)
+    options = ModelOptions(str(model) if model else None, iterations, threads, precision,
+                           runtime, max_disp, lr_check,
+                           int(max_memory_gb * 2 ** 30) if max_memory_gb else None, method)
+    return options.predict(cached_method(options.for_loading()), load(left), load(right))

@@ -125,13 +125,6 @@ def feeds(input_names: list[str], left: np.ndarray, right: np.ndarray, maps) -> 
     return {"left": left, "right": right, **dict(zip(others, maps))}
 
 
-def input_shape(name: str, image_shape: tuple[int, ...]) -> list[int]:
-    """The shape of input `name` when the images are (N, 3, H, W): the images', or (N, 1, H,
-    W) for a refiner's disparity and mask inputs."""
-    if name in ("left", "right"):
-        return list(image_shape)
-    return [image_shape[0], 1, *image_shape[2:]]
-
 
 class OpenVinoGraph:
     """A graph read once by OpenVINO and compiled for each input shape it meets (static
@@ -152,6 +145,10 @@ class OpenVinoGraph:
         framework = info["framework"] if "framework" in info.keys() else {}
         self.metadata = {key: value.astype(str) for key, value in framework.items()}
         self.input_names = [port.get_any_name() for port in self.model.inputs]
+        # each input's channels as the graph declares them (3 for the images, 1 for a
+        # refiner's maps); batch, height and width are the graph's dynamic axes
+        self.input_channels = [port.get_partial_shape()[1].get_length()
+                               for port in self.model.inputs]
         self.config = {
             "INFERENCE_PRECISION_HINT": "f32",
             "PERFORMANCE_HINT": "LATENCY",
@@ -167,7 +164,8 @@ class OpenVinoGraph:
             return self.requests[shape]
         model = self.model.clone()
         try:
-            model.reshape({name: input_shape(name, shape) for name in self.input_names})
+            model.reshape({name: [shape[0], channels, *shape[2:]]
+                           for name, channels in zip(self.input_names, self.input_channels)})
             request = self.core.compile_model(model, "CPU", self.config).create_infer_request()
         except Exception as error:  # OpenVINO reports what it cannot compile as RuntimeError
             raise ModelError(f"OpenVINO cannot compile this graph for inputs {shape} "

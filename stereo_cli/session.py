@@ -4,7 +4,6 @@ pair.  A graph serves one method (its metadata says which): `iresnet` (inputs le
 from __future__ import annotations
 
 import os
-from functools import lru_cache
 from pathlib import Path
 
 import cv2
@@ -174,10 +173,3 @@ def to_nchw(image: np.ndarray) -> np.ndarray:
     """(H, W, 3) -> (1, 3, H, W) contiguous float32."""
     return np.ascontiguousarray(image.transpose(2, 0, 1)[None], dtype=np.float32)
 
-
-@lru_cache(maxsize=4)
-def cached_model(path: str | None, iterations: int, threads: int | None,
-                 precision: str = DEFAULT_PRECISION, runtime: str = "auto",
-                 method: str = "iresnet") -> StereoModel:
-    """Sessions are expensive to create: the Python API reuses one per configuration."""
-    return StereoModel(path, iterations, threads, precision, runtime, method=method)

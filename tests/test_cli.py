@@ -17,7 +17,7 @@ from stereo_cli.cli import PairByDefault, main
 from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.io import read_disparity, read_pfm
 from stereo_cli.manifest import read_records
-from stereo_cli.session import cached_model
+from stereo_cli.methods import ModelOptions, cached_method
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
 
@@ -75,7 +75,7 @@ def test_lr_check_refills_what_the_right_view_does_not_confirm(tmp_path):
     result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.npy", "--lr-check",
                   "--no-color", "--quiet", "--runtime", "onnxruntime", "--method", "iresnet"])
     assert result.exit_code == 0, result.output
-    model = cached_model(None, 2, None, "fp32", "onnxruntime")  # the same engine
+    model = cached_method(ModelOptions(runtime="onnxruntime", method="iresnet"))  # same engine
     left, right = read_image_rgb(SAMPLE_LEFT), read_image_rgb(SAMPLE_RIGHT)
     plain = model.run(left, right)
     expected = consistent_disparity(plain, right_view_disparity(model.run, left, right))
@@ -91,7 +91,7 @@ def test_python_api_takes_paths_or_arrays_and_reuses_the_session():
     from_arrays = predict(grey_left, grey_right)
     assert from_paths.dtype == np.float32 and from_paths.shape == (480, 640)
     assert np.array_equal(from_paths, from_arrays)
-    assert cached_model(None, 2, None) is cached_model(None, 2, None)
+    assert cached_method(ModelOptions()) is cached_method(ModelOptions())
 
 
 def not_our_onnx(path):

@@ -39,7 +39,8 @@ def test_no_options_give_the_defaults():
 
 
 def test_every_option_reaches_its_field(tmp_path):
-    parsed = parse("--method", "iresnet", "--iters", "3", "--model", tmp_path / "g.onnx", "--precision", "int8",
+    parsed = parse("--method", "iresnet", "--iters", "3", "--model", tmp_path / "g.onnx",
+                   "--precision", "int8",
                    "--runtime", "openvino", "--threads", "2", "--max-disp", "200",
                    "--lr-check", "--max-memory", "1.5",
                    "--calib", tmp_path / "calib.txt", "--focal", "700.5", "--baseline", "0.12",

@@ -212,3 +212,12 @@ def test_the_refined_method_refuses_a_network_graph_given_as_its_refiner():
     network = StereoModel(bundled_model_path(1), runtime="onnxruntime")
     with pytest.raises(ModelError, match="not a graph for --method sgbm-refined$"):
         method_for("sgbm-refined", network, network)
+
+
+def test_a_fixed_set_computes_each_estimate_once():
+    scenes = WithClassicalEstimate(SyntheticValidation(2, (64, 128), 32, photometric=False),
+                                   remember=True)
+    first = scenes[1]
+    assert set(scenes.remembered) == {1}
+    assert scenes[1]["initial"] is first["initial"] and scenes[1]["kept"] is first["kept"]
+    assert WithClassicalEstimate(SyntheticValidation(1, (64, 128))).remembered is None

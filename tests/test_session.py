@@ -166,11 +166,14 @@ def test_to_nchw_by_hand():
 
 
 def test_the_python_api_reuses_one_model_per_configuration():
-    from stereo_cli.session import cached_model
+    from stereo_cli.methods import cached_method
 
-    first = cached_model(None, 1, 1, "fp32", "onnxruntime")
-    assert cached_model(None, 1, 1, "fp32", "onnxruntime") is first
-    assert cached_model(None, 2, 1, "fp32", "onnxruntime") is not first
+    def loaded(iterations):
+        return cached_method(ModelOptions(iterations=iterations, threads=1, method="iresnet",
+                                          runtime="onnxruntime", max_disp=9.0).for_loading())
+    first = loaded(1)
+    assert loaded(1) is first
+    assert loaded(2) is not first
 
 
 def test_a_pair_may_shrink_to_exactly_the_smallest_size(shipped_i1, monkeypatch):

@@ -35,13 +35,16 @@ def classical_tensors(left_chw: torch.Tensor, right_chw: torch.Tensor,
 
 
 class WithClassicalEstimate(Dataset):
-    """`dataset`'s items with the initial estimate of `initialiser` added (classical_tensors)."""
+    """`dataset`'s items with the initial estimate of `initialiser` added (classical_tensors).
+    With `remember` (a fixed set, such as the validation scenes, read again and again) each
+    item's estimate is computed once."""
 
-    def __init__(self, dataset: Dataset, initialiser: str = "sgbm"):
+    def __init__(self, dataset: Dataset, initialiser: str = "sgbm", remember: bool = False):
         if initialiser not in ("sgbm", "sgbm-fused"):
             raise ValueError(f"no initial estimate {initialiser!r} for a refiner")
         self.dataset, self.initialiser = dataset, initialiser
         self.fused: FusedMethod | None = None
+        self.remembered: dict[int, dict[str, torch.Tensor]] | None = {} if remember else None
 
     def __len__(self) -> int:
         return len(self.dataset)
@@ -50,4 +53,9 @@ class WithClassicalEstimate(Dataset):
         if self.initialiser == "sgbm-fused" and self.fused is None:  # once per process
             self.fused = FusedMethod(StereoModel(runtime="onnxruntime", threads=1))
         item = self.dataset[index]
-        return {**item, **classical_tensors(item["left"], item["right"], self.fused)}
+        if self.remembered is not None and index in self.remembered:
+            return {**item, **self.remembered[index]}
+        estimate = classical_tensors(item["left"], item["right"], self.fused)
+        if self.remembered is not None:
+            self.remembered[index] = estimate
+        return {**item, **estimate}

@@ -86,7 +86,8 @@ def with_options_as_one(command, options, names, argument, make=dict):
 def model_options_from(given: dict) -> ModelOptions:
     """The model options' values, as click parses them, as one session.ModelOptions."""
     return ModelOptions(
-        method=given["method"], model_path=given["model_path"], iterations=int(given["iterations"]) if given["iterations"] else None,
+        method=given["method"], model_path=given["model_path"],
+        iterations=int(given["iterations"]) if given["iterations"] else None,
         threads=given["threads"], precision=given["precision"], runtime=given["runtime"],
         max_disp=given["max_disp"], lr_check=given["lr_check"],
         max_memory_bytes=gigabytes(given["max_memory_gb"]))

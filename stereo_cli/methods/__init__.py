@@ -13,7 +13,8 @@ Each method object has `predict(left, right, max_disp, lr_check, max_memory_byte
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import numpy as np
 
@@ -140,13 +141,12 @@ def method_for(method: str, graph: StereoModel | None, network: StereoModel | No
     """The object that runs `method`; `graph` is the loaded graph the method runs (None for
     sgbm): the network's, or for sgbm-refined the refiner's, with `network` where the
     refiner starts from sgbm-fused."""
-    network = graph if method != "sgbm-refined" else network
     if method == "iresnet":
         return graph
     if method == "sgbm":
         return ClassicalMethod()
     if method == "sgbm-fused":
-        return FusedMethod(network)
+        return FusedMethod(graph)
     if method == "sgbm-refined":
         return RefinedMethod(graph, network)
     raise InputError(f"unknown method {method!r}: one of {', '.join(METHODS)}")
@@ -156,14 +156,16 @@ def initial_network(graph: StereoModel, threads: int | None = None, runtime: str
                     pairs: int | None = None) -> StereoModel | None:
     """The shipped network a refiner's graph needs for its initial estimate (the graph it
     was trained with: i2, fp32), or None."""
-    if not starts_from_the_network(graph):
+    if graph.metadata.get("stereo_disp.initialiser") != "sgbm-fused":
         return None
     return StereoModel(None, DEFAULT_ITERATIONS, threads, "fp32", runtime, pairs)
 
 
-def starts_from_the_network(graph: StereoModel) -> bool:
-    """Whether a refiner's graph starts from sgbm-fused's map, so needs the network too."""
-    return graph.metadata.get("stereo_disp.initialiser") == "sgbm-fused"
+@lru_cache(maxsize=4)
+def cached_method(options: "ModelOptions"):
+    """The method `options` load, loaded once per configuration (the Python API's cache:
+    sessions are expensive to create)."""
+    return options.load()
 
 
 @dataclass(frozen=True)
@@ -195,6 +197,11 @@ class ModelOptions:
                             self.runtime, pairs, method=NETWORK_METHODS[self.method])
         return method_for(self.method, graph, initial_network(graph, self.threads,
                                                               self.runtime, pairs))
+
+    def for_loading(self) -> "ModelOptions":
+        """These options without those that only say how each pair runs (what `load`
+        depends on, and so the key of `cached_method`)."""
+        return replace(self, max_disp=None, lr_check=False, max_memory_bytes=None)
 
     def predict(self, model, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return model.predict(left, right, self.max_disp, self.lr_check, self.max_memory_bytes)

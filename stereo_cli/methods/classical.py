@@ -148,16 +148,28 @@ def classical_matches(left: np.ndarray, right: np.ndarray, num_disparities: int
                          "one size")
     height, width = left_u8.shape[:2]
     channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
-    parameters = sgbm_parameters(height, width, channels, num_disparities)
+    return matches_with(left_u8, right_u8,
+                        sgbm_parameters(height, width, channels, num_disparities))
+
+
+def matches_with(left_u8: np.ndarray, right_u8: np.ndarray, parameters: SgbmParameters
+                 ) -> ClassicalMatches:
+    """SGBM with these parameters on a pair as SGBM reads it (uint8, one or three
+    channels)."""
     fixed_point = matcher_for(parameters).compute(left_u8, right_u8)  # int16, px x 16
     kept = fixed_point >= 0
     disparity = np.where(kept, fixed_point.astype(np.float32) / 16.0, np.float32(np.nan))
-    return ClassicalMatches(disparity.astype(np.float32), kept, num_disparities)
+    return ClassicalMatches(disparity.astype(np.float32), kept, parameters.num_disparities)
+
+
+def widest_range(width: int) -> int:
+    """The largest multiple of 16 below `width` (0 when there is none)."""
+    return (width - 1) // DISPARITY_STEP_PX * DISPARITY_STEP_PX
 
 
 def fitting_range(num_disparities: int, width: int) -> int:
     """num_disparities, lowered to the largest multiple of 16 below the image's width."""
-    widest = (width - 1) // DISPARITY_STEP_PX * DISPARITY_STEP_PX
+    widest = widest_range(width)
     if widest < DISPARITY_STEP_PX:
         raise InputError(f"image is {width} px wide: SGBM needs more than "
                          f"{DISPARITY_STEP_PX}")
@@ -182,10 +194,8 @@ def coarse_range(left: np.ndarray, right: np.ndarray, max_disp: float | None = N
     size = (max(1, int(round(width * COARSE_SCALE))), max(1, int(round(height * COARSE_SCALE))))
     small_left = cv2.resize(np.asarray(left, np.float32), size, interpolation=cv2.INTER_AREA)
     small_right = cv2.resize(np.asarray(right, np.float32), size, interpolation=cv2.INTER_AREA)
-    widest_small = up_to_step((max_disp or widest_px) * COARSE_SCALE)
-    widest_small = min(widest_small, (size[0] - 1) // DISPARITY_STEP_PX * DISPARITY_STEP_PX)
+    widest_small = min(up_to_step((max_disp or widest_px) * COARSE_SCALE), widest_range(size[0]))
     if widest_small < DISPARITY_STEP_PX:  # too small to shrink: search what fits
-        return min(up_to_step(max_disp or widest_px),
-                   max(DISPARITY_STEP_PX, (width - 1) // DISPARITY_STEP_PX * DISPARITY_STEP_PX))
+        return fitting_range(up_to_step(max_disp or widest_px), width)
     coarse = classical_matches(small_left, small_right, widest_small)
     return disparity_range(coarse.disparity_px / COARSE_SCALE, max_disp)
