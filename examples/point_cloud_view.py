@@ -14,7 +14,7 @@ import argparse
 import cv2
 import numpy as np
 
-from stereo_cli.calibration import PLY_VERTEX
+from stereo_cli.cameras.calibration import PLY_VERTEX
 
 
 def read_ply(path: str) -> tuple[np.ndarray, np.ndarray]:

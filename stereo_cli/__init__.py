@@ -14,7 +14,7 @@ import os
 
 import numpy as np
 
-from stereo_cli.calibration import (Calibration, disparity_to_depth, point_cloud,
+from stereo_cli.cameras.calibration import (Calibration, disparity_to_depth, point_cloud,
                                     read_calibration)
 from stereo_cli.io import read_image_rgb, to_rgb_float
 from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions, cached_method

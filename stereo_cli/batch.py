@@ -7,8 +7,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from stereo_cli.cameras import Camera
 from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.commands.common import USER_ERRORS, Calibrations, write_geometry
+from stereo_cli.commands.common import (USER_ERRORS, Calibrations, write_geometry,
+                                        write_rectified_views)
 from stereo_cli.errors import one_line
 from stereo_cli.io import leftover_temporaries, read_image_rgb, write_disparity, write_rgb_png
 from stereo_cli.manifest import Record, failed_pairs
@@ -20,21 +22,25 @@ from stereo_cli.shards import Shard
 @dataclass(frozen=True)
 class BatchOutputs:
     """What each pair writes under `folder`: <key>.<fmt>, and as asked <key>_color.png,
-    <key>_depth.png and <key>.ply."""
+    <key>_depth.png and <key>.ply; and <key>_left.png / <key>_right.png, the rectified
+    views, under `rectified_folder`."""
     folder: Path
     fmt: str = "png"
     colour: bool = True
     depth: bool = False
     points: bool = False
     max_depth_m: float | None = None
+    rectified_folder: Path | None = None
 
     def disparity_path(self, key: str) -> Path:
         return self.folder / f"{key}.{self.fmt}"
 
     def paths(self, key: str) -> list[Path]:
         """Every file the pair named `key` may write."""
+        rectified = [self.rectified_folder / f"{key}_{view}.png" for view in ("left", "right")] \
+            if self.rectified_folder else []
         return [self.disparity_path(key), self.folder / f"{key}_color.png",
-                self.folder / f"{key}_depth.png", self.folder / f"{key}.ply"]
+                self.folder / f"{key}_depth.png", self.folder / f"{key}.ply", *rectified]
 
 
 def remove_leftovers(pairs: list[Pair], outputs: BatchOutputs) -> None:
@@ -59,10 +65,13 @@ def pairs_to_run(pairs: list[Pair], outputs: BatchOutputs, shard: Shard | None,
     return todo, done
 
 
-def read_pair(pair: Pair):
-    """(left, right) arrays, or the exception that reading raised (reported, not fatal)."""
+def read_pair(pair: Pair, camera: Camera = Camera()):
+    """(left, right) arrays as `camera` makes them of the pair's files (a frame split, a raw
+    pair rectified), or the exception that reading raised (reported, not fatal)."""
     try:
-        return read_image_rgb(pair.left), read_image_rgb(pair.right)
+        if camera.frame_layout:
+            return camera.views(read_image_rgb(pair.left), name=str(pair.left))
+        return camera.views(read_image_rgb(pair.left), read_image_rgb(pair.right))
     except USER_ERRORS as error:
         return error
 
@@ -89,6 +98,9 @@ def run_pair(pair: Pair, images, model, options: ModelOptions,
                 outputs.folder / f"{pair.key}_depth.png" if outputs.depth else None,
                 outputs.folder / f"{pair.key}.ply" if outputs.points else None,
                 outputs.max_depth_m)
+        if outputs.rectified_folder:
+            (outputs.rectified_folder / pair.key).parent.mkdir(parents=True, exist_ok=True)
+            write_rectified_views(outputs.rectified_folder, pair.key, *images)
         # last: a pair counts as done (and is skipped by a rerun) once its disparity exists
         write_disparity(target, disparity, outputs.fmt)
     except USER_ERRORS as error:

@@ -17,6 +17,7 @@ from typing import Iterator
 import numpy as np
 
 from stereo_cli.batch import BatchOutputs, read_pair, remove_leftovers, run_pair
+from stereo_cli.cameras import Camera
 from stereo_cli.commands.common import Calibrations
 from stereo_cli.errors import InputError
 from stereo_cli.manifest import Record
@@ -30,16 +31,17 @@ class PairWorker:
     """One Ray actor: a model loaded once, then whole pairs, from files to written outputs."""
 
     def __init__(self, options: ModelOptions, outputs: BatchOutputs,
-                 calibrations: Calibrations, pairs: int):
+                 calibrations: Calibrations, camera: Camera, pairs: int):
         self.options, self.outputs, self.calibrations = options, outputs, calibrations
+        self.camera = camera
         self.model = options.load(pairs=pairs)
 
     def __call__(self, batch: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         records = []
         for left, right, key in zip(batch["left"], batch["right"], batch["key"]):
             pair = Pair(left=Path(str(left)), right=Path(str(right)), key=str(key))
-            records.append(run_pair(pair, read_pair(pair), self.model, self.options,
-                                    self.outputs, self.calibrations))
+            records.append(run_pair(pair, read_pair(pair, self.camera), self.model,
+                                    self.options, self.outputs, self.calibrations))
         columns = {field: [getattr(record, field) for record in records]
                    for field in RECORD_FIELDS}
         columns["error"] = [error or "" for error in columns["error"]]  # one dtype: str
@@ -77,7 +79,8 @@ def quiet_ray() -> None:
 
 
 def run_on_ray(todo: list[Pair], options: ModelOptions, outputs: BatchOutputs,
-               calibrations: Calibrations, address: str, workers: int) -> Iterator[Record]:
+               calibrations: Calibrations, camera: Camera, address: str, workers: int
+               ) -> Iterator[Record]:
     """Records of `todo` run by `workers` actors of the cluster at `address` ('local': a
     cluster of this machine started for the run), as they finish.  Each actor takes
     --threads CPU threads (default 1) and asks Ray for as many CPUs.  The caller checks the
@@ -109,7 +112,7 @@ def run_on_ray(todo: list[Pair], options: ModelOptions, outputs: BatchOutputs,
             batch_size=1,  # pragma: no mutate
             compute=ray.data.ActorPoolStrategy(size=workers),
             fn_constructor_kwargs=dict(options=options, outputs=outputs,
-                                       calibrations=calibrations,
+                                       calibrations=calibrations, camera=camera,
                                        pairs=-(-len(todo) // workers)))
         for row in results.iter_rows():
             yield Record(pair=str(row["pair"]), output=str(row["output"]),

@@ -3,6 +3,7 @@
 Layouts: KITTI 2015 (image_2/image_3), KITTI 2012 (colored_0/colored_1, image_0/image_1),
 Middlebury scenes (im0/im1), `*_left.*`/`*_right.*` files, and `left/`/`right/` folders.
 Each pair gets a `key`: the relative output path without extension, unique within the run.
+Folders of frames that hold both views (side by side, top and bottom): `find_frames`.
 """
 from __future__ import annotations
 
@@ -74,3 +75,20 @@ def matching_file(folder: Path, stem: str) -> Path | None:
     candidates = sorted((p for p in folder.glob(stem + ".*") if is_image(p)),
                         key=lambda p: (p.suffix.lower() != ".png", p.name))
     return candidates[0] if candidates else None
+
+
+def find_frames(root: str | Path) -> list[Pair]:
+    """Every image under `root` as one frame holding both views (its Pair names the frame
+    as left and right), keyed by its relative path without suffix, sorted by key; an image
+    whose key another already took (a.png beside a.jpg) keeps its suffix in the key."""
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: not a folder")
+    frames, taken = [], set()
+    for path in sorted(p for p in root.rglob("*") if is_image(p)):
+        key = path.relative_to(root).with_suffix("").as_posix()
+        if key in taken:
+            key = path.relative_to(root).as_posix()
+        taken.add(key)
+        frames.append(Pair(path, path, key))
+    return sorted(frames, key=lambda p: p.key)

@@ -239,8 +239,8 @@ def test_the_summary_line_and_the_progress_bar_on_stderr(scenes, tmp_path):
 def test_depth_or_points_without_a_calibration_stop_before_any_pair(scenes, tmp_path, flags):
     result = run(["batch", scenes, "-o", tmp_path / "out", *flags])
     assert result.exit_code == 1 and not (tmp_path / "out").exists()
-    assert result.output == ("Error: --depth and --points need --calib FILE or "
-                             "--focal/--baseline\n")
+    assert result.output == ("Error: --depth and --points need --calib FILE, "
+                             "--focal/--baseline or --rectify CALIB\n")
 
 
 def test_batch_points_leave_out_what_is_beyond_max_depth(scenes, tmp_path):

@@ -278,7 +278,8 @@ def test_the_group_parses_a_pair_as_predict_and_its_own_options_as_its_own(tmp_p
     assert run(["--version"]).output.startswith("stereo-disp, version ")
     one_view = run([SAMPLE_LEFT])
     assert one_view.exit_code == 2 and one_view.output.splitlines() == [
-        "Error: Missing argument 'RIGHT'. (see stereo-disp predict --help)"]
+        "Error: Missing argument 'RIGHT' (or --sbs / --top-bottom for one frame holding both "
+        "views). (see stereo-disp predict --help)"]
     bad = run([SAMPLE_LEFT, SAMPLE_RIGHT, "--iters", "4"])
     assert bad.exit_code == 2 and bad.stdout == "" and len(bad.stderr.splitlines()) == 1
     assert bad.stderr.endswith("(see stereo-disp predict --help)\n")

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from stereo_cli.batch import BatchOutputs, read_pair, run_pair
+from stereo_cli.cameras import Camera
 from stereo_cli.commands.common import Calibrations
 from stereo_cli.distributed import RECORD_FIELDS, PairWorker, check_ray, quiet_ray
 from stereo_cli.errors import InputError
@@ -31,7 +32,8 @@ def test_the_actor_writes_what_run_pair_writes_and_returns_one_typed_column_per_
     broken = Pair(left=tmp_path / "missing_left.png", right=tmp_path / "missing_right.png",
                   key="b/missing")
     calibrations = Calibrations(None, {})  # none given
-    worker = PairWorker(OPTIONS, BatchOutputs(tmp_path / "actor"), calibrations, pairs=2)
+    worker = PairWorker(OPTIONS, BatchOutputs(tmp_path / "actor"), calibrations, Camera(),
+                        pairs=2)
     columns = worker(batch_of([good, broken]))
 
     assert sorted(columns) == sorted(RECORD_FIELDS)

@@ -8,7 +8,7 @@ import click
 import pytest
 from click.testing import CliRunner
 
-from stereo_cli.calibration import CalibrationError
+from stereo_cli.cameras.calibration import CalibrationError
 from stereo_cli.commands.common import Calibrations, calibration_options, model_options
 from stereo_cli.commands.predict_command import predict_command
 from stereo_cli.methods import ModelOptions
@@ -100,7 +100,7 @@ def explicit(focal_px=None, baseline_m=None):
 @pytest.mark.parametrize("calib_path, given, needed, message", [
     (None, explicit(focal_px=700.0), False, "--focal and --baseline go together"),
     ("calib.txt", explicit(700.0, 0.1), False, "give --calib or --focal/--baseline, not both"),
-    (None, explicit(), True, "--depth and --points need --calib FILE or --focal/--baseline"),
+    (None, explicit(), True, "--depth and --points need --calib FILE, --focal/--baseline or --rectify CALIB"),
 ])
 def test_calibration_options_that_do_not_go_together_say_so(calib_path, given, needed, message):
     with pytest.raises(CalibrationError, match=f"^{re.escape(message)}$"):

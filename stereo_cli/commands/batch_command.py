@@ -9,12 +9,14 @@ from pathlib import Path
 import click
 
 from stereo_cli.batch import BatchOutputs, pairs_to_run, read_pair, run_pair, skipped_record
-from stereo_cli.commands.common import (Calibrations, calibration_options, friendly_errors,
-                                        model_options, progress_bar)
+from stereo_cli.cameras import camera_for
+from stereo_cli.commands.common import (Calibrations, calibration_options, camera_options,
+                                        friendly_errors, model_options, progress_bar,
+                                        write_rectified_option)
 from stereo_cli.errors import InputError
 from stereo_cli.io import DISPARITY_FORMATS
 from stereo_cli.manifest import Record, append_record, manifest_path
-from stereo_cli.pairs import find_pairs
+from stereo_cli.pairs import find_frames, find_pairs
 from stereo_cli.shards import SHARD_HELP, parse_shard
 
 
@@ -43,12 +45,15 @@ from stereo_cli.shards import SHARD_HELP, parse_shard
 @click.option("--ray-workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Model replicas (one per worker process) with --ray.")
 @calibration_options
+@camera_options
+@write_rectified_option
 @model_options
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
 @friendly_errors
 def batch_command(**options):
     """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
-    Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders.
+    Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders; with
+    --sbs or --top-bottom, every image under INPUT is a frame holding both views.
 
     OUT_DIR/<relative path>.png (and _color.png) per pair; existing outputs are skipped;
     a bad pair is reported and skipped, and the exit code is 1 if any failed.  Each pair's
@@ -59,19 +64,24 @@ def batch_command(**options):
 
 def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, write_points,
                  shard_text, retry_failed, ray_address, ray_workers, calib_path,
-                 explicit_calibration, max_depth_m, model_options, quiet) -> None:
+                 explicit_calibration, max_depth_m, camera_options, rectified_dir,
+                 model_options, quiet) -> None:
     """The batch command's work: find the pairs, skip those done, run the rest (here or on
     Ray), append each outcome to the manifest, print the summary; exit 1 if any failed."""
+    camera = camera_for(**camera_options)
+    if rectified_dir and not camera.rectifier:
+        raise InputError("--write-rectified writes what --rectify makes: give --rectify CALIB")
     calibrations = Calibrations(calib_path, explicit_calibration,
-                                needed=write_depth or write_points)
+                                needed=write_depth or write_points, camera=camera)
     shard = parse_shard(shard_text) if shard_text else None
     outputs = BatchOutputs(Path(output_dir), fmt, not no_colour, write_depth, write_points,
-                           max_depth_m)
+                           max_depth_m, Path(rectified_dir) if rectified_dir else None)
     if retry_failed and not any(outputs.folder.glob("manifest*.jsonl")):
         raise InputError(f"{output_dir}: no manifest*.jsonl to take failed pairs from")
-    pairs = find_pairs(input_dir)
+    pairs = find_frames(input_dir) if camera.frame_layout else find_pairs(input_dir)
     if not pairs:
-        raise click.ClickException(f"{input_dir}: no stereo pairs found")
+        what = "images" if camera.frame_layout else "stereo pairs"
+        raise click.ClickException(f"{input_dir}: no {what} found")
     todo, done = pairs_to_run(pairs, outputs, shard, overwrite, retry_failed)
     if ray_address and todo:
         from stereo_cli.distributed import check_ray, run_on_ray
@@ -82,12 +92,12 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, 
     started = time.perf_counter()
     with progress_bar("pairs", quiet, length=len(todo), show_pos=True) as bar:
         if ray_address and todo:
-            records = run_on_ray(todo, model_options, outputs, calibrations, ray_address,
-                                 ray_workers)
+            records = run_on_ray(todo, model_options, outputs, calibrations, camera,
+                                 ray_address, ray_workers)
             model = None
         else:
             model = model_options.load(pairs=len(todo)) if todo else None
-            records = run_in_process(todo, model, model_options, outputs, calibrations)
+            records = run_in_process(todo, model, model_options, outputs, calibrations, camera)
         failures: list[Record] = []
         for record in records:
             append_record(manifest, record)
@@ -109,14 +119,14 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, 
         raise SystemExit(1)
 
 
-def run_in_process(todo, model, options, outputs, calibrations):
-    """Records of the pairs run one after another in this process, the next pair read while
-    one runs."""
+def run_in_process(todo, model, options, outputs, calibrations, camera):
+    """Records of the pairs run one after another in this process, the next pair read (and
+    made a rectified pair by `camera`) while one runs."""
     # one pair is read ahead at a time whatever the pool's size: other sizes are equivalent
     with ThreadPoolExecutor(max_workers=1) as reader:  # pragma: no mutate
-        pending = reader.submit(read_pair, todo[0]) if todo else None
+        pending = reader.submit(read_pair, todo[0], camera) if todo else None
         for index, pair in enumerate(todo):
             images = pending.result()
             if index + 1 < len(todo):
-                pending = reader.submit(read_pair, todo[index + 1])
+                pending = reader.submit(read_pair, todo[index + 1], camera)
             yield run_pair(pair, images, model, options, outputs, calibrations)

@@ -8,13 +8,15 @@ import threading
 from pathlib import Path
 
 import click
+import numpy as np
 
-from stereo_cli.calibration import (Calibration, CalibrationError, disparity_to_depth,
-                                    explicit_calibration, ply_bytes, point_cloud,
-                                    read_calibration)
+from stereo_cli.cameras import Camera
+from stereo_cli.cameras.calibration import (Calibration, CalibrationError, disparity_to_depth,
+                                            explicit_calibration, ply_bytes, point_cloud,
+                                            read_calibration)
 from stereo_cli.errors import one_line
 from stereo_cli.evaluate import EvaluationError
-from stereo_cli.io import ImageError, write_bytes, write_depth
+from stereo_cli.io import ImageError, write_bytes, write_depth, write_rgb_png
 from stereo_cli.kitti import SubmissionError
 from stereo_cli.runtimes import RUNTIMES
 from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions
@@ -194,6 +196,41 @@ def calibration_options(command):
                                "explicit_calibration")
 
 
+CAMERA_OPTION_NAMES = ("frame_layout", "rectify_path", "rectify_alpha")
+
+
+def camera_options(command):
+    """--sbs, --top-bottom, --rectify and --rectify-alpha, given to the command as one dict
+    `camera_options` (the keyword arguments of cameras.camera_for)."""
+    options = [
+        click.option("--sbs", "frame_layout", flag_value="sbs",
+                     help="Each input is one frame holding both views side by side (left "
+                          "half | right half), as ZED and most USB stereo cameras give them."),
+        click.option("--top-bottom", "frame_layout", flag_value="top-bottom",
+                     help="Each input is one frame holding the left view above the right."),
+        click.option("--rectify", "rectify_path",
+                     type=click.Path(),  # pragma: no mutate (a string parses the same)
+                     help="Undistort and rectify raw views first, by their calibration: "
+                          "OpenCV FileStorage with K1 D1 K2 D2 R T (stereoCalibrate's), a "
+                          "folder of ROS camera_info left.yaml + right.yaml, or KITTI raw "
+                          "calib_cam_to_cam.txt.  Outputs are in the rectified left camera's "
+                          "frame, and --depth/--points use its projection."),
+        click.option("--rectify-alpha", type=click.FloatRange(0, 1), default=0.0,
+                     show_default=True,
+                     help="cv2.stereoRectify's alpha (OpenCV rigs): 0 keeps only valid "
+                          "pixels (zoomed in), 1 keeps every raw pixel (black borders)."),
+    ]
+    return with_options_as_one(command, options, CAMERA_OPTION_NAMES, "camera_options")
+
+
+def write_rectified_option(command):
+    """--write-rectified DIR, given to the command as `rectified_dir`."""
+    return click.option(
+        "--write-rectified", "rectified_dir", type=click.Path(file_okay=False),
+        help="With --rectify: also write the rectified views, DIR/NAME_left.png and "
+             "NAME_right.png (the layout `batch` reads).")(command)
+
+
 def explicit_or_none(focal_px=None, baseline_m=None, doffs_px=0.0, cx_px=None, cy_px=None,
                      # the size only places a default principal point, which the check-only
                      # call in Calibrations discards: other defaults are equivalent mutants
@@ -208,17 +245,25 @@ def explicit_or_none(focal_px=None, baseline_m=None, doffs_px=0.0, cx_px=None, c
 
 class Calibrations:
     """The calibration of each pair of a command: one file for all, a KITTI `calib/` folder
-    matched by frame name (000123_10 -> calib/000123.txt), or --focal/--baseline.  Bad options
-    or a bad single file stop the command before any pair runs."""
+    matched by frame name (000123_10 -> calib/000123.txt), --focal/--baseline, or the
+    rectified projection of --rectify's rig (`camera`).  Bad options or a bad single file
+    stop the command before any pair runs."""
 
-    def __init__(self, calib_path: str | None, explicit: dict, needed: bool = False):
+    def __init__(self, calib_path: str | None, explicit: dict, needed: bool = False,
+                 camera: Camera | None = None):
         self.path = Path(calib_path) if calib_path else None
         self.explicit = explicit
+        self.camera = camera if camera and camera.rectifier else None
         self.read: dict[Path, Calibration] = {}
-        if explicit_or_none(**explicit) and self.path:  # checks f and B given together, > 0
+        given = explicit_or_none(**explicit)  # checks f and B given together, > 0
+        if given and self.path:
             raise CalibrationError("give --calib or --focal/--baseline, not both")
-        if needed and not self.path and explicit.get("focal_px") is None:
-            raise CalibrationError("--depth and --points need --calib FILE or --focal/--baseline")
+        if self.camera and (given or self.path):
+            raise CalibrationError("--rectify's calibration gives depth and points their "
+                                   "geometry: leave out --calib and --focal/--baseline")
+        if needed and not self.path and not given and not self.camera:
+            raise CalibrationError("--depth and --points need --calib FILE, --focal/--baseline "
+                                   "or --rectify CALIB")
         if self.path and not self.path.is_dir():
             self.file(self.path)  # a bad file stops the command before any pair runs
 
@@ -230,6 +275,8 @@ class Calibrations:
     def for_pair(self, key: str, width: int, height: int) -> Calibration | None:
         """The calibration of the pair named `key` (its frame name) of that size; None
         when the command was given none."""
+        if self.camera:
+            return self.camera.calibration(width, height)
         if self.path is None:
             return explicit_or_none(width=width, height=height, **self.explicit)
         if self.path.is_dir():
@@ -252,6 +299,18 @@ def write_geometry(disparity_px, left_rgb, calibration: Calibration, depth_path,
         points, colours = point_cloud(disparity_px, left_rgb, calibration, max_depth_m)
         write_bytes(points_path, ply_bytes(points, colours))
         written.append(str(points_path))
+    return written
+
+
+def write_rectified_views(folder: Path, name: str, left: np.ndarray, right: np.ndarray
+                          ) -> list[str]:
+    """folder/name_left.png and name_right.png, 8-bit RGB, of a rectified pair (H, W, 3)
+    float32 0..255; returns the paths written."""
+    written = []
+    for view, image in (("left", left), ("right", right)):
+        path = folder / f"{name}_{view}.png"
+        write_rgb_png(path, np.clip(np.rint(image), 0, 255).astype(np.uint8))
+        written.append(str(path))
     return written
 
 

@@ -6,12 +6,14 @@ from pathlib import Path
 
 import click
 
+from stereo_cli.cameras import camera_for
+from stereo_cli.cameras.calibration import CalibrationError
 from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.calibration import CalibrationError
+from stereo_cli.commands.common import (Calibrations, calibration_options, camera_options,
+                                        check_colour_path, colour_path_for, format_for,
+                                        friendly_errors, model_options, write_geometry,
+                                        write_rectified_option, write_rectified_views)
 from stereo_cli.errors import InputError
-from stereo_cli.commands.common import (Calibrations, calibration_options, check_colour_path,
-                                        colour_path_for, format_for, friendly_errors,
-                                        model_options, write_geometry)
 from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, write_disparity,
                            write_rgb_png)
 
@@ -25,7 +27,7 @@ def check_folder_of(path) -> None:
 
 @click.command("predict")
 @click.argument("left", type=click.Path())
-@click.argument("right", type=click.Path())
+@click.argument("right", type=click.Path(), required=False)
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Disparity file (default: LEFT's name + _disp, in the current folder).")
 @click.option("--format", "fmt", type=click.Choice(DISPARITY_FORMATS),
@@ -41,11 +43,15 @@ def check_folder_of(path) -> None:
               help="Coloured point cloud, binary PLY, metres in the left camera's frame "
                    "(needs a calibration).")
 @calibration_options
+@camera_options
+@write_rectified_option
 @model_options
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
 @friendly_errors
 def predict_command(**options):
-    """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA).
+    """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA),
+    of one frame holding both views (LEFT alone, with --sbs or --top-bottom), or of a raw
+    pair with its calibration (--rectify).
 
     Writes the disparity (KITTI 16-bit PNG by default) and a colour image with the KITTI
     devkit colormap, scaled to the map's own maximum.
@@ -54,7 +60,8 @@ def predict_command(**options):
 
 
 def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, points_path,
-                 calib_path, explicit_calibration, max_depth_m, model_options, quiet) -> None:
+                 calib_path, explicit_calibration, max_depth_m, camera_options, rectified_dir,
+                 model_options, quiet) -> None:
     """The predict command's work: check every output path, run the pair, write all the
     files or none, print one line."""
     left_path = Path(left)
@@ -62,10 +69,20 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
     fmt = format_for(output, fmt)
     colour = None if no_colour else \
         check_colour_path(Path(colour_path) if colour_path else colour_path_for(output))
-    left_image, right_image = read_image_rgb(left), read_image_rgb(right)
+    if not right and not camera_options["frame_layout"]:
+        raise click.UsageError("Missing argument 'RIGHT' (or --sbs / --top-bottom for one "
+                               "frame holding both views).", click.get_current_context())
+    camera = camera_for(**camera_options)
+    if rectified_dir and not camera.rectifier:
+        raise InputError("--write-rectified writes what --rectify makes: give --rectify CALIB")
+    if rectified_dir and not Path(rectified_dir).is_dir():
+        raise InputError(f"{rectified_dir}: no such folder (for --write-rectified)")
+    left_image, right_image = camera.views(read_image_rgb(left),
+                                           read_image_rgb(right) if right else None,
+                                           name=str(left))
     height, width = left_image.shape[:2]
     calibrations = Calibrations(calib_path, explicit_calibration,
-                                needed=bool(depth_path or points_path))
+                                needed=bool(depth_path or points_path), camera=camera)
     calibration = calibrations.for_pair(left_path.stem, width, height)
     if depth_path and Path(depth_path).suffix.lower() not in DEPTH_SUFFIXES:
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
@@ -85,6 +102,9 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
         if calibration:
             written += write_geometry(disparity, left_image, calibration, depth_path,
                                       points_path, max_depth_m)
+        if rectified_dir:
+            written += write_rectified_views(Path(rectified_dir), output.stem, left_image,
+                                             right_image)
     except BaseException:
         for path in written:
             Path(path).unlink(missing_ok=True)

@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from stereo_cli.cameras.file_storage import opened_storage, storage_image_size, storage_matrix
+
 
 class CalibrationError(ValueError):
     """A calibration file that is missing, unreadable, of no known format, or impossible."""
@@ -156,37 +158,18 @@ def read_oakd(data: dict) -> Calibration:
 def read_opencv(path: Path) -> Calibration | None:
     """A cv2.FileStorage file holding Q, or P1 and P2 (image size from image_width and
     image_height, or imageSize / image_size, where present)."""
-    import cv2
-
-    try:
-        # Equivalent mutant: FILE_STORAGE_READ is 0, which None also means.
-        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)  # pragma: no mutate
-    except cv2.error:
-        return None
-    try:
-        if not storage.isOpened():
+    with opened_storage(path) as storage:
+        if storage is None:
             return None
-
-        def matrix(name: str) -> np.ndarray | None:
-            node = storage.getNode(name)
-            return None if node.empty() else node.mat()
-
-        size = None
-        for name in ("imageSize", "image_size"):
-            found = matrix(name)
-            if found is not None and found.size == 2:
-                size = tuple(int(v) for v in found.ravel())
-        width, height = storage.getNode("image_width"), storage.getNode("image_height")
-        if not width.empty() and not height.empty():
-            size = (int(width.real()), int(height.real()))
-        p1, p2, q = matrix("P1"), matrix("P2"), matrix("Q")
-        if p1 is not None and p2 is not None and p1.shape == (3, 4) and p2.shape == (3, 4):
+        size = storage_image_size(storage)
+        p1 = storage_matrix(storage, "P1", (3, 4))
+        p2 = storage_matrix(storage, "P2", (3, 4))
+        if p1 is not None and p2 is not None:
             return from_projections(p1, p2, "OpenCV", size)
-        if q is not None and q.shape == (4, 4):
+        q = storage_matrix(storage, "Q", (4, 4))
+        if q is not None:
             return from_q(q, "OpenCV", size)
         return None
-    finally:
-        storage.release()
 
 
 def read_calibration(path: str | os.PathLike) -> Calibration:
