@@ -1,21 +1,26 @@
-"""stereo-disp: disparity from rectified stereo pairs on the CPU (iResNet in onnxruntime or
-OpenVINO, with OpenCV's SGBM).
+"""stereo-disp: disparity from stereo pairs on the CPU (iResNet in onnxruntime or OpenVINO,
+with OpenCV's SGBM).
 
     from stereo_cli import predict
     disparity_px = predict("left.png", "right.png")   # (H, W) float32, pixels
     network_px = predict("left.png", "right.png", method="iresnet")
+    raw_px = predict("raw_l.png", "raw_r.png", rectify="stereo.yml")  # rectified left frame
+    sbs_px = predict("zed_frame.png", layout="sbs")       # one frame holding both views
     calib = read_calibration("calib.txt")                 # KITTI, Middlebury, OpenCV, OAK-D
     depth_m = disparity_to_depth(disparity_px, calib)     # metres, NaN = invalid
     points_m, colours = point_cloud(disparity_px, left_rgb, calib)
 """
 from __future__ import annotations
 
+import functools
 import os
+from pathlib import Path
 
 import numpy as np
 
+from stereo_cli.cameras import Camera, camera_for
 from stereo_cli.cameras.calibration import (Calibration, disparity_to_depth, point_cloud,
-                                    read_calibration)
+                                            read_calibration)
 from stereo_cli.io import read_image_rgb, to_rgb_float
 from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions, cached_method
 from stereo_cli.session import DEFAULT_PRECISION, StereoModel
@@ -24,15 +29,19 @@ __all__ = ["predict", "METHODS", "StereoModel", "Calibration", "read_calibration
            "disparity_to_depth", "point_cloud"]
 
 
-def predict(left, right, iterations: int | None = None, model: str | None = None,
+def predict(left, right=None, iterations: int | None = None, model: str | None = None,
             threads: int | None = None, max_disp: float | None = None,
             precision: str = DEFAULT_PRECISION, lr_check: bool = False,
             runtime: str = "auto", max_memory_gb: float | None = None,
-            method: str = DEFAULT_METHOD) -> np.ndarray:
+            method: str = DEFAULT_METHOD, rectify=None, rectify_alpha: float = 0.0,
+            layout: str | None = None) -> np.ndarray:
     """Disparity (H, W) float32 px of a rectified pair by `method` (one of METHODS:
     'sgbm-fused', 'iresnet', 'sgbm', 'sgbm-refined'; stereo_cli.methods).
 
-    left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255.
+    left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255;
+    with layout 'sbs' or 'top-bottom', `left` alone is one frame holding both views.
+    rectify: a raw rig's calibration (stereo_cli.cameras.rig), to rectify the views first
+    (cv2.stereoRectify's alpha: rectify_alpha); the result is in the rectified left view.
     A pair estimated to need more than max_memory_gb (default: 4 GB, or 3/4 of what is
     free) runs downscaled, its result scaled back.
     The runtime ('auto': OpenVINO where installed, else onnxruntime) loads the graphs once
@@ -45,4 +54,20 @@ def predict(left, right, iterations: int | None = None, model: str | None = None
     options = ModelOptions(str(model) if model else None, iterations, threads, precision,
                            runtime, max_disp, lr_check,
                            int(max_memory_gb * 2 ** 30) if max_memory_gb else None, method)
-    return options.predict(cached_method(options.for_loading()), load(left), load(right))
+    camera = cached_camera(layout, rectify_key(rectify), rectify_alpha)
+    left_view, right_view = camera.views(load(left), None if right is None else load(right),
+                                         name=str(left) if isinstance(left, (str, os.PathLike)) else "left")
+    return options.predict(cached_method(options.for_loading()), left_view, right_view)
+
+
+def rectify_key(path) -> tuple | None:
+    """(path, modification time) of a calibration, so that an edited file is read again."""
+    if path is None:
+        return None
+    return str(path), Path(path).stat().st_mtime_ns if Path(path).exists() else None
+
+
+@functools.lru_cache(maxsize=8)
+def cached_camera(layout: str | None, rectify: tuple | None, alpha: float) -> Camera:
+    """The Camera of predict's layout and rectify (its maps made once per frame size)."""
+    return camera_for(layout, rectify[0] if rectify else None, alpha)

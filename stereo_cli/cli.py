@@ -7,6 +7,7 @@ from stereo_cli.commands.batch_command import batch_command
 from stereo_cli.commands.eval_command import eval_command
 from stereo_cli.commands.kitti_command import kitti_command
 from stereo_cli.commands.predict_command import predict_command
+from stereo_cli.commands.video_command import video_command
 
 
 class PairByDefault(click.Group):
@@ -44,11 +45,14 @@ class PairByDefault(click.Group):
 @click.group(cls=PairByDefault, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="stereo-disp")
 def main():
-    """Disparity maps from rectified stereo pairs, on the CPU (iResNet, CVPR 2018).
+    """Disparity maps from stereo pairs, on the CPU (iResNet, CVPR 2018).
 
     \b
       stereo-disp LEFT RIGHT -o disp.png       one pair (+ disp_color.png)
+      stereo-disp FRAME --sbs -o disp.png      one side-by-side frame
+      stereo-disp L R --rectify CALIB -o d.png a raw pair, rectified first
       stereo-disp batch FOLDER -o OUT_DIR      every pair in a folder tree
+      stereo-disp video IN.mp4 --sbs -o d.mp4  every frame of a stereo video
       stereo-disp kitti TESTING -o sub.zip     a KITTI submission
       stereo-disp eval PRED GT --benchmark B   devkit metrics
     """
@@ -58,3 +62,4 @@ main.add_command(predict_command)
 main.add_command(batch_command)
 main.add_command(kitti_command)
 main.add_command(eval_command)
+main.add_command(video_command)

@@ -18,7 +18,7 @@ def opened_storage(path: Path) -> Iterator[object | None]:
     try:
         # Equivalent mutant: FILE_STORAGE_READ is 0, which None also means.
         storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)  # pragma: no mutate
-    except cv2.error:
+    except (cv2.error, SystemError):  # SystemError: a name whose suffix OpenCV reads by none
         yield None
         return
     try:

@@ -1,0 +1,173 @@
+"""`stereo-disp video INPUT [RIGHT_INPUT] -o OUT.mp4`: the disparity of every frame of a
+stereo video, as a colour video and, with --frames DIR, a KITTI 16-bit PNG per frame."""
+from __future__ import annotations
+
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import click
+import numpy as np
+
+from stereo_cli.cameras import Camera, camera_for
+from stereo_cli.cameras.calibration import disparity_to_depth
+from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
+from stereo_cli.colormap import disparity_to_colour
+from stereo_cli.commands.common import (Calibrations, Terminated, calibration_options,
+                                        camera_options, friendly_errors, model_options,
+                                        progress_bar)
+from stereo_cli.errors import InputError
+from stereo_cli.io import read_kitti_png, write_depth, write_disparity
+
+
+@click.command("video")
+@click.argument("input_path", metavar="INPUT", type=click.Path())
+@click.argument("right_path", metavar="[RIGHT_INPUT]", type=click.Path(), required=False)
+@click.option("-o", "--output", type=click.Path(dir_okay=False), required=True,
+              help="The colour disparity video: .mp4 (MPEG-4) or .avi (Motion JPEG).")
+@click.option("--frames", "frames_dir", type=click.Path(file_okay=False),
+              help="Also write each frame's disparity, DIR/NNNNNN.png (KITTI 16-bit, NNNNNN = "
+                   "the frame's index); frames already there are read back, not run again.")
+@click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Run every Nth frame (the output video's rate is the input's / N).")
+@click.option("--start", type=click.IntRange(min=0), default=0, show_default=True,
+              help="First frame to run (an index from 0).")
+@click.option("--end", type=click.IntRange(min=1),
+              help="Stop before this frame index (default: the video's end).")
+@click.option("--overwrite", is_flag=True, help="Run again the frames that --frames DIR holds.")
+@click.option("--depth", "write_depth_too", is_flag=True,
+              help="Also write DIR/NNNNNN_depth.png (16-bit Z*256, 0 = invalid) per frame; "
+                   "needs --frames and a calibration (--calib, --focal/--baseline or "
+                   "--rectify).")
+@calibration_options
+@camera_options
+@model_options
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar; only the summary.")
+@friendly_errors
+def video_command(**options):
+    """Disparity of a stereo video: one video whose frames hold both views (--sbs,
+    --top-bottom), or two synchronised videos INPUT (left) and RIGHT_INPUT.
+
+    The colour video uses the KITTI devkit colormap on one scale for every frame: --max-disp,
+    else the first frame's largest disparity.  Ctrl-C keeps the frames done so far: a
+    playable video of them, and every --frames PNG whole (run again to go on).
+    """
+    run_video(**options)
+
+
+def run_video(input_path, right_path, output, frames_dir, every, start, end, overwrite,
+              write_depth_too, calib_path, explicit_calibration, max_depth_m, camera_options,
+              model_options, quiet) -> None:
+    """The video command's work: check the inputs and outputs, then run the frames in order,
+    the next one read while one runs; print one summary line."""
+    layout = camera_options["frame_layout"]
+    if right_path and layout:
+        raise InputError(f"two videos are the two views: --{layout} is for one video whose "
+                         "frames hold both")
+    if not right_path and not layout:
+        raise click.UsageError("Missing argument 'RIGHT_INPUT' (or --sbs / --top-bottom for "
+                               "one video whose frames hold both views).",
+                               click.get_current_context())
+    if write_depth_too and not frames_dir:
+        raise InputError("--depth writes DIR/NNNNNN_depth.png per frame: give --frames DIR")
+    output = Path(output)
+    check_video_output(output)
+    camera = camera_for(**camera_options)
+    calibrations = Calibrations(calib_path, explicit_calibration, needed=write_depth_too,
+                                camera=camera)
+    video = StereoVideo(input_path, right_path)
+    try:
+        frames = range(start, min(end or video.info.frame_count, video.info.frame_count), every)
+        if not frames:
+            raise InputError(f"{input_path}: no frame from {start} to {end or 'the end'} (the "
+                             f"video has {video.info.frame_count})")
+        folder = Path(frames_dir) if frames_dir else None
+        if folder:
+            folder.mkdir(parents=True, exist_ok=True)
+        model = model_options.load(pairs=len(frames))
+        sink = VideoOutput(output, video.info.fps / every)
+        run = FrameRun(camera, calibrations, model_options, model, folder, overwrite,
+                       write_depth_too, max_depth_m, str(input_path))
+        started = time.perf_counter()
+        try:
+            run_frames(video.frames(start, end, every), run, sink, len(frames), quiet)
+        except KeyboardInterrupt as stop:
+            kept = sink.finish()
+            where = f"; {output} holds them" if kept else ""
+            click.echo(f"interrupted after {sink.frames_written} of {len(frames)} frames, "
+                       f"each written whole{where}", err=True)
+            raise SystemExit(128 + (15 if isinstance(stop, Terminated) else 2)) from None
+        except BaseException:
+            sink.abandon()
+            raise
+        sink.finish()
+    finally:
+        video.close()
+    seconds = time.perf_counter() - started
+    ran = run.done - run.read_back
+    rate = f", {ran / seconds:.2f} frames/s" if ran and seconds > 0 else ""
+    read_back = f" ({run.read_back} read back from {folder})" if run.read_back else ""
+    click.echo(f"{Path(input_path).name}: {run.done} frames{read_back}{rate}  "
+               f"[{model.describe()}]  -> {output}" + (f", {folder}/" if folder else ""))
+
+
+class FrameRun:
+    """One video run's frames, each to its disparity (run, or read back from --frames DIR)
+    and its colour frame on the run's one colour scale."""
+
+    def __init__(self, camera: Camera, calibrations: Calibrations, options, model,
+                 folder: Path | None, overwrite: bool, depth: bool, max_depth_m, name: str):
+        self.camera, self.calibrations, self.options, self.model = \
+            camera, calibrations, options, model
+        self.folder, self.overwrite, self.depth, self.name = folder, overwrite, depth, name
+        self.colour_scale: float | None = options.max_disp
+        self.done = self.read_back = 0
+
+    def disparity(self, index: int, left: np.ndarray, right: np.ndarray | None) -> np.ndarray:
+        """The frame's disparity (H, W) float32 px, written to --frames DIR (depth first,
+        the disparity last: a frame counts as done once its PNG exists)."""
+        path = self.folder / f"{index:06d}.png" if self.folder else None
+        if path and path.exists() and not self.overwrite:
+            self.read_back += 1
+            return read_kitti_png(path)
+        left, right = self.camera.views(left, right, name=f"{self.name} frame {index}")
+        disparity = self.options.predict(self.model, left, right)
+        if path:
+            if self.depth:
+                calibration = self.calibrations.for_pair(path.stem, left.shape[1],
+                                                         left.shape[0])
+                write_depth(self.folder / f"{index:06d}_depth.png",
+                            disparity_to_depth(disparity, calibration))
+            write_disparity(path, disparity, "png")
+        return disparity
+
+    def colour(self, disparity: np.ndarray) -> np.ndarray:
+        """The colour frame (H, W, 3) uint8 RGB; the first frame fixes the scale."""
+        if self.colour_scale is None:
+            valid = disparity[np.isfinite(disparity) & (disparity > 0)]
+            self.colour_scale = float(valid.max()) if valid.size else 1.0
+        return disparity_to_colour(disparity, self.colour_scale)
+
+
+def run_frames(frames, run: FrameRun, sink: VideoOutput, count: int, quiet: bool) -> None:
+    """Every frame of `frames` through `run` into `sink`, the next frame decoded while one
+    runs; a progress bar with frames per second."""
+    started = time.perf_counter()
+
+    def rate(_):
+        seconds = time.perf_counter() - started
+        return f"{run.done / seconds:.1f} frames/s" if run.done and seconds > 0 else ""
+
+    # one frame is decoded ahead at a time: a larger pool would read frames out of order
+    with ThreadPoolExecutor(max_workers=1) as reader, \
+            progress_bar("frames", quiet, length=count, show_pos=True,
+                         item_show_func=rate) as bar:
+        pending = reader.submit(next, frames, None)
+        while True:
+            item = pending.result()
+            if item is None:
+                break
+            pending = reader.submit(next, frames, None)
+            sink.write(run.colour(run.disparity(*item)))
+            run.done += 1
+            bar.update(1, run.done)

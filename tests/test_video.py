@@ -1,0 +1,164 @@
+"""`stereo-disp video`: videos written by OpenCV here, read back after the command; resuming,
+Ctrl-C, and each bad input's one line."""
+import shutil
+import signal
+import subprocess
+import time
+
+import cv2
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from stereo_cli.cli import main
+from stereo_cli.io import read_kitti_png
+from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
+
+EXE = shutil.which("stereo-disp")
+
+
+def run(args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def views(index: int, size=None):
+    """The sample pair shifted by 3 px per frame (a camera panning), optionally resized."""
+    left, right = cv2.imread(str(SAMPLE_LEFT)), cv2.imread(str(SAMPLE_RIGHT))
+    if size:
+        left, right = cv2.resize(left, size), cv2.resize(right, size)
+    return np.roll(left, 3 * index, axis=1), np.roll(right, 3 * index, axis=1)
+
+
+def write_video(path, frames):
+    height, width = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (width, height))
+    for frame in frames:
+        writer.write(frame)
+    writer.release()
+    return path
+
+
+def sbs_video(path, count, size=None):
+    return write_video(path, [cv2.hconcat(views(i, size)) for i in range(count)])
+
+
+def decoded(path):
+    """Every frame of a video as OpenCV decodes it (BGR uint8)."""
+    capture, frames = cv2.VideoCapture(str(path)), []
+    while True:
+        ok, frame = capture.read()
+        if not ok:
+            return frames
+        frames.append(frame)
+
+
+def files_under(folder):
+    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
+
+
+def test_one_output_frame_per_input_frame_and_each_frame_as_the_pair_command_runs(tmp_path):
+    video = sbs_video(tmp_path / "in.avi", 4)
+    result = run(["video", video, "--sbs", "-o", tmp_path / "out.mp4", "--frames",
+                  tmp_path / "frames", "-q"])
+    assert result.exit_code == 0, result.output
+    assert "in.avi: 4 frames" in result.output
+    out = decoded(tmp_path / "out.mp4")
+    assert len(out) == 4 and out[0].shape == (*cv2.imread(str(SAMPLE_LEFT)).shape[:2], 3)
+    assert files_under(tmp_path / "frames") == [f"{i:06d}.png" for i in range(4)]
+    # frame 2 as decoded, through the pair command: the same disparity PNG
+    cv2.imwrite(str(tmp_path / "frame2.png"), decoded(video)[2])
+    assert run([tmp_path / "frame2.png", "--sbs", "-o", tmp_path / "f2.png", "-q"]).exit_code == 0
+    assert (tmp_path / "f2.png").read_bytes() == (tmp_path / "frames/000002.png").read_bytes()
+
+
+def test_two_videos_every_start_end_and_resuming(tmp_path):
+    lefts, rights = zip(*(views(i) for i in range(6)))
+    left, right = write_video(tmp_path / "l.avi", lefts), write_video(tmp_path / "r.avi", rights)
+    frames = tmp_path / "frames"
+    first = run(["video", left, right, "-o", tmp_path / "out.avi", "--frames", frames,
+                 "--every", "2", "--start", "1", "--end", "5", "-q"])
+    assert first.exit_code == 0, first.output
+    assert files_under(frames) == ["000001.png", "000003.png"]
+    assert len(decoded(tmp_path / "out.avi")) == 2
+    assert cv2.VideoCapture(str(tmp_path / "out.avi")).get(cv2.CAP_PROP_FPS) == 5
+    kept = (frames / "000001.png").stat().st_mtime_ns
+    (frames / "000003.png").unlink()
+    again = run(["video", left, right, "-o", tmp_path / "out.avi", "--frames", frames,
+                 "--every", "2", "--start", "1", "--end", "5", "-q"])
+    assert again.exit_code == 0 and "2 frames (1 read back from" in again.output
+    assert (frames / "000001.png").stat().st_mtime_ns == kept and (frames / "000003.png").is_file()
+    assert len(decoded(tmp_path / "out.avi")) == 2
+
+
+def test_depth_per_frame_from_an_explicit_calibration(tmp_path):
+    video = sbs_video(tmp_path / "in.avi", 2)
+    result = run(["video", video, "--sbs", "-o", tmp_path / "out.mp4", "--frames",
+                  tmp_path / "frames", "--depth", "--focal", "500", "--baseline", "0.1", "-q"])
+    assert result.exit_code == 0, result.output
+    disparity = read_kitti_png(tmp_path / "frames/000001.png")
+    depth = cv2.imread(str(tmp_path / "frames/000001_depth.png"), cv2.IMREAD_UNCHANGED) / 256.0
+    valid = (disparity > 5) & (depth > 0)
+    assert valid.mean() > 0.5
+    assert np.allclose(depth[valid], 50.0 / disparity[valid], rtol=0.01, atol=1 / 256)
+
+
+def test_ctrl_c_leaves_whole_frames_and_a_playable_video(tmp_path):
+    video = sbs_video(tmp_path / "in.avi", 60, size=(640, 480))
+    out = tmp_path / "out"
+    out.mkdir()
+
+    def to_the_default():  # a suite started in the background hands children SIGINT ignored
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+    process = subprocess.Popen([EXE, "video", video, "--sbs", "-o", out / "d.mp4", "--frames",
+                                out / "frames", "-q", "--threads", "1"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=to_the_default)
+    deadline = time.monotonic() + 120
+    while len(list((out / "frames").glob("0*.png"))) < 2:
+        assert time.monotonic() < deadline and process.poll() is None
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130
+    done = sorted((out / "frames").glob("0*.png"))
+    in_video = len(decoded(out / "d.mp4"))
+    assert stderr.strip().splitlines() == [
+        f"interrupted after {in_video} of 60 frames, each written whole; {out / 'd.mp4'} "
+        "holds them"]
+    # the signal may fall between a frame's PNG and its video frame: one more PNG, then
+    assert 2 <= len(done) < 60 and in_video in (len(done), len(done) - 1)
+    assert not any(name.startswith(".") or "/." in name for name in files_under(out))
+    for path in done:
+        assert read_kitti_png(path).shape == (480, 640)
+
+
+@pytest.mark.parametrize("case, message", [
+    ("not a video", "not a video OpenCV can open"),
+    ("lengths", "has 3 frames"),
+    ("sizes", "two views must have one size"),
+    ("suffix", "the video goes to .mp4 or .avi"),
+    ("depth", "give --frames DIR"),
+    ("start", "no frame from 7"),
+])
+def test_bad_videos_are_one_line_and_write_nothing(tmp_path, case, message):
+    inputs = tmp_path / "in"
+    inputs.mkdir()
+    left, right = views(0)
+    three = write_video(inputs / "three.avi", [left] * 3)
+    output = tmp_path / "out" / "d.mp4"
+    output.parent.mkdir()
+    args = {
+        "not a video": [SAMPLE_LEFT, "--sbs"],
+        "lengths": [three, write_video(inputs / "four.avi", [right] * 4)],
+        "sizes": [three, write_video(inputs / "small.avi", [cv2.resize(right, (64, 48))] * 3)],
+        "suffix": [three, "--sbs"],
+        "depth": [three, "--sbs", "--depth", "--focal", "500", "--baseline", "0.1"],
+        "start": [three, "--sbs", "--start", "7"],
+    }[case]
+    if case == "suffix":
+        output = output.with_suffix(".mkv")
+    result = run(["video", *args, "-o", output, "--frames", tmp_path / "out" / "frames"]
+                 if case != "depth" else ["video", *args, "-o", output])
+    assert result.exit_code == 1 and message in result.output, result.output
+    assert len(result.output.splitlines()) == 1
+    assert files_under(tmp_path / "out") == []
