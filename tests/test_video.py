@@ -52,6 +52,18 @@ def decoded(path):
         frames.append(frame)
 
 
+def rig_for(path, size):
+    """An OpenCV rig file (no distortion, R = I) stating frames of `size`."""
+    storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    storage.write("imageSize", np.array(size, np.float64))
+    k = np.array([[500.0, 0, 320], [0, 500.0, 240], [0, 0, 1]])
+    for name, value in (("K1", k), ("D1", np.zeros(5)), ("K2", k), ("D2", np.zeros(5)),
+                        ("R", np.eye(3)), ("T", np.array([-0.1, 0.0, 0.0]))):
+        storage.write(name, value)
+    storage.release()
+    return path
+
+
 def files_under(folder):
     return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
 
@@ -139,6 +151,7 @@ def test_ctrl_c_leaves_whole_frames_and_a_playable_video(tmp_path):
     ("suffix", "the video goes to .mp4 or .avi"),
     ("depth", "give --frames DIR"),
     ("start", "no frame from 7"),
+    ("rig", "is for 320x240 frames, these are 640x480"),
 ])
 def test_bad_videos_are_one_line_and_write_nothing(tmp_path, case, message):
     inputs = tmp_path / "in"
@@ -154,6 +167,8 @@ def test_bad_videos_are_one_line_and_write_nothing(tmp_path, case, message):
         "suffix": [three, "--sbs"],
         "depth": [three, "--sbs", "--depth", "--focal", "500", "--baseline", "0.1"],
         "start": [three, "--sbs", "--start", "7"],
+        "rig": [write_video(inputs / "sbs.avi", [cv2.hconcat([left, right])] * 2), "--sbs",
+                "--rectify", rig_for(inputs / "rig.yml", (320, 240))],
     }[case]
     if case == "suffix":
         output = output.with_suffix(".mkv")
@@ -161,4 +176,4 @@ def test_bad_videos_are_one_line_and_write_nothing(tmp_path, case, message):
                  if case != "depth" else ["video", *args, "-o", output])
     assert result.exit_code == 1 and message in result.output, result.output
     assert len(result.output.splitlines()) == 1
-    assert files_under(tmp_path / "out") == []
+    assert list((tmp_path / "out").iterdir()) == []  # not even the --frames folder

@@ -81,6 +81,7 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
         if not frames:
             raise InputError(f"{input_path}: no frame from {start} to {end or 'the end'} (the "
                              f"video has {video.info.frame_count})")
+        check_views(camera, calibrations, video.info, str(input_path), write_depth_too)
         folder = Path(frames_dir) if frames_dir else None
         if folder:
             folder.mkdir(parents=True, exist_ok=True)
@@ -109,6 +110,16 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
     read_back = f" ({run.read_back} read back from {folder})" if run.read_back else ""
     click.echo(f"{Path(input_path).name}: {run.done} frames{read_back}{rate}  "
                f"[{model.describe()}]  -> {output}" + (f", {folder}/" if folder else ""))
+
+
+def check_views(camera: Camera, calibrations: Calibrations, info, name: str,
+                depth: bool) -> None:
+    """Before anything is written: the frames split into two views, the rig's calibration
+    for their size, and a calibration for depth."""
+    frame = np.zeros((info.height, info.width, 3), np.float32)
+    left, right = camera.views(frame, None if camera.frame_layout else frame, name=name)
+    if depth:
+        calibrations.for_pair("video", left.shape[1], left.shape[0])
 
 
 class FrameRun:
