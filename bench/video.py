@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import argparse
 import shutil
-import subprocess
 import tempfile
-import time
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from bench.throughput import timed
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -47,14 +47,6 @@ def make_inputs(folder: Path, frames: int, width: int, height: int) -> tuple[Pat
     return video, pngs
 
 
-def timed(command: list[str]) -> float:
-    started = time.perf_counter()
-    result = subprocess.run(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    if result.returncode:
-        raise SystemExit(f"{' '.join(command)} failed:\n{result.stderr.decode()[-2000:]}")
-    return time.perf_counter() - started
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--frames", type=int, default=24)
@@ -80,7 +72,7 @@ def main() -> None:
         best = {name: float("inf") for name in commands}
         for round_index in range(args.rounds):  # alternated: a slow spell hits both
             for name, make in commands.items():
-                best[name] = min(best[name], timed(make(round_index)))
+                best[name] = min(best[name], timed([make(round_index)]))
     print(f"| {args.frames} side-by-side frames, {width}x{height} per view, --method "
           f"{args.method} | seconds | frames/s |")
     print("|---|---|---|")

@@ -55,8 +55,9 @@ def predict(left, right=None, iterations: int | None = None, model: str | None =
                            runtime, max_disp, lr_check,
                            int(max_memory_gb * 2 ** 30) if max_memory_gb else None, method)
     camera = cached_camera(layout, rectify_key(rectify), rectify_alpha)
+    name = str(left) if isinstance(left, (str, os.PathLike)) else "left"
     left_view, right_view = camera.views(load(left), None if right is None else load(right),
-                                         name=str(left) if isinstance(left, (str, os.PathLike)) else "left")
+                                         name=name)
     return options.predict(cached_method(options.for_loading()), left_view, right_view)
 
 
