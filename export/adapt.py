@@ -1,0 +1,599 @@
+"""Adapt a model to your camera: fine-tune it on your own rectified pairs, without ground truth.
+
+    python -m export.adapt PAIRS/ -o adapted/ [--from MODEL.pt] [--minutes 10] [--holdout K]
+    stereo-disp left.png right.png --model adapted/iresnet-eighth-i2.onnx
+
+The labels are the pairs' own: SGBM's left-right-consistent matches (as Tonioni et al.,
+"Unsupervised Adaptation for Deep Stereo", ICCV 2017, use a classical method's confident
+disparities), with the photometric loss (the left view rebuilt from the right, as MADNet
+adapts online) and edge-aware smoothness where SGBM has none, and an anchor to the starting
+model's own estimates there, so that what it knew is not forgotten.  The recipe's defaults
+were chosen by measurement (models/MODEL_CARD.md, "Adapting to a camera").
+
+OUT_DIR receives the adapted checkpoint (adapted.pt), its graphs i1/i2/i3 (metadata: adapted
+from which model, on how many pairs, steps, minutes, losses and weights) and report.json: the
+proxies before and after on the held-out and the adapted pairs (and EPE / bad-2 where ground
+truth lies beside a pair).  Ctrl-C saves and leaves usable graphs; --resume goes on.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+import warnings
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from stereo_cli.consistency import disagreement, reconstruction_error
+from stereo_cli.errors import InputError, one_line
+from stereo_cli.io import ImageError, read_disparity, read_image_rgb
+from stereo_cli.pairs import Pair, find_pairs
+
+MODELS = Path(__file__).resolve().parent.parent / "models"
+DEFAULT_FROM = MODELS / "iresnet-eighth.pt"
+CHECKPOINT_NAME = "adapted.pt"
+REPORT_NAME = "report.json"
+AGREEMENT_PX = 1.0  # a disparity agrees with SGBM's, or with the other view's, within this
+BAD_PX = 2.0  # bad-2, where ground truth lies beside a pair
+LABEL_BORDER_PX = 3  # SGBM's labels within this of the image's edge are left out
+
+
+class AdaptError(ValueError):
+    """Bad input to the adaptation: no pairs, views of two sizes, a checkpoint it cannot use."""
+
+
+@dataclass
+class AdaptRecipe:
+    """What defines an adaptation run; stored in its checkpoint and its graphs."""
+    lr: float = 1e-4
+    crop: tuple[int, int] = (256, 512)  # H, W; multiples of 64, shrunk to fit small pairs
+    batch: int = 1
+    iterations: int = 2  # DRS passes trained and evaluated (the command's default)
+    label_weight: float = 1.0  # L1 to SGBM's left-right-consistent matches
+    photometric_weight: float = 0.2  # photometric + smoothness (export.losses)
+    anchor_weight: float = 0.5  # L1 to the starting model's own estimate where SGBM has none
+    seed: int = 0
+
+
+@dataclass
+class AdaptPair:
+    """One pair in memory: views (H, W, 3) float32 RGB, SGBM's labels (H, W) px (NaN where
+    its left-right check kept no match), the starting model's estimate (anchor), and the
+    ground truth beside it (NaN = invalid) where there is one."""
+    key: str
+    left: np.ndarray
+    right: np.ndarray
+    labels: np.ndarray | None = None
+    anchor: np.ndarray | None = None
+    truth: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)  # a refiner's initial estimate and mask
+
+
+# --- inputs -------------------------------------------------------------------------------
+
+def listed_pairs(path: Path) -> list[Pair]:
+    """A text file of 'LEFT RIGHT' lines (paths relative to the file; # comments)."""
+    pairs = []
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.split("#", 1)[0].strip()
+        if not line:
+            continue
+        parts = line.split()
+        if len(parts) != 2:
+            raise AdaptError(f"{path}:{number}: a line names two images, LEFT RIGHT")
+        left, right = (Path(p) if Path(p).is_absolute() else path.parent / p for p in parts)
+        pairs.append(Pair(left, right, Path(parts[0]).with_suffix("").as_posix()))
+    return pairs
+
+
+def input_pairs(source: str) -> list[Pair]:
+    """The pairs of INPUT: a folder in any layout `stereo-disp batch` reads, or a list file."""
+    path = Path(source)
+    if path.is_dir():
+        pairs = find_pairs(path)
+    elif path.is_file():
+        pairs = listed_pairs(path)
+    else:
+        raise AdaptError(f"{source}: no such folder or list of pairs")
+    if not pairs:
+        raise AdaptError(f"{source}: no stereo pairs found")
+    return pairs
+
+
+def ground_truth_beside(pair: Pair) -> np.ndarray | None:
+    """Middlebury's disp0.pfm (or disp0GT.pfm) beside im0, KITTI's disp_noc_0/NAME.png for
+    image_2/NAME.png; None when there is none."""
+    folder = pair.left.parent
+    candidates = [folder / "disp0.pfm", folder / "disp0GT.pfm"] if pair.left.stem == "im0" \
+        else [folder.parent / "disp_noc_0" / pair.left.name, folder.parent / "disp_noc" /
+              pair.left.name]
+    for path in candidates:
+        if path.is_file():
+            return read_disparity(path)
+    return None
+
+
+def read_pairs(pairs: list[Pair]) -> list[AdaptPair]:
+    """Every pair read; AdaptError names a pair whose views cannot be read or differ in size."""
+    read = []
+    for pair in pairs:
+        try:
+            left, right = read_image_rgb(pair.left), read_image_rgb(pair.right)
+        except ImageError as error:
+            raise AdaptError(one_line(error)) from None
+        if left.shape != right.shape:
+            raise AdaptError(f"{pair.key}: left is {left.shape[1]}x{left.shape[0]}, right is "
+                             f"{right.shape[1]}x{right.shape[0]}: a rectified pair has one "
+                             "size")
+        if min(left.shape[:2]) < 64:
+            raise AdaptError(f"{pair.key}: {left.shape[1]}x{left.shape[0]} is too small to "
+                             "adapt on (64 px at least)")
+        truth = ground_truth_beside(pair)
+        if truth is not None and truth.shape != left.shape[:2]:
+            truth = None
+        read.append(AdaptPair(pair.key, left, right, truth=truth))
+    return read
+
+
+def sgbm_labels(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """SGBM's left-right-consistent matches of a pair, (H, W) float32 px, NaN elsewhere and
+    within LABEL_BORDER_PX of the edge (the `sgbm` method's SGBM: its range from its own
+    coarse pass)."""
+    from stereo_cli.methods.classical import classical_estimate
+
+    matches = classical_estimate(left, right)
+    labels = np.where(matches.kept, matches.disparity_px, np.nan).astype(np.float32)
+    # SGBM's block reaches past the image there: its last columns read 0 yet pass its check
+    labels[:LABEL_BORDER_PX], labels[-LABEL_BORDER_PX:] = np.nan, np.nan
+    labels[:, :LABEL_BORDER_PX], labels[:, -LABEL_BORDER_PX:] = np.nan, np.nan
+    return labels
+
+
+# --- the model -----------------------------------------------------------------------------
+
+def load_start(path: Path):
+    """(model in train mode, its checkpoint dict) of --from / --resume; AdaptError when the
+    file is no checkpoint of ours."""
+    import torch
+
+    from export.model import PRESETS, build_model
+
+    if not path.is_file():
+        raise AdaptError(f"{path}: no such checkpoint")
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=False)
+        preset = checkpoint["recipe"]["preset"]
+        if preset not in PRESETS:
+            raise KeyError(preset)
+        model = build_model(preset)
+        model.load_state_dict(checkpoint["model"])
+    except Exception as error:  # noqa: BLE001 - a foreign file fails in a dozen ways
+        raise AdaptError(f"{path}: not a checkpoint of export.train ({one_line(error)})") \
+            from None
+    return model, checkpoint
+
+
+def is_refiner(model) -> bool:
+    from export.model import SgbmRefiner
+    return isinstance(model, SgbmRefiner)
+
+
+def refiner_inputs(model, pair: AdaptPair) -> dict:
+    """A refiner's initial estimate and mask of the pair, as `--method sgbm-refined` makes
+    them (its initialiser's), (H, W) float32."""
+    import torch
+
+    from export.data.classical import classical_tensors
+    from stereo_cli.methods import FusedMethod
+    from stereo_cli.session import StereoModel
+
+    fused = FusedMethod(StereoModel(runtime="onnxruntime")) \
+        if model.preset.initialiser == "sgbm-fused" else None
+    tensors = classical_tensors(torch.from_numpy(pair.left).permute(2, 0, 1),
+                                torch.from_numpy(pair.right).permute(2, 0, 1), fused)
+    return {name: tensor[0].numpy() for name, tensor in tensors.items()}
+
+
+def padded_forward(model, left, right, extra: dict, iterations: int):
+    """The model on (N, C, H, W) tensors of any size (padded to its multiple, cropped back):
+    outputs as model.forward gives them, each map cropped to (H, W)."""
+    from export.model import refiner_size_multiple
+    from export.onnx_export import padded
+
+    multiple = refiner_size_multiple(model.preset) if is_refiner(model) else 64
+    height, width = left.shape[2:]
+    inputs = [padded(t, multiple) for t in (left, right, *extra.values())]
+    outputs = model(*inputs, iterations)
+    crop = lambda maps: [m[:, :, :height // (2 ** s), :width // (2 ** s)]  # noqa: E731
+                         for s, m in enumerate(maps)]
+    return {"initial": crop(outputs["initial"]),
+            "refined": [crop(scales) for scales in outputs["refined"]]}
+
+
+def estimate(model, pair: AdaptPair, iterations: int, mirrored: bool = False) -> np.ndarray:
+    """The model's disparity of the pair (H, W) float32 px (eval mode, no gradients); with
+    `mirrored`, the right view's (the mirrored right image matched to the mirrored left)."""
+    import torch
+
+    def tensor(image):
+        image = image[:, ::-1] if mirrored else image
+        return torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float()
+    left, right = (pair.right, pair.left) if mirrored else (pair.left, pair.right)
+    extra = {k: tensor(v[:, :, None]) for k, v in pair.extra.items()}
+    if mirrored and extra:  # a refiner's initial estimate is of the left view only
+        extra = {k: tensor(v[:, :, None]) for k, v in right_view_extra(pair).items()}
+    was_training = model.training
+    model.eval()
+    with torch.no_grad():
+        outputs = padded_forward(model, tensor(left), tensor(right), extra, iterations)
+    model.train(was_training)
+    result = outputs["refined"][-1][0][0, 0].numpy() if iterations else \
+        outputs["initial"][0][0, 0].clamp(min=0).numpy()
+    return np.ascontiguousarray(result[:, ::-1] if mirrored else result).astype(np.float32)
+
+
+def right_view_extra(pair: AdaptPair) -> dict:
+    """A refiner's initial estimate and mask for the right view (SGBM on the mirrored pair)."""
+    from stereo_cli.methods.classical import classical_estimate
+
+    left, right = np.ascontiguousarray(pair.right[:, ::-1]), np.ascontiguousarray(pair.left[:, ::-1])
+    matches = classical_estimate(left, right)
+    return {"initial": matches.filled()[:, ::-1], "kept": matches.kept[:, ::-1].astype(np.float32)}
+
+
+# --- the loss ------------------------------------------------------------------------------
+
+def random_crop(rng: np.random.Generator, pair: AdaptPair, crop: tuple[int, int]) -> dict:
+    """One random crop of the pair's views, labels, anchor and refiner inputs, as (1, C, h, w)
+    tensors; the crop shrunk to multiples of 64 that fit the pair."""
+    import torch
+
+    height, width = pair.left.shape[:2]
+    crop_h = min(crop[0], height // 64 * 64)
+    crop_w = min(crop[1], width // 64 * 64)
+    top = int(rng.integers(0, height - crop_h + 1))
+    left_edge = int(rng.integers(0, width - crop_w + 1))
+    window = (slice(top, top + crop_h), slice(left_edge, left_edge + crop_w))
+
+    def tensor(array):
+        array = array[window]
+        array = array[:, :, None] if array.ndim == 2 else array
+        return torch.from_numpy(np.ascontiguousarray(array)).permute(2, 0, 1)[None].float()
+    crops = {"left": tensor(pair.left), "right": tensor(pair.right),
+             "labels": tensor(pair.labels), "anchor": tensor(pair.anchor)}
+    crops["extra"] = {k: tensor(v) for k, v in pair.extra.items()}
+    return crops
+
+
+def adaptation_loss(model, crops: dict, recipe: AdaptRecipe):
+    """(loss, {'labels', 'photometric', 'anchor'}) of one crop: L1 to SGBM's labels at every
+    output (export.losses' scale weights, full-scale focus), photometric + smoothness, and
+    L1 to the anchor where SGBM has no label."""
+    import torch
+
+    from export.losses import iresnet_loss, masked_l1, refiner_loss, self_supervised_loss
+
+    outputs = padded_forward(model, crops["left"], crops["right"], crops["extra"],
+                             recipe.iterations)
+    labels = crops["labels"]
+    if is_refiner(model):
+        label_loss, _ = refiner_loss(outputs, labels, reach_px=16.0)
+    else:  # curriculum done: the full scale weighs most, as at the end of training
+        label_loss, _ = iresnet_loss(outputs, labels, step=1, curriculum_steps=1)
+    everyone = torch.ones(labels.shape[0], dtype=torch.bool)
+    photometric = self_supervised_loss(outputs, crops["left"], crops["right"], everyone)
+    unlabelled_anchor = torch.where(torch.isfinite(labels), torch.nan, crops["anchor"])
+    anchor = masked_l1(outputs["refined"][-1][0], unlabelled_anchor)
+    loss = recipe.label_weight * label_loss + recipe.photometric_weight * photometric + \
+        recipe.anchor_weight * anchor
+    return loss, {"labels": float(label_loss.detach()), "photometric": float(photometric.detach()),
+                  "anchor": float(anchor.detach())}
+
+
+# --- the report ----------------------------------------------------------------------------
+
+def pair_proxies(pair: AdaptPair, left_px: np.ndarray, right_px: np.ndarray) -> dict:
+    """What says, without ground truth, how good a pair's estimate is: 'sgbm_agreement' (% of
+    SGBM's left-right-consistent pixels within 1 px of it), 'photometric' (mean |left -
+    right(x - d)| grey levels over the pixels the right view's estimate confirms within 1 px)
+    and 'consistent' (% of pixels it confirms); with ground truth also 'epe' and 'bad2'."""
+    labelled = np.isfinite(pair.labels)
+    agreed = disagreement(left_px, right_px) <= AGREEMENT_PX
+    error = reconstruction_error(pair.left.mean(axis=2), pair.right.mean(axis=2), left_px)
+    found = {"sgbm_agreement": 100 * float(np.mean(np.abs(left_px - pair.labels)[labelled]
+                                                    <= AGREEMENT_PX)) if labelled.any()
+             else float("nan"),
+             "photometric": float(error[agreed].mean()) if agreed.any() else float("nan"),
+             "consistent": 100 * float(agreed.mean())}
+    if pair.truth is not None:
+        valid = np.isfinite(pair.truth)
+        wrong = np.abs(left_px - pair.truth)[valid]
+        found["epe"] = float(wrong.mean())
+        found["bad2"] = 100 * float(np.mean(wrong > BAD_PX))
+    return found
+
+
+def proxies(model, pairs: list[AdaptPair], iterations: int) -> dict:
+    """The pairs' proxies (pair_proxies), each the mean over the pairs; {} for no pairs."""
+    if not pairs:
+        return {}
+    rows = [pair_proxies(p, estimate(model, p, iterations),
+                         estimate(model, p, iterations, mirrored=True)) for p in pairs]
+    names = {name for row in rows for name in row}
+    return {name: float(np.nanmean([row[name] for row in rows if name in row]))
+            for name in sorted(names)}
+
+
+REPORT_ROWS = (("sgbm_agreement", "agreement with SGBM's confident pixels (% within 1 px)"),
+               ("photometric", "photometric error (grey levels)"),
+               ("consistent", "left-right consistent (%)"),
+               ("epe", "EPE (px), ground truth"), ("bad2", "bad-2 (%), ground truth"))
+
+
+def report_table(report: dict) -> str:
+    """The report's proxies before and after as one markdown table."""
+    lines = ["| | held out, before | held out, after | adapted on, before | adapted on, after |",
+             "|---|---|---|---|---|"]
+    for name, label in REPORT_ROWS:
+        cells = [report[part][when].get(name) for part in ("held_out", "adapted_on")
+                 for when in ("before", "after")]
+        if all(c is None for c in cells):
+            continue
+        lines.append(f"| {label} | " + " | ".join("" if c is None else f"{c:.2f}"
+                                                    for c in cells) + " |")
+    return "\n".join(lines)
+
+
+# --- the run -------------------------------------------------------------------------------
+
+def parse_args(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="python -m export.adapt", description=__doc__.split("\n")[0])
+    parser.add_argument("input", metavar="INPUT",
+                        help="a folder of rectified pairs (any layout `stereo-disp batch` "
+                             "reads) or a text file of 'LEFT RIGHT' lines")
+    parser.add_argument("-o", "--out-dir", required=True, help="where the results go")
+    parser.add_argument("--from", dest="start", default=None,
+                        help=f"checkpoint to adapt (default: the shipped {DEFAULT_FROM.name}); "
+                             "a refiner's too (models/fused-refiner-eighth.pt)")
+    parser.add_argument("--minutes", type=float, default=10.0, help="time budget (default 10)")
+    parser.add_argument("--steps", type=int, default=None, help="stop after this many steps")
+    parser.add_argument("--holdout", type=int, default=0,
+                        help="the last K pairs (by name) are not trained on, only scored")
+    parser.add_argument("--resume", action="store_true",
+                        help=f"go on from OUT_DIR/{CHECKPOINT_NAME}")
+    defaults = AdaptRecipe()
+    for name in ("lr", "label_weight", "photometric_weight", "anchor_weight"):
+        parser.add_argument("--" + name.replace("_", "-"), type=float,
+                            default=getattr(defaults, name))
+    parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=defaults.crop)
+    parser.add_argument("--iterations", type=int, choices=(1, 2, 3), default=None,
+                        help="DRS passes (default: 2, and 1 for a refiner)")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    parser.add_argument("--save-minutes", type=float, default=2.0)
+    parser.add_argument("--no-progress", action="store_true")
+    return parser.parse_args(argv)
+
+
+def check_torch() -> None:
+    """AdaptError naming the extra to install when torch is absent."""
+    try:
+        import torch  # noqa: F401
+    except ImportError:
+        raise AdaptError("python -m export.adapt trains with torch: pip install torch==2.13.0 "
+                         "&& pip install 'stereo-disp[train]'") from None
+
+
+def recipe_from(args: argparse.Namespace, refiner: bool) -> AdaptRecipe:
+    if any(side % 64 or side <= 0 for side in args.crop):
+        raise AdaptError("--crop H W must be positive multiples of 64")
+    return AdaptRecipe(lr=args.lr, crop=tuple(args.crop), iterations=args.iterations or
+                       (1 if refiner else 2), label_weight=args.label_weight,
+                       photometric_weight=args.photometric_weight,
+                       anchor_weight=args.anchor_weight, seed=args.seed)
+
+
+def atomic_json(path: Path, data: dict) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    temporary.write_text(json.dumps(data, indent=2) + "\n")
+    os.chmod(temporary, 0o666 & ~current_umask())
+    os.replace(temporary, path)
+
+
+def current_umask() -> int:
+    from stereo_cli.io import current_umask as umask
+    return umask()
+
+
+def graph_metadata_of(model, iterations: int, checkpoint: dict, adaptation: dict) -> dict:
+    """The graph's metadata (export.onnx_export.graph_metadata) and the adaptation's."""
+    from export.onnx_export import graph_metadata
+
+    metadata = graph_metadata(model, iterations, checkpoint)
+    metadata.update({f"stereo_disp.adapted_{k}": json.dumps(v) if not isinstance(v, str) else v
+                     for k, v in adaptation.items()})
+    return metadata
+
+
+def write_graphs(model, out_dir: Path, checkpoint: dict, adaptation: dict) -> list[Path]:
+    """Graphs i1, i2, i3 of the model in OUT_DIR, each written under a temporary name and
+    renamed (an interrupted export leaves the previous graphs whole)."""
+    from export.onnx_export import export_graph, graph_name
+
+    model.eval()
+    written = []
+    for iterations in (1, 2, 3):
+        path = out_dir / graph_name(model, iterations)
+        temporary = out_dir / f".{path.stem}.partial.onnx"
+        try:
+            with warnings.catch_warnings():  # the TorchScript exporter's notes, not the user's
+                warnings.simplefilter("ignore")
+                export_graph(model, iterations, temporary,
+                             graph_metadata_of(model, iterations, checkpoint, adaptation))
+            os.chmod(temporary, 0o666 & ~current_umask())
+            os.replace(temporary, path)
+        finally:
+            temporary.unlink(missing_ok=True)
+            temporary.with_suffix(".tmp.onnx").unlink(missing_ok=True)
+        written.append(path)
+    model.train()
+    return written
+
+
+def save(path: Path, model, optimizer, recipe: AdaptRecipe, start_checkpoint: dict,
+         state: dict) -> dict:
+    """The adapted checkpoint (atomically): export.train's layout, so that export.onnx_export,
+    export.ship and export.train --resume read it; returns what was saved (no tensors)."""
+    import torch
+
+    checkpoint = {"model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                  "recipe": start_checkpoint["recipe"], "step": start_checkpoint.get("step", 0),
+                  "wall_seconds": start_checkpoint.get("wall_seconds", 0.0),
+                  "validation": start_checkpoint.get("validation"), "history": [],
+                  "adaptation": {**state, "recipe": asdict(recipe)}}
+    temporary = path.with_name(f".{path.name}.tmp")
+    torch.save(checkpoint, temporary)
+    os.chmod(temporary, 0o666 & ~current_umask())
+    os.replace(temporary, path)
+    return {k: v for k, v in checkpoint.items() if k not in ("model", "optimizer")}
+
+
+def adapt(argv=None) -> dict:
+    """The command's work; returns the report.  Raises AdaptError for bad input."""
+    args = parse_args(argv)
+    check_torch()
+    import torch
+
+    from export.train import stop_on_signals
+
+    started = time.time()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    torch.set_flush_denormal(True)
+    out_dir = Path(args.out_dir)
+    checkpoint_path = out_dir / CHECKPOINT_NAME
+    if checkpoint_path.exists() and not args.resume:
+        raise AdaptError(f"{out_dir} holds an adaptation already: --resume to go on, or "
+                         "another folder")
+    if args.resume and not checkpoint_path.exists():
+        raise AdaptError(f"--resume: no {checkpoint_path}")
+    pairs = read_pairs(input_pairs(args.input))
+    if args.holdout < 0 or args.holdout >= len(pairs):
+        raise AdaptError(f"--holdout {args.holdout} of {len(pairs)} pairs leaves none to adapt "
+                         "on")
+    trained = pairs[:len(pairs) - args.holdout]
+    held_out = pairs[len(pairs) - args.holdout:]
+    resumed = torch.load(checkpoint_path, map_location="cpu", weights_only=False) \
+        if args.resume else None
+    start_path = Path(resumed["adaptation"]["from"]) if resumed else \
+        Path(args.start) if args.start else DEFAULT_FROM
+    starting_model, start_checkpoint = load_start(start_path)
+    recipe = AdaptRecipe(**{**resumed["adaptation"]["recipe"],
+                            "crop": tuple(resumed["adaptation"]["recipe"]["crop"])}) \
+        if resumed else recipe_from(args, is_refiner(starting_model))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for pair in pairs:
+        pair.labels = sgbm_labels(pair.left, pair.right)
+        if is_refiner(starting_model):
+            pair.extra = refiner_inputs(starting_model, pair)
+        pair.anchor = estimate(starting_model, pair, recipe.iterations)
+    before = {"held_out": proxies(starting_model, held_out, recipe.iterations),
+              "adapted_on": proxies(starting_model, trained, recipe.iterations)}
+    model = starting_model
+    optimizer = torch.optim.Adam(model.parameters(), lr=recipe.lr)
+    state = {"from": str(start_path), "pairs": len(trained), "held_out": len(held_out),
+             "steps": 0, "seconds": 0.0,
+             "losses": {"labels": recipe.label_weight, "photometric": recipe.photometric_weight,
+                        "anchor": recipe.anchor_weight}}
+    if resumed:
+        model.load_state_dict(resumed["model"])
+        optimizer.load_state_dict(resumed["optimizer"])
+        state.update({k: resumed["adaptation"][k] for k in ("steps", "seconds")})
+        before = resumed["adaptation"].get("before", before)
+    state["before"] = before
+    rng = np.random.default_rng(recipe.seed + state["steps"])
+    budget_s = args.minutes * 60 - (time.time() - started)
+    print(f"adapting on {len(trained)} pairs ({len(held_out)} held out) for "
+          f"{max(budget_s, 0) / 60:.1f} min; Ctrl-C saves and writes the graphs",
+          file=sys.stderr, flush=True)
+    progress = None if args.no_progress else progress_bar(budget_s)
+    loop_started = last_save = time.time()
+    seconds_at_start = state["seconds"]
+    parts: dict = {}
+    model.train()
+    interrupted = False
+    with stop_on_signals() as stop_requested:
+        while True:
+            elapsed = time.time() - loop_started
+            if stop_requested or elapsed >= budget_s or \
+                    (args.steps is not None and state["steps"] >= args.steps):
+                interrupted = bool(stop_requested)
+                break
+            crops = random_crop(rng, trained[int(rng.integers(len(trained)))], recipe.crop)
+            loss, parts = adaptation_loss(model, crops, recipe)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            if torch.isfinite(torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)):
+                optimizer.step()
+            state["steps"] += 1
+            state["seconds"] = seconds_at_start + time.time() - loop_started
+            if progress is not None:
+                progress.n = min(int(time.time() - loop_started), progress.total)
+                progress.set_postfix(step=state["steps"], loss=f"{float(loss):.3f}")
+            if time.time() - last_save >= args.save_minutes * 60:
+                save(checkpoint_path, model, optimizer, recipe, start_checkpoint, state)
+                last_save = time.time()
+    if progress is not None:
+        progress.close()
+    state["last_losses"] = parts
+    after = {"held_out": proxies(model, held_out, recipe.iterations),
+             "adapted_on": proxies(model, trained, recipe.iterations)}
+    state["after"] = after
+    saved = save(checkpoint_path, model, optimizer, recipe, start_checkpoint, state)
+    adaptation = {"from": start_path.name, "pairs": len(trained), "steps": state["steps"],
+                  "minutes": round(state["seconds"] / 60, 2), "losses": state["losses"],
+                  "recipe": asdict(recipe)}
+    graphs = write_graphs(model, out_dir, saved, adaptation)
+    report = {"input": str(args.input), "from": str(start_path), "pairs": len(trained),
+              "held_out_pairs": [p.key for p in held_out],
+              "adapted_on_pairs": [p.key for p in trained], "steps": state["steps"],
+              "minutes": round(state["seconds"] / 60, 2), "recipe": asdict(recipe),
+              "interrupted": interrupted, "graphs": [g.name for g in graphs],
+              "held_out": {"before": before["held_out"], "after": after["held_out"]},
+              "adapted_on": {"before": before["adapted_on"], "after": after["adapted_on"]}}
+    atomic_json(out_dir / REPORT_NAME, report)
+    return report
+
+
+def progress_bar(budget_s: float):
+    from tqdm import tqdm
+    return tqdm(total=max(int(budget_s), 1), unit="s", dynamic_ncols=True,
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} s, {remaining} left{postfix}")
+
+
+def main(argv=None) -> None:
+    try:
+        report = adapt(argv)
+    except (AdaptError, InputError, OSError) as error:
+        print(f"Error: {one_line(error)}", file=sys.stderr)
+        raise SystemExit(1) from None
+    except KeyboardInterrupt:  # before the loop (labels, first scores) or after (export)
+        print("interrupted outside the training steps; what was saved before is whole",
+              file=sys.stderr)
+        raise SystemExit(130) from None
+    print(report_table(report))
+    where = Path(report["graphs"][1])
+    print(f"{report['steps']} steps in {report['minutes']:.1f} min on {report['pairs']} pairs"
+          f"{' (interrupted: saved)' if report['interrupted'] else ''}; run it with "
+          f"--model {Path(parse_args(argv).out_dir) / where}")
+    if report["interrupted"]:
+        raise SystemExit(130)
+
+
+if __name__ == "__main__":
+    main()

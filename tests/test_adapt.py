@@ -1,0 +1,215 @@
+"""python -m export.adapt: SGBM's labels by hand, the loss going down, graphs the command
+runs, Ctrl-C, --resume, the report, and each bad input's one line."""
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import onnx
+import pytest
+import torch
+
+from export.adapt import (AdaptPair, AdaptRecipe, adaptation_loss, main, pair_proxies,
+                          random_crop, read_pairs, input_pairs, sgbm_labels)
+from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT, offset_model
+
+EXE = shutil.which("stereo-disp")
+
+
+def textured_pair(shift_px: int = 8, size=(96, 160), seed=0):
+    """A random texture seen at a constant disparity: left(x) = right(x - shift)."""
+    rng = np.random.default_rng(seed)
+    right = np.repeat(rng.uniform(0, 255, (size[0], size[1] + shift_px))[:, :, None], 3, axis=2)
+    right = np.kron(right[::2, ::2], np.ones((2, 2, 1)))[:size[0], :size[1] + shift_px]
+    left = right[:, :size[1]].astype(np.float32)
+    return left, right[:, shift_px:shift_px + size[1]].astype(np.float32)
+
+
+def test_sgbm_labels_by_hand():
+    left, right = textured_pair(8)
+    labels = sgbm_labels(left, right)
+    assert labels.shape == left.shape[:2] and labels.dtype == np.float32
+    kept = np.isfinite(labels)
+    # every kept pixel holds the true disparity, the border SGBM cannot match holds none
+    assert kept[:, 40:-8].mean() > 0.9
+    assert np.abs(labels[kept] - 8.0).max() <= 0.5
+    # nothing where the left view has no match (x < 8) or SGBM's block leaves the image
+    assert not kept[:, :8].any() and not kept[:, -3:].any()
+    assert not kept[:3].any() and not kept[-3:].any()
+
+
+def test_proxies_by_hand():
+    left, right = textured_pair(8)
+    labels = np.full(left.shape[:2], 8.0, np.float32)
+    labels[:, :20] = np.nan
+    truth = np.full(left.shape[:2], 8.0, np.float32)
+    pair = AdaptPair("p", left, right, labels=labels, truth=truth)
+    exact = np.full(left.shape[:2], 8.0, np.float32)
+    found = pair_proxies(pair, exact, exact)
+    assert found["sgbm_agreement"] == 100.0 and found["epe"] == 0.0 and found["bad2"] == 0.0
+    # x - 8 falls outside the right view for the first 8 columns: those are not consistent
+    assert found["consistent"] == pytest.approx(100 * (160 - 8) / 160)
+    assert found["photometric"] < 1e-3
+    off = pair_proxies(pair, exact + 3.0, exact + 3.0)
+    assert off["sgbm_agreement"] == 0.0 and off["epe"] == 3.0 and off["bad2"] == 100.0
+    assert off["photometric"] > 10
+
+
+def test_a_few_steps_lower_the_loss_on_one_crop():
+    torch.manual_seed(0)
+    model = offset_model()
+    model.train()
+    left, right = textured_pair(8, size=(128, 256))
+    labels = sgbm_labels(left, right)
+    pair = AdaptPair("p", left, right, labels=labels, anchor=np.full(labels.shape, 20.0,
+                                                                     np.float32))
+    crops = random_crop(np.random.default_rng(0), pair, (128, 256))
+    recipe = AdaptRecipe(lr=1e-3, anchor_weight=0.1)
+    optimizer = torch.optim.Adam(model.parameters(), lr=recipe.lr)
+    first, _ = adaptation_loss(model, crops, recipe)
+    for _ in range(8):
+        loss, parts = adaptation_loss(model, crops, recipe)
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    last, parts = adaptation_loss(model, crops, recipe)
+    assert float(last) < 0.8 * float(first)
+    assert set(parts) == {"labels", "photometric", "anchor"}
+
+
+@pytest.fixture(scope="module")
+def pairs_folder(tmp_path_factory):
+    """Two small pairs in the *_left / *_right layout (the sample pair, halved)."""
+    import cv2
+    folder = tmp_path_factory.mktemp("pairs")
+    for name, shift in (("a", 0), ("b", 16)):
+        for side, path in (("left", SAMPLE_LEFT), ("right", SAMPLE_RIGHT)):
+            image = cv2.resize(cv2.imread(str(path)), (320, 240))
+            cv2.imwrite(str(folder / f"{name}_{side}.png"), np.roll(image, shift, axis=1))
+    return folder
+
+
+@pytest.fixture(scope="module")
+def small_checkpoint(tmp_path_factory):
+    path = tmp_path_factory.mktemp("start") / "start.pt"
+    torch.save({"model": offset_model().state_dict(), "recipe": {"preset": "eighth"},
+                "step": 7}, path)
+    return path
+
+
+def adapt_command(*args, timeout=600, **kwargs):
+    return subprocess.run([sys.executable, "-m", "export.adapt", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout, cwd=REPO, **kwargs)
+
+
+def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_checkpoint,
+                                                          tmp_path):
+    out = tmp_path / "adapted"
+    result = adapt_command(pairs_folder, "-o", out, "--from", small_checkpoint, "--steps", 3,
+                           "--holdout", 1, "--crop", 128, 256, "--no-progress")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "3 steps" in result.stdout and "| left-right consistent (%) |" in result.stdout
+    assert sorted(p.name for p in out.iterdir()) == [
+        "adapted.pt", "iresnet-eighth-i1.onnx", "iresnet-eighth-i2.onnx",
+        "iresnet-eighth-i3.onnx", "report.json"]
+    report = json.loads((out / "report.json").read_text())
+    assert report["steps"] == 3 and report["pairs"] == 1
+    assert report["held_out_pairs"] == ["b"] and report["adapted_on_pairs"] == ["a"]
+    for part in ("held_out", "adapted_on"):
+        for when in ("before", "after"):
+            assert set(report[part][when]) == {"sgbm_agreement", "photometric", "consistent"}
+    metadata = {p.key: p.value for p in onnx.load(out / "iresnet-eighth-i2.onnx").metadata_props}
+    assert metadata["stereo_disp.adapted_from"] == "start.pt"
+    assert json.loads(metadata["stereo_disp.adapted_steps"]) == 3
+    assert json.loads(metadata["stereo_disp.adapted_losses"]) == {
+        "labels": 1.0, "photometric": 0.2, "anchor": AdaptRecipe().anchor_weight}
+    run = subprocess.run([EXE, pairs_folder / "a_left.png", pairs_folder / "a_right.png", "-o",
+                          tmp_path / "d.png", "--model", out / "iresnet-eighth-i2.onnx",
+                          "--method", "iresnet"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    resumed = adapt_command(pairs_folder, "-o", out, "--resume", "--steps", 5, "--holdout", 1,
+                            "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert json.loads((out / "report.json").read_text())["steps"] == 5
+
+
+def test_ctrl_c_leaves_a_checkpoint_and_graphs(pairs_folder, small_checkpoint, tmp_path):
+    out = tmp_path / "adapted"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "export.adapt", str(pairs_folder), "-o", str(out), "--from",
+         str(small_checkpoint), "--crop", "128", "256", "--no-progress", "--minutes", "5"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    while True:  # the loop has begun once it says so
+        line = process.stderr.readline()
+        assert line, "the command ended before adapting"
+        if line.startswith("adapting on"):
+            break
+    time.sleep(1.0)
+    process.send_signal(signal.SIGINT)
+    stdout, _ = process.communicate(timeout=300)
+    assert process.returncode == 130
+    assert "(interrupted: saved)" in stdout
+    assert sorted(p.name for p in out.iterdir()) == [
+        "adapted.pt", "iresnet-eighth-i1.onnx", "iresnet-eighth-i2.onnx",
+        "iresnet-eighth-i3.onnx", "report.json"]
+    assert json.loads((out / "report.json").read_text())["interrupted"] is True
+
+
+def test_pairs_from_a_list_file_relative_to_it(tmp_path, pairs_folder):
+    listing = pairs_folder / "pairs.txt"
+    listing.write_text("# two views a line\na_left.png a_right.png\n")
+    pairs = input_pairs(str(listing))
+    assert [(p.left.name, p.right.name, p.key) for p in pairs] == [
+        ("a_left.png", "a_right.png", "a_left")]
+    assert read_pairs(pairs)[0].left.shape == (240, 320, 3)
+    listing.unlink()
+
+
+@pytest.mark.parametrize("case, message", [
+    ("empty", "no stereo pairs found"),
+    ("sizes", "a rectified pair has one size"),
+    ("holdout", "leaves none to adapt on"),
+    ("from", "not a checkpoint of export.train"),
+    ("exists", "holds an adaptation already: --resume"),
+    ("line", "a line names two images"),
+    ("torch", "pip install torch==2.13.0 && pip install 'stereo-disp[train]'"),
+])
+def test_bad_inputs_are_one_line(tmp_path, pairs_folder, case, message, capsys):
+    import cv2
+    folder = tmp_path / "in"
+    folder.mkdir()
+    out = tmp_path / "out"
+    args = [folder, "-o", out]
+    if case == "sizes":
+        cv2.imwrite(str(folder / "x_left.png"), np.zeros((100, 120, 3), np.uint8))
+        cv2.imwrite(str(folder / "x_right.png"), np.zeros((100, 128, 3), np.uint8))
+    elif case in ("holdout", "from", "exists", "torch"):
+        args = [pairs_folder, "-o", out, "--holdout", "2" if case == "holdout" else "0"]
+        if case == "from":
+            (tmp_path / "bad.pt").write_bytes(b"not a checkpoint")
+            args += ["--from", tmp_path / "bad.pt"]
+        if case == "exists":
+            out.mkdir()
+            (out / "adapted.pt").write_bytes(b"")
+    elif case == "line":
+        (tmp_path / "list.txt").write_text("only_one.png\n")
+        args = [tmp_path / "list.txt", "-o", out]
+    if case == "torch":
+        code = ("import sys; sys.modules['torch'] = None; from export.adapt import main; "
+                f"main({[str(a) for a in args]!r})")
+        result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                                cwd=REPO)
+        assert result.returncode == 1 and result.stderr.splitlines() == [
+            "Error: python -m export.adapt trains with torch: " + message]
+        return
+    with pytest.raises(SystemExit) as stopped:
+        main([str(a) for a in args])
+    assert stopped.value.code == 1
+    error = capsys.readouterr().err
+    assert len(error.splitlines()) == 1 and message in error
+    if case != "exists":
+        assert not out.exists()
