@@ -56,6 +56,7 @@ class AdaptRecipe:
     label_weight: float = 1.0  # L1 to SGBM's left-right-consistent matches
     photometric_weight: float = 0.2  # photometric + smoothness (export.losses)
     anchor_weight: float = 0.5  # L1 to the starting model's own estimate where SGBM has none
+    replay: float = 0.5  # share of steps on our synthetic scenes and their ground truth
     seed: int = 0
 
 
@@ -269,6 +270,36 @@ def random_crop(rng: np.random.Generator, pair: AdaptPair, crop: tuple[int, int]
     return crops
 
 
+class Replay:
+    """Scenes of our synthetic world (as the shipped models trained on) with their ground
+    truth, as crops of the adaptation's form: a share of the steps keeps what the model knew."""
+
+    def __init__(self, model, start_recipe: dict, crop: tuple[int, int], seed: int):
+        from export.data.augment import AugmentConfig
+        from export.data.sources import MixedStereo, parse_source
+
+        differences = start_recipe.get("view_differences", True)
+        self.scenes = MixedStereo([parse_source("synthetic")], crop, seed + 1,
+                                  augment=AugmentConfig() if differences else None,
+                                  max_disparity_px=start_recipe.get("max_disparity_px", 192.0),
+                                  photometric=differences)
+        self.model = model
+
+    def crops(self, index: int) -> dict:
+        import torch
+
+        item = self.scenes[index]
+        extra = {}
+        if is_refiner(self.model):
+            pair = AdaptPair("replay", item["left"].permute(1, 2, 0).numpy(),
+                             item["right"].permute(1, 2, 0).numpy())
+            extra = {k: torch.from_numpy(v)[None, None]
+                     for k, v in refiner_inputs(self.model, pair).items()}
+        truth = item["disparity"][None]
+        return {"left": item["left"][None], "right": item["right"][None], "labels": truth,
+                "anchor": torch.full_like(truth, torch.nan), "extra": extra}
+
+
 def adaptation_loss(model, crops: dict, recipe: AdaptRecipe):
     """(loss, {'labels', 'photometric', 'anchor'}) of one crop: L1 to SGBM's labels at every
     output (export.losses' scale weights, full-scale focus), photometric + smoothness, and
@@ -367,7 +398,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--resume", action="store_true",
                         help=f"go on from OUT_DIR/{CHECKPOINT_NAME}")
     defaults = AdaptRecipe()
-    for name in ("lr", "label_weight", "photometric_weight", "anchor_weight"):
+    for name in ("lr", "label_weight", "photometric_weight", "anchor_weight", "replay"):
         parser.add_argument("--" + name.replace("_", "-"), type=float,
                             default=getattr(defaults, name))
     parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=defaults.crop)
@@ -392,10 +423,13 @@ def check_torch() -> None:
 def recipe_from(args: argparse.Namespace, refiner: bool) -> AdaptRecipe:
     if any(side % 64 or side <= 0 for side in args.crop):
         raise AdaptError("--crop H W must be positive multiples of 64")
+    if not 0 <= args.replay < 1:
+        raise AdaptError("--replay is a share of the steps, in [0, 1)")
     return AdaptRecipe(lr=args.lr, crop=tuple(args.crop), iterations=args.iterations or
                        (1 if refiner else 2), label_weight=args.label_weight,
                        photometric_weight=args.photometric_weight,
-                       anchor_weight=args.anchor_weight, seed=args.seed)
+                       anchor_weight=args.anchor_weight, replay=args.replay, seed=args.seed)
+
 
 
 def atomic_json(path: Path, data: dict) -> None:
@@ -509,7 +543,7 @@ def adapt(argv=None) -> dict:
     state = {"from": str(start_path), "pairs": len(trained), "held_out": len(held_out),
              "steps": 0, "seconds": 0.0,
              "losses": {"labels": recipe.label_weight, "photometric": recipe.photometric_weight,
-                        "anchor": recipe.anchor_weight}}
+                        "anchor": recipe.anchor_weight, "replay": recipe.replay}}
     if resumed:
         model.load_state_dict(resumed["model"])
         optimizer.load_state_dict(resumed["optimizer"])
@@ -517,6 +551,8 @@ def adapt(argv=None) -> dict:
         before = resumed["adaptation"].get("before", before)
     state["before"] = before
     rng = np.random.default_rng(recipe.seed + state["steps"])
+    replay = Replay(model, start_checkpoint["recipe"], recipe.crop, recipe.seed) \
+        if recipe.replay else None
     budget_s = args.minutes * 60 - (time.time() - started)
     print(f"adapting on {len(trained)} pairs ({len(held_out)} held out) for "
           f"{max(budget_s, 0) / 60:.1f} min; Ctrl-C saves and writes the graphs",
@@ -534,7 +570,10 @@ def adapt(argv=None) -> dict:
                     (args.steps is not None and state["steps"] >= args.steps):
                 interrupted = bool(stop_requested)
                 break
-            crops = random_crop(rng, trained[int(rng.integers(len(trained)))], recipe.crop)
+            if replay is not None and rng.random() < recipe.replay:
+                crops = replay.crops(state["steps"])
+            else:
+                crops = random_crop(rng, trained[int(rng.integers(len(trained)))], recipe.crop)
             loss, parts = adaptation_loss(model, crops, recipe)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
@@ -587,10 +626,12 @@ def main(argv=None) -> None:
               file=sys.stderr)
         raise SystemExit(130) from None
     print(report_table(report))
-    where = Path(report["graphs"][1])
+    out_dir = Path(parse_args(argv).out_dir)
+    refiner = report["recipe"]["iterations"] == 1 and "refiner" in report["graphs"][0]
+    use = f"--method sgbm-refined --model {out_dir / report['graphs'][0]}" if refiner else \
+        f"--model {out_dir / report['graphs'][1]} (--method iresnet, or sgbm-fused with it)"
     print(f"{report['steps']} steps in {report['minutes']:.1f} min on {report['pairs']} pairs"
-          f"{' (interrupted: saved)' if report['interrupted'] else ''}; run it with "
-          f"--model {Path(parse_args(argv).out_dir) / where}")
+          f"{' (interrupted: saved)' if report['interrupted'] else ''}; run it with {use}")
     if report["interrupted"]:
         raise SystemExit(130)
 

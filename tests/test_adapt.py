@@ -125,11 +125,14 @@ def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_ch
     assert metadata["stereo_disp.adapted_from"] == "start.pt"
     assert json.loads(metadata["stereo_disp.adapted_steps"]) == 3
     assert json.loads(metadata["stereo_disp.adapted_losses"]) == {
-        "labels": 1.0, "photometric": 0.2, "anchor": AdaptRecipe().anchor_weight}
-    run = subprocess.run([EXE, pairs_folder / "a_left.png", pairs_folder / "a_right.png", "-o",
-                          tmp_path / "d.png", "--model", out / "iresnet-eighth-i2.onnx",
-                          "--method", "iresnet"], capture_output=True, text=True)
-    assert run.returncode == 0, run.stderr
+        "labels": 1.0, "photometric": 0.2, "anchor": AdaptRecipe().anchor_weight,
+        "replay": AdaptRecipe().replay}
+    for method in ("iresnet", "sgbm-fused"):
+        run = subprocess.run([EXE, pairs_folder / "a_left.png", pairs_folder / "a_right.png",
+                              "-o", tmp_path / f"{method}.png", "--model",
+                              out / "iresnet-eighth-i2.onnx", "--method", method],
+                             capture_output=True, text=True)
+        assert run.returncode == 0, run.stderr
     resumed = adapt_command(pairs_folder, "-o", out, "--resume", "--steps", 5, "--holdout", 1,
                             "--no-progress")
     assert resumed.returncode == 0, resumed.stderr[-2000:]
@@ -213,3 +216,38 @@ def test_bad_inputs_are_one_line(tmp_path, pairs_folder, case, message, capsys):
     assert len(error.splitlines()) == 1 and message in error
     if case != "exists":
         assert not out.exists()
+
+
+def test_ground_truth_beside_a_middlebury_scene_and_a_kitti_frame(tmp_path):
+    from export.adapt import ground_truth_beside
+    from stereo_cli.io import write_kitti_png, write_pfm
+    from stereo_cli.pairs import Pair
+
+    scene = tmp_path / "scene"
+    scene.mkdir()
+    truth = np.full((4, 6), 3.5, np.float32)
+    truth[0, 0] = np.inf
+    write_pfm(scene / "disp0.pfm", truth)
+    found = ground_truth_beside(Pair(scene / "im0.png", scene / "im1.png", "scene/disp0"))
+    assert np.isnan(found[0, 0]) and (found.ravel()[1:] == 3.5).all()
+    (tmp_path / "kitti" / "image_2").mkdir(parents=True)
+    (tmp_path / "kitti" / "disp_noc_0").mkdir()
+    write_kitti_png(tmp_path / "kitti" / "disp_noc_0" / "000001_10.png", truth)
+    frame = Pair(tmp_path / "kitti/image_2/000001_10.png",
+                 tmp_path / "kitti/image_3/000001_10.png", "000001_10")
+    assert np.allclose(ground_truth_beside(frame)[0, 1:], 3.5)
+    assert ground_truth_beside(Pair(scene / "a_left.png", scene / "a_right.png", "a")) is None
+
+
+def test_a_refiner_adapts_too(pairs_folder, tmp_path):
+    out = tmp_path / "refiner"
+    result = adapt_command(pairs_folder, "-o", out, "--from",
+                           REPO / "models" / "fused-refiner-eighth.pt", "--steps", 2,
+                           "--crop", 128, 256, "--replay", 0.5, "--no-progress")
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert "--method sgbm-refined --model" in result.stdout
+    graph = out / "fused-refiner-eighth-i1.onnx"
+    run = subprocess.run([EXE, pairs_folder / "a_left.png", pairs_folder / "a_right.png", "-o",
+                          tmp_path / "d.png", "--model", graph, "--method", "sgbm-refined"],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
