@@ -50,10 +50,13 @@ def photo_textures() -> tuple[np.ndarray, ...]:
     """The bundled photographs as (h, w, 3) float32 0..1 (needs scikit-image's data folder)."""
     import skimage.data
 
+    from stereo_cli.io import decoder_messages_silenced
+
     folder = os.path.dirname(skimage.data.__file__)
     photos = []
     for name in PHOTO_TEXTURES:
-        image = cv2.imread(os.path.join(folder, name), cv2.IMREAD_COLOR)
+        with decoder_messages_silenced():  # libpng's note on one photo's colour profile
+            image = cv2.imread(os.path.join(folder, name), cv2.IMREAD_COLOR)
         if image is None:
             continue
         photos.append(cv2.cvtColor(image, cv2.COLOR_BGR2RGB).astype(np.float32) / 255.0)
