@@ -18,8 +18,8 @@ truth lies beside a pair).  Ctrl-C saves and leaves usable graphs; --resume goes
 from __future__ import annotations
 
 import argparse
+import functools
 import json
-import os
 import sys
 import time
 import warnings
@@ -30,7 +30,7 @@ import numpy as np
 
 from stereo_cli.consistency import disagreement, reconstruction_error
 from stereo_cli.errors import InputError, one_line
-from stereo_cli.io import ImageError, read_disparity, read_image_rgb
+from stereo_cli.io import ImageError, atomic_write, read_disparity, read_image_rgb, write_bytes
 from stereo_cli.pairs import Pair, find_pairs
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
@@ -72,6 +72,7 @@ class AdaptPair:
     anchor: np.ndarray | None = None
     truth: np.ndarray | None = None
     extra: dict = field(default_factory=dict)  # a refiner's initial estimate and mask
+    mirrored_extra: dict = field(default_factory=dict)  # the same of the mirrored pair
 
 
 # --- inputs -------------------------------------------------------------------------------
@@ -183,20 +184,34 @@ def is_refiner(model) -> bool:
     return isinstance(model, SgbmRefiner)
 
 
-def refiner_inputs(model, pair: AdaptPair) -> dict:
-    """A refiner's initial estimate and mask of the pair, as `--method sgbm-refined` makes
-    them (its initialiser's), (H, W) float32."""
-    import torch
-
-    from export.data.classical import classical_tensors
+@functools.lru_cache(maxsize=None)
+def fused_method():
+    """sgbm-fused over the shipped network, loaded once (the fused refiner's initialiser)."""
     from stereo_cli.methods import FusedMethod
     from stereo_cli.session import StereoModel
 
-    fused = FusedMethod(StereoModel(runtime="onnxruntime")) \
-        if model.preset.initialiser == "sgbm-fused" else None
-    tensors = classical_tensors(torch.from_numpy(pair.left).permute(2, 0, 1),
-                                torch.from_numpy(pair.right).permute(2, 0, 1), fused)
+    return FusedMethod(StereoModel(runtime="onnxruntime"))
+
+
+def refiner_inputs(model, left: np.ndarray, right: np.ndarray) -> dict:
+    """A refiner's initial estimate and mask of the pair (H, W, 3), as `--method
+    sgbm-refined` makes them (its initialiser's), (H, W) float32."""
+    import torch
+
+    from export.data.classical import classical_tensors
+
+    fused = fused_method() if model.preset.initialiser == "sgbm-fused" else None
+    tensors = classical_tensors(torch.from_numpy(np.ascontiguousarray(left)).permute(2, 0, 1),
+                                torch.from_numpy(np.ascontiguousarray(right)).permute(2, 0, 1),
+                                fused)
     return {name: tensor[0].numpy() for name, tensor in tensors.items()}
+
+
+def with_refiner_inputs(model, pair: AdaptPair) -> None:
+    """The pair's refiner inputs, and those of the mirrored pair (for the right view's
+    estimate), computed once."""
+    pair.extra = refiner_inputs(model, pair.left, pair.right)
+    pair.mirrored_extra = refiner_inputs(model, pair.right[:, ::-1], pair.left[:, ::-1])
 
 
 def padded_forward(model, left, right, extra: dict, iterations: int):
@@ -209,8 +224,9 @@ def padded_forward(model, left, right, extra: dict, iterations: int):
     height, width = left.shape[2:]
     inputs = [padded(t, multiple) for t in (left, right, *extra.values())]
     outputs = model(*inputs, iterations)
-    crop = lambda maps: [m[:, :, :height // (2 ** s), :width // (2 ** s)]  # noqa: E731
-                         for s, m in enumerate(maps)]
+
+    def crop(maps):
+        return [m[:, :, :height // (2 ** s), :width // (2 ** s)] for s, m in enumerate(maps)]
     return {"initial": crop(outputs["initial"]),
             "refined": [crop(scales) for scales in outputs["refined"]]}
 
@@ -221,12 +237,13 @@ def estimate(model, pair: AdaptPair, iterations: int, mirrored: bool = False) ->
     import torch
 
     def tensor(image):
-        image = image[:, ::-1] if mirrored else image
+        image = image[:, :, None] if image.ndim == 2 else image
         return torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float()
-    left, right = (pair.right, pair.left) if mirrored else (pair.left, pair.right)
-    extra = {k: tensor(v[:, :, None]) for k, v in pair.extra.items()}
-    if mirrored and extra:  # a refiner's initial estimate is of the left view only
-        extra = {k: tensor(v[:, :, None]) for k, v in right_view_extra(pair).items()}
+    if mirrored:
+        left, right, extra = pair.right[:, ::-1], pair.left[:, ::-1], pair.mirrored_extra
+    else:
+        left, right, extra = pair.left, pair.right, pair.extra
+    extra = {name: tensor(value) for name, value in extra.items()}
     was_training = model.training
     model.eval()
     with torch.no_grad():
@@ -235,15 +252,6 @@ def estimate(model, pair: AdaptPair, iterations: int, mirrored: bool = False) ->
     result = outputs["refined"][-1][0][0, 0].numpy() if iterations else \
         outputs["initial"][0][0, 0].clamp(min=0).numpy()
     return np.ascontiguousarray(result[:, ::-1] if mirrored else result).astype(np.float32)
-
-
-def right_view_extra(pair: AdaptPair) -> dict:
-    """A refiner's initial estimate and mask for the right view (SGBM on the mirrored pair)."""
-    from stereo_cli.methods.classical import classical_estimate
-
-    left, right = np.ascontiguousarray(pair.right[:, ::-1]), np.ascontiguousarray(pair.left[:, ::-1])
-    matches = classical_estimate(left, right)
-    return {"initial": matches.filled()[:, ::-1], "kept": matches.kept[:, ::-1].astype(np.float32)}
 
 
 # --- the loss ------------------------------------------------------------------------------
@@ -291,10 +299,9 @@ class Replay:
         item = self.scenes[index]
         extra = {}
         if is_refiner(self.model):
-            pair = AdaptPair("replay", item["left"].permute(1, 2, 0).numpy(),
-                             item["right"].permute(1, 2, 0).numpy())
-            extra = {k: torch.from_numpy(v)[None, None]
-                     for k, v in refiner_inputs(self.model, pair).items()}
+            inputs = refiner_inputs(self.model, item["left"].permute(1, 2, 0).numpy(),
+                                    item["right"].permute(1, 2, 0).numpy())
+            extra = {k: torch.from_numpy(v)[None, None] for k, v in inputs.items()}
         truth = item["disparity"][None]
         return {"left": item["left"][None], "right": item["right"][None], "labels": truth,
                 "anchor": torch.full_like(truth, torch.nan), "extra": extra}
@@ -431,19 +438,6 @@ def recipe_from(args: argparse.Namespace, refiner: bool) -> AdaptRecipe:
                        anchor_weight=args.anchor_weight, replay=args.replay, seed=args.seed)
 
 
-
-def atomic_json(path: Path, data: dict) -> None:
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(json.dumps(data, indent=2) + "\n")
-    os.chmod(temporary, 0o666 & ~current_umask())
-    os.replace(temporary, path)
-
-
-def current_umask() -> int:
-    from stereo_cli.io import current_umask as umask
-    return umask()
-
-
 def graph_metadata_of(model, iterations: int, checkpoint: dict, adaptation: dict) -> dict:
     """The graph's metadata (export.onnx_export.graph_metadata) and the adaptation's."""
     from export.onnx_export import graph_metadata
@@ -455,25 +449,22 @@ def graph_metadata_of(model, iterations: int, checkpoint: dict, adaptation: dict
 
 
 def write_graphs(model, out_dir: Path, checkpoint: dict, adaptation: dict) -> list[Path]:
-    """Graphs i1, i2, i3 of the model in OUT_DIR, each written under a temporary name and
-    renamed (an interrupted export leaves the previous graphs whole)."""
+    """Graphs i1, i2, i3 of the model in OUT_DIR, each written atomically (an interrupted
+    export leaves the previous graphs whole)."""
     from export.onnx_export import export_graph, graph_name
 
     model.eval()
     written = []
     for iterations in (1, 2, 3):
         path = out_dir / graph_name(model, iterations)
-        temporary = out_dir / f".{path.stem}.partial.onnx"
-        try:
-            with warnings.catch_warnings():  # the TorchScript exporter's notes, not the user's
-                warnings.simplefilter("ignore")
-                export_graph(model, iterations, temporary,
-                             graph_metadata_of(model, iterations, checkpoint, adaptation))
-            os.chmod(temporary, 0o666 & ~current_umask())
-            os.replace(temporary, path)
-        finally:
-            temporary.unlink(missing_ok=True)
-            temporary.with_suffix(".tmp.onnx").unlink(missing_ok=True)
+        with atomic_write(path) as temporary:
+            try:
+                with warnings.catch_warnings():  # the TorchScript exporter's notes
+                    warnings.simplefilter("ignore")
+                    export_graph(model, iterations, temporary,
+                                 graph_metadata_of(model, iterations, checkpoint, adaptation))
+            finally:  # export_graph's own temporary, left where it was interrupted
+                temporary.with_suffix(".tmp.onnx").unlink(missing_ok=True)
         written.append(path)
     model.train()
     return written
@@ -490,10 +481,8 @@ def save(path: Path, model, optimizer, recipe: AdaptRecipe, start_checkpoint: di
                   "wall_seconds": start_checkpoint.get("wall_seconds", 0.0),
                   "validation": start_checkpoint.get("validation"), "history": [],
                   "adaptation": {**state, "recipe": asdict(recipe)}}
-    temporary = path.with_name(f".{path.name}.tmp")
-    torch.save(checkpoint, temporary)
-    os.chmod(temporary, 0o666 & ~current_umask())
-    os.replace(temporary, path)
+    with atomic_write(path) as temporary:
+        torch.save(checkpoint, temporary)
     return {k: v for k, v in checkpoint.items() if k not in ("model", "optimizer")}
 
 
@@ -531,13 +520,16 @@ def adapt(argv=None) -> dict:
                             "crop": tuple(resumed["adaptation"]["recipe"]["crop"])}) \
         if resumed else recipe_from(args, is_refiner(starting_model))
     out_dir.mkdir(parents=True, exist_ok=True)
+    refiner = is_refiner(starting_model)
     for pair in pairs:
         pair.labels = sgbm_labels(pair.left, pair.right)
-        if is_refiner(starting_model):
-            pair.extra = refiner_inputs(starting_model, pair)
+        if refiner:
+            with_refiner_inputs(starting_model, pair)
         pair.anchor = estimate(starting_model, pair, recipe.iterations)
-    before = {"held_out": proxies(starting_model, held_out, recipe.iterations),
-              "adapted_on": proxies(starting_model, trained, recipe.iterations)}
+    # a resumed run's scores before it began are its checkpoint's
+    before = resumed["adaptation"]["before"] if resumed else \
+        {"held_out": proxies(starting_model, held_out, recipe.iterations),
+         "adapted_on": proxies(starting_model, trained, recipe.iterations)}
     model = starting_model
     optimizer = torch.optim.Adam(model.parameters(), lr=recipe.lr)
     state = {"from": str(start_path), "pairs": len(trained), "held_out": len(held_out),
@@ -548,7 +540,6 @@ def adapt(argv=None) -> dict:
         model.load_state_dict(resumed["model"])
         optimizer.load_state_dict(resumed["optimizer"])
         state.update({k: resumed["adaptation"][k] for k in ("steps", "seconds")})
-        before = resumed["adaptation"].get("before", before)
     state["before"] = before
     rng = np.random.default_rng(recipe.seed + state["steps"])
     replay = Replay(model, start_checkpoint["recipe"], recipe.crop, recipe.seed) \
@@ -594,18 +585,19 @@ def adapt(argv=None) -> dict:
              "adapted_on": proxies(model, trained, recipe.iterations)}
     state["after"] = after
     saved = save(checkpoint_path, model, optimizer, recipe, start_checkpoint, state)
+    minutes = round(state["seconds"] / 60, 2)
     adaptation = {"from": start_path.name, "pairs": len(trained), "steps": state["steps"],
-                  "minutes": round(state["seconds"] / 60, 2), "losses": state["losses"],
-                  "recipe": asdict(recipe)}
+                  "minutes": minutes, "losses": state["losses"], "recipe": asdict(recipe)}
     graphs = write_graphs(model, out_dir, saved, adaptation)
     report = {"input": str(args.input), "from": str(start_path), "pairs": len(trained),
               "held_out_pairs": [p.key for p in held_out],
               "adapted_on_pairs": [p.key for p in trained], "steps": state["steps"],
-              "minutes": round(state["seconds"] / 60, 2), "recipe": asdict(recipe),
-              "interrupted": interrupted, "graphs": [g.name for g in graphs],
+              "minutes": minutes, "recipe": asdict(recipe), "interrupted": interrupted,
+              "method": "sgbm-refined" if refiner else "iresnet",
+              "graphs": [str(g) for g in graphs],
               "held_out": {"before": before["held_out"], "after": after["held_out"]},
               "adapted_on": {"before": before["adapted_on"], "after": after["adapted_on"]}}
-    atomic_json(out_dir / REPORT_NAME, report)
+    write_bytes(out_dir / REPORT_NAME, (json.dumps(report, indent=2) + "\n").encode())
     return report
 
 
@@ -626,10 +618,10 @@ def main(argv=None) -> None:
               file=sys.stderr)
         raise SystemExit(130) from None
     print(report_table(report))
-    out_dir = Path(parse_args(argv).out_dir)
-    refiner = report["recipe"]["iterations"] == 1 and "refiner" in report["graphs"][0]
-    use = f"--method sgbm-refined --model {out_dir / report['graphs'][0]}" if refiner else \
-        f"--model {out_dir / report['graphs'][1]} (--method iresnet, or sgbm-fused with it)"
+    # the graph the method runs by default: a refiner's i1, the network's i2
+    use = f"--method sgbm-refined --model {report['graphs'][0]}" \
+        if report["method"] == "sgbm-refined" else \
+        f"--model {report['graphs'][1]} (--method iresnet, or sgbm-fused with it)"
     print(f"{report['steps']} steps in {report['minutes']:.1f} min on {report['pairs']} pairs"
           f"{' (interrupted: saved)' if report['interrupted'] else ''}; run it with {use}")
     if report["interrupted"]:

@@ -172,18 +172,23 @@ def read_opencv(path: Path) -> Calibration | None:
         return None
 
 
-def read_calibration(path: str | os.PathLike) -> Calibration:
-    """The calibration in `path`, its format told from the content; CalibrationError when
-    the file is missing, unreadable, of no known format, or has f or B <= 0."""
-    path = Path(path)
+def calibration_text(path: Path) -> str:
+    """A calibration file's text; CalibrationError when it is missing or unreadable."""
     if not path.is_file():
         raise CalibrationError(f"{path}: no such calibration file")
     try:
         # Not killable here: encoding=None reads the locale's, UTF-8 on every machine we
         # test on (Python coerces the C locale); the argument is for the others.
-        text = path.read_text(encoding="utf-8", errors="replace")  # pragma: no mutate
+        return path.read_text(encoding="utf-8", errors="replace")  # pragma: no mutate
     except OSError as error:
         raise CalibrationError(f"{path}: {error.strerror}") from None
+
+
+def read_calibration(path: str | os.PathLike) -> Calibration:
+    """The calibration in `path`, its format told from the content; CalibrationError when
+    the file is missing, unreadable, of no known format, or has f or B <= 0."""
+    path = Path(path)
+    text = calibration_text(path)
     stripped = text.lstrip()
     try:
         if stripped.startswith("{"):

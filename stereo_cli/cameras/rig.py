@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stereo_cli.cameras.calibration import CalibrationError, kitti_matrices
+from stereo_cli.cameras.calibration import CalibrationError, calibration_text, kitti_matrices
 from stereo_cli.cameras.file_storage import (opened_storage, storage_image_size, storage_matrix,
                                              storage_vector)
 
@@ -71,12 +71,7 @@ def read_rig(path) -> RawRig:
     path = Path(path)
     if path.is_dir():
         return read_rig_folder(path)
-    if not path.is_file():
-        raise CalibrationError(f"{path}: no such calibration file")
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as error:
-        raise CalibrationError(f"{path}: {error.strerror}") from None
+    text = calibration_text(path)
     try:
         found = read_kitti_raw(text) or read_storage_rig(path)
     except CalibrationError as error:

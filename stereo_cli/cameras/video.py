@@ -80,17 +80,14 @@ class StereoVideo:
                 yield index, images[0], images[1] if len(images) == 2 else None
 
     def next_frame(self, capture, path: Path, index: int, decode: bool) -> np.ndarray | None:
-        """The capture's next frame (read in order: seeking is not exact in every codec)."""
-        if not decode:
-            if not capture.grab():
-                raise InputError(f"{path}: ends at frame {index}, its header said "
-                                 f"{self.info.frame_count}")
-            return None
-        ok, frame = capture.read()
+        """The capture's next frame, None when not `decode`d (read in order: seeking is not
+        exact in every codec)."""
+        grabbed = capture.grab()
+        ok, frame = capture.retrieve() if grabbed and decode else (grabbed, None)
         if not ok:
             raise InputError(f"{path}: ends at frame {index}, its header said "
                              f"{self.info.frame_count}")
-        return to_rgb_float(frame, bgr=True)
+        return to_rgb_float(frame, bgr=True) if decode else None
 
     def close(self) -> None:
         for capture in self.captures:

@@ -2,6 +2,7 @@
 stereo video, as a colour video and, with --frames DIR, a KITTI 16-bit PNG per frame."""
 from __future__ import annotations
 
+import signal
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -97,7 +98,8 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
             where = f"; {output} holds them" if kept else ""
             click.echo(f"interrupted after {sink.frames_written} of {len(frames)} frames, "
                        f"each written whole{where}", err=True)
-            raise SystemExit(128 + (15 if isinstance(stop, Terminated) else 2)) from None
+            signal_number = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
+            raise SystemExit(128 + signal_number) from None
         except BaseException:
             sink.abandon()
             raise
