@@ -1,5 +1,5 @@
 """Speed table: latency and peak memory of each method (`--method`: iresnet, sgbm-fused, sgbm;
-with SGBM's share of the time), the shipped graphs (fp32 and INT8; in onnxruntime and, where
+with SGBM's share of the time, and what `--confidence` adds to it), the shipped graphs (fp32 and INT8; in onnxruntime and, where
 installed, OpenVINO), OpenCV SGBM and PyTorch eager, then `stereo-disp batch` throughput.
 
     python -m bench.speed [--repeats 10] [--rounds 3] [--sizes 375x1242 480x640 1110x1282]
@@ -57,15 +57,17 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
     import numpy as np
 
     left, right = sample_pair(height, width)
-    sgbm_share = None
+    sgbm_share = confidence_cost = None
     if kind == "method":
-        from stereo_cli.methods import ModelOptions
+        from stereo_cli.methods import ModelOptions, predict_with_confidence
         from stereo_cli.methods.classical import (classical_matches, coarse_range,
                                                   disparity_range, fitting_range)
 
         method = ModelOptions(method=target, threads=threads, runtime=runtime).load()
         lf, rf = left[:, :, ::-1].astype(np.float32), right[:, :, ::-1].astype(np.float32)
         times = time_it(lambda: method.predict(lf, rf), repeats)
+        with_confidence = time_it(lambda: predict_with_confidence(method, lf, rf), repeats)
+        confidence_cost = statistics.median(with_confidence) / statistics.median(times) - 1
         if target != "iresnet":  # SGBM alone, over the range the method searched
             fused = method if target == "sgbm-fused" else getattr(method, "fused", None)
             searched = fitting_range(disparity_range(fused.network.predict(lf, rf)) if fused
@@ -110,7 +112,7 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
         name = f"PyTorch eager i2 ({Path(target).name})"
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return {"method": name, "size": f"{height}x{width}", "times": times, "peak_mb": peak_mb,
-            "sgbm_share": sgbm_share}
+            "sgbm_share": sgbm_share, "confidence_cost": confidence_cost}
 
 
 def batch_throughput(pairs: int, height: int, width: int, threads: int | None) -> dict:
@@ -205,13 +207,18 @@ def main() -> None:
                 kept["times"] += row["times"]
                 kept["peak_mb"] = max(kept["peak_mb"], row["peak_mb"])
                 kept.setdefault("shares", []).append(row["sgbm_share"])
-    print("| method | size (HxW) | median s | min s | peak MB | SGBM's share |")
-    print("|---|---|---|---|---|---|")
+                kept.setdefault("costs", []).append(row["confidence_cost"])
+    print("| method | size (HxW) | median s | min s | peak MB | SGBM's share "
+          "| --confidence adds |")
+    print("|---|---|---|---|---|---|---|")
+
+    def median_percent(values: list) -> str:
+        values = [value for value in values if value is not None]
+        return f"{100 * statistics.median(values):.0f} %" if values else "-"
     for row in rows.values():
-        shares = [share for share in row["shares"] if share is not None]
-        share = f"{100 * statistics.median(shares):.0f} %" if shares else "-"
         print(f"| {row['method']} | {row['size']} | {statistics.median(row['times']):.3f} "
-              f"| {min(row['times']):.3f} | {row['peak_mb']:.0f} | {share} |")
+              f"| {min(row['times']):.3f} | {row['peak_mb']:.0f} "
+              f"| {median_percent(row['shares'])} | {median_percent(row['costs'])} |")
     if args.batch_pairs:
         height, width = (int(v) for v in args.sizes[0].split("x"))
         result = batch_throughput(args.batch_pairs, height, width, args.threads)

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stereo_cli.confidence.model import METADATA_KEY
 from stereo_cli.consistency import disagreement, reconstruction_error
 from stereo_cli.errors import InputError, one_line
 from stereo_cli.io import ImageError, atomic_write, read_disparity, read_image_rgb, write_bytes
@@ -439,12 +440,20 @@ def recipe_from(args: argparse.Namespace, refiner: bool) -> AdaptRecipe:
 
 
 def graph_metadata_of(model, iterations: int, checkpoint: dict, adaptation: dict) -> dict:
-    """The graph's metadata (export.onnx_export.graph_metadata) and the adaptation's."""
+    """The graph's metadata (export.onnx_export.graph_metadata), the adaptation's, and the
+    confidence models of the shipped graph it was adapted from (stereo_cli.confidence)."""
     from export.onnx_export import graph_metadata
+
+    from export.confidence_fit import shipped_confidence_models
+    from export.onnx_export import graph_name
 
     metadata = graph_metadata(model, iterations, checkpoint)
     metadata.update({f"stereo_disp.adapted_{k}": json.dumps(v) if not isinstance(v, str) else v
                      for k, v in adaptation.items()})
+    # --confidence keeps working: the shipped graph's fit, whose signals mean the same here
+    confidence = shipped_confidence_models(graph_name(model, iterations))
+    if confidence:
+        metadata[METADATA_KEY] = confidence
     return metadata
 
 

@@ -142,7 +142,8 @@ class InferenceIResNet(IResNet):
         initial = self.des_net(stem)
         invariants = self.drs_net.invariants(stem)
         return {"initial": initial,
-                "refined": refinements(self.drs_net, stem, initial[0], iterations, invariants)}
+                "refined": refinements(self.drs_net, stem, initial[0], iterations, invariants),
+                "stem": stem}
 
 
 class InferenceSgbmRefiner(SgbmRefiner):
@@ -159,7 +160,8 @@ class InferenceSgbmRefiner(SgbmRefiner):
         stem = self.stem(self.normalise(left), self.normalise(right))
         invariants = self.drs_net.invariants(stem, kept if self.preset.mask_input else None)
         return {"initial": [initial_px],
-                "refined": refinements(self.drs_net, stem, initial_px, iterations, invariants)}
+                "refined": refinements(self.drs_net, stem, initial_px, iterations, invariants),
+                "stem": stem}
 
 
 def phase_taps(kernel: int, stride: int, padding: int) -> tuple[int, int]:

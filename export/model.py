@@ -295,11 +295,13 @@ class IResNet(nn.Module):
     def forward(self, left: torch.Tensor, right: torch.Tensor, iterations: int = 1
                 ) -> dict[str, list[torch.Tensor]]:
         """Returns {'initial': DES-net disparities fine to coarse, 'refined': one list
-        [full, 1/2, 1/4] per DRS iteration}; the answer is out['refined'][-1][0]."""
+        [full, 1/2, 1/4] per DRS iteration, 'stem': the stem's features}; the answer is
+        out['refined'][-1][0]."""
         stem = self.stem(self.normalise(left), self.normalise(right))
         initial = self.des_net(stem)
         return {"initial": initial,
-                "refined": refinements(self.drs_net, stem, initial[0], iterations)}
+                "refined": refinements(self.drs_net, stem, initial[0], iterations),
+                "stem": stem}
 
     def disparity(self, left: torch.Tensor, right: torch.Tensor, iterations: int = 2
                   ) -> torch.Tensor:
@@ -336,11 +338,13 @@ class SgbmRefiner(nn.Module):
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, initial_px: torch.Tensor,
                 kept: torch.Tensor, iterations: int = 1) -> dict[str, list[torch.Tensor]]:
-        """{'initial': [initial_px], 'refined': one list [full, 1/2, 1/4] per iteration}."""
+        """{'initial': [initial_px], 'refined': one list [full, 1/2, 1/4] per iteration,
+        'stem': the stem's features}."""
         stem = self.stem(self.normalise(left), self.normalise(right))
         mask = kept if self.preset.mask_input else None
         return {"initial": [initial_px],
-                "refined": refinements(self.drs_net, stem, initial_px, iterations, mask)}
+                "refined": refinements(self.drs_net, stem, initial_px, iterations, mask),
+                "stem": stem}
 
     def disparity(self, left: torch.Tensor, right: torch.Tensor, initial_px: torch.Tensor,
                   kept: torch.Tensor, iterations: int = 1) -> torch.Tensor:

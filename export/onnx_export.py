@@ -24,6 +24,7 @@ import torch.nn.functional as F
 from export.deploy import inference_form
 from export.model import (SIZE_MULTIPLE, IResNet, SgbmRefiner, build_model,
                           refiner_size_multiple)
+from export.ops import downsample_disparity, warp_right_to_left
 
 OPSET = 17
 INPUT_CONVENTION = ("left, right: (N, 3, H, W) float32 RGB 0..255, rectified, H, W >= 16; "
@@ -44,35 +45,82 @@ def padded(tensor: torch.Tensor, multiple: int) -> torch.Tensor:
     return F.pad(tensor, (0, pad_w, 0, pad_h), mode="replicate")
 
 
+# What a graph gives beside its disparity, per pixel of the input: output `signals`
+# (N, 3, H, W), its channels in this order (stereo_cli.confidence reads them by name).
+SIGNALS = ("refinement_change_px", "feature_error", "correlation")
+SIGNALS_CONVENTION = (
+    "signals: (N, 3, H, W) float32: refinement_change_px = |the last refinement's output - "
+    "its input| px; feature_error = mean over channels of |left features - right features "
+    "warped by the disparity| (DRS-net's reconstruction error at the final estimate); "
+    "correlation = the cosine of DRS-net's 1/2-scale left and warped right features at it")
+
+
+def confidence_signals(model: nn.Module, outputs: dict) -> torch.Tensor:
+    """The feature-constancy signals at the final estimate (SIGNALS), from what the network
+    computed for it (`outputs` of its forward, stem included): (N, 3, H, W)."""
+    stem, refined = outputs["stem"], outputs["refined"]
+    final = final_disparity(outputs)
+    before = refined[-2][0] if len(refined) > 1 else torch.clamp(outputs["initial"][0], min=0.0)
+    feature_error = torch.abs(stem["up_12a"] - warp_right_to_left(stem["up_12b"], final))
+    half_left = model.drs_net.c_conv1(stem["conv1a"])
+    half_right = warp_right_to_left(model.drs_net.c_conv1(stem["conv1b"]),
+                                    downsample_disparity(final, 2) / 2)
+    cosine = (half_left * half_right).sum(1, keepdim=True) / torch.sqrt(
+        (half_left ** 2).sum(1, keepdim=True) * (half_right ** 2).sum(1, keepdim=True) + 1e-6)
+    correlation = F.interpolate(cosine, size=final.shape[2:], mode="bilinear",
+                                align_corners=False)
+    return torch.cat((torch.abs(final - before), feature_error.mean(1, keepdim=True),
+                      correlation), dim=1)
+
+
 class PaddedIResNet(nn.Module):
     """iResNet for any input size: pad right/bottom (edge values) to a multiple of 64, run
-    `iterations` refinements, crop back to the input size."""
+    `iterations` refinements, crop back to the input size; with `signals`, the output is
+    (disparity, confidence_signals)."""
 
-    def __init__(self, model: IResNet, iterations: int):
+    def __init__(self, model: IResNet, iterations: int, signals: bool = False):
         super().__init__()
-        self.model, self.iterations = model, iterations
+        self.model, self.iterations, self.signals = model, iterations, signals
 
-    def forward(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor:
+    def forward(self, left: torch.Tensor, right: torch.Tensor):
         height, width = left.shape[2], left.shape[3]
-        disparity = self.model.disparity(padded(left, SIZE_MULTIPLE),
-                                         padded(right, SIZE_MULTIPLE), self.iterations)
-        return disparity[:, :, :height, :width]
+        outputs = self.model(padded(left, SIZE_MULTIPLE), padded(right, SIZE_MULTIPLE),
+                             self.iterations)
+        return cropped(self.model, outputs, self.signals, height, width)
 
 
 class PaddedRefiner(nn.Module):
     """An SGBM refiner for any input size: its four inputs padded (edge values) to a multiple
-    of refiner_size_multiple, `iterations` refinements, the result cropped back."""
+    of refiner_size_multiple, `iterations` refinements, the result cropped back (with
+    `signals`, as PaddedIResNet's)."""
 
-    def __init__(self, model: SgbmRefiner, iterations: int):
+    def __init__(self, model: SgbmRefiner, iterations: int, signals: bool = False):
         super().__init__()
-        self.model, self.iterations = model, iterations
+        self.model, self.iterations, self.signals = model, iterations, signals
 
     def forward(self, left: torch.Tensor, right: torch.Tensor, initial: torch.Tensor,
-                kept: torch.Tensor) -> torch.Tensor:
+                kept: torch.Tensor):
         height, width = left.shape[2], left.shape[3]
         multiple = refiner_size_multiple(self.model.preset)
         inputs = [padded(t, multiple) for t in (left, right, initial, kept)]
-        return self.model.disparity(*inputs, self.iterations)[:, :, :height, :width]
+        outputs = self.model(*inputs, self.iterations)
+        return cropped(self.model, outputs, self.signals, height, width)
+
+
+def final_disparity(outputs: dict) -> torch.Tensor:
+    """The network's answer: the last refinement's full-scale output (DES-net's, clamped at
+    0, when it ran none)."""
+    if outputs["refined"]:
+        return outputs["refined"][-1][0]
+    return torch.clamp(outputs["initial"][0], min=0.0)
+
+
+def cropped(model: nn.Module, outputs: dict, signals: bool, height: int, width: int):
+    """The final disparity (and with `signals`, confidence_signals) cropped to height x width."""
+    disparity = final_disparity(outputs)[:, :, :height, :width]
+    if not signals:
+        return disparity
+    return disparity, confidence_signals(model, outputs)[:, :, :height, :width]
 
 
 def graph_name(model: nn.Module, iterations: int) -> str:
@@ -107,7 +155,9 @@ def graph_metadata(model: nn.Module, iterations: int, info: dict) -> dict[str, s
         "stereo_disp.iterations": str(iterations),
         "stereo_disp.max_disparity_px": str(4 * model.preset.corr_range),
         "stereo_disp.min_size": "16",
-        "stereo_disp.input": REFINER_INPUT_CONVENTION if refiner else INPUT_CONVENTION,
+        "stereo_disp.input": (REFINER_INPUT_CONVENTION if refiner else INPUT_CONVENTION) +
+        "; " + SIGNALS_CONVENTION,
+        "stereo_disp.signals": ",".join(SIGNALS),
         "stereo_disp.recipe": json.dumps(info.get("recipe", {})),
         "stereo_disp.steps": str(info.get("step", 0)),
         "stereo_disp.validation": json.dumps(info.get("validation")),
@@ -123,20 +173,20 @@ def export_graph(model: nn.Module, iterations: int, path: str | Path, metadata: 
     path = Path(path)
     example = torch.rand(1, 3, 64, 128) * 255
     if isinstance(model, SgbmRefiner):
-        wrapper = PaddedRefiner(inference_form(model), iterations).eval()
+        wrapper = PaddedRefiner(inference_form(model), iterations, signals=True).eval()
         examples = (example, example.clone(), torch.rand(1, 1, 64, 128) * 20,
                     (torch.rand(1, 1, 64, 128) > 0.2).float())
         names = REFINER_INPUTS
     else:
-        wrapper = PaddedIResNet(inference_form(model), iterations).eval()
+        wrapper = PaddedIResNet(inference_form(model), iterations, signals=True).eval()
         examples, names = (example, example.clone()), ["left", "right"]
     temporary = path.with_suffix(".tmp.onnx")
     with torch.no_grad():
         torch.onnx.export(
             wrapper, examples, str(temporary), dynamo=False,
-            opset_version=opset, input_names=names, output_names=["disparity"],
+            opset_version=opset, input_names=names, output_names=["disparity", "signals"],
             dynamic_axes={name: {0: "batch", 2: "height", 3: "width"}
-                          for name in (*names, "disparity")})
+                          for name in (*names, "disparity", "signals")})
     graph = onnx.load(str(temporary))
     for key, value in metadata.items():
         entry = graph.metadata_props.add()

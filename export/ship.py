@@ -1,6 +1,7 @@
 """Ship a trained checkpoint into models/, light enough for every clone to carry.
 
     python -m export.ship runs/sgbm-refiner.pt --out-dir models [--log runs/x.csv]
+    python -m export.ship models/iresnet-eighth.pt --out-dir models --graphs-only
 
 Writes, for a checkpoint of preset P:
 - P.pt (iResNet: iresnet-P.pt): the weights, recipe, step count and validation history,
@@ -81,11 +82,11 @@ def write_atomically(path: Path, write) -> None:
     os.replace(temporary, path)
 
 
-def ship(checkpoint_path: Path, out_dir: Path, log_path: Path | None) -> list[Path]:
-    """Write the slim checkpoint, the checked graphs and the thinned log; returns them."""
+def ship_graphs(checkpoint_path: Path, out_dir: Path) -> list[Path]:
+    """Write the checked graphs i1, i2, i3 of a checkpoint and their shared weights; returns
+    them."""
     out_dir.mkdir(parents=True, exist_ok=True)
     model, info = load_checkpoint(checkpoint_path)
-    stem = graph_name(model, 1).removesuffix("-i1.onnx")
     written = []
     for iterations in (1, 2, 3):
         path = out_dir / graph_name(model, iterations)
@@ -94,9 +95,15 @@ def ship(checkpoint_path: Path, out_dir: Path, log_path: Path | None) -> list[Pa
         if worst > PARITY_TOLERANCE_PX:
             raise RuntimeError(f"{path}: differs from PyTorch by {worst:.2e} px")
         written.append(path)
-    weights = out_dir / f"{stem}.weights"
+    weights = out_dir / (graph_name(model, 1).removesuffix("-i1.onnx") + ".weights")
     share_weights(written, weights)
-    written.append(weights)
+    return [*written, weights]
+
+
+def ship(checkpoint_path: Path, out_dir: Path, log_path: Path | None) -> list[Path]:
+    """Write the slim checkpoint, the checked graphs and the thinned log; returns them."""
+    written = ship_graphs(checkpoint_path, out_dir)
+    stem = written[-1].stem
     checkpoint = torch.load(checkpoint_path, map_location="cpu", weights_only=False)
     target = out_dir / f"{stem}.pt"
     write_atomically(target, lambda tmp: torch.save(slim_checkpoint(checkpoint), tmp))
@@ -121,8 +128,13 @@ def main() -> None:
     parser.add_argument("--out-dir", type=Path, default=Path("models"))
     parser.add_argument("--log", type=Path, default=None,
                         help="the run's CSV log (default: beside the checkpoint)")
+    parser.add_argument("--graphs-only", action="store_true",
+                        help="write the graphs and their weights only (a new export of a "
+                             "shipped checkpoint, which stays as it is)")
     args = parser.parse_args()
-    for path in ship(args.checkpoint, args.out_dir, args.log):
+    written = (ship_graphs(args.checkpoint, args.out_dir) if args.graphs_only
+               else ship(args.checkpoint, args.out_dir, args.log))
+    for path in written:
         print(f"{path}  {path.stat().st_size / 1e6:.2f} MB")
 
 

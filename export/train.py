@@ -302,7 +302,7 @@ def training_loss(net: torch.nn.Module, batch: dict, device: torch.device, recip
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=recipe.bf16):
         outputs = net(*inputs, recipe.refine_iterations)
     outputs = {key: [[d.float() for d in scales] if isinstance(scales, list) else scales.float()
-                     for scales in value] for key, value in outputs.items()}
+                     for scales in outputs[key]] for key in ("initial", "refined")}
     if refiner:
         loss, parts = refiner_loss(outputs, disparity, recipe.reach_px)
     else:

@@ -6,6 +6,7 @@ with OpenCV's SGBM).
     network_px = predict("left.png", "right.png", method="iresnet")
     raw_px = predict("raw_l.png", "raw_r.png", rectify="stereo.yml")  # rectified left frame
     sbs_px = predict("zed_frame.png", layout="sbs")       # one frame holding both views
+    disparity_px, confidence = predict("left.png", "right.png", confidence=True)  # 0..1
     calib = read_calibration("calib.txt")                 # KITTI, Middlebury, OpenCV, OAK-D
     depth_m = disparity_to_depth(disparity_px, calib)     # metres, NaN = invalid
     points_m, colours = point_cloud(disparity_px, left_rgb, calib)
@@ -21,6 +22,7 @@ import numpy as np
 from stereo_cli.cameras import Camera, camera_for
 from stereo_cli.cameras.calibration import (Calibration, disparity_to_depth, point_cloud,
                                             read_calibration)
+from stereo_cli.errors import InputError
 from stereo_cli.io import read_image_rgb, to_rgb_float
 from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions, cached_method
 from stereo_cli.session import DEFAULT_PRECISION, StereoModel
@@ -34,7 +36,8 @@ def predict(left, right=None, iterations: int | None = None, model: str | None =
             precision: str = DEFAULT_PRECISION, lr_check: bool = False,
             runtime: str = "auto", max_memory_gb: float | None = None,
             method: str = DEFAULT_METHOD, rectify=None, rectify_alpha: float = 0.0,
-            layout: str | None = None) -> np.ndarray:
+            layout: str | None = None, confidence: bool = False,
+            min_confidence: float | None = None):
     """Disparity (H, W) float32 px of a rectified pair by `method` (one of METHODS:
     'sgbm-fused', 'iresnet', 'sgbm', 'sgbm-refined'; stereo_cli.methods).
 
@@ -46,19 +49,28 @@ def predict(left, right=None, iterations: int | None = None, model: str | None =
     free) runs downscaled, its result scaled back.
     The runtime ('auto': OpenVINO where installed, else onnxruntime) loads the graphs once
     per (method, model, iterations, threads, precision, runtime) and reuses them.
+    confidence: also return the confidence (H, W) float32 in [0, 1] (higher = more
+    reliable; stereo_cli.confidence): (disparity, confidence).  min_confidence: NaN where
+    the confidence is below it.
     """
     def load(image):
         if isinstance(image, (str, os.PathLike)):
             return read_image_rgb(image)
         return to_rgb_float(image)
+    if min_confidence is not None and not 0 <= min_confidence <= 1:
+        raise InputError(f"min_confidence is {min_confidence}: a confidence lies in 0..1")
     options = ModelOptions(str(model) if model else None, iterations, threads, precision,
                            runtime, max_disp, lr_check,
-                           int(max_memory_gb * 2 ** 30) if max_memory_gb else None, method)
+                           int(max_memory_gb * 2 ** 30) if max_memory_gb else None, method,
+                           confidence, min_confidence)
     camera = cached_camera(layout, rectify_key(rectify), rectify_alpha)
     name = str(left) if isinstance(left, (str, os.PathLike)) else "left"
     left_view, right_view = camera.views(load(left), None if right is None else load(right),
                                          name=name)
-    return options.predict(cached_method(options.for_loading()), left_view, right_view)
+    loaded = cached_method(options.for_loading())
+    options.check_confidence(loaded)
+    disparity, confidence_map = options.estimate(loaded, left_view, right_view)
+    return (disparity, confidence_map) if confidence else disparity
 
 
 def rectify_key(path) -> tuple | None:

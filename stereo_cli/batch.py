@@ -12,7 +12,8 @@ from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.commands.common import (USER_ERRORS, Calibrations, write_geometry,
                                         write_rectified_views)
 from stereo_cli.errors import one_line
-from stereo_cli.io import leftover_temporaries, read_image_rgb, write_disparity, write_rgb_png
+from stereo_cli.io import (leftover_temporaries, read_image_rgb, write_confidence,
+                           write_disparity, write_rgb_png)
 from stereo_cli.manifest import Record, failed_pairs
 from stereo_cli.pairs import Pair
 from stereo_cli.methods import ModelOptions
@@ -22,8 +23,8 @@ from stereo_cli.shards import Shard
 @dataclass(frozen=True)
 class BatchOutputs:
     """What each pair writes under `folder`: <key>.<fmt>, and as asked <key>_color.png,
-    <key>_depth.png and <key>.ply; and <key>_left.png / <key>_right.png, the rectified
-    views, under `rectified_folder`."""
+    <key>_depth.png, <key>.ply and <key>_conf.png; and <key>_left.png / <key>_right.png,
+    the rectified views, under `rectified_folder`."""
     folder: Path
     fmt: str = "png"
     colour: bool = True
@@ -31,6 +32,10 @@ class BatchOutputs:
     points: bool = False
     max_depth_m: float | None = None
     rectified_folder: Path | None = None
+    confidence: bool = False
+
+    def confidence_path(self, key: str) -> Path:
+        return self.folder / f"{key}_conf.png"
 
     def disparity_path(self, key: str) -> Path:
         return self.folder / f"{key}.{self.fmt}"
@@ -40,7 +45,8 @@ class BatchOutputs:
         rectified = [self.rectified_folder / f"{key}_{view}.png" for view in ("left", "right")] \
             if self.rectified_folder else []
         return [self.disparity_path(key), self.folder / f"{key}_color.png",
-                self.folder / f"{key}_depth.png", self.folder / f"{key}.ply", *rectified]
+                self.folder / f"{key}_depth.png", self.folder / f"{key}.ply",
+                self.confidence_path(key), *rectified]
 
 
 def remove_leftovers(pairs: list[Pair], outputs: BatchOutputs) -> None:
@@ -88,8 +94,10 @@ def run_pair(pair: Pair, images, model, options: ModelOptions,
             raise images
         height, width = images[0].shape[:2]
         calibration = calibrations.for_pair(pair.key, width, height)
-        disparity = options.predict(model, *images)
+        disparity, confidence = options.estimate(model, *images)
         target.parent.mkdir(parents=True, exist_ok=True)
+        if outputs.confidence:
+            write_confidence(outputs.confidence_path(pair.key), confidence)
         if outputs.colour:
             write_rgb_png(outputs.folder / f"{pair.key}_color.png", disparity_to_colour(disparity))
         if calibration and (outputs.depth or outputs.points):
@@ -97,7 +105,7 @@ def run_pair(pair: Pair, images, model, options: ModelOptions,
                 disparity, images[0], calibration,
                 outputs.folder / f"{pair.key}_depth.png" if outputs.depth else None,
                 outputs.folder / f"{pair.key}.ply" if outputs.points else None,
-                outputs.max_depth_m)
+                outputs.max_depth_m, confidence)
         if outputs.rectified_folder:
             (outputs.rectified_folder / pair.key).parent.mkdir(parents=True, exist_ok=True)
             write_rectified_views(outputs.rectified_folder, pair.key, *images)

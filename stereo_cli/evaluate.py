@@ -137,20 +137,25 @@ def evaluate_middlebury(pred: Path, gt: Path, errors_dir: Path | None) -> dict:
     return result | {"images": len(rows["all"])}
 
 
-def evaluate_sceneflow(pred: Path, gt: Path, errors_dir: Path | None) -> dict:
-    """EPE, >1/3/5 px over every valid GT pixel of every image (pixel-weighted)."""
+def sceneflow_items(pred: Path, gt: Path) -> list[tuple[str, Path, Path]]:
+    """(name, prediction, ground truth .pfm) per image."""
     if gt.is_file():
-        pairs = [(gt.stem, pred, gt)]
-    else:
-        pairs = []
-        for truth in sorted(gt.rglob("*.pfm")):
-            relative = truth.relative_to(gt).with_suffix("")
-            found = find_disparity(pred / relative.parent, relative.name)
-            if found is None:
-                raise EvaluationError(f"no prediction for {relative} under {pred}")
-            pairs.append((relative.as_posix(), found, truth))
+        return [(gt.stem, pred, gt)]
+    pairs = []
+    for truth in sorted(gt.rglob("*.pfm")):
+        relative = truth.relative_to(gt).with_suffix("")
+        found = find_disparity(pred / relative.parent, relative.name)
+        if found is None:
+            raise EvaluationError(f"no prediction for {relative} under {pred}")
+        pairs.append((relative.as_posix(), found, truth))
     if not pairs:
         raise EvaluationError(f"{gt}: no .pfm ground truth found")
+    return pairs
+
+
+def evaluate_sceneflow(pred: Path, gt: Path, errors_dir: Path | None) -> dict:
+    """EPE, >1/3/5 px over every valid GT pixel of every image (pixel-weighted)."""
+    pairs = sceneflow_items(pred, gt)
     estimates, truths = [], []
     for name, prediction, truth_path in pairs:
         estimate, truth = read_disparity(prediction), np.abs(read_disparity(truth_path))
@@ -180,3 +185,83 @@ def evaluate(pred: str | Path, gt: str | Path, benchmark: str,
     if benchmark == "middlebury":
         return evaluate_middlebury(pred, gt, errors_dir)
     return evaluate_sceneflow(pred, gt, errors_dir)
+
+
+# The bad-x share whose sparsification `evaluate_confidence` reports beside the EPE's.
+CONFIDENCE_BAD_PX = 2.0
+
+
+def scored_items(pred: Path, gt: Path, benchmark: str):
+    """(name, prediction path or None, loader of the prediction, loader of the ground truth
+    over all its valid pixels) per image of the benchmark's layout."""
+    if benchmark in KITTI_GT:
+        occ_name = KITTI_GT[benchmark][0]
+        if not (gt / occ_name).is_dir():
+            raise EvaluationError(f"{gt}: no {occ_name}/ folder (give the KITTI training "
+                                  "folder)")
+        predictions = kitti_predictions(pred)
+        names = sorted(p.name for p in (gt / occ_name).glob("*.png"))
+        missing = [n for n in names if n not in predictions]
+        if missing:
+            raise EvaluationError(f"{len(missing)} of {len(names)} predictions missing "
+                                  f"(first: {missing[0]})")
+        return [(Path(n).stem, None, predictions[n],
+                 lambda n=n: read_disparity(gt / occ_name / n)) for n in names]
+    if benchmark == "middlebury":
+        return [(name, p, lambda p=p: read_disparity(p), lambda t=t: read_disparity(t))
+                for name, p, t, _ in middlebury_items(pred, gt)]
+    return [(name, p, lambda p=p: read_disparity(p), lambda t=t: np.abs(read_disparity(t)))
+            for name, p, t in sceneflow_items(pred, gt)]
+
+
+def confidence_file(confidence: Path, name: str, prediction: Path | None) -> Path:
+    """The confidence map of the image `name` (its prediction at `prediction`): `confidence`
+    itself when it is a file, else NAME_conf.* in it (or beside the prediction's own name
+    there: SCENE/disp0_conf.png), as `batch --confidence` writes them."""
+    from stereo_cli.io import CONFIDENCE_SUFFIXES
+
+    if confidence.is_file():
+        return confidence
+    stems = [name] + ([f"{name}/{prediction.stem}", prediction.stem] if prediction else [])
+    for stem in stems:
+        for suffix in CONFIDENCE_SUFFIXES:
+            if (confidence / f"{stem}_conf{suffix}").is_file():
+                return confidence / f"{stem}_conf{suffix}"
+    raise EvaluationError(f"no confidence map for {name} under {confidence} "
+                          f"(looked for {name}_conf.png, .pfm, .npy)")
+
+
+def evaluate_confidence(pred: str | Path, gt: str | Path, benchmark: str,
+                        confidence: str | Path) -> dict:
+    """The sparsification of the predictions' errors by their confidence maps, pooled over
+    every valid ground-truth pixel of every image (estimates background-interpolated
+    first, as the devkits score them): {'epe', 'bad': stereo_cli.confidence.sparsification
+    results, 'shares', 'bad_px', 'images'}."""
+    from stereo_cli.confidence.sparsification import SHARES, sparsification
+    from stereo_cli.io import read_confidence
+
+    pred, gt, confidence = Path(pred), Path(gt), Path(confidence)
+    for path in (pred, gt, confidence):
+        if not path.exists():
+            raise EvaluationError(f"{path}: no such file or folder")
+    items = scored_items(pred, gt, benchmark)
+    if confidence.is_file() and len(items) != 1:
+        raise EvaluationError(f"{confidence} is one file, for {len(items)} images: give "
+                              "the folder of their confidence maps")
+    errors, confidences = [], []
+    for name, prediction, load_estimate, load_truth in items:
+        estimate, truth = load_estimate(), load_truth()
+        reliability = read_confidence(confidence_file(confidence, name, prediction))
+        if not estimate.shape == truth.shape == reliability.shape:
+            raise EvaluationError(f"{name}: prediction, ground truth and confidence sizes "
+                                  "differ")
+        valid = np.isfinite(truth)
+        errors.append(np.abs(metrics.filled_estimate(estimate) - truth)[valid])
+        confidences.append(reliability[valid])
+    error, reliability = np.concatenate(errors), np.concatenate(confidences)
+    if error.size == 0:
+        raise EvaluationError("no pixel with ground truth to score")
+    return {"epe": sparsification(error, reliability),
+            "bad": sparsification((error > CONFIDENCE_BAD_PX).astype(np.float64) * 100,
+                                  reliability),
+            "shares": list(SHARES), "bad_px": CONFIDENCE_BAD_PX, "images": len(items)}

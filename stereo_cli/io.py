@@ -16,7 +16,7 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-from stereo_cli.errors import one_line
+from stereo_cli.errors import InputError, one_line
 from stereo_cli.image_header import claimed_size
 
 KITTI_SCALE = 256.0  # a KITTI disparity PNG stores d * 256; 0 = invalid
@@ -309,6 +309,48 @@ def write_depth(path: str | os.PathLike, depth_m: np.ndarray) -> None:
         write_npy(path, np.where(np.isfinite(depth_m), depth_m, np.nan))  # pragma: no mutate
     else:
         raise ImageError(f"{path}: depth goes to .png, .pfm or .npy")
+
+
+CONFIDENCE_SUFFIXES = (".png", ".pfm", ".npy")
+CONFIDENCE_PNG_SCALE = 65535  # a 16-bit confidence PNG holds round(c * 65535)
+
+
+def check_confidence_path(path: str | os.PathLike) -> Path:
+    """`path`, which must end in .png, .pfm or .npy (InputError otherwise)."""
+    path = Path(path)
+    if path.suffix.lower() not in CONFIDENCE_SUFFIXES:
+        raise InputError(f"{path}: a confidence map goes to .png (16-bit), .pfm or .npy")
+    return path
+
+
+def write_confidence(path: str | os.PathLike, confidence: np.ndarray) -> None:
+    """(H, W) confidence in [0, 1] by the suffix of `path`, atomically: .png 16-bit grey,
+    value / 65535 = the confidence; .pfm / .npy float32."""
+    path = check_confidence_path(path)
+    values = np.clip(np.nan_to_num(np.asarray(confidence, np.float32), nan=0.0), 0, 1)
+    if path.suffix.lower() == ".png":
+        write_png(path, np.rint(values * CONFIDENCE_PNG_SCALE).astype(np.uint16))
+    elif path.suffix.lower() == ".pfm":
+        write_pfm(path, values)
+    else:
+        write_npy(path, values)
+
+
+def read_confidence(path: str | os.PathLike) -> np.ndarray:
+    """A confidence map written by write_confidence (or any 16-bit / float map of its
+    layout) -> (H, W) float32 in [0, 1]."""
+    path = check_confidence_path(path)
+    if not path.is_file():
+        raise ImageError(f"{path}: no such file")
+    if path.suffix.lower() == ".png":
+        codes = decode_image(read_file_bytes(path), path)
+        if codes.dtype != np.uint16 or codes.ndim != 2:
+            raise ImageError(f"{path}: not a 16-bit grey confidence PNG")
+        return codes.astype(np.float32) / CONFIDENCE_PNG_SCALE
+    data = read_pfm(path) if path.suffix.lower() == ".pfm" else read_npy(path)
+    if data.ndim != 2:
+        raise ImageError(f"{path}: expected a single-channel confidence map")
+    return np.where(np.isfinite(data), data, 0.0).astype(np.float32)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> None:

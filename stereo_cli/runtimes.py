@@ -112,11 +112,16 @@ class OnnxRuntimeGraph:
             raise ModelError(f"{path}: not a loadable ONNX model ({first_line(error)})") from None
         self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
         self.input_names = [i.name for i in self.session.get_inputs()]
+        self.output_names = [o.name for o in self.session.get_outputs()]
 
     def __call__(self, left: np.ndarray, right: np.ndarray, *maps: np.ndarray) -> np.ndarray:
         """left, right: (N, 3, H, W) float32 (and a refiner's `maps`, its further inputs in
         order, (N, 1, H, W)) -> disparity (N, 1, H, W) float32."""
-        return self.session.run(["disparity"], feeds(self.input_names, left, right, maps))[0]
+        return self.outputs(("disparity",), left, right, *maps)[0]
+
+    def outputs(self, names, left: np.ndarray, right: np.ndarray, *maps: np.ndarray) -> list:
+        """The graph's outputs `names` (e.g. disparity and signals) for these inputs."""
+        return self.session.run(list(names), feeds(self.input_names, left, right, maps))
 
 
 def feeds(input_names: list[str], left: np.ndarray, right: np.ndarray, maps) -> dict:
@@ -145,6 +150,7 @@ class OpenVinoGraph:
         framework = info["framework"] if "framework" in info.keys() else {}
         self.metadata = {key: value.astype(str) for key, value in framework.items()}
         self.input_names = [port.get_any_name() for port in self.model.inputs]
+        self.output_names = [port.get_any_name() for port in self.model.outputs]
         # each input's channels as the graph declares them (3 for the images, 1 for a
         # refiner's maps); batch, height and width are the graph's dynamic axes
         self.input_channels = [port.get_partial_shape()[1].get_length()
@@ -177,9 +183,13 @@ class OpenVinoGraph:
 
     def __call__(self, left: np.ndarray, right: np.ndarray, *maps: np.ndarray) -> np.ndarray:
         """As OnnxRuntimeGraph's."""
+        return self.outputs(("disparity",), left, right, *maps)[0]
+
+    def outputs(self, names, left: np.ndarray, right: np.ndarray, *maps: np.ndarray) -> list:
+        """As OnnxRuntimeGraph's."""
         request = self.request_for(tuple(left.shape))
         request.infer(feeds(self.input_names, left, right, maps))
-        return request.get_output_tensor(0).data.copy()
+        return [request.get_tensor(name).data.copy() for name in names]
 
 
 def load_graph(path: Path, runtime: str = "auto", threads: int | None = None,

@@ -9,7 +9,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from stereo_cli.consistency import left_right_checked
+from stereo_cli.confidence.features import lr_difference, network_features
+from stereo_cli.confidence.model import METADATA_KEY, models_from_json, variant
+from stereo_cli.consistency import consistent_disparity, left_right_checked, right_view_disparity
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.memory import memory_budget, scale_to_fit
 from stereo_cli.runtimes import load_graph
@@ -109,12 +111,53 @@ class StereoModel:
             raise InputError(f"image is {width}x{height}; the model needs at least "
                              f"{self.min_size}x{self.min_size}")
 
+    @property
+    def signal_names(self) -> tuple[str, ...]:
+        """The channels of the graph's `signals` output (export/onnx_export.py), () for a
+        graph without one."""
+        if "signals" not in self.graph.output_names:
+            return ()
+        return tuple(n for n in self.metadata.get("stereo_disp.signals", "").split(",") if n)
+
+    def confidence_model(self, lr_check: bool = False, method: str | None = None):
+        """The ConfidenceModel fitted for this graph under `method` (default: the method the
+        graph serves alone), with the left-right difference among its signals when
+        lr_check; ModelError for a graph without one."""
+        key = variant(method or self.metadata.get("stereo_disp.method", "iresnet"), lr_check)
+        if not self.signal_names or METADATA_KEY not in self.metadata:
+            raise ModelError(f"{self.path}: this graph gives no confidence (it has no signals "
+                             "output or no fitted model): export it with this version's "
+                             "export.onnx_export and export.confidence_fit")
+        models = models_from_json(self.metadata[METADATA_KEY], str(self.path))
+        if key not in models:
+            raise ModelError(f"{self.path}: no confidence model fitted for {key}")
+        return models[key]
+
+    def run_with_signals(self, left: np.ndarray, right: np.ndarray, *maps: np.ndarray
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """As `run`, also returning the graph's signals (K, H, W) float32 (signal_names)."""
+        if not self.signal_names:
+            raise ModelError(f"{self.path}: this graph has no signals output (confidence): "
+                             "export it with this version's export.onnx_export")
+        self.check_pair(left, right)
+        disparity, signals = self.graph.outputs(
+            ("disparity", "signals"), to_nchw(left), to_nchw(right),
+            *(np.ascontiguousarray(m[None, None], np.float32) for m in maps))
+        if signals.shape != (1, len(self.signal_names), *left.shape[:2]):
+            raise ModelError(f"{self.path}: its signals are {signals.shape}, not "
+                             f"{len(self.signal_names)} maps of the pair's size")
+        return self.checked_output(disparity, left), signals[0]
+
     def run(self, left: np.ndarray, right: np.ndarray, *maps: np.ndarray) -> np.ndarray:
         """left, right: (H, W, 3) float32 RGB 0..255 (a refiner's graph also takes `maps`,
         (H, W) float32 each: initial px, kept 0/1) -> (H, W) float32 disparity px."""
         self.check_pair(left, right)
         output = self.graph(to_nchw(left), to_nchw(right),
                             *(np.ascontiguousarray(m[None, None], np.float32) for m in maps))
+        return self.checked_output(output, left)
+
+    def checked_output(self, output: np.ndarray, left: np.ndarray) -> np.ndarray:
+        """The (H, W) map of the graph's (1, 1, H, W) disparity output for `left`."""
         if output.shape != (1, 1, *left.shape[:2]):  # a foreign graph dressed as ours
             raise ModelError(f"{self.path}: gives {output.shape} for a pair of "
                              f"{left.shape[1]}x{left.shape[0]}, not one disparity map of its "
@@ -148,25 +191,73 @@ class StereoModel:
             return self.predict_at_scale(a, b, scale)
         return left_right_checked(match, left, right) if lr_check else match(left, right)
 
+    def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                 lr_check: bool = False, max_memory_bytes: int | None = None
+                 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(`predict`'s disparity, the graph's signals by name (stereo_cli.confidence), with
+        the left-right difference when lr_check)."""
+        scale = self.run_scale(*left.shape[:2], max_disp, max_memory_bytes)
+        disparity, signals = self.signals_at_scale(left, right, scale)
+        return checked_estimate(disparity, network_features(signals, self.signal_names),
+                                lambda a, b: self.predict_at_scale(a, b, scale), left, right,
+                                lr_check)
+
+    def signals_at_scale(self, left: np.ndarray, right: np.ndarray, scale: float
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """As predict_at_scale, with the signals (K, H, W) at the input's size too (those in
+        px in the input's pixels)."""
+        if scale == 1:
+            return self.run_with_signals(left, right)
+        disparity, signals = self.run_with_signals(*self.resized_pair(left, right, scale))
+        return (back_to_size(disparity, left.shape[:2], in_px=True),
+                np.stack([back_to_size(m, left.shape[:2], name.endswith("_px"))
+                          for m, name in zip(signals, self.signal_names)]))
+
     def predict_at_scale(self, left: np.ndarray, right: np.ndarray,
                          scale: float) -> np.ndarray:
         """Run the pair resized by `scale` (area-averaged down, bilinear up) and return the
         disparity at the input's size, in the input's pixels."""
         if scale == 1:
             return self.run(left, right)
-        self.check_pair(left, right)  # before resizing, so that errors name the input's size
+        disparity = self.run(*self.resized_pair(left, right, scale))
+        return back_to_size(disparity, left.shape[:2], in_px=True)
+
+    def resized_pair(self, left: np.ndarray, right: np.ndarray, scale: float
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """The pair resized by `scale` (area-averaged down, bilinear up); InputError before
+        resizing (so that errors name the input's size) or when it gets too small."""
+        self.check_pair(left, right)
         height, width = left.shape[:2]
         resized = (max(1, int(round(width * scale))), max(1, int(round(height * scale))))
         if min(resized) < self.min_size:
             raise InputError(f"scale {scale} makes the {width}x{height} pair smaller than "
                              f"{self.min_size}x{self.min_size}")
         interpolation = cv2.INTER_AREA if scale < 1 else cv2.INTER_LINEAR
-        disparity = self.run(cv2.resize(left, resized, interpolation=interpolation),
-                             cv2.resize(right, resized, interpolation=interpolation))
-        # interpolation=None means OpenCV's default, INTER_LINEAR: an equivalent mutant
-        back = cv2.resize(disparity, (width, height),
-                          interpolation=cv2.INTER_LINEAR)  # pragma: no mutate
-        return back * np.float32(width / resized[0])
+        return (cv2.resize(left, resized, interpolation=interpolation),
+                cv2.resize(right, resized, interpolation=interpolation))
+
+
+def back_to_size(small: np.ndarray, size: tuple[int, int], in_px: bool) -> np.ndarray:
+    """A map of a resized run (h, w) back at size (H, W), bilinear; values in px multiplied
+    by W / w (the input's pixels)."""
+    height, width = size
+    # interpolation=None means OpenCV's default, INTER_LINEAR: an equivalent mutant
+    back = cv2.resize(small, (width, height),
+                      interpolation=cv2.INTER_LINEAR)  # pragma: no mutate
+    return back * np.float32(width / small.shape[1]) if in_px else back
+
+
+def checked_estimate(disparity_px: np.ndarray, features: dict[str, np.ndarray], match,
+                     left: np.ndarray, right: np.ndarray, lr_check: bool
+                     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A method's (disparity, features) of the left view; with lr_check, `match` also runs
+    on the mirrored views, the disparity becomes what `left_right_checked` makes of the two
+    (the same map as without features) and the left-right difference joins the features."""
+    if not lr_check:
+        return disparity_px, features
+    right_px = right_view_disparity(match, left, right)
+    return consistent_disparity(disparity_px, right_px), {
+        **features, "lr_difference": lr_difference(disparity_px, right_px)}
 
 
 def to_nchw(image: np.ndarray) -> np.ndarray:

@@ -33,7 +33,13 @@ def golden_path(method: str = "iresnet", iterations: int = 2) -> Path:
 
 
 def graph_digest(iterations: int) -> str:
-    return hashlib.sha256(bundled_model_path(iterations).read_bytes()).hexdigest()
+    """The SHA-256 of the shipped graph and of the weights file beside it that it reads."""
+    path = bundled_model_path(iterations)
+    digest = hashlib.sha256(path.read_bytes())
+    weights = path.with_name(path.name.split("-i")[0] + ".weights")
+    if weights.is_file():
+        digest.update(weights.read_bytes())
+    return digest.hexdigest()
 
 
 def main() -> None:

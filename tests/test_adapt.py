@@ -130,9 +130,11 @@ def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_ch
     for method in ("iresnet", "sgbm-fused"):
         run = subprocess.run([EXE, pairs_folder / "a_left.png", pairs_folder / "a_right.png",
                               "-o", tmp_path / f"{method}.png", "--model",
-                              out / "iresnet-eighth-i2.onnx", "--method", method],
+                              out / "iresnet-eighth-i2.onnx", "--method", method,
+                              "--confidence", tmp_path / f"{method}_conf.png"],
                              capture_output=True, text=True)
         assert run.returncode == 0, run.stderr
+        assert (tmp_path / f"{method}_conf.png").is_file()  # the shipped graph's fit came along
     resumed = adapt_command(pairs_folder, "-o", out, "--resume", "--steps", 5, "--holdout", 1,
                             "--no-progress")
     assert resumed.returncode == 0, resumed.stderr[-2000:]

@@ -169,7 +169,8 @@ def test_remove_leftovers_deletes_the_temporaries_of_the_pairs_run_only(tmp_path
 def test_what_a_pair_writes_and_its_skipped_record(tmp_path):
     outputs = BatchOutputs(tmp_path, fmt="pfm")
     assert outputs.paths("sub/k") == [tmp_path / "sub/k.pfm", tmp_path / "sub/k_color.png",
-                                      tmp_path / "sub/k_depth.png", tmp_path / "sub/k.ply"]
+                                      tmp_path / "sub/k_depth.png", tmp_path / "sub/k.ply",
+                                      tmp_path / "sub/k_conf.png"]
     pair = Pair(tmp_path / "l.png", tmp_path / "r.png", "sub/k")
     assert skipped_record(pair, outputs) == Record("sub/k", "sub/k.pfm", "skipped", 0.0)
 

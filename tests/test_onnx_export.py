@@ -45,6 +45,7 @@ def test_graph_describes_itself(exported_graphs):
     assert graph.opset_import[0].version >= 17
     names = [i.name for i in graph.graph.input]
     assert names == ["left", "right"] and graph.graph.output[0].name == "disparity"
+    assert [o.name for o in graph.graph.output] == ["disparity", "signals"]
 
 
 def test_refinement_weights_are_stored_once(exported_graphs):
@@ -57,3 +58,34 @@ def test_padding_wrapper_crops_back(small_model):
     with torch.no_grad():
         out = PaddedIResNet(small_model, 1)(left, left)
     assert out.shape == (1, 1, 70, 90)
+
+
+def graph_outputs(path, left, right):
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    return session.run(["disparity", "signals"], {"left": left, "right": right})
+
+
+def test_the_signals_output_by_its_definition(exported_graphs):
+    rng = np.random.default_rng(1)
+    left = (rng.random((1, 3, 96, 160)) * 255).astype(np.float32)
+    right = np.roll(left, -6, axis=3)
+    one, _ = graph_outputs(exported_graphs[1], left, right)
+    two, signals = graph_outputs(exported_graphs[2], left, right)
+    meta = {p.key: p.value for p in onnx.load(str(exported_graphs[2])).metadata_props}
+    assert meta["stereo_disp.signals"] == "refinement_change_px,feature_error,correlation"
+    assert signals.shape == (1, 3, 96, 160)
+    # i2's refinement change is how far its second pass moved i1's answer
+    np.testing.assert_allclose(signals[0, 0], np.abs(two - one)[0, 0], atol=1e-4)
+    assert signals[0, 1].min() >= 0 and signals[0, 1].std() > 0  # a mean of |differences|
+    assert -1 - 1e-5 <= signals[0, 2].min() and signals[0, 2].max() <= 1 + 1e-5  # a cosine
+
+
+def test_the_signals_match_pytorch(small_model, exported_graphs):
+    rng = np.random.default_rng(2)
+    left = (rng.random((1, 3, 70, 130)) * 255).astype(np.float32)
+    right = np.roll(left, -5, axis=3)
+    with torch.no_grad():
+        expected = PaddedIResNet(small_model, 3, signals=True)(torch.from_numpy(left),
+                                                               torch.from_numpy(right))[1]
+    _, signals = graph_outputs(exported_graphs[3], left, right)
+    np.testing.assert_allclose(signals, expected.numpy(), atol=2e-3)

@@ -42,13 +42,13 @@ def test_every_option_reaches_its_field(tmp_path):
     parsed = parse("--method", "iresnet", "--iters", "3", "--model", tmp_path / "g.onnx",
                    "--precision", "int8",
                    "--runtime", "openvino", "--threads", "2", "--max-disp", "200",
-                   "--lr-check", "--max-memory", "1.5",
+                   "--lr-check", "--max-memory", "1.5", "--min-confidence", "0.25",
                    "--calib", tmp_path / "calib.txt", "--focal", "700.5", "--baseline", "0.12",
                    "--doffs", "3.5", "--cx", "320", "--cy", "240.5", "--max-depth", "5")
     assert parsed["model"] == {
         "method": "iresnet", "model_path": str(tmp_path / "g.onnx"), "iterations": 3, "threads": 2,
         "precision": "int8", "runtime": "openvino", "max_disp": 200.0, "lr_check": True,
-        "max_memory_bytes": 3 * 2 ** 29}
+        "max_memory_bytes": 3 * 2 ** 29, "confidence": False, "min_confidence": 0.25}
     assert parsed["calibration"] == {"calib_path": str(tmp_path / "calib.txt"),
                                      "max_depth_m": 5.0}
     assert parsed["explicit"] == {"focal_px": 700.5, "baseline_m": 0.12, "doffs_px": 3.5,

@@ -57,22 +57,23 @@ def test_a_shipped_refiner_runs_and_resumes(tmp_path):
 
 
 @pytest.mark.parametrize("runtime", ["onnxruntime", "openvino"])
-def test_graphs_sharing_one_weights_file_give_what_they_gave(tmp_path, runtime):
+def test_graphs_sharing_one_weights_file_give_what_they_gave(tmp_path, runtime,
+                                                           exported_graphs):
     paths = []
     for iterations in (1, 3):
-        source = REPO / "models" / f"iresnet-eighth-i{iterations}.onnx"
+        source = exported_graphs[iterations]  # self-contained, as export_graph writes them
         paths.append(tmp_path / source.name)
         shutil.copy(source, paths[-1])
     weights = tmp_path / "iresnet-eighth.weights"
     share_weights(paths, weights)
-    shipped = (REPO / "models" / "iresnet-eighth-i1.onnx").stat().st_size
-    assert weights.stat().st_size > 0.9 * shipped  # the weights, once
-    assert all(path.stat().st_size < 0.1 * shipped for path in paths)
+    whole = exported_graphs[1].stat().st_size
+    assert weights.stat().st_size > 0.9 * whole  # the weights, once
+    assert all(path.stat().st_size < 0.1 * whole for path in paths)
     left, right = read_image_rgb(SAMPLE_LEFT)[:96], read_image_rgb(SAMPLE_RIGHT)[:96]
-    for path in paths:
+    for path, source in zip(paths, (exported_graphs[1], exported_graphs[3])):
         np.testing.assert_array_equal(
             StereoModel(path, runtime=runtime).predict(left, right),
-            StereoModel(REPO / "models" / path.name, runtime=runtime).predict(left, right))
+            StereoModel(source, runtime=runtime).predict(left, right))
     weights.unlink()
     with pytest.raises(ModelError, match="not a loadable ONNX model"):
         StereoModel(paths[0], runtime=runtime)

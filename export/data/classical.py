@@ -5,7 +5,7 @@
 `--method sgbm-refined` runs, on the same (augmented) images: for the `sgbm` initialiser
 SGBM's disparity with its holes filled from the background
 (stereo_cli.methods.classical.classical_estimate); for `sgbm-fused`, the fused map of the
-shipped network and SGBM (stereo_cli.methods.FusedMethod.estimate; the network runs in
+shipped network and SGBM (stereo_cli.methods.FusedMethod.fused; the network runs in
 onnxruntime on one thread, loaded once per data worker).
 """
 from __future__ import annotations
@@ -29,7 +29,7 @@ def classical_tensors(left_chw: torch.Tensor, right_chw: torch.Tensor,
         matches = classical_estimate(left, right)
         initial = matches.filled()
     else:
-        initial, matches = fused.estimate(left, right)
+        initial, matches = fused.fused(left, right)
     return {"initial": torch.from_numpy(initial)[None],
             "kept": torch.from_numpy(matches.kept.astype(np.float32))[None]}
 

@@ -228,31 +228,47 @@ def point_cloud(disparity_px: np.ndarray, left_rgb: np.ndarray, calibration: Cal
                 max_depth_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(points (N, 3) float32 metres in the left rectified camera's frame: x right, y down,
     z forward; colours (N, 3) uint8 RGB of the left image) of the pixels with disparity > 0,
-    a finite depth, and depth <= max_depth_m where given."""
-    depth = disparity_to_depth(disparity_px, calibration)
-    keep = np.isfinite(depth) & (np.nan_to_num(np.asarray(disparity_px)) > 0)
-    if max_depth_m is not None:
-        keep &= depth <= max_depth_m
-    rows, columns = np.nonzero(keep)
-    z = depth[rows, columns]
+    a finite depth, and depth <= max_depth_m where given (`cloud_pixels`, in its order)."""
+    rows, columns, z = cloud_pixels(disparity_px, calibration, max_depth_m)
     x = (columns - calibration.cx_px) * z / calibration.focal_px
     y = (rows - calibration.cy_px) * z / calibration.focal_px
     colours = np.clip(np.rint(np.asarray(left_rgb)[rows, columns]), 0, 255).astype(np.uint8)
     return np.stack([x, y, z], axis=1).astype(np.float32), colours
 
 
-# One vertex of the point clouds we write: x y z float32 (m), red green blue uint8.
+def cloud_pixels(disparity_px: np.ndarray, calibration: Calibration,
+                 max_depth_m: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rows, columns, depth in metres) of the pixels a point cloud holds, row by row: those
+    with disparity > 0, a finite depth, and depth <= max_depth_m where given."""
+    depth = disparity_to_depth(disparity_px, calibration)
+    keep = np.isfinite(depth) & (np.nan_to_num(np.asarray(disparity_px)) > 0)
+    if max_depth_m is not None:
+        keep &= depth <= max_depth_m
+    rows, columns = np.nonzero(keep)
+    return rows, columns, depth[rows, columns]
+
+
+# One vertex of the point clouds we write: x y z float32 (m), red green blue uint8, and
+# where the run gave one, confidence float32.
 PLY_VERTEX = np.dtype([("xyz", "<f4", 3), ("rgb", "u1", 3)])
+PLY_VERTEX_WITH_CONFIDENCE = np.dtype([("xyz", "<f4", 3), ("rgb", "u1", 3),
+                                       ("confidence", "<f4")])
 
 
-def ply_bytes(points: np.ndarray, colours: np.ndarray) -> bytes:
-    """A binary little-endian PLY: vertex x y z float32, red green blue uint8."""
+def ply_bytes(points: np.ndarray, colours: np.ndarray,
+              confidence: np.ndarray | None = None) -> bytes:
+    """A binary little-endian PLY: vertex x y z float32, red green blue uint8, and with
+    `confidence` (N,) a float property `confidence`."""
+    extra = "" if confidence is None else "property float confidence\n"
     header = ("ply\nformat binary_little_endian 1.0\ncomment made by stereo-disp\n"
               f"element vertex {len(points)}\nproperty float x\nproperty float y\n"
               "property float z\nproperty uchar red\nproperty uchar green\n"
-              "property uchar blue\nend_header\n").encode("ascii")  # pragma: no mutate
-    body = np.empty(len(points), dtype=PLY_VERTEX)
+              f"property uchar blue\n{extra}end_header\n").encode("ascii")  # pragma: no mutate
+    body = np.empty(len(points), dtype=PLY_VERTEX if confidence is None
+                    else PLY_VERTEX_WITH_CONFIDENCE)
     body["xyz"], body["rgb"] = points, colours
+    if confidence is not None:
+        body["confidence"] = confidence
     return header + body.tobytes()
 
 

@@ -3,6 +3,7 @@ of them (`--shard K/N`), or all of them on a Ray cluster (`--ray`)."""
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -33,6 +34,9 @@ from stereo_cli.shards import SHARD_HELP, parse_shard
                    "needs a calibration.")
 @click.option("--points", "write_points", is_flag=True,
               help="Also write a coloured point cloud, <name>.ply; needs a calibration.")
+@click.option("--confidence", "write_confidence", is_flag=True,
+              help="Also write each pixel's confidence, <name>_conf.png (16-bit, value / "
+                   "65535 = 0..1, higher = more reliable).")
 @click.option("--shard", "shard_text", metavar="K/N", envvar="STEREO_DISP_SHARD",
               help=SHARD_HELP + "  Also from $STEREO_DISP_SHARD.")
 @click.option("--retry-failed", is_flag=True,
@@ -63,7 +67,7 @@ def batch_command(**options):
 
 
 def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, write_points,
-                 shard_text, retry_failed, ray_address, ray_workers, calib_path,
+                 write_confidence, shard_text, retry_failed, ray_address, ray_workers, calib_path,
                  explicit_calibration, max_depth_m, camera_options, rectified_dir,
                  model_options, quiet) -> None:
     """The batch command's work: find the pairs, skip those done, run the rest (here or on
@@ -75,7 +79,10 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, 
                                 needed=write_depth or write_points, camera=camera)
     shard = parse_shard(shard_text) if shard_text else None
     outputs = BatchOutputs(Path(output_dir), fmt, not no_colour, write_depth, write_points,
-                           max_depth_m, Path(rectified_dir) if rectified_dir else None)
+                           max_depth_m, Path(rectified_dir) if rectified_dir else None,
+                           write_confidence)
+    if write_confidence:
+        model_options = replace(model_options, confidence=True)
     if retry_failed and not any(outputs.folder.glob("manifest*.jsonl")):
         raise InputError(f"{output_dir}: no manifest*.jsonl to take failed pairs from")
     pairs = find_frames(input_dir) if camera.frame_layout else find_pairs(input_dir)
@@ -86,6 +93,8 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, 
     if ray_address and todo:
         from stereo_cli.distributed import check_ray, run_on_ray
         check_ray(ray_address)
+        if model_options.wants_confidence:  # fail here, not on every worker
+            model_options.load(pairs=1)
     manifest = manifest_path(outputs.folder, shard)
     for pair in done:
         append_record(manifest, skipped_record(pair, outputs))

@@ -11,9 +11,9 @@ import click
 import numpy as np
 
 from stereo_cli.cameras import Camera
-from stereo_cli.cameras.calibration import (Calibration, CalibrationError, disparity_to_depth,
-                                            explicit_calibration, ply_bytes, point_cloud,
-                                            read_calibration)
+from stereo_cli.cameras.calibration import (Calibration, CalibrationError, cloud_pixels,
+                                            disparity_to_depth, explicit_calibration,
+                                            ply_bytes, point_cloud, read_calibration)
 from stereo_cli.errors import one_line
 from stereo_cli.evaluate import EvaluationError
 from stereo_cli.io import ImageError, write_bytes, write_depth, write_rgb_png
@@ -29,12 +29,13 @@ USER_ERRORS = (ImageError, InputError, ModelError, SubmissionError, CalibrationE
 
 
 MODEL_OPTION_NAMES = ("method", "iterations", "model_path", "precision", "runtime", "threads",
-                      "max_disp", "lr_check", "max_memory_gb")
+                      "max_disp", "lr_check", "max_memory_gb", "min_confidence")
 
 
 def model_options(command):
-    """--method, --iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check and
-    --max-memory, given to the command as one `model_options` (session.ModelOptions)."""
+    """--method, --iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check,
+    --max-memory and --min-confidence, given to the command as one `model_options`
+    (methods.ModelOptions)."""
     options = [
         click.option("--method", type=click.Choice(METHODS), default=DEFAULT_METHOD,
                      show_default=True,
@@ -67,6 +68,10 @@ def model_options(command):
                      help="Memory a pair may take, GB; a pair estimated to need more runs "
                           "downscaled (and its result scaled back).  Default: 4, or 3/4 of "
                           "the memory available if that is less."),
+        click.option("--min-confidence", type=click.FloatRange(0, 1),
+                     help="Make the pixels whose confidence (0..1, see --confidence) is below "
+                          "this invalid: 0 in KITTI PNGs, inf in PFM, NaN in NPY, left out "
+                          "of --depth and --points."),
     ]
     return with_options_as_one(command, options, MODEL_OPTION_NAMES, "model_options",
                                model_options_from)
@@ -92,7 +97,8 @@ def model_options_from(given: dict) -> ModelOptions:
         iterations=int(given["iterations"]) if given["iterations"] else None,
         threads=given["threads"], precision=given["precision"], runtime=given["runtime"],
         max_disp=given["max_disp"], lr_check=given["lr_check"],
-        max_memory_bytes=gigabytes(given["max_memory_gb"]))
+        max_memory_bytes=gigabytes(given["max_memory_gb"]),
+        min_confidence=given["min_confidence"])
 
 
 class Terminated(KeyboardInterrupt):
@@ -289,17 +295,30 @@ class Calibrations:
 
 
 def write_geometry(disparity_px, left_rgb, calibration: Calibration, depth_path, points_path,
-                   max_depth_m) -> list[str]:
-    """Depth and/or point cloud of one pair; returns the paths written."""
+                   max_depth_m, confidence=None) -> list[str]:
+    """Depth and/or point cloud of one pair (with `confidence` (H, W), the cloud's vertices
+    carry theirs); returns the paths written."""
     written = []
     if depth_path:
         write_depth(depth_path, disparity_to_depth(disparity_px, calibration))
         written.append(str(depth_path))
     if points_path:
         points, colours = point_cloud(disparity_px, left_rgb, calibration, max_depth_m)
-        write_bytes(points_path, ply_bytes(points, colours))
+        vertex_confidence = None
+        if confidence is not None:
+            rows, columns, _ = cloud_pixels(disparity_px, calibration, max_depth_m)
+            vertex_confidence = confidence[rows, columns]
+        write_bytes(points_path, ply_bytes(points, colours, vertex_confidence))
         written.append(str(points_path))
     return written
+
+
+def confidence_path_option(command):
+    """--confidence PATH, given to the command as `confidence_path`."""
+    return click.option(
+        "--confidence", "confidence_path", type=click.Path(dir_okay=False),
+        help="Also write the confidence of each pixel (0..1, higher = more reliable): .png "
+             "16-bit (value / 65535), .pfm or .npy float32.")(command)
 
 
 def write_rectified_views(folder: Path, name: str, left: np.ndarray, right: np.ndarray

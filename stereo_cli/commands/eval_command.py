@@ -6,7 +6,18 @@ import json
 import click
 
 from stereo_cli.commands.common import friendly_errors
-from stereo_cli.evaluate import BENCHMARKS, evaluate
+from stereo_cli.evaluate import BENCHMARKS, evaluate, evaluate_confidence
+
+
+def jsonable(value):
+    """`value` with numpy arrays and numbers as lists and floats."""
+    if isinstance(value, dict):
+        return {k: jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    return value
 
 
 def table(result: dict) -> str:
@@ -26,6 +37,11 @@ def table(result: dict) -> str:
 @click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON.")
 @click.option("--errors", "errors_dir", type=click.Path(file_okay=False),
               help="Write devkit-style error images into this folder.")
+@click.option("--confidence", "confidence_path", type=click.Path(),
+              help="The predictions' confidence maps (a folder of NAME_conf.png/.pfm/.npy, "
+                   "as batch --confidence writes them, or one file): print their "
+                   "sparsification (the error of the most confident share of the pixels) "
+                   "and its area against the optimal one.")
 @friendly_errors
 def eval_command(**options):
     """Score predictions PRED against ground truth GT exactly as the devkits do.
@@ -42,8 +58,33 @@ def eval_command(**options):
     print_scores(**options)
 
 
-def print_scores(pred, gt, benchmark, as_json, errors_dir) -> None:
-    """The eval command's work: score PRED against GT, print a table or JSON."""
+def sparsification_table(result: dict) -> str:
+    """The sparsification curves (ours, optimal) as rows per kept share, then the areas."""
+    epe, bad, bad_px = result["epe"], result["bad"], result["bad_px"]
+    lines = [f"{'kept %':>6s}  {'EPE':>8s}  {'optimal':>8s}  {f'bad-{bad_px:g} %':>9s}  "
+             f"{'optimal':>8s}"]
+    for index, share in enumerate(result["shares"]):
+        lines.append(f"{100 * share:6.0f}  {epe['curve'][index]:8.3f}  "
+                     f"{epe['optimal'][index]:8.3f}  {bad['curve'][index]:9.2f}  "
+                     f"{bad['optimal'][index]:8.2f}")
+    for label, scores in (("EPE", epe), (f"bad-{bad_px:g}", bad)):
+        lines.append(f"AUC {label}: {scores['auc']:.3f} (optimal {scores['optimal_auc']:.3f}, "
+                     f"{scores['ratio']:.2f}x)")
+    return "\n".join(lines)
+
+
+def print_scores(pred, gt, benchmark, as_json, errors_dir, confidence_path) -> None:
+    """The eval command's work: score PRED against GT, print a table or JSON (with
+    --confidence, the sparsification of the predictions by their confidence)."""
+    if confidence_path:
+        sparse = evaluate_confidence(pred, gt, benchmark, confidence_path)
+        if as_json:
+            click.echo(json.dumps({"benchmark": benchmark, **jsonable(sparse)}, indent=2))
+        else:
+            click.echo(f"{benchmark}: {sparse['images']} image(s), sparsification by "
+                       "confidence")
+            click.echo(sparsification_table(sparse))
+        return
     result = evaluate(pred, gt, benchmark, errors_dir)
     if as_json:
         click.echo(json.dumps({"benchmark": benchmark, **result}, indent=2))

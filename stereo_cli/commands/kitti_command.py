@@ -44,8 +44,8 @@ def kitti_submission(testing_dir, output, benchmark, check_zip, model_options, q
     entries = {}
     with progress_bar("frames", quiet, iterable=frames) as bar:
         for frame in bar:
-            disparity = model_options.predict(model, read_image_rgb(frame.left),
-                                              read_image_rgb(frame.right))
+            disparity = model_options.estimate(model, read_image_rgb(frame.left),
+                                               read_image_rgb(frame.right))[0]
             entries[entry_name(frame, benchmark)] = png_bytes(disparity)
     write_submission(output, entries, benchmark, sizes_of(frames))
     if not quiet:

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import click
@@ -10,12 +11,13 @@ from stereo_cli.cameras import camera_for
 from stereo_cli.cameras.calibration import CalibrationError
 from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.commands.common import (Calibrations, calibration_options, camera_options,
-                                        check_colour_path, colour_path_for, format_for,
-                                        friendly_errors, model_options, write_geometry,
+                                        check_colour_path, colour_path_for,
+                                        confidence_path_option, format_for, friendly_errors,
+                                        model_options, write_geometry,
                                         write_rectified_option, write_rectified_views)
 from stereo_cli.errors import InputError
-from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, read_image_rgb, write_disparity,
-                           write_rgb_png)
+from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, check_confidence_path,
+                           read_image_rgb, write_confidence, write_disparity, write_rgb_png)
 
 
 def check_folder_of(path) -> None:
@@ -42,6 +44,7 @@ def check_folder_of(path) -> None:
 @click.option("--points", "points_path", type=click.Path(dir_okay=False),
               help="Coloured point cloud, binary PLY, metres in the left camera's frame "
                    "(needs a calibration).")
+@confidence_path_option
 @calibration_options
 @camera_options
 @write_rectified_option
@@ -60,8 +63,8 @@ def predict_command(**options):
 
 
 def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, points_path,
-                 calib_path, explicit_calibration, max_depth_m, camera_options, rectified_dir,
-                 model_options, quiet) -> None:
+                 confidence_path, calib_path, explicit_calibration, max_depth_m,
+                 camera_options, rectified_dir, model_options, quiet) -> None:
     """The predict command's work: check every output path, run the pair, write all the
     files or none, print one line."""
     left_path = Path(left)
@@ -69,6 +72,9 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
     fmt = format_for(output, fmt)
     colour = None if no_colour else \
         check_colour_path(Path(colour_path) if colour_path else colour_path_for(output))
+    if confidence_path:
+        confidence_path = check_confidence_path(confidence_path)
+        model_options = replace(model_options, confidence=True)
     if not right and not camera_options["frame_layout"]:
         raise click.UsageError("Missing argument 'RIGHT' (or --sbs / --top-bottom for one "
                                "frame holding both views).", click.get_current_context())
@@ -86,11 +92,11 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
     calibration = calibrations.for_pair(left_path.stem, width, height)
     if depth_path and Path(depth_path).suffix.lower() not in DEPTH_SUFFIXES:
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
-    for path in (output, colour, depth_path, points_path):
+    for path in (output, colour, depth_path, points_path, confidence_path):
         check_folder_of(path)
     model = model_options.load(pairs=1)
     started = time.perf_counter()
-    disparity = model_options.predict(model, left_image, right_image)
+    disparity, confidence = model_options.estimate(model, left_image, right_image)
     seconds = time.perf_counter() - started
     written: list[str] = []
     try:  # all the files, or none of them
@@ -99,9 +105,12 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
         if colour:
             write_rgb_png(colour, disparity_to_colour(disparity))
             written.append(str(colour))
+        if confidence_path:
+            write_confidence(confidence_path, confidence)
+            written.append(str(confidence_path))
         if calibration:
             written += write_geometry(disparity, left_image, calibration, depth_path,
-                                      points_path, max_depth_m)
+                                      points_path, max_depth_m, confidence)
         if rectified_dir:
             written += write_rectified_views(Path(rectified_dir), output.stem, left_image,
                                              right_image)

@@ -144,7 +144,7 @@ class FrameRun:
             self.read_back += 1
             return read_kitti_png(path)
         left, right = self.camera.views(left, right, name=f"{self.name} frame {index}")
-        disparity = self.options.predict(self.model, left, right)
+        disparity = self.options.estimate(self.model, left, right)[0]  # --min-confidence
         if path:
             if self.depth:
                 calibration = self.calibrations.for_pair(path.stem, left.shape[1],

@@ -9,7 +9,9 @@
                  sgbm-fused's), with SGBM's left-right mask as an input
 
 Each method object has `predict(left, right, max_disp, lr_check, max_memory_bytes)`,
-`run_scale(height, width, ...)` and `describe()`, as session.StereoModel has.
+`run_scale(height, width, ...)` and `describe()`, as session.StereoModel has; and for
+`--confidence`, `estimate(...)` (the same disparity with the signals the method knows about
+each pixel) and `confidence_model(lr_check)` (stereo_cli.confidence).
 """
 from __future__ import annotations
 
@@ -18,12 +20,17 @@ from functools import lru_cache
 
 import numpy as np
 
+from stereo_cli.confidence import masked_disparity
+from stereo_cli.confidence.features import (image_features, log_difference, network_features,
+                                            sgbm_features)
+from stereo_cli.confidence.model import ConfidenceModel, models_from_json
 from stereo_cli.consistency import left_right_checked
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.methods.classical import (ClassicalMatches, classical_estimate,
                                           classical_matches, disparity_range, fitting_range)
 from stereo_cli.methods.fusion import fused_disparity
-from stereo_cli.session import DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel
+from stereo_cli.session import (DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel,
+                                bundled_models_dir, checked_estimate)
 
 METHODS = ("iresnet", "sgbm", "sgbm-fused", "sgbm-refined")
 # Chosen by the rule in docs/methods.md over bench/accuracy.py's real pairs.
@@ -32,6 +39,8 @@ DEFAULT_METHOD = "sgbm-fused"
 # trained with one pass, and one scores better than two on the proxies (the model card).
 DEFAULT_ITERATIONS_OF = {"iresnet": DEFAULT_ITERATIONS, "sgbm-fused": DEFAULT_ITERATIONS,
                          "sgbm-refined": 1}
+# SGBM runs no graph: its confidence model, fitted by export/confidence_fit.py, is a file.
+SGBM_CONFIDENCE_FILE = "confidence-sgbm.json"
 # The methods that run a graph, and the method whose graph it is.
 NETWORK_METHODS = {"iresnet": "iresnet", "sgbm-fused": "iresnet",
                    "sgbm-refined": "sgbm-refined"}
@@ -55,6 +64,25 @@ class ClassicalMethod:
         """(H, W) float32 px.  lr_check changes nothing: SGBM checks both views itself."""
         return classical_estimate(left, right, max_disp).filled()
 
+    def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                 lr_check: bool = False, max_memory_bytes: int | None = None
+                 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(`predict`'s disparity, SGBM's checks as signals)."""
+        classical = classical_estimate(left, right, max_disp)
+        return classical.filled(), sgbm_features(classical.kept)
+
+    def confidence_model(self, lr_check: bool = False) -> ConfidenceModel:
+        """The model of models/confidence-sgbm.json (lr_check adds nothing to SGBM's own)."""
+        path = bundled_models_dir() / SGBM_CONFIDENCE_FILE
+        try:
+            text = path.read_text()
+        except OSError:
+            raise ModelError(f"{path}: SGBM's confidence model is missing") from None
+        models = models_from_json(text, str(path))
+        if "sgbm" not in models:
+            raise ModelError(f"{path}: holds no confidence model for sgbm")
+        return models["sgbm"]
+
 
 class FusedMethod:
     """`--method sgbm-fused`: the network first, SGBM over the range its estimate gives,
@@ -74,20 +102,50 @@ class FusedMethod:
                   max_memory_bytes: int | None = None) -> float:
         return self.network.run_scale(height, width, max_disp, max_memory_bytes)
 
-    def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
-                 max_memory_bytes: int | None = None) -> tuple[np.ndarray, ClassicalMatches]:
+    def fused(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+              max_memory_bytes: int | None = None) -> tuple[np.ndarray, ClassicalMatches]:
         """(the fused map (H, W) float32 px, SGBM's matches it was made from)."""
         network_px = self.network.predict(left, right, max_disp, False, max_memory_bytes)
+        return self.fused_with(left, right, network_px, max_disp)
+
+    def fused_with(self, left: np.ndarray, right: np.ndarray, network_px: np.ndarray,
+                   max_disp: float | None = None) -> tuple[np.ndarray, ClassicalMatches]:
+        """As `fused`, given the network's estimate."""
         num_disparities = fitting_range(disparity_range(network_px, max_disp), left.shape[1])
         classical = classical_matches(left, right, num_disparities)
         return fused_disparity(classical, network_px), classical
+
+    def features(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                 max_memory_bytes: int | None = None
+                 ) -> tuple[np.ndarray, ClassicalMatches, dict[str, np.ndarray]]:
+        """(`fused`'s map and matches, the signals: SGBM's checks, the network's graph's,
+        and how far the network's estimate is from the fused map)."""
+        network_px, signals = self.network.estimate(left, right, max_disp, False,
+                                                    max_memory_bytes)
+        fused, classical = self.fused_with(left, right, network_px, max_disp)
+        return fused, classical, {**signals, **sgbm_features(classical.kept),
+                                  "network_difference": log_difference(network_px, fused)}
+
+    def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                 lr_check: bool = False, max_memory_bytes: int | None = None
+                 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(`predict`'s disparity, the signals of `features`, and the left-right difference
+        when lr_check)."""
+        self.network.check_pair(left, right)
+        fused, _, features = self.features(left, right, max_disp, max_memory_bytes)
+        return checked_estimate(fused, features,
+                                lambda a, b: self.fused(a, b, max_disp, max_memory_bytes)[0],
+                                left, right, lr_check)
+
+    def confidence_model(self, lr_check: bool = False) -> ConfidenceModel:
+        return self.network.confidence_model(lr_check, "sgbm-fused")
 
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
         """(H, W) float32 px; with lr_check the whole method also runs on the mirrored
         views and what the two disagree on is refilled (stereo_cli.consistency)."""
         def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            return self.estimate(a, b, max_disp, max_memory_bytes)[0]
+            return self.fused(a, b, max_disp, max_memory_bytes)[0]
         self.network.check_pair(left, right)
         return left_right_checked(match, left, right) if lr_check else match(left, right)
 
@@ -127,14 +185,49 @@ class RefinedMethod:
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
         """(H, W) float32 px; lr_check as for sgbm-fused."""
         def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            if self.fused:
-                initial, classical = self.fused.estimate(a, b, max_disp, max_memory_bytes)
-            else:
-                classical = classical_estimate(a, b, max_disp)
-                initial = classical.filled()
-            return self.refiner.run(a, b, initial, classical.kept.astype(np.float32))
+            return self.refiner.run(*self.refiner_inputs(a, b, max_disp, max_memory_bytes))
         self.refiner.check_pair(left, right)
         return left_right_checked(match, left, right) if lr_check else match(left, right)
+
+    def refiner_inputs(self, left: np.ndarray, right: np.ndarray, max_disp: float | None,
+                       max_memory_bytes: int | None) -> tuple[np.ndarray, ...]:
+        """(left, right, the initial estimate, SGBM's kept mask as 0/1 float32): what the
+        refiner's graph takes."""
+        if self.fused:
+            initial, classical = self.fused.fused(left, right, max_disp, max_memory_bytes)
+        else:
+            classical = classical_estimate(left, right, max_disp)
+            initial = classical.filled()
+        return left, right, initial, classical.kept.astype(np.float32)
+
+    def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                 lr_check: bool = False, max_memory_bytes: int | None = None
+                 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """(`predict`'s disparity, the refiner's graph's signals and SGBM's checks, and the
+        left-right difference when lr_check)."""
+        self.refiner.check_pair(left, right)
+        inputs = self.refiner_inputs(left, right, max_disp, max_memory_bytes)
+        refined, signals = self.refiner.run_with_signals(*inputs)
+        features = {**network_features(signals, self.refiner.signal_names),
+                    **sgbm_features(inputs[3] > 0)}
+
+        def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            return self.refiner.run(*self.refiner_inputs(a, b, max_disp, max_memory_bytes))
+        return checked_estimate(refined, features, match, left, right, lr_check)
+
+    def confidence_model(self, lr_check: bool = False) -> ConfidenceModel:
+        return self.refiner.confidence_model(lr_check)
+
+
+def predict_with_confidence(method, left: np.ndarray, right: np.ndarray,
+                            max_disp: float | None = None, lr_check: bool = False,
+                            max_memory_bytes: int | None = None
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """(the method's disparity (H, W) float32 px, as `predict` gives it; its confidence
+    (H, W) float32 in [0, 1], higher = more reliable)."""
+    disparity, features = method.estimate(left, right, max_disp, lr_check, max_memory_bytes)
+    model = method.confidence_model(lr_check)
+    return disparity, model({**features, **image_features(left, right, disparity)})
 
 
 def method_for(method: str, graph: StereoModel | None, network: StereoModel | None = None):
@@ -170,10 +263,11 @@ def cached_method(options: "ModelOptions"):
 
 @dataclass(frozen=True)
 class ModelOptions:
-    """How a command runs its pairs: which method, which graph, in which engine, and how
-    each pair is fitted to it (the --method, --model, --iters, --precision, --runtime,
-    --threads, --max-disp, --lr-check and --max-memory options).  Plain data, so that it
-    travels to worker processes."""
+    """How a command runs its pairs: which method, which graph, in which engine, how each
+    pair is fitted to it, and whether it gives its confidence (the --method, --model,
+    --iters, --precision, --runtime, --threads, --max-disp, --lr-check, --max-memory,
+    --confidence and --min-confidence options).  Plain data, so that it travels to worker
+    processes."""
     model_path: str | None = None
     iterations: int | None = None  # None: the method's default (DEFAULT_ITERATIONS_OF)
     threads: int | None = None
@@ -183,28 +277,57 @@ class ModelOptions:
     lr_check: bool = False
     max_memory_bytes: int | None = None
     method: str = DEFAULT_METHOD
+    confidence: bool = False  # give each disparity its confidence map (--confidence)
+    min_confidence: float | None = None  # invalidate the pixels below it (--min-confidence)
+
+    @property
+    def wants_confidence(self) -> bool:
+        """Whether pairs are run with their confidence (asked for, or to mask by)."""
+        return self.confidence or self.min_confidence is not None
 
     def load(self, pairs: int | None = None):
-        """The method, its graph loaded once for a run of `pairs` pairs."""
+        """The method, its graph loaded once for a run of `pairs` pairs; ModelError when
+        confidence is wanted and it cannot give it (check_confidence)."""
         if self.method not in METHODS:
             raise InputError(f"unknown method {self.method!r}: one of {', '.join(METHODS)}")
         if self.method not in NETWORK_METHODS:
             if self.model_path:
                 raise ModelError(f"--method {self.method} runs no graph: leave out --model")
-            return method_for(self.method, None)
+            method = method_for(self.method, None)
+            self.check_confidence(method)
+            return method
         iterations = self.iterations or DEFAULT_ITERATIONS_OF[self.method]
         graph = StereoModel(self.model_path, iterations, self.threads, self.precision,
                             self.runtime, pairs, method=NETWORK_METHODS[self.method])
-        return method_for(self.method, graph, initial_network(graph, self.threads,
-                                                              self.runtime, pairs))
+        method = method_for(self.method, graph, initial_network(graph, self.threads,
+                                                                self.runtime, pairs))
+        self.check_confidence(method)
+        return method
 
     def for_loading(self) -> "ModelOptions":
         """These options without those that only say how each pair runs (what `load`
         depends on, and so the key of `cached_method`)."""
-        return replace(self, max_disp=None, lr_check=False, max_memory_bytes=None)
+        return replace(self, max_disp=None, lr_check=False, max_memory_bytes=None,
+                       confidence=False, min_confidence=None)
 
     def predict(self, model, left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return model.predict(left, right, self.max_disp, self.lr_check, self.max_memory_bytes)
+
+    def check_confidence(self, model) -> None:
+        """ModelError now, before any pair runs, when confidence is wanted and the loaded
+        method cannot give it (a graph without signals or without a fitted model)."""
+        if self.wants_confidence:
+            model.confidence_model(self.lr_check)
+
+    def estimate(self, model, left: np.ndarray, right: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray | None]:
+        """(the disparity (H, W) float32 px, NaN below --min-confidence; its confidence
+        (H, W) float32 in [0, 1], or None when none is wanted)."""
+        if not self.wants_confidence:
+            return self.predict(model, left, right), None
+        disparity, confidence = predict_with_confidence(
+            model, left, right, self.max_disp, self.lr_check, self.max_memory_bytes)
+        return masked_disparity(disparity, confidence, self.min_confidence), confidence
 
     def run_scale(self, model, height: int, width: int) -> float:
         return model.run_scale(height, width, self.max_disp, self.max_memory_bytes)
