@@ -255,3 +255,9 @@ def test_eval_confidence_without_a_map_is_one_line(tmp_path):
         path.unlink()
     result = run(["eval", pred, gt, "--benchmark", "sceneflow", "--confidence", conf])
     assert result.exit_code == 1 and "no confidence map for a/0001" in result.output
+
+
+def test_both_engines_give_the_same_confidence():
+    maps = [predict(SYNTHETIC_LEFT, SYNTHETIC_RIGHT, runtime=runtime, confidence=True)[1]
+            for runtime in ("onnxruntime", "openvino")]
+    np.testing.assert_allclose(maps[0], maps[1], atol=2e-3)  # the signals come from the graph
