@@ -237,6 +237,8 @@ def estimate(model, pair: AdaptPair, iterations: int, mirrored: bool = False) ->
     `mirrored`, the right view's (the mirrored right image matched to the mirrored left)."""
     import torch
 
+    from export.model import final_disparity
+
     def tensor(image):
         image = image[:, :, None] if image.ndim == 2 else image
         return torch.from_numpy(np.ascontiguousarray(image)).permute(2, 0, 1)[None].float()
@@ -250,8 +252,7 @@ def estimate(model, pair: AdaptPair, iterations: int, mirrored: bool = False) ->
     with torch.no_grad():
         outputs = padded_forward(model, tensor(left), tensor(right), extra, iterations)
     model.train(was_training)
-    result = outputs["refined"][-1][0][0, 0].numpy() if iterations else \
-        outputs["initial"][0][0, 0].clamp(min=0).numpy()
+    result = final_disparity(outputs)[0, 0].numpy()
     return np.ascontiguousarray(result[:, ::-1] if mirrored else result).astype(np.float32)
 
 

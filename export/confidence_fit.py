@@ -21,9 +21,10 @@ from pathlib import Path
 
 import numpy as np
 
-from stereo_cli.confidence.features import DIRECTIONS, image_features
+from stereo_cli.confidence.features import DIRECTIONS
 from stereo_cli.confidence.model import METADATA_KEY, ConfidenceModel, variant
 from stereo_cli.confidence.sparsification import sparsification
+from stereo_cli.methods import all_signals
 
 FIT_FIRST = 32  # validation scenes 0..31 are bench/confidence.py's
 SELECT_SCENES = 8
@@ -95,8 +96,7 @@ def scene_signals(method, scene, lr_check: bool) -> tuple[dict[str, np.ndarray],
     """({signal: (N,) over the scene's pixels with ground truth}, |error| (N,) px) of one
     scene, with the signals exactly as the command computes them."""
     left, right = scene.left.astype(np.float32), scene.right.astype(np.float32)
-    disparity, features = method.estimate(left, right, lr_check=lr_check)
-    features = {**features, **image_features(left, right, disparity)}
+    disparity, features = all_signals(method, left, right, lr_check=lr_check)
     valid = np.isfinite(scene.disparity_px)
     error = np.abs(disparity - scene.disparity_px)[valid]
     return {name: values[valid] for name, values in features.items()}, error
@@ -227,11 +227,10 @@ def main(argv: list[str] | None = None) -> int:
         path = args.models_dir / f"iresnet-eighth-i{iterations}.onnx"
         network = StereoModel(path, iterations, runtime="onnxruntime")
         fit_all(path, {"iresnet": network, "sgbm-fused": FusedMethod(network)})
+    initial = StereoModel(args.models_dir / "iresnet-eighth-i2.onnx", 2, runtime="onnxruntime")
     for iterations in (1, 2, 3):
         path = args.models_dir / f"fused-refiner-eighth-i{iterations}.onnx"
         refiner = StereoModel(path, iterations, runtime="onnxruntime", method="sgbm-refined")
-        initial = StereoModel(args.models_dir / "iresnet-eighth-i2.onnx", 2,
-                              runtime="onnxruntime")
         fit_all(path, {"sgbm-refined": RefinedMethod(refiner, initial)})
     return 0
 

@@ -272,6 +272,14 @@ def refined_scales(disparity: torch.Tensor, r_res0: torch.Tensor, r_res1: torch.
     ]
 
 
+def final_disparity(outputs: dict) -> torch.Tensor:
+    """The answer among a forward's `outputs`: the last refinement's full-scale disparity
+    (the initial estimate, clamped at 0, when none ran)."""
+    if outputs["refined"]:
+        return outputs["refined"][-1][0]
+    return torch.clamp(outputs["initial"][0], min=0.0)
+
+
 class IResNet(nn.Module):
     """The whole network.  Inputs are RGB in 0..255, (N, 3, H, W) with H, W multiples of 64."""
 
@@ -306,10 +314,7 @@ class IResNet(nn.Module):
     def disparity(self, left: torch.Tensor, right: torch.Tensor, iterations: int = 2
                   ) -> torch.Tensor:
         """Final disparity (N, 1, H, W) px, >= 0; DES-net's alone when iterations == 0."""
-        out = self.forward(left, right, iterations)
-        if iterations == 0:
-            return torch.clamp(out["initial"][0], min=0.0)
-        return out["refined"][-1][0]
+        return final_disparity(self.forward(left, right, iterations))
 
 
 class SgbmRefiner(nn.Module):
@@ -349,7 +354,7 @@ class SgbmRefiner(nn.Module):
     def disparity(self, left: torch.Tensor, right: torch.Tensor, initial_px: torch.Tensor,
                   kept: torch.Tensor, iterations: int = 1) -> torch.Tensor:
         """The refined disparity (N, 1, H, W) px, >= 0."""
-        return self.forward(left, right, initial_px, kept, iterations)["refined"][-1][0]
+        return final_disparity(self.forward(left, right, initial_px, kept, iterations))
 
 
 def start_unchanged(drs_net: DRSNet) -> None:

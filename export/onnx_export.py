@@ -22,7 +22,7 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 from export.deploy import inference_form
-from export.model import (SIZE_MULTIPLE, IResNet, SgbmRefiner, build_model,
+from export.model import (SIZE_MULTIPLE, IResNet, SgbmRefiner, build_model, final_disparity,
                           refiner_size_multiple)
 from export.ops import downsample_disparity, warp_right_to_left
 
@@ -105,14 +105,6 @@ class PaddedRefiner(nn.Module):
         inputs = [padded(t, multiple) for t in (left, right, initial, kept)]
         outputs = self.model(*inputs, self.iterations)
         return cropped(self.model, outputs, self.signals, height, width)
-
-
-def final_disparity(outputs: dict) -> torch.Tensor:
-    """The network's answer: the last refinement's full-scale output (DES-net's, clamped at
-    0, when it ran none)."""
-    if outputs["refined"]:
-        return outputs["refined"][-1][0]
-    return torch.clamp(outputs["initial"][0], min=0.0)
 
 
 def cropped(model: nn.Module, outputs: dict, signals: bool, height: int, width: int):

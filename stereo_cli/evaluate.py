@@ -46,9 +46,10 @@ def kitti_predictions(pred: Path):
     return {p.name: (lambda p=p: read_disparity(p)) for p in folder.glob("*.png")}
 
 
-def evaluate_kitti(pred: Path, gt: Path, benchmark: str, errors_dir: Path | None) -> dict:
-    """KITTI 2015 (D1, counts summed over images) or 2012 (Out/Avg, averaged per image)."""
-    occ_name, noc_name = KITTI_GT[benchmark]
+def kitti_items(pred: Path, gt: Path, benchmark: str) -> tuple[list[str], dict]:
+    """(the ground truth's image names, name -> loader of its prediction), every image's
+    prediction present."""
+    occ_name = KITTI_GT[benchmark][0]
     if not (gt / occ_name).is_dir():
         raise EvaluationError(f"{gt}: no {occ_name}/ folder (give the KITTI training folder)")
     names = sorted(p.name for p in (gt / occ_name).glob("*.png"))
@@ -57,6 +58,13 @@ def evaluate_kitti(pred: Path, gt: Path, benchmark: str, errors_dir: Path | None
     if missing:
         raise EvaluationError(f"{len(missing)} of {len(names)} predictions missing "
                               f"(first: {missing[0]})")
+    return names, predictions
+
+
+def evaluate_kitti(pred: Path, gt: Path, benchmark: str, errors_dir: Path | None) -> dict:
+    """KITTI 2015 (D1, counts summed over images) or 2012 (Out/Avg, averaged per image)."""
+    occ_name, noc_name = KITTI_GT[benchmark]
+    names, predictions = kitti_items(pred, gt, benchmark)
     per_image = {"noc": [], "all": []}
     for name in names:
         estimate = predictions[name]()
@@ -196,15 +204,7 @@ def scored_items(pred: Path, gt: Path, benchmark: str):
     over all its valid pixels) per image of the benchmark's layout."""
     if benchmark in KITTI_GT:
         occ_name = KITTI_GT[benchmark][0]
-        if not (gt / occ_name).is_dir():
-            raise EvaluationError(f"{gt}: no {occ_name}/ folder (give the KITTI training "
-                                  "folder)")
-        predictions = kitti_predictions(pred)
-        names = sorted(p.name for p in (gt / occ_name).glob("*.png"))
-        missing = [n for n in names if n not in predictions]
-        if missing:
-            raise EvaluationError(f"{len(missing)} of {len(names)} predictions missing "
-                                  f"(first: {missing[0]})")
+        names, predictions = kitti_items(pred, gt, benchmark)
         return [(Path(n).stem, None, predictions[n],
                  lambda n=n: read_disparity(gt / occ_name / n)) for n in names]
     if benchmark == "middlebury":

@@ -73,6 +73,11 @@ class StereoModel:
             raise ModelError(f"{self.path}: an ONNX graph, but not a stereo-disp model")
         if serves != method:
             raise ModelError(f"{self.path}: a graph for --method {serves}, not {method}")
+        # the channels of the graph's `signals` output (export/onnx_export.py); () without one
+        self.signal_names = tuple(
+            n for n in self.metadata.get("stereo_disp.signals", "").split(",") if n
+        ) if "signals" in self.graph.output_names else ()
+        self.confidence_models = None  # read from the metadata on first use
 
     @property
     def runtime(self) -> str:
@@ -111,14 +116,6 @@ class StereoModel:
             raise InputError(f"image is {width}x{height}; the model needs at least "
                              f"{self.min_size}x{self.min_size}")
 
-    @property
-    def signal_names(self) -> tuple[str, ...]:
-        """The channels of the graph's `signals` output (export/onnx_export.py), () for a
-        graph without one."""
-        if "signals" not in self.graph.output_names:
-            return ()
-        return tuple(n for n in self.metadata.get("stereo_disp.signals", "").split(",") if n)
-
     def confidence_model(self, lr_check: bool = False, method: str | None = None):
         """The ConfidenceModel fitted for this graph under `method` (default: the method the
         graph serves alone), with the left-right difference among its signals when
@@ -128,10 +125,12 @@ class StereoModel:
             raise ModelError(f"{self.path}: this graph gives no confidence (it has no signals "
                              "output or no fitted model): export it with this version's "
                              "export.onnx_export and export.confidence_fit")
-        models = models_from_json(self.metadata[METADATA_KEY], str(self.path))
-        if key not in models:
+        if self.confidence_models is None:
+            self.confidence_models = models_from_json(self.metadata[METADATA_KEY],
+                                                      str(self.path))
+        if key not in self.confidence_models:
             raise ModelError(f"{self.path}: no confidence model fitted for {key}")
-        return models[key]
+        return self.confidence_models[key]
 
     def run_with_signals(self, left: np.ndarray, right: np.ndarray, *maps: np.ndarray
                          ) -> tuple[np.ndarray, np.ndarray]:
@@ -139,10 +138,8 @@ class StereoModel:
         if not self.signal_names:
             raise ModelError(f"{self.path}: this graph has no signals output (confidence): "
                              "export it with this version's export.onnx_export")
-        self.check_pair(left, right)
-        disparity, signals = self.graph.outputs(
-            ("disparity", "signals"), to_nchw(left), to_nchw(right),
-            *(np.ascontiguousarray(m[None, None], np.float32) for m in maps))
+        disparity, signals = self.graph.outputs(("disparity", "signals"),
+                                                *self.graph_inputs(left, right, maps))
         if signals.shape != (1, len(self.signal_names), *left.shape[:2]):
             raise ModelError(f"{self.path}: its signals are {signals.shape}, not "
                              f"{len(self.signal_names)} maps of the pair's size")
@@ -151,10 +148,14 @@ class StereoModel:
     def run(self, left: np.ndarray, right: np.ndarray, *maps: np.ndarray) -> np.ndarray:
         """left, right: (H, W, 3) float32 RGB 0..255 (a refiner's graph also takes `maps`,
         (H, W) float32 each: initial px, kept 0/1) -> (H, W) float32 disparity px."""
+        return self.checked_output(self.graph(*self.graph_inputs(left, right, maps)), left)
+
+    def graph_inputs(self, left: np.ndarray, right: np.ndarray, maps) -> list[np.ndarray]:
+        """The graph's inputs for a pair the model accepts (check_pair): (1, 3, H, W) views
+        and (1, 1, H, W) maps, contiguous float32."""
         self.check_pair(left, right)
-        output = self.graph(to_nchw(left), to_nchw(right),
-                            *(np.ascontiguousarray(m[None, None], np.float32) for m in maps))
-        return self.checked_output(output, left)
+        return [to_nchw(left), to_nchw(right),
+                *(np.ascontiguousarray(m[None, None], np.float32) for m in maps)]
 
     def checked_output(self, output: np.ndarray, left: np.ndarray) -> np.ndarray:
         """The (H, W) map of the graph's (1, 1, H, W) disparity output for `left`."""

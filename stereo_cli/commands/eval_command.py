@@ -9,17 +9,6 @@ from stereo_cli.commands.common import friendly_errors
 from stereo_cli.evaluate import BENCHMARKS, evaluate, evaluate_confidence
 
 
-def jsonable(value):
-    """`value` with numpy arrays and numbers as lists and floats."""
-    if isinstance(value, dict):
-        return {k: jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    return value
-
-
 def table(result: dict) -> str:
     """Metrics as rows (noc / all) and columns."""
     regions = [r for r in ("noc", "all") if r in result]
@@ -79,7 +68,8 @@ def print_scores(pred, gt, benchmark, as_json, errors_dir, confidence_path) -> N
     if confidence_path:
         sparse = evaluate_confidence(pred, gt, benchmark, confidence_path)
         if as_json:
-            click.echo(json.dumps({"benchmark": benchmark, **jsonable(sparse)}, indent=2))
+            click.echo(json.dumps({"benchmark": benchmark, **sparse}, indent=2,
+                                  default=lambda array: array.tolist()))  # the curves
         else:
             click.echo(f"{benchmark}: {sparse['images']} image(s), sparsification by "
                        "confidence")

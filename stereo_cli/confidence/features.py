@@ -45,13 +45,15 @@ def match_maps(disparity_px: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.ascontiguousarray(columns), rows
 
 
-def photometric_error(left_grey: np.ndarray, right_grey: np.ndarray, disparity_px: np.ndarray
+def photometric_error(left_grey: np.ndarray, right_grey: np.ndarray, disparity_px: np.ndarray,
+                      maps: tuple[np.ndarray, np.ndarray] | None = None
                       ) -> tuple[np.ndarray, np.ndarray]:
     """(log(1 + the mean |left - right(x - d)| over the window) - `texture`, 1.0 where
     x - d falls outside the right image else 0.0): how well the estimate rebuilds the left
     view, relative to the local contrast (a normalised matching cost: the same grey-level
-    error means less where the image varies more)."""
-    columns, rows = match_maps(disparity_px)
+    error means less where the image varies more).  `maps`: match_maps(disparity_px), where
+    the caller has them."""
+    columns, rows = maps or match_maps(disparity_px)
     # bilinear, the nearest edge column outside (as consistency.sample_at_match samples)
     sampled = cv2.remap(np.asarray(right_grey, np.float32), columns, rows, cv2.INTER_LINEAR,
                         borderMode=cv2.BORDER_REPLICATE)
@@ -79,13 +81,13 @@ def census(image_grey: np.ndarray) -> np.ndarray:
     return code
 
 
-def census_cost(left_grey: np.ndarray, right_grey: np.ndarray, disparity_px: np.ndarray
-                ) -> np.ndarray:
+def census_cost(left_grey: np.ndarray, right_grey: np.ndarray, disparity_px: np.ndarray,
+                maps: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """The mean, over the window, of the Hamming distance (0..8) between the left pixel's
     census and the census of the right pixel the disparity (rounded) matches it to (the
     nearest edge column outside): a matching cost that gains and gamma between the views do
-    not change."""
-    columns, rows = match_maps(disparity_px)
+    not change.  `maps` as photometric_error's."""
+    columns, rows = maps or match_maps(disparity_px)
     matched = cv2.remap(census(right_grey), columns, rows, cv2.INTER_NEAREST,
                         borderMode=cv2.BORDER_REPLICATE)
     differing = cv2.LUT(cv2.bitwise_xor(census(left_grey), matched), BITS_SET)
@@ -153,8 +155,10 @@ def image_features(left: np.ndarray, right: np.ndarray, disparity_px: np.ndarray
     from the local median.  Texture alone is not one: it says that a pixel could be
     matched, not that it was (a patch of noise that matches nothing is all texture)."""
     left_grey, right_grey = grey(left), grey(right)
-    photometric, outside = photometric_error(left_grey, right_grey, disparity_px)
-    return {"photometric": photometric, "census": census_cost(left_grey, right_grey, disparity_px),
+    maps = match_maps(disparity_px)
+    photometric, outside = photometric_error(left_grey, right_grey, disparity_px, maps)
+    return {"photometric": photometric,
+            "census": census_cost(left_grey, right_grey, disparity_px, maps),
             "outside": outside,
             "local_range": local_range(disparity_px),
             "median_deviation": median_deviation(disparity_px)}

@@ -52,6 +52,9 @@ class ClassicalMethod:
 
     runtime = "opencv"
 
+    def __init__(self):
+        self.confidence_models = None  # models/confidence-sgbm.json, read on first use
+
     def describe(self) -> str:
         return "OpenCV SGBM (3-way)"
 
@@ -74,14 +77,15 @@ class ClassicalMethod:
     def confidence_model(self, lr_check: bool = False) -> ConfidenceModel:
         """The model of models/confidence-sgbm.json (lr_check adds nothing to SGBM's own)."""
         path = bundled_models_dir() / SGBM_CONFIDENCE_FILE
-        try:
-            text = path.read_text()
-        except OSError:
-            raise ModelError(f"{path}: SGBM's confidence model is missing") from None
-        models = models_from_json(text, str(path))
-        if "sgbm" not in models:
+        if self.confidence_models is None:
+            try:
+                text = path.read_text()
+            except OSError:
+                raise ModelError(f"{path}: SGBM's confidence model is missing") from None
+            self.confidence_models = models_from_json(text, str(path))
+        if "sgbm" not in self.confidence_models:
             raise ModelError(f"{path}: holds no confidence model for sgbm")
-        return models["sgbm"]
+        return self.confidence_models["sgbm"]
 
 
 class FusedMethod:
@@ -115,24 +119,18 @@ class FusedMethod:
         classical = classical_matches(left, right, num_disparities)
         return fused_disparity(classical, network_px), classical
 
-    def features(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
-                 max_memory_bytes: int | None = None
-                 ) -> tuple[np.ndarray, ClassicalMatches, dict[str, np.ndarray]]:
-        """(`fused`'s map and matches, the signals: SGBM's checks, the network's graph's,
-        and how far the network's estimate is from the fused map)."""
-        network_px, signals = self.network.estimate(left, right, max_disp, False,
-                                                    max_memory_bytes)
-        fused, classical = self.fused_with(left, right, network_px, max_disp)
-        return fused, classical, {**signals, **sgbm_features(classical.kept),
-                                  "network_difference": log_difference(network_px, fused)}
-
     def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                  lr_check: bool = False, max_memory_bytes: int | None = None
                  ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """(`predict`'s disparity, the signals of `features`, and the left-right difference
-        when lr_check)."""
+        """(`predict`'s disparity; the signals: SGBM's checks, the network's graph's, how far
+        the network's estimate is from the fused map, and the left-right difference when
+        lr_check)."""
         self.network.check_pair(left, right)
-        fused, _, features = self.features(left, right, max_disp, max_memory_bytes)
+        network_px, signals = self.network.estimate(left, right, max_disp, False,
+                                                    max_memory_bytes)
+        fused, classical = self.fused_with(left, right, network_px, max_disp)
+        features = {**signals, **sgbm_features(classical.kept),
+                    "network_difference": log_difference(network_px, fused)}
         return checked_estimate(fused, features,
                                 lambda a, b: self.fused(a, b, max_disp, max_memory_bytes)[0],
                                 left, right, lr_check)
@@ -210,10 +208,11 @@ class RefinedMethod:
         refined, signals = self.refiner.run_with_signals(*inputs)
         features = {**network_features(signals, self.refiner.signal_names),
                     **sgbm_features(inputs[3] > 0)}
-
-        def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-            return self.refiner.run(*self.refiner_inputs(a, b, max_disp, max_memory_bytes))
-        return checked_estimate(refined, features, match, left, right, lr_check)
+        # the mirrored views as `predict` runs them (lr_check=False: one view each)
+        return checked_estimate(refined, features,
+                                lambda a, b: self.predict(a, b, max_disp, False,
+                                                          max_memory_bytes),
+                                left, right, lr_check)
 
     def confidence_model(self, lr_check: bool = False) -> ConfidenceModel:
         return self.refiner.confidence_model(lr_check)
@@ -225,9 +224,18 @@ def predict_with_confidence(method, left: np.ndarray, right: np.ndarray,
                             ) -> tuple[np.ndarray, np.ndarray]:
     """(the method's disparity (H, W) float32 px, as `predict` gives it; its confidence
     (H, W) float32 in [0, 1], higher = more reliable)."""
-    disparity, features = method.estimate(left, right, max_disp, lr_check, max_memory_bytes)
-    model = method.confidence_model(lr_check)
-    return disparity, model({**features, **image_features(left, right, disparity)})
+    disparity, signals = all_signals(method, left, right, max_disp, lr_check, max_memory_bytes)
+    return disparity, method.confidence_model(lr_check)(signals)
+
+
+def all_signals(method, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                lr_check: bool = False, max_memory_bytes: int | None = None
+                ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(the method's disparity, every signal a confidence model may read: the method's own
+    (`estimate`) and the images' (confidence.features.image_features)), as the command
+    computes them and export/confidence_fit.py fits on them."""
+    disparity, signals = method.estimate(left, right, max_disp, lr_check, max_memory_bytes)
+    return disparity, {**signals, **image_features(left, right, disparity)}
 
 
 def method_for(method: str, graph: StereoModel | None, network: StereoModel | None = None):
@@ -294,13 +302,12 @@ class ModelOptions:
             if self.model_path:
                 raise ModelError(f"--method {self.method} runs no graph: leave out --model")
             method = method_for(self.method, None)
-            self.check_confidence(method)
-            return method
-        iterations = self.iterations or DEFAULT_ITERATIONS_OF[self.method]
-        graph = StereoModel(self.model_path, iterations, self.threads, self.precision,
-                            self.runtime, pairs, method=NETWORK_METHODS[self.method])
-        method = method_for(self.method, graph, initial_network(graph, self.threads,
-                                                                self.runtime, pairs))
+        else:
+            iterations = self.iterations or DEFAULT_ITERATIONS_OF[self.method]
+            graph = StereoModel(self.model_path, iterations, self.threads, self.precision,
+                                self.runtime, pairs, method=NETWORK_METHODS[self.method])
+            method = method_for(self.method, graph, initial_network(graph, self.threads,
+                                                                    self.runtime, pairs))
         self.check_confidence(method)
         return method
 
