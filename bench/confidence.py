@@ -1,7 +1,10 @@
 """Confidence table: how well each method's `--confidence` sorts its pixels from right to
 wrong (sparsification: the error of the most confident share), against the optimal order
 (the pixels sorted by their true error), the left-right difference alone, SGBM's own mask,
-and no confidence at all (the pixels in random order).
+no confidence at all (the pixels in random order), and two oracles that know exactly which
+pixels err by more than 1 px (or 2 px) and nothing more: what a perfect detector of the
+wrong pixels reaches, the rest of the way to the optimal being the order of the sub-pixel
+errors among the right ones.
 
     python -m bench.confidence [--scenes 32] [--figures docs] [--json]
 
@@ -24,7 +27,7 @@ import numpy as np
 
 from bench.accuracy import VALIDATION_CROP, motorcycle
 from stereo_cli.confidence.features import lr_difference
-from stereo_cli.confidence.sparsification import SHARES, sparsification
+from stereo_cli.confidence.sparsification import SHARES, sparsification, threshold_oracle
 from stereo_cli.consistency import right_view_disparity
 from stereo_cli.methods import ModelOptions, predict_with_confidence
 from stereo_cli.methods.classical import classical_estimate
@@ -32,6 +35,9 @@ from stereo_cli.methods.classical import classical_estimate
 METHODS = ("iresnet", "sgbm-fused", "sgbm")
 BAD_PX = 2.0
 KEPT_SHARE = 0.8  # --min-confidence at the value that keeps this share of the pixels
+ORACLE_PX = (1.0, 2.0)  # the oracles that know which pixels err by more than these
+CONFIDENCES = ("ours", "left-right difference", "SGBM's mask", "none") + tuple(
+    f"knows which err > {t:g} px" for t in ORACLE_PX)
 
 
 def confidences(method, left: np.ndarray, right: np.ndarray, rng: np.random.Generator):
@@ -71,6 +77,8 @@ def pooled(method, pairs) -> dict:
         for name, confidence in found.items():
             maps.setdefault(name, []).append(confidence[valid])
     error = np.concatenate(errors)
+    for threshold in ORACLE_PX:
+        maps[f"knows which err > {threshold:g} px"] = [threshold_oracle(error, threshold, rng)]
     return {name: scores(error, np.concatenate(values)) for name, values in maps.items()}
 
 
@@ -159,7 +167,7 @@ def main() -> None:
           f"| motorcycle bad-2 of the {100 * KEPT_SHARE:.0f} % kept / all |")
     print("|---|---|---|---|---|---|---|")
     for name, result in results.items():
-        for confidence in ("ours", "left-right difference", "SGBM's mask", "none"):
+        for confidence in CONFIDENCES:
             s, m = result["synthetic"][confidence], result["motorcycle"][confidence]
             print(f"| {name} | {confidence} | {s['auc']:.3f} ({s['ratio']:.2f}x) "
                   f"| {s['bad_auc']:.2f} ({s['bad_ratio']:.2f}x) | {m['auc']:.3f} "

@@ -55,6 +55,7 @@ class AdaptRecipe:
     batch: int = 1
     iterations: int = 2  # DRS passes trained and evaluated (the command's default)
     label_weight: float = 1.0  # L1 to SGBM's left-right-consistent matches
+    label_confidence: float = 0.0  # of those, only where SGBM's confidence is at least this
     photometric_weight: float = 0.2  # photometric + smoothness (export.losses)
     anchor_weight: float = 0.5  # L1 to the starting model's own estimate where SGBM has none
     replay: float = 0.5  # share of steps on our synthetic scenes and their ground truth
@@ -142,14 +143,22 @@ def read_pairs(pairs: list[Pair]) -> list[AdaptPair]:
     return read
 
 
-def sgbm_labels(left: np.ndarray, right: np.ndarray) -> np.ndarray:
-    """SGBM's left-right-consistent matches of a pair, (H, W) float32 px, NaN elsewhere and
-    within LABEL_BORDER_PX of the edge (the `sgbm` method's SGBM: its range from its own
+def sgbm_labels(left: np.ndarray, right: np.ndarray, min_confidence: float = 0.0
+                ) -> np.ndarray:
+    """SGBM's left-right-consistent matches of a pair, (H, W) float32 px, NaN elsewhere, within
+    LABEL_BORDER_PX of the edge, and where the `sgbm` method's confidence (stereo_cli.
+    confidence) is below min_confidence (the `sgbm` method's SGBM: its range from its own
     coarse pass)."""
+    from stereo_cli.methods import ClassicalMethod, all_signals
     from stereo_cli.methods.classical import classical_estimate
 
     matches = classical_estimate(left, right)
-    labels = np.where(matches.kept, matches.disparity_px, np.nan).astype(np.float32)
+    kept = matches.kept
+    if min_confidence > 0:
+        method = ClassicalMethod()
+        _, signals = all_signals(method, left, right)
+        kept = kept & (method.confidence_model()(signals) >= min_confidence)
+    labels = np.where(kept, matches.disparity_px, np.nan).astype(np.float32)
     # SGBM's block reaches past the image there: its last columns read 0 yet pass its check
     labels[:LABEL_BORDER_PX], labels[-LABEL_BORDER_PX:] = np.nan, np.nan
     labels[:, :LABEL_BORDER_PX], labels[:, -LABEL_BORDER_PX:] = np.nan, np.nan
@@ -407,7 +416,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     parser.add_argument("--resume", action="store_true",
                         help=f"go on from OUT_DIR/{CHECKPOINT_NAME}")
     defaults = AdaptRecipe()
-    for name in ("lr", "label_weight", "photometric_weight", "anchor_weight", "replay"):
+    for name in ("lr", "label_weight", "label_confidence", "photometric_weight",
+                 "anchor_weight", "replay"):
         parser.add_argument("--" + name.replace("_", "-"), type=float,
                             default=getattr(defaults, name))
     parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=defaults.crop)
@@ -434,8 +444,11 @@ def recipe_from(args: argparse.Namespace, refiner: bool) -> AdaptRecipe:
         raise AdaptError("--crop H W must be positive multiples of 64")
     if not 0 <= args.replay < 1:
         raise AdaptError("--replay is a share of the steps, in [0, 1)")
+    if not 0 <= args.label_confidence <= 1:
+        raise AdaptError("--label-confidence is a confidence, in [0, 1]")
     return AdaptRecipe(lr=args.lr, crop=tuple(args.crop), iterations=args.iterations or
                        (1 if refiner else 2), label_weight=args.label_weight,
+                       label_confidence=args.label_confidence,
                        photometric_weight=args.photometric_weight,
                        anchor_weight=args.anchor_weight, replay=args.replay, seed=args.seed)
 
@@ -532,7 +545,7 @@ def adapt(argv=None) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     refiner = is_refiner(starting_model)
     for pair in pairs:
-        pair.labels = sgbm_labels(pair.left, pair.right)
+        pair.labels = sgbm_labels(pair.left, pair.right, recipe.label_confidence)
         if refiner:
             with_refiner_inputs(starting_model, pair)
         pair.anchor = estimate(starting_model, pair, recipe.iterations)
@@ -544,7 +557,9 @@ def adapt(argv=None) -> dict:
     optimizer = torch.optim.Adam(model.parameters(), lr=recipe.lr)
     state = {"from": str(start_path), "pairs": len(trained), "held_out": len(held_out),
              "steps": 0, "seconds": 0.0,
-             "losses": {"labels": recipe.label_weight, "photometric": recipe.photometric_weight,
+             "losses": {"labels": recipe.label_weight,
+                        "label_confidence": recipe.label_confidence,
+                        "photometric": recipe.photometric_weight,
                         "anchor": recipe.anchor_weight, "replay": recipe.replay}}
     if resumed:
         model.load_state_dict(resumed["model"])

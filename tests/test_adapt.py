@@ -41,6 +41,22 @@ def test_sgbm_labels_by_hand():
     assert not kept[:3].any() and not kept[-3:].any()
 
 
+def test_sgbm_labels_keep_only_the_confident_matches():
+    from stereo_cli.methods import ClassicalMethod, predict_with_confidence
+
+    left, right = textured_pair(8)
+    right[:, 60:90] = 128.0  # a flat band: SGBM's matches beside it are less sure
+    every = sgbm_labels(left, right)
+    _, confidence = predict_with_confidence(ClassicalMethod(), left, right)
+    threshold = float(np.median(confidence[np.isfinite(every)]))
+    confident = sgbm_labels(left, right, min_confidence=threshold)
+    # exactly the labels whose confidence reaches the threshold, with the same values
+    assert np.array_equal(np.isfinite(confident),
+                          np.isfinite(every) & (confidence >= threshold))
+    assert np.array_equal(confident[np.isfinite(confident)], every[np.isfinite(confident)])
+    assert 0 < np.isfinite(confident).sum() < np.isfinite(every).sum()
+
+
 def test_proxies_by_hand():
     left, right = textured_pair(8)
     labels = np.full(left.shape[:2], 8.0, np.float32)
@@ -125,7 +141,8 @@ def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_ch
     assert metadata["stereo_disp.adapted_from"] == "start.pt"
     assert json.loads(metadata["stereo_disp.adapted_steps"]) == 3
     assert json.loads(metadata["stereo_disp.adapted_losses"]) == {
-        "labels": 1.0, "photometric": 0.2, "anchor": AdaptRecipe().anchor_weight,
+        "labels": 1.0, "label_confidence": AdaptRecipe().label_confidence, "photometric": 0.2,
+        "anchor": AdaptRecipe().anchor_weight,
         "replay": AdaptRecipe().replay}
     for method in ("iresnet", "sgbm-fused"):
         run = subprocess.run([EXE, pairs_folder / "a_left.png", pairs_folder / "a_right.png",
@@ -181,6 +198,7 @@ def test_pairs_from_a_list_file_relative_to_it(tmp_path, pairs_folder):
     ("from", "not a checkpoint of export.train"),
     ("exists", "holds an adaptation already: --resume"),
     ("line", "a line names two images"),
+    ("confidence", "--label-confidence is a confidence, in [0, 1]"),
     ("torch", "pip install torch==2.13.0 && pip install 'stereo-disp[train]'"),
 ])
 def test_bad_inputs_are_one_line(tmp_path, pairs_folder, case, message, capsys):
@@ -192,6 +210,8 @@ def test_bad_inputs_are_one_line(tmp_path, pairs_folder, case, message, capsys):
     if case == "sizes":
         cv2.imwrite(str(folder / "x_left.png"), np.zeros((100, 120, 3), np.uint8))
         cv2.imwrite(str(folder / "x_right.png"), np.zeros((100, 128, 3), np.uint8))
+    elif case == "confidence":
+        args = [pairs_folder, "-o", out, "--label-confidence", "1.5"]
     elif case in ("holdout", "from", "exists", "torch"):
         args = [pairs_folder, "-o", out, "--holdout", "2" if case == "holdout" else "0"]
         if case == "from":

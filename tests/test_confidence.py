@@ -13,7 +13,7 @@ from stereo_cli.confidence.features import (HOLE_DISTANCE_CAP_PX, LR_DIFFERENCE_
                                             photometric_error, texture)
 from stereo_cli.confidence.model import ConfidenceModel, models_from_json, sigmoid, variant
 from stereo_cli.confidence.sparsification import (area_under, optimal_curve, sparsification,
-                                                  sparsification_curve)
+                                                  sparsification_curve, threshold_oracle)
 from stereo_cli.errors import ModelError
 
 
@@ -49,6 +49,21 @@ def test_the_oracle_is_optimal_and_no_confidence_scores_the_mean():
     assert flat["ratio"] > 1.5
     noisy = sparsification(errors, -errors + rng.normal(0, 0.5, errors.size))
     assert 1.0 < noisy["ratio"] < flat["ratio"]
+
+
+def test_the_threshold_oracle_puts_every_wrong_pixel_last_and_orders_no_others():
+    rng = np.random.default_rng(0)
+    errors = np.array([0.1, 0.9, 5.0, 0.0, 2.0, 0.5])
+    confidence = threshold_oracle(errors, 1.0, rng)
+    assert confidence.shape == errors.shape
+    assert confidence[[2, 4]].max() < confidence[[0, 1, 3, 5]].min()
+    assert np.all((confidence >= 0) & (confidence < 1.001))
+    # among the right pixels the order is chance: over many, the kept half's error is the
+    # mean of the right ones, not the smallest half's
+    many = rng.exponential(0.3, 20000)
+    curve = sparsification_curve(many, threshold_oracle(many, 1.0, rng), (0.5,))
+    assert curve[0] == pytest.approx(many[many <= 1.0].mean(), rel=0.05)
+    assert curve[0] > 1.5 * optimal_curve(many, (0.5,))[0]
 
 
 def test_confidence_model_by_hand():

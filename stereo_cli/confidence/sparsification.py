@@ -24,6 +24,16 @@ def optimal_curve(errors: np.ndarray, shares=SHARES) -> np.ndarray:
     return curve_of_sorted(np.sort(np.asarray(errors, np.float64).ravel()), shares)
 
 
+def threshold_oracle(errors: np.ndarray, threshold: float, rng: np.random.Generator
+                     ) -> np.ndarray:
+    """The confidence of an oracle that knows only which pixels err by more than `threshold`
+    (1.0 for the others, 0.0 for those), its ties broken at random (noise below 1e-3): the
+    best that a perfect detector of bad-`threshold` pixels can do, which says how much of the
+    optimal curve only an order within the good pixels reaches."""
+    errors = np.asarray(errors, np.float64)
+    return (errors <= threshold) + rng.uniform(0, 1e-3, errors.shape)
+
+
 def curve_of_sorted(sorted_errors: np.ndarray, shares) -> np.ndarray:
     """The mean of the first ceil(share x N) errors (at least one), for each share."""
     if sorted_errors.size == 0:
