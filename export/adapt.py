@@ -149,15 +149,14 @@ def sgbm_labels(left: np.ndarray, right: np.ndarray, min_confidence: float = 0.0
     LABEL_BORDER_PX of the edge, and where the `sgbm` method's confidence (stereo_cli.
     confidence) is below min_confidence (the `sgbm` method's SGBM: its range from its own
     coarse pass)."""
-    from stereo_cli.methods import ClassicalMethod, all_signals
+    from stereo_cli.methods import ClassicalMethod, predict_with_confidence
     from stereo_cli.methods.classical import classical_estimate
 
     matches = classical_estimate(left, right)
     kept = matches.kept
     if min_confidence > 0:
-        method = ClassicalMethod()
-        _, signals = all_signals(method, left, right)
-        kept = kept & (method.confidence_model()(signals) >= min_confidence)
+        kept = kept & (predict_with_confidence(ClassicalMethod(), left, right)[1] >=
+                       min_confidence)
     labels = np.where(kept, matches.disparity_px, np.nan).astype(np.float32)
     # SGBM's block reaches past the image there: its last columns read 0 yet pass its check
     labels[:LABEL_BORDER_PX], labels[-LABEL_BORDER_PX:] = np.nan, np.nan

@@ -7,7 +7,8 @@ import pytest
 from export.confidence_fit import fit_directed, fit_logistic
 from stereo_cli.confidence import masked_disparity
 from stereo_cli.confidence.features import (HOLE_DISTANCE_CAP_PX, LR_DIFFERENCE_CAP_PX,
-                                            box_mean, census, census_cost, hole_distance,
+                                            box_mean, census, census_cost, gross_difference,
+                                            hole_distance,
                                             kept_density,
                                             local_range, lr_difference, median_deviation,
                                             photometric_error, texture)
@@ -133,6 +134,15 @@ def test_hole_distance_and_kept_density_by_hand():
     assert distance[0, 0] == 1.0  # beyond the cap
     density = kept_density(kept)
     assert density[20, 20] == pytest.approx(1 - 1 / 225) and density[0, 0] == 1.0
+
+
+def test_gross_difference_by_hand():
+    a = np.array([[0.0, 1.0, 10.0, 5.0]], np.float32)
+    b = np.array([[0.0, 2.5, 6.0, 8.0]], np.float32)
+    # |a - b| = 0, 1.5, 4, 3: nothing within the 2 px margin, log(1 + the rest) beyond it
+    assert gross_difference(a, b, 2.0) == pytest.approx(np.log1p([[0, 0, 2, 1]]))
+    assert gross_difference(a, b, 0.0) == pytest.approx(np.log1p([[0, 1.5, 4, 3]]))
+    assert gross_difference(a, b).dtype == np.float32
 
 
 def test_lr_difference_by_hand():

@@ -12,6 +12,12 @@ WINDOW_PX = 5  # the side of the square windows local signals are pooled over
 DENSITY_WINDOW_PX = 15  # the window of the share of SGBM's kept matches around a pixel
 HOLE_DISTANCE_CAP_PX = 16.0
 LR_DIFFERENCE_CAP_PX = 64.0  # a match outside the other view counts as this far off
+# How far the network's estimate may differ from sgbm-fused's map before it says anything:
+# on real cameras the network is not sub-pixel precise (it agrees with SGBM's confident
+# matches within 1 px on about 60 % of the OAK-D pixels), so smaller differences are its
+# own error, not SGBM's.  Chosen among 0, 1 and 2 px by export/confidence_fit.py's rule (the
+# model card, "Confidence").
+NETWORK_MARGIN_PX = 2.0
 
 
 def grey(image: np.ndarray) -> np.ndarray:
@@ -126,9 +132,13 @@ def hole_distance(kept: np.ndarray) -> np.ndarray:
     return (np.minimum(distance, HOLE_DISTANCE_CAP_PX) / HOLE_DISTANCE_CAP_PX).astype(np.float32)
 
 
-def log_difference(a_px: np.ndarray, b_px: np.ndarray) -> np.ndarray:
-    """log(1 + |a - b|): two estimates' disagreement."""
-    return np.log1p(np.abs(np.asarray(a_px, np.float32) - np.asarray(b_px, np.float32)))
+def gross_difference(a_px: np.ndarray, b_px: np.ndarray,
+                     margin_px: float = NETWORK_MARGIN_PX) -> np.ndarray:
+    """log(1 + max(0, |a - b| - margin_px)): two estimates' disagreement beyond what one of
+    them is precise to (the network's, by NETWORK_MARGIN_PX, where it is compared with SGBM:
+    within that its difference says nothing of SGBM's error on a real camera)."""
+    difference = np.abs(np.asarray(a_px, np.float32) - np.asarray(b_px, np.float32))
+    return np.log1p(np.maximum(difference - np.float32(margin_px), 0))
 
 
 def lr_difference(left_px: np.ndarray, right_px: np.ndarray) -> np.ndarray:
@@ -148,20 +158,32 @@ DIRECTIONS = {"photometric": -1, "census": -1, "outside": -1, "local_range": -1,
               "refinement_change_px": -1, "feature_error": -1, "correlation": +1}
 
 
-def image_features(left: np.ndarray, right: np.ndarray, disparity_px: np.ndarray
-                   ) -> dict[str, np.ndarray]:
-    """The signals every method has: the photometric error (relative to the texture), the
-    census matching cost, whether the match falls outside, the local range of the disparity and its deviation
-    from the local median.  Texture alone is not one: it says that a pixel could be
-    matched, not that it was (a patch of noise that matches nothing is all texture)."""
-    left_grey, right_grey = grey(left), grey(right)
-    maps = match_maps(disparity_px)
-    photometric, outside = photometric_error(left_grey, right_grey, disparity_px, maps)
-    return {"photometric": photometric,
-            "census": census_cost(left_grey, right_grey, disparity_px, maps),
-            "outside": outside,
-            "local_range": local_range(disparity_px),
-            "median_deviation": median_deviation(disparity_px)}
+IMAGE_SIGNALS = ("photometric", "census", "outside", "local_range", "median_deviation")
+
+
+def image_features(left: np.ndarray, right: np.ndarray, disparity_px: np.ndarray,
+                   wanted=IMAGE_SIGNALS) -> dict[str, np.ndarray]:
+    """The signals every method has, those of IMAGE_SIGNALS in `wanted` (a model's features:
+    the others are not computed): the photometric error (relative to the texture), the
+    census matching cost, whether the match falls outside, the local range of the disparity
+    and its deviation from the local median.  Texture alone is not one: it says that a
+    pixel could be matched, not that it was (a patch of noise that matches nothing is all
+    texture)."""
+    wanted = set(wanted) & set(IMAGE_SIGNALS)
+    features = {}
+    if wanted & {"photometric", "census", "outside"}:
+        left_grey, right_grey = grey(left), grey(right)
+        maps = match_maps(disparity_px)
+        if wanted & {"photometric", "outside"}:
+            features["photometric"], features["outside"] = photometric_error(
+                left_grey, right_grey, disparity_px, maps)
+        if "census" in wanted:
+            features["census"] = census_cost(left_grey, right_grey, disparity_px, maps)
+    if "local_range" in wanted:
+        features["local_range"] = local_range(disparity_px)
+    if "median_deviation" in wanted:
+        features["median_deviation"] = median_deviation(disparity_px)
+    return {name: features[name] for name in IMAGE_SIGNALS if name in wanted}
 
 
 def sgbm_features(kept: np.ndarray) -> dict[str, np.ndarray]:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 
+import cv2
 import numpy as np
 
 from stereo_cli.errors import ModelError
@@ -31,13 +32,14 @@ class ConfidenceModel:
             raise ModelError(f"the confidence model needs signals this run lacks: "
                              f"{', '.join(missing)}")
         logit = np.full(np.shape(features[self.features[0]]), self.bias, np.float32)
-        for name, weight in zip(self.features, self.weights):
-            logit += np.float32(weight) * np.asarray(features[name], np.float32)
+        for name, weight in zip(self.features, self.weights):  # OpenCV's: a pass each
+            logit = cv2.scaleAdd(np.ascontiguousarray(features[name], np.float32), weight, logit)
         finite = np.isfinite(logit)
+        logit[~finite] = 0
         # float32 throughout: e^-x overflows to inf past x = 88, where 1 / (1 + inf) = 0
-        with np.errstate(over="ignore"):
-            confidence = 1 / (1 + np.exp(-np.where(finite, logit, 0)))
-        return np.where(finite, confidence, 0).astype(np.float32)
+        confidence = 1 / (1 + cv2.exp(-logit))
+        confidence[~finite] = 0
+        return confidence
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))

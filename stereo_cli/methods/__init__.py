@@ -21,8 +21,8 @@ from functools import lru_cache
 import numpy as np
 
 from stereo_cli.confidence import masked_disparity
-from stereo_cli.confidence.features import (image_features, log_difference, network_features,
-                                            sgbm_features)
+from stereo_cli.confidence.features import (IMAGE_SIGNALS, gross_difference, image_features,
+                                            network_features, sgbm_features)
 from stereo_cli.confidence.model import ConfidenceModel, models_from_json
 from stereo_cli.consistency import left_right_checked
 from stereo_cli.errors import InputError, ModelError
@@ -130,7 +130,7 @@ class FusedMethod:
                                                     max_memory_bytes)
         fused, classical = self.fused_with(left, right, network_px, max_disp)
         features = {**signals, **sgbm_features(classical.kept),
-                    "network_difference": log_difference(network_px, fused)}
+                    "network_difference": gross_difference(network_px, fused)}
         return checked_estimate(fused, features,
                                 lambda a, b: self.fused(a, b, max_disp, max_memory_bytes)[0],
                                 left, right, lr_check)
@@ -224,18 +224,21 @@ def predict_with_confidence(method, left: np.ndarray, right: np.ndarray,
                             ) -> tuple[np.ndarray, np.ndarray]:
     """(the method's disparity (H, W) float32 px, as `predict` gives it; its confidence
     (H, W) float32 in [0, 1], higher = more reliable)."""
-    disparity, signals = all_signals(method, left, right, max_disp, lr_check, max_memory_bytes)
-    return disparity, method.confidence_model(lr_check)(signals)
+    model = method.confidence_model(lr_check)
+    disparity, signals = all_signals(method, left, right, max_disp, lr_check, max_memory_bytes,
+                                     model.features)
+    return disparity, model(signals)
 
 
 def all_signals(method, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
-                lr_check: bool = False, max_memory_bytes: int | None = None
-                ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """(the method's disparity, every signal a confidence model may read: the method's own
-    (`estimate`) and the images' (confidence.features.image_features)), as the command
-    computes them and export/confidence_fit.py fits on them."""
+                lr_check: bool = False, max_memory_bytes: int | None = None,
+                wanted=IMAGE_SIGNALS) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(the method's disparity, the signals a confidence model may read: the method's own
+    (`estimate`) and the images' among `wanted` (confidence.features.image_features: all of
+    them unless a model's features say which)), as the command computes them and
+    export/confidence_fit.py fits on them."""
     disparity, signals = method.estimate(left, right, max_disp, lr_check, max_memory_bytes)
-    return disparity, {**signals, **image_features(left, right, disparity)}
+    return disparity, {**signals, **image_features(left, right, disparity, wanted)}
 
 
 def method_for(method: str, graph: StereoModel | None, network: StereoModel | None = None):
