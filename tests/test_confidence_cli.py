@@ -58,10 +58,17 @@ def test_the_confidence_follows_the_error_on_a_pair_with_ground_truth():
     disparity, confidence = predict(left, right, confidence=True)
     valid = np.isfinite(truth)
     error, sure = np.abs(disparity - truth)[valid], confidence[valid]
-    # the most confident half errs less than the least confident half (this pair's errors
-    # are all below a pixel, so the margin is modest), and the area is below the mean error
-    order = np.argsort(-sure)
-    assert error[order[:order.size // 2]].mean() < 0.85 * error[order[order.size // 2:]].mean()
+    # this pair's errors are nearly all a third of a pixel; about 1 % are off by more than
+    # 1 px: a right pixel outranks a wrong one nine times in ten or more (the ROC area), the
+    # least sure 5 % hold the wrong ones at five times their share, and the sparsification
+    # area is below the mean error
+    wrong = error > 1.0
+    assert 0.002 < wrong.mean() < 0.05
+    ranks = np.argsort(np.argsort(sure)) + 1.0
+    roc_area = (ranks[~wrong].mean() - (np.sum(~wrong) + 1) / 2) / wrong.sum()
+    assert roc_area > 0.9
+    least_sure = np.argsort(sure, kind="stable")[:int(0.05 * sure.size)]
+    assert wrong[least_sure].mean() > 5 * wrong.mean()
     assert sparsification(error, sure)["auc"] < 0.95 * error.mean()
 
 
