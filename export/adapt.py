@@ -57,7 +57,7 @@ class AdaptRecipe:
     label_weight: float = 1.0  # L1 to SGBM's left-right-consistent matches
     label_confidence: float = 0.0  # of those, only where SGBM's confidence is at least this
     photometric_weight: float = 0.2  # photometric + smoothness (export.losses)
-    anchor_weight: float = 0.5  # L1 to the starting model's own estimate where SGBM has none
+    anchor_weight: float = 0.25  # L1 to the starting model's own estimate where SGBM has none
     replay: float = 0.5  # share of steps on our synthetic scenes and their ground truth
     seed: int = 0
 
