@@ -35,9 +35,9 @@ from stereo_cli.methods.classical import classical_estimate
 METHODS = ("iresnet", "sgbm-fused", "sgbm")
 BAD_PX = 2.0
 KEPT_SHARE = 0.8  # --min-confidence at the value that keeps this share of the pixels
-ORACLE_PX = (1.0, 2.0)  # the oracles that know which pixels err by more than these
-CONFIDENCES = ("ours", "left-right difference", "SGBM's mask", "none") + tuple(
-    f"knows which err > {t:g} px" for t in ORACLE_PX)
+# The oracles, by name: they know which pixels err by more than this many px.
+ORACLES = {f"knows which err > {t:g} px": t for t in (1.0, 2.0)}
+CONFIDENCES = ("ours", "left-right difference", "SGBM's mask", "none", *ORACLES)
 
 
 def confidences(method, left: np.ndarray, right: np.ndarray, rng: np.random.Generator):
@@ -77,8 +77,8 @@ def pooled(method, pairs) -> dict:
         for name, confidence in found.items():
             maps.setdefault(name, []).append(confidence[valid])
     error = np.concatenate(errors)
-    for threshold in ORACLE_PX:
-        maps[f"knows which err > {threshold:g} px"] = [threshold_oracle(error, threshold, rng)]
+    for name, threshold in ORACLES.items():
+        maps[name] = [threshold_oracle(error, threshold, rng)]
     return {name: scores(error, np.concatenate(values)) for name, values in maps.items()}
 
 

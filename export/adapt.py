@@ -145,19 +145,19 @@ def read_pairs(pairs: list[Pair]) -> list[AdaptPair]:
 
 def sgbm_labels(left: np.ndarray, right: np.ndarray, min_confidence: float = 0.0
                 ) -> np.ndarray:
-    """SGBM's left-right-consistent matches of a pair, (H, W) float32 px, NaN elsewhere, within
+    """SGBM's left-right-consistent matches of a pair, (H, W) float32 px; NaN elsewhere, within
     LABEL_BORDER_PX of the edge, and where the `sgbm` method's confidence (stereo_cli.
-    confidence) is below min_confidence (the `sgbm` method's SGBM: its range from its own
-    coarse pass)."""
-    from stereo_cli.methods import ClassicalMethod, predict_with_confidence
-    from stereo_cli.methods.classical import classical_estimate
+    confidence) is below min_confidence.  One run of the `sgbm` method (its range from its
+    own coarse pass) gives the matches, its check and the confidence's signals."""
+    from stereo_cli.methods import ClassicalMethod, all_signals
 
-    matches = classical_estimate(left, right)
-    kept = matches.kept
-    if min_confidence > 0:
-        kept = kept & (predict_with_confidence(ClassicalMethod(), left, right)[1] >=
-                       min_confidence)
-    labels = np.where(kept, matches.disparity_px, np.nan).astype(np.float32)
+    method = ClassicalMethod()
+    model = method.confidence_model() if min_confidence > 0 else None
+    disparity, signals = all_signals(method, left, right, wanted=model.features if model else ())
+    kept = signals["kept"] > 0
+    if model:
+        kept &= model(signals) >= min_confidence
+    labels = np.where(kept, disparity, np.nan).astype(np.float32)
     # SGBM's block reaches past the image there: its last columns read 0 yet pass its check
     labels[:LABEL_BORDER_PX], labels[-LABEL_BORDER_PX:] = np.nan, np.nan
     labels[:, :LABEL_BORDER_PX], labels[:, -LABEL_BORDER_PX:] = np.nan, np.nan

@@ -8,9 +8,8 @@ from export.confidence_fit import fit_directed, fit_logistic
 from stereo_cli.confidence import masked_disparity
 from stereo_cli.confidence.features import (HOLE_DISTANCE_CAP_PX, LR_DIFFERENCE_CAP_PX,
                                             box_mean, census, census_cost, gross_difference,
-                                            hole_distance,
-                                            kept_density,
-                                            local_range, lr_difference, median_deviation,
+                                            hole_distance, kept_density, local_range,
+                                            lr_difference, median_deviation,
                                             photometric_error, texture)
 from stereo_cli.confidence.model import ConfidenceModel, models_from_json, sigmoid, variant
 from stereo_cli.confidence.sparsification import (area_under, optimal_curve, sparsification,

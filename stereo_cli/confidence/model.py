@@ -34,11 +34,11 @@ class ConfidenceModel:
         logit = np.full(np.shape(features[self.features[0]]), self.bias, np.float32)
         for name, weight in zip(self.features, self.weights):  # OpenCV's: a pass each
             logit = cv2.scaleAdd(np.ascontiguousarray(features[name], np.float32), weight, logit)
-        finite = np.isfinite(logit)
-        logit[~finite] = 0
+        unknown = ~np.isfinite(logit)
+        logit[unknown] = 0
         # float32 throughout: e^-x overflows to inf past x = 88, where 1 / (1 + inf) = 0
         confidence = 1 / (1 + cv2.exp(-logit))
-        confidence[~finite] = 0
+        confidence[unknown] = 0
         return confidence
 
     def to_json(self) -> str:
