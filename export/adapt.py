@@ -51,6 +51,7 @@ class AdaptError(ValueError):
 class AdaptRecipe:
     """What defines an adaptation run; stored in its checkpoint and its graphs."""
     lr: float = 1e-4
+    lr_schedule: str = "constant"  # or "cosine": from lr down to 0 over the run's budget
     crop: tuple[int, int] = (256, 512)  # H, W; multiples of 64, shrunk to fit small pairs
     batch: int = 1
     iterations: int = 2  # DRS passes trained and evaluated (the command's default)
@@ -58,6 +59,9 @@ class AdaptRecipe:
     label_confidence: float = 0.0  # of those, only where SGBM's confidence is at least this
     photometric_weight: float = 0.2  # photometric + smoothness (export.losses)
     anchor_weight: float = 0.25  # L1 to the starting model's own estimate where SGBM has none
+    anchor: str = "network"  # or "behind": never nearer than SGBM's background fill there
+    second_round: float = 0.0  # at this share of the run, the anchor becomes the model's own
+    # left-right-consistent estimates where it has them (0: never)
     replay: float = 0.5  # share of steps on our synthetic scenes and their ground truth
     seed: int = 0
 
@@ -75,6 +79,39 @@ class AdaptPair:
     truth: np.ndarray | None = None
     extra: dict = field(default_factory=dict)  # a refiner's initial estimate and mask
     mirrored_extra: dict = field(default_factory=dict)  # the same of the mirrored pair
+
+
+LR_SCHEDULES = ("constant", "cosine")
+ANCHORS = ("network", "behind")
+
+
+def scheduled_lr(lr: float, schedule: str, done: float) -> float:
+    """The learning rate when the share `done` (0..1) of the run's budget is spent: lr
+    throughout ("constant"), or lr * (1 + cos(pi * done)) / 2 ("cosine": lr at the start,
+    half at mid-run, 0 at the end)."""
+    if schedule == "constant":
+        return lr
+    return lr * 0.5 * (1.0 + float(np.cos(np.pi * min(max(done, 0.0), 1.0))))
+
+
+def behind_anchor(network_px: np.ndarray, labels_px: np.ndarray) -> np.ndarray:
+    """The anchor where SGBM has no label, as `--method sgbm-fused` fills its holes: the
+    network's estimate, but never nearer than the devkit's background fill of the labels
+    (occluded pixels lie behind their neighbours); (H, W) float32 px."""
+    from stereo_cli.metrics import interpolate_background
+
+    background = interpolate_background(labels_px)  # NaN where nothing fills
+    return np.fmin(np.asarray(network_px, np.float64), background).astype(np.float32)
+
+
+def own_consistent_anchor(anchor_px: np.ndarray, left_px: np.ndarray, right_px: np.ndarray,
+                          tolerance_px: float = 1.0) -> np.ndarray:
+    """The second round's anchor: the model's own left-view estimate where the right view's
+    estimate confirms it within tolerance_px, the previous anchor elsewhere; (H, W) float32."""
+    from stereo_cli.consistency import disagreement
+
+    confirmed = disagreement(left_px, right_px) <= tolerance_px
+    return np.where(confirmed, left_px, anchor_px).astype(np.float32)
 
 
 # --- inputs -------------------------------------------------------------------------------
@@ -419,6 +456,16 @@ def parse_args(argv=None) -> argparse.Namespace:
                  "anchor_weight", "replay"):
         parser.add_argument("--" + name.replace("_", "-"), type=float,
                             default=getattr(defaults, name))
+    parser.add_argument("--lr-schedule", choices=LR_SCHEDULES, default=defaults.lr_schedule,
+                        help="the learning rate over the run's budget (minutes, or --steps)")
+    parser.add_argument("--anchor", choices=ANCHORS, default=defaults.anchor,
+                        help="where SGBM has no label: the starting model's estimate, or that "
+                             "but never nearer than SGBM's background fill (behind)")
+    parser.add_argument("--second-round", type=float, default=defaults.second_round,
+                        metavar="SHARE",
+                        help="at this share of the run, anchor to the model's own "
+                             "left-right-consistent estimates where SGBM has no label "
+                             "(default 0: never)")
     parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=defaults.crop)
     parser.add_argument("--iterations", type=int, choices=(1, 2, 3), default=None,
                         help="DRS passes (default: 2, and 1 for a refiner)")
@@ -443,13 +490,17 @@ def recipe_from(args: argparse.Namespace, refiner: bool) -> AdaptRecipe:
         raise AdaptError("--crop H W must be positive multiples of 64")
     if not 0 <= args.replay < 1:
         raise AdaptError("--replay is a share of the steps, in [0, 1)")
+    if not 0 <= args.second_round < 1:
+        raise AdaptError("--second-round is a share of the run, in [0, 1)")
     if not 0 <= args.label_confidence <= 1:
         raise AdaptError("--label-confidence is a confidence, in [0, 1]")
-    return AdaptRecipe(lr=args.lr, crop=tuple(args.crop), iterations=args.iterations or
+    return AdaptRecipe(lr=args.lr, lr_schedule=args.lr_schedule, anchor=args.anchor,
+                       crop=tuple(args.crop), iterations=args.iterations or
                        (1 if refiner else 2), label_weight=args.label_weight,
                        label_confidence=args.label_confidence,
                        photometric_weight=args.photometric_weight,
-                       anchor_weight=args.anchor_weight, replay=args.replay, seed=args.seed)
+                       anchor_weight=args.anchor_weight, second_round=args.second_round,
+                       replay=args.replay, seed=args.seed)
 
 
 def graph_metadata_of(model, iterations: int, checkpoint: dict, adaptation: dict) -> dict:
@@ -548,6 +599,8 @@ def adapt(argv=None) -> dict:
         if refiner:
             with_refiner_inputs(starting_model, pair)
         pair.anchor = estimate(starting_model, pair, recipe.iterations)
+        if recipe.anchor == "behind":
+            pair.anchor = behind_anchor(pair.anchor, pair.labels)
     # a resumed run's scores before it began are its checkpoint's
     before = resumed["adaptation"]["before"] if resumed else \
         {"held_out": proxies(starting_model, held_out, recipe.iterations),
@@ -559,7 +612,9 @@ def adapt(argv=None) -> dict:
              "losses": {"labels": recipe.label_weight,
                         "label_confidence": recipe.label_confidence,
                         "photometric": recipe.photometric_weight,
-                        "anchor": recipe.anchor_weight, "replay": recipe.replay}}
+                        "anchor": recipe.anchor_weight, "anchor_target": recipe.anchor,
+                        "second_round": recipe.second_round, "replay": recipe.replay,
+                        "lr_schedule": recipe.lr_schedule}}
     if resumed:
         model.load_state_dict(resumed["model"])
         optimizer.load_state_dict(resumed["optimizer"])
@@ -589,6 +644,21 @@ def adapt(argv=None) -> dict:
                 crops = replay.crops(state["steps"])
             else:
                 crops = random_crop(rng, trained[int(rng.integers(len(trained)))], recipe.crop)
+            # the share of the run spent: of its seconds (a resumed run's earlier ones too) or
+            # of --steps, whichever ends it first
+            done = max((seconds_at_start + elapsed) / max(seconds_at_start + budget_s, 1e-9),
+                       state["steps"] / args.steps if args.steps else 0.0)
+            for group in optimizer.param_groups:
+                group["lr"] = scheduled_lr(recipe.lr, recipe.lr_schedule, done)
+            if recipe.second_round and done >= recipe.second_round and \
+                    not state.get("second_round_done"):
+                for pair in trained:
+                    own = estimate(model, pair, recipe.iterations)
+                    pair.anchor = own_consistent_anchor(
+                        pair.anchor, own, estimate(model, pair, recipe.iterations, True))
+                    if recipe.anchor == "behind":
+                        pair.anchor = behind_anchor(pair.anchor, pair.labels)
+                state["second_round_done"] = True
             loss, parts = adaptation_loss(model, crops, recipe)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()

@@ -12,8 +12,9 @@ import onnx
 import pytest
 import torch
 
-from export.adapt import (AdaptPair, AdaptRecipe, adaptation_loss, main, pair_proxies,
-                          random_crop, read_pairs, input_pairs, sgbm_labels)
+from export.adapt import (AdaptPair, AdaptRecipe, adaptation_loss, behind_anchor, main,
+                          own_consistent_anchor, pair_proxies, random_crop, read_pairs,
+                          input_pairs, scheduled_lr, sgbm_labels)
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT, offset_model
 
 EXE = shutil.which("stereo-disp")
@@ -55,6 +56,38 @@ def test_sgbm_labels_keep_only_the_confident_matches():
                           np.isfinite(every) & (confidence >= threshold))
     assert np.array_equal(confident[np.isfinite(confident)], every[np.isfinite(confident)])
     assert 0 < np.isfinite(confident).sum() < np.isfinite(every).sum()
+
+
+def test_learning_rate_schedules_by_hand():
+    assert [scheduled_lr(2e-4, "constant", d) for d in (0, 0.5, 1)] == [2e-4] * 3
+    # (1 + cos(pi d)) / 2: 1 at the start, 1/2 at mid-run, (1 + cos(pi/3)) / 2 = 3/4 at a
+    # third, 0 at the end and beyond it (a run's last step may pass its budget)
+    cosine = [scheduled_lr(2e-4, "cosine", d) for d in (0, 1 / 3, 0.5, 1, 1.2)]
+    assert cosine == pytest.approx([2e-4, 1.5e-4, 1e-4, 0, 0], abs=1e-12)
+
+
+def test_behind_anchor_by_hand():
+    # one row: labels 10 | hole | 4, one fully unlabelled row below (its column fill)
+    labels = np.array([[10, np.nan, np.nan, 4], [np.nan] * 4], np.float32)
+    network = np.array([[9, 12, 3, 8], [20, 1, 7, 2]], np.float32)
+    anchor = behind_anchor(network, labels)
+    # the row's hole fills with min(10, 4) = 4: the network's 12 is nearer, so 4; its 3 stays;
+    # the labelled pixels' anchors do not count (the loss reads the anchor in holes only), but
+    # are min(network, label) all the same; the empty row takes the row above's values
+    assert anchor.dtype == np.float32
+    assert np.array_equal(anchor, [[9, 4, 3, 4], [10, 1, 4, 2]])
+
+
+def test_second_round_anchor_by_hand():
+    previous = np.array([[7, 7, 7, 7, 7, 7]], np.float32)
+    own_left = np.full((1, 6), 2.0, np.float32)
+    own_right = np.array([[2, 2, 2, 9, 9, 9]], np.float32)
+    # x - 2 leaves the right view at x = 0, 1; x = 2, 3, 4 find 2 there; x = 5 finds 9
+    assert np.array_equal(own_consistent_anchor(previous, own_left, own_right),
+                          [[7, 7, 2, 2, 2, 7]])
+    # within the tolerance a 0.5 px difference confirms, beyond it not
+    assert np.array_equal(own_consistent_anchor(previous, own_left, own_right + 0.5, 0.4),
+                          previous)
 
 
 def test_proxies_by_hand():
@@ -125,7 +158,9 @@ def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_ch
                                                           tmp_path):
     out = tmp_path / "adapted"
     result = adapt_command(pairs_folder, "-o", out, "--from", small_checkpoint, "--steps", 3,
-                           "--holdout", 1, "--crop", 128, 256, "--no-progress")
+                           "--holdout", 1, "--crop", 128, 256, "--no-progress",
+                           "--lr-schedule", "cosine", "--anchor", "behind", "--second-round",
+                           0.5)
     assert result.returncode == 0, result.stderr[-2000:]
     assert "3 steps" in result.stdout and "| left-right consistent (%) |" in result.stdout
     assert sorted(p.name for p in out.iterdir()) == [
@@ -142,8 +177,13 @@ def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_ch
     assert json.loads(metadata["stereo_disp.adapted_steps"]) == 3
     assert json.loads(metadata["stereo_disp.adapted_losses"]) == {
         "labels": 1.0, "label_confidence": AdaptRecipe().label_confidence, "photometric": 0.2,
-        "anchor": AdaptRecipe().anchor_weight,
-        "replay": AdaptRecipe().replay}
+        "anchor": AdaptRecipe().anchor_weight, "anchor_target": "behind", "second_round": 0.5,
+        "replay": AdaptRecipe().replay, "lr_schedule": "cosine"}
+    checkpoint = torch.load(out / "adapted.pt", weights_only=False)
+    assert checkpoint["adaptation"]["second_round_done"] is True
+    # the last of 3 steps ran at 2/3 of the run: (1 + cos(2 pi / 3)) / 2 = 1/4 of the lr
+    assert checkpoint["optimizer"]["param_groups"][0]["lr"] == pytest.approx(
+        AdaptRecipe().lr / 4)
     for method in ("iresnet", "sgbm-fused"):
         run = subprocess.run([EXE, pairs_folder / "a_left.png", pairs_folder / "a_right.png",
                               "-o", tmp_path / f"{method}.png", "--model",
@@ -199,6 +239,7 @@ def test_pairs_from_a_list_file_relative_to_it(tmp_path, pairs_folder):
     ("exists", "holds an adaptation already: --resume"),
     ("line", "a line names two images"),
     ("confidence", "--label-confidence is a confidence, in [0, 1]"),
+    ("second-round", "--second-round is a share of the run, in [0, 1)"),
     ("torch", "pip install torch==2.13.0 && pip install 'stereo-disp[train]'"),
 ])
 def test_bad_inputs_are_one_line(tmp_path, pairs_folder, case, message, capsys):
@@ -212,6 +253,8 @@ def test_bad_inputs_are_one_line(tmp_path, pairs_folder, case, message, capsys):
         cv2.imwrite(str(folder / "x_right.png"), np.zeros((100, 128, 3), np.uint8))
     elif case == "confidence":
         args = [pairs_folder, "-o", out, "--label-confidence", "1.5"]
+    elif case == "second-round":
+        args = [pairs_folder, "-o", out, "--second-round", "1"]
     elif case in ("holdout", "from", "exists", "torch"):
         args = [pairs_folder, "-o", out, "--holdout", "2" if case == "holdout" else "0"]
         if case == "from":

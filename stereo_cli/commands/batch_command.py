@@ -11,9 +11,8 @@ import click
 
 from stereo_cli.batch import BatchOutputs, pairs_to_run, read_pair, run_pair, skipped_record
 from stereo_cli.cameras import camera_for
-from stereo_cli.commands.common import (Calibrations, calibration_options, camera_options,
-                                        friendly_errors, model_options, progress_bar,
-                                        write_rectified_option)
+from stereo_cli.commands.common import (Calibrations, camera_and_model_options,
+                                        friendly_errors, progress_bar)
 from stereo_cli.errors import InputError
 from stereo_cli.io import DISPARITY_FORMATS
 from stereo_cli.manifest import Record, append_record, manifest_path
@@ -48,10 +47,7 @@ from stereo_cli.shards import SHARD_HELP, parse_shard
                    "whose workers must see INPUT and OUT_DIR at the same paths.")
 @click.option("--ray-workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Model replicas (one per worker process) with --ray.")
-@calibration_options
-@camera_options
-@write_rectified_option
-@model_options
+@camera_and_model_options()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
 @friendly_errors
 def batch_command(**options):

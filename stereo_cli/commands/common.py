@@ -237,6 +237,18 @@ def write_rectified_option(command):
              "NAME_right.png (the layout `batch` reads).")(command)
 
 
+def camera_and_model_options(write_rectified: bool = True):
+    """The options of the commands that run a camera's pairs (predict, batch, video), in
+    their --help order: calibration_options, camera_options, write_rectified_option (unless
+    `write_rectified` is False) and model_options."""
+    def decorate(command):
+        command = model_options(command)
+        if write_rectified:
+            command = write_rectified_option(command)
+        return calibration_options(camera_options(command))
+    return decorate
+
+
 def explicit_or_none(focal_px=None, baseline_m=None, doffs_px=0.0, cx_px=None, cy_px=None,
                      # the size only places a default principal point, which the check-only
                      # call in Calibrations discards: other defaults are equivalent mutants

@@ -10,11 +10,10 @@ import click
 from stereo_cli.cameras import camera_for
 from stereo_cli.cameras.calibration import CalibrationError
 from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.commands.common import (Calibrations, calibration_options, camera_options,
+from stereo_cli.commands.common import (Calibrations, camera_and_model_options,
                                         check_colour_path, colour_path_for,
                                         confidence_path_option, format_for, friendly_errors,
-                                        model_options, write_geometry,
-                                        write_rectified_option, write_rectified_views)
+                                        write_geometry, write_rectified_views)
 from stereo_cli.errors import InputError
 from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, check_confidence_path,
                            read_image_rgb, write_confidence, write_disparity, write_rgb_png)
@@ -45,10 +44,7 @@ def check_folder_of(path) -> None:
               help="Coloured point cloud, binary PLY, metres in the left camera's frame "
                    "(needs a calibration).")
 @confidence_path_option
-@calibration_options
-@camera_options
-@write_rectified_option
-@model_options
+@camera_and_model_options()
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
 @friendly_errors
 def predict_command(**options):

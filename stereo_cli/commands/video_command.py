@@ -14,9 +14,8 @@ from stereo_cli.cameras import Camera, camera_for
 from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
 from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.commands.common import (Calibrations, Terminated, calibration_options,
-                                        camera_options, friendly_errors, model_options,
-                                        progress_bar)
+from stereo_cli.commands.common import (Calibrations, Terminated, camera_and_model_options,
+                                        friendly_errors, progress_bar)
 from stereo_cli.errors import InputError
 from stereo_cli.io import read_kitti_png, write_depth, write_disparity
 
@@ -40,9 +39,7 @@ from stereo_cli.io import read_kitti_png, write_depth, write_disparity
               help="Also write DIR/NNNNNN_depth.png (16-bit Z*256, 0 = invalid) per frame; "
                    "needs --frames and a calibration (--calib, --focal/--baseline or "
                    "--rectify).")
-@calibration_options
-@camera_options
-@model_options
+@camera_and_model_options(write_rectified=False)
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only the summary.")
 @friendly_errors
 def video_command(**options):
