@@ -7,8 +7,10 @@ The labels are the pairs' own: SGBM's left-right-consistent matches (as Tonioni 
 "Unsupervised Adaptation for Deep Stereo", ICCV 2017, use a classical method's confident
 disparities), with the photometric loss (the left view rebuilt from the right, as MADNet
 adapts online) and edge-aware smoothness where SGBM has none, and an anchor to the starting
-model's own estimates there, so that what it knew is not forgotten.  The recipe's defaults
-were chosen by measurement (models/MODEL_CARD.md, "Adapting to a camera").
+model's own estimates there, so that what it knew is not forgotten; halfway (a second round)
+the anchor becomes the adapted model's own left-right-consistent estimates.  The learning
+rate falls along a cosine to 0 over the time budget.  The recipe's defaults were chosen by
+measurement (models/MODEL_CARD.md, "Adapting to a camera").
 
 OUT_DIR receives the adapted checkpoint (adapted.pt), its graphs i1/i2/i3 (metadata: adapted
 from which model, on how many pairs, steps, minutes, losses and weights) and report.json: the
@@ -51,7 +53,7 @@ class AdaptError(ValueError):
 class AdaptRecipe:
     """What defines an adaptation run; stored in its checkpoint and its graphs."""
     lr: float = 1e-4
-    lr_schedule: str = "constant"  # or "cosine": from lr down to 0 over the run's budget
+    lr_schedule: str = "cosine"  # from lr down to 0 over the run's budget; or "constant"
     crop: tuple[int, int] = (256, 512)  # H, W; multiples of 64, shrunk to fit small pairs
     batch: int = 1
     iterations: int = 2  # DRS passes trained and evaluated (the command's default)
@@ -60,7 +62,7 @@ class AdaptRecipe:
     photometric_weight: float = 0.2  # photometric + smoothness (export.losses)
     anchor_weight: float = 0.25  # L1 to the starting model's own estimate where SGBM has none
     anchor: str = "network"  # or "behind": never nearer than SGBM's background fill there
-    second_round: float = 0.0  # at this share of the run, the anchor becomes the model's own
+    second_round: float = 0.5  # at this share of the run, the anchor becomes the model's own
     # left-right-consistent estimates where it has them (0: never)
     replay: float = 0.5  # share of steps on our synthetic scenes and their ground truth
     seed: int = 0
@@ -379,6 +381,17 @@ def adaptation_loss(model, crops: dict, recipe: AdaptRecipe):
                   "anchor": float(anchor.detach())}
 
 
+def begin_second_round(model, pairs: list[AdaptPair], recipe: AdaptRecipe) -> None:
+    """Each pair's anchor becomes the model's own left-right-consistent estimate where it has
+    one (own_consistent_anchor; behind SGBM's background fill with --anchor behind)."""
+    for pair in pairs:
+        pair.anchor = own_consistent_anchor(
+            pair.anchor, estimate(model, pair, recipe.iterations),
+            estimate(model, pair, recipe.iterations, mirrored=True))
+        if recipe.anchor == "behind":
+            pair.anchor = behind_anchor(pair.anchor, pair.labels)
+
+
 # --- the report ----------------------------------------------------------------------------
 
 def pair_proxies(pair: AdaptPair, left_px: np.ndarray, right_px: np.ndarray) -> dict:
@@ -465,7 +478,7 @@ def parse_args(argv=None) -> argparse.Namespace:
                         metavar="SHARE",
                         help="at this share of the run, anchor to the model's own "
                              "left-right-consistent estimates where SGBM has no label "
-                             "(default 0: never)")
+                             "(default 0.5; 0: never)")
     parser.add_argument("--crop", type=int, nargs=2, metavar=("H", "W"), default=defaults.crop)
     parser.add_argument("--iterations", type=int, choices=(1, 2, 3), default=None,
                         help="DRS passes (default: 2, and 1 for a refiner)")
@@ -652,12 +665,7 @@ def adapt(argv=None) -> dict:
                 group["lr"] = scheduled_lr(recipe.lr, recipe.lr_schedule, done)
             if recipe.second_round and done >= recipe.second_round and \
                     not state.get("second_round_done"):
-                for pair in trained:
-                    own = estimate(model, pair, recipe.iterations)
-                    pair.anchor = own_consistent_anchor(
-                        pair.anchor, own, estimate(model, pair, recipe.iterations, True))
-                    if recipe.anchor == "behind":
-                        pair.anchor = behind_anchor(pair.anchor, pair.labels)
+                begin_second_round(model, trained, recipe)
                 state["second_round_done"] = True
             loss, parts = adaptation_loss(model, crops, recipe)
             optimizer.zero_grad(set_to_none=True)
