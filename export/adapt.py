@@ -15,7 +15,7 @@ measurement (models/MODEL_CARD.md, "Adapting to a camera").
 OUT_DIR receives the adapted checkpoint (adapted.pt), its graphs i1/i2/i3 (metadata: adapted
 from which model, on how many pairs, steps, minutes, losses and weights) and report.json: the
 proxies before and after on the held-out and the adapted pairs (and EPE / bad-2 where ground
-truth lies beside a pair).  Ctrl-C saves and leaves usable graphs; --resume goes on.
+truth lies beside a pair), of the network and of `--method sgbm-fused` with it.  Ctrl-C saves and leaves usable graphs; --resume goes on.
 """
 from __future__ import annotations
 
@@ -415,15 +415,51 @@ def pair_proxies(pair: AdaptPair, left_px: np.ndarray, right_px: np.ndarray) -> 
     return found
 
 
-def proxies(model, pairs: list[AdaptPair], iterations: int) -> dict:
-    """The pairs' proxies (pair_proxies), each the mean over the pairs; {} for no pairs."""
-    if not pairs:
-        return {}
-    rows = [pair_proxies(p, estimate(model, p, iterations),
-                         estimate(model, p, iterations, mirrored=True)) for p in pairs]
+def mean_proxies(rows: list[dict]) -> dict:
+    """Each proxy's mean over the pairs' rows (a pair without ground truth has no 'epe')."""
     names = {name for row in rows for name in row}
     return {name: float(np.nanmean([row[name] for row in rows if name in row]))
             for name in sorted(names)}
+
+
+def proxies(model, pairs: list[AdaptPair], iterations: int) -> dict:
+    """The pairs' proxies (pair_proxies) of the model, each the mean over the pairs; {} for
+    no pairs."""
+    return mean_proxies([pair_proxies(p, estimate(model, p, iterations),
+                                      estimate(model, p, iterations, mirrored=True))
+                         for p in pairs])
+
+
+def fused_proxies(graph: Path, pairs: list[AdaptPair]) -> dict:
+    """The same of `--method sgbm-fused --model GRAPH` (the right view's estimate: the
+    method on the mirrored pair)."""
+    from stereo_cli.consistency import right_view_disparity
+    from stereo_cli.methods import FusedMethod
+    from stereo_cli.session import StereoModel
+
+    if not pairs:
+        return {}
+    fused = FusedMethod(StereoModel(str(graph), runtime="onnxruntime"))
+    return mean_proxies([pair_proxies(p, fused.predict(p.left, p.right),
+                                      right_view_disparity(fused.predict, p.left, p.right))
+                         for p in pairs])
+
+
+def starting_fused_proxies(model, checkpoint: dict, iterations: int,
+                           held_out: list[AdaptPair], trained: list[AdaptPair]) -> dict:
+    """fused_proxies before adapting: over the starting model's graph, exported to a
+    temporary folder (a --from checkpoint need not have graphs)."""
+    import tempfile
+
+    from export.onnx_export import export_graph, graph_metadata
+
+    with tempfile.TemporaryDirectory() as folder, warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the TorchScript exporter's notes
+        graph = export_graph(model.eval(), iterations, Path(folder) / "start.onnx",
+                             graph_metadata(model, iterations, checkpoint))
+        model.train()
+        return {"held_out": fused_proxies(graph, held_out),
+                "adapted_on": fused_proxies(graph, trained)}
 
 
 REPORT_ROWS = (("sgbm_agreement", "agreement with SGBM's confident pixels (% within 1 px)"),
@@ -433,16 +469,21 @@ REPORT_ROWS = (("sgbm_agreement", "agreement with SGBM's confident pixels (% wit
 
 
 def report_table(report: dict) -> str:
-    """The report's proxies before and after as one markdown table."""
+    """The report's proxies before and after as one markdown table: the adapted model's,
+    then sgbm-fused's with it (a network's report)."""
     lines = ["| | held out, before | held out, after | adapted on, before | adapted on, after |",
              "|---|---|---|---|---|"]
-    for name, label in REPORT_ROWS:
-        cells = [report[part][when].get(name) for part in ("held_out", "adapted_on")
-                 for when in ("before", "after")]
-        if all(c is None for c in cells):
-            continue
-        lines.append(f"| {label} | " + " | ".join("" if c is None else f"{c:.2f}"
-                                                    for c in cells) + " |")
+    parts = [(f"{report['method']}: ", report)]
+    if "sgbm_fused" in report:
+        parts.append(("sgbm-fused: ", report["sgbm_fused"]))
+    for prefix, scores in parts:
+        for name, label in REPORT_ROWS:
+            cells = [scores[part][when].get(name) for part in ("held_out", "adapted_on")
+                     for when in ("before", "after")]
+            if all(c is None for c in cells):
+                continue
+            lines.append(f"| {prefix}{label} | " + " | ".join("" if c is None else f"{c:.2f}"
+                                                                for c in cells) + " |")
     return "\n".join(lines)
 
 
@@ -618,6 +659,9 @@ def adapt(argv=None) -> dict:
     before = resumed["adaptation"]["before"] if resumed else \
         {"held_out": proxies(starting_model, held_out, recipe.iterations),
          "adapted_on": proxies(starting_model, trained, recipe.iterations)}
+    if not resumed and not refiner:  # the default method with the network, as it comes
+        before["sgbm_fused"] = starting_fused_proxies(starting_model, start_checkpoint,
+                                                      recipe.iterations, held_out, trained)
     model = starting_model
     optimizer = torch.optim.Adam(model.parameters(), lr=recipe.lr)
     state = {"from": str(start_path), "pairs": len(trained), "held_out": len(held_out),
@@ -699,6 +743,12 @@ def adapt(argv=None) -> dict:
               "graphs": [str(g) for g in graphs],
               "held_out": {"before": before["held_out"], "after": after["held_out"]},
               "adapted_on": {"before": before["adapted_on"], "after": after["adapted_on"]}}
+    if "sgbm_fused" in before:  # the default method with the adapted graph the command names
+        graph = graphs[recipe.iterations - 1]
+        report["sgbm_fused"] = {part: {"before": before["sgbm_fused"][part],
+                                       "after": fused_proxies(graph, pairs_of)}
+                                for part, pairs_of in (("held_out", held_out),
+                                                       ("adapted_on", trained))}
     write_bytes(out_dir / REPORT_NAME, (json.dumps(report, indent=2) + "\n").encode())
     return report
 

@@ -162,7 +162,10 @@ def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_ch
                            "--lr-schedule", "cosine", "--anchor", "behind", "--second-round",
                            0.5)
     assert result.returncode == 0, result.stderr[-2000:]
-    assert "3 steps" in result.stdout and "| left-right consistent (%) |" in result.stdout
+    assert "3 steps" in result.stdout
+    # the network's proxies, then the default method's with the network before and after
+    assert "| iresnet: left-right consistent (%) |" in result.stdout
+    assert "| sgbm-fused: left-right consistent (%) |" in result.stdout
     assert sorted(p.name for p in out.iterdir()) == [
         "adapted.pt", "iresnet-eighth-i1.onnx", "iresnet-eighth-i2.onnx",
         "iresnet-eighth-i3.onnx", "report.json"]
@@ -171,7 +174,11 @@ def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_ch
     assert report["held_out_pairs"] == ["b"] and report["adapted_on_pairs"] == ["a"]
     for part in ("held_out", "adapted_on"):
         for when in ("before", "after"):
-            assert set(report[part][when]) == {"sgbm_agreement", "photometric", "consistent"}
+            for scores in (report, report["sgbm_fused"]):
+                assert set(scores[part][when]) == {"sgbm_agreement", "photometric",
+                                                   "consistent"}
+    # sgbm-fused takes SGBM's kept matches as they are: it agrees with nearly all of them
+    assert report["sgbm_fused"]["held_out"]["after"]["sgbm_agreement"] > 90
     metadata = {p.key: p.value for p in onnx.load(out / "iresnet-eighth-i2.onnx").metadata_props}
     assert metadata["stereo_disp.adapted_from"] == "start.pt"
     assert json.loads(metadata["stereo_disp.adapted_steps"]) == 3
