@@ -144,6 +144,33 @@ def test_ctrl_c_leaves_whole_frames_and_a_playable_video(tmp_path):
         assert read_kitti_png(path).shape == (480, 640)
 
 
+def test_a_signal_inside_a_deferred_block_takes_effect_at_its_end():
+    import os
+
+    from stereo_cli.commands.common import Terminated, raise_terminated, signals_deferred
+
+    # the handlers a command runs with (a suite started in the background ignores SIGINT)
+    previous = {signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
+                signal.SIGTERM: signal.signal(signal.SIGTERM, raise_terminated)}
+    finished = []
+    try:
+        for number, raised in ((signal.SIGINT, KeyboardInterrupt),
+                               (signal.SIGTERM, Terminated)):
+            with pytest.raises(raised):  # as the handler of before takes it
+                with signals_deferred():
+                    os.kill(os.getpid(), number)
+                    time.sleep(0.01)  # Python runs a handler between statements: here, were
+                    finished.append(f"write {number}")  # it not deferred
+                    finished.append(f"count {number}")
+        assert finished == [f"{what} {number}" for number in (signal.SIGINT, signal.SIGTERM)
+                            for what in ("write", "count")]
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        assert signal.getsignal(signal.SIGTERM) is raise_terminated
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
 @pytest.mark.parametrize("case, message", [
     ("not a video", "not a video OpenCV can open"),
     ("lengths", "has 3 frames"),

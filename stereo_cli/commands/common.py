@@ -1,6 +1,7 @@
 """What the commands share: model options, loading, and turning errors into one line."""
 from __future__ import annotations
 
+import contextlib
 import functools
 import signal
 import sys
@@ -108,6 +109,26 @@ class Terminated(KeyboardInterrupt):
 
 def raise_terminated(signum, frame):
     raise Terminated()
+
+
+@contextlib.contextmanager
+def signals_deferred():
+    """Ctrl-C and SIGTERM that arrive inside the block take effect at its end, each as its
+    handler of before would have taken it (main thread only): for a write and its count,
+    which a signal must not fall between."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread receives Python's signals
+        return
+    caught: list[int] = []
+    previous = {number: signal.signal(number, lambda signum, frame: caught.append(signum))
+                for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+        if caught:
+            signal.raise_signal(caught[0])
 
 
 def friendly_errors(command):

@@ -15,7 +15,7 @@ from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
 from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.commands.common import (Calibrations, Terminated, camera_and_model_options,
-                                        friendly_errors, progress_bar)
+                                        friendly_errors, progress_bar, signals_deferred)
 from stereo_cli.errors import InputError
 from stereo_cli.io import read_kitti_png, write_depth, write_disparity
 
@@ -178,6 +178,8 @@ def run_frames(frames, run: FrameRun, sink: VideoOutput, count: int, quiet: bool
             if item is None:
                 break
             pending = reader.submit(next, frames, None)
-            sink.write(run.colour(run.disparity(*item)))
+            colour = run.colour(run.disparity(*item))
+            with signals_deferred():  # the video's frames and their count stay one
+                sink.write(colour)
             run.done += 1
             bar.update(1, run.done)
