@@ -3,6 +3,7 @@ Ctrl-C, and each bad input's one line."""
 import shutil
 import signal
 import subprocess
+import sys
 import time
 
 import cv2
@@ -12,7 +13,7 @@ from click.testing import CliRunner
 
 from stereo_cli.cli import main
 from stereo_cli.io import read_kitti_png
-from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
+from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
 
 EXE = shutil.which("stereo-disp")
 
@@ -144,31 +145,35 @@ def test_ctrl_c_leaves_whole_frames_and_a_playable_video(tmp_path):
         assert read_kitti_png(path).shape == (480, 640)
 
 
-def test_a_signal_inside_a_deferred_block_takes_effect_at_its_end():
-    import os
+DEFERRED_SIGNALS = """
+import os, signal, time
+from stereo_cli.commands.common import Terminated, raise_terminated, signals_deferred
 
-    from stereo_cli.commands.common import Terminated, raise_terminated, signals_deferred
-
-    # the handlers a command runs with (a suite started in the background ignores SIGINT)
-    previous = {signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler),
-                signal.SIGTERM: signal.signal(signal.SIGTERM, raise_terminated)}
+signal.signal(signal.SIGINT, signal.default_int_handler)  # the handlers a command runs with
+signal.signal(signal.SIGTERM, raise_terminated)
+for number, raised in ((signal.SIGINT, KeyboardInterrupt), (signal.SIGTERM, Terminated)):
     finished = []
     try:
-        for number, raised in ((signal.SIGINT, KeyboardInterrupt),
-                               (signal.SIGTERM, Terminated)):
-            with pytest.raises(raised):  # as the handler of before takes it
-                with signals_deferred():
-                    os.kill(os.getpid(), number)
-                    time.sleep(0.01)  # Python runs a handler between statements: here, were
-                    finished.append(f"write {number}")  # it not deferred
-                    finished.append(f"count {number}")
-        assert finished == [f"{what} {number}" for number in (signal.SIGINT, signal.SIGTERM)
-                            for what in ("write", "count")]
-        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
-        assert signal.getsignal(signal.SIGTERM) is raise_terminated
-    finally:
-        for number, handler in previous.items():
-            signal.signal(number, handler)
+        with signals_deferred():
+            os.kill(os.getpid(), number)
+            time.sleep(0.01)  # Python runs a handler between statements: here, were it on
+            finished += ["write", "count"]
+    except raised:
+        print(number.name, *finished, "then", raised.__name__)
+print(signal.getsignal(signal.SIGINT) is signal.default_int_handler,
+      signal.getsignal(signal.SIGTERM) is raise_terminated)
+"""
+
+
+def test_a_signal_inside_a_deferred_block_takes_effect_at_its_end():
+    # in a process of its own: late in the suite, with the engines' thread pools of earlier
+    # tests alive, a real signal sent to the suite's own process crashes it
+    result = subprocess.run([sys.executable, "-c", DEFERRED_SIGNALS], capture_output=True,
+                            text=True, cwd=REPO, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.splitlines() == ["SIGINT write count then KeyboardInterrupt",
+                                          "SIGTERM write count then Terminated",
+                                          "True True"]
 
 
 @pytest.mark.parametrize("case, message", [
