@@ -24,8 +24,7 @@ import numpy as np
 
 from bench.accuracy import VALIDATION_CROP, motorcycle, pooled, scores
 from bench.variants import REAL_CALIBRATION
-from export.adapt import AdaptPair, pair_proxies, sgbm_labels
-from stereo_cli.consistency import right_view_disparity
+from export.adapt import AdaptPair, predict_proxies, sgbm_labels
 from stereo_cli.methods import ClassicalMethod, FusedMethod
 from stereo_cli.pairs import find_pairs
 from stereo_cli.session import StereoModel, bundled_model_path
@@ -98,9 +97,7 @@ def oakd_rows(work: Path, minutes: float, threads: int | None) -> tuple[list, di
     runs = [(f"{m}, {when}", f) for when, graph_path in (("before", None), ("after", graph))
             for m, f in methods_of(graph_path).items()] + [("sgbm", sgbm)]
     for name, predict in runs:
-        found = [pair_proxies(p, predict(p.left, p.right),
-                              right_view_disparity(predict, p.left, p.right)) for p in held_out]
-        rows.append((name, {k: float(np.mean([f[k] for f in found])) for k in found[0]}))
+        rows.append((name, predict_proxies(predict, held_out)))
     return rows, report
 
 

@@ -15,7 +15,8 @@ measurement (models/MODEL_CARD.md, "Adapting to a camera").
 OUT_DIR receives the adapted checkpoint (adapted.pt), its graphs i1/i2/i3 (metadata: adapted
 from which model, on how many pairs, steps, minutes, losses and weights) and report.json: the
 proxies before and after on the held-out and the adapted pairs (and EPE / bad-2 where ground
-truth lies beside a pair), of the network and of `--method sgbm-fused` with it.  Ctrl-C saves and leaves usable graphs; --resume goes on.
+truth lies beside a pair), of the network and of `--method sgbm-fused` with it.  Ctrl-C
+saves and leaves usable graphs; --resume goes on.
 """
 from __future__ import annotations
 
@@ -34,6 +35,7 @@ from stereo_cli.confidence.model import METADATA_KEY
 from stereo_cli.consistency import disagreement, reconstruction_error
 from stereo_cli.errors import InputError, one_line
 from stereo_cli.io import ImageError, atomic_write, read_disparity, read_image_rgb, write_bytes
+from stereo_cli.methods.fusion import behind_background
 from stereo_cli.pairs import Pair, find_pairs
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
@@ -61,7 +63,8 @@ class AdaptRecipe:
     label_confidence: float = 0.0  # of those, only where SGBM's confidence is at least this
     photometric_weight: float = 0.2  # photometric + smoothness (export.losses)
     anchor_weight: float = 0.25  # L1 to the starting model's own estimate where SGBM has none
-    anchor: str = "network"  # or "behind": never nearer than SGBM's background fill there
+    anchor: str = "network"  # or "behind": never nearer than SGBM's background fill there, as
+    # sgbm-fused fills its holes (stereo_cli.methods.fusion.behind_background)
     second_round: float = 0.5  # at this share of the run, the anchor becomes the model's own
     # left-right-consistent estimates where it has them (0: never)
     replay: float = 0.5  # share of steps on our synthetic scenes and their ground truth
@@ -94,16 +97,6 @@ def scheduled_lr(lr: float, schedule: str, done: float) -> float:
     if schedule == "constant":
         return lr
     return lr * 0.5 * (1.0 + float(np.cos(np.pi * min(max(done, 0.0), 1.0))))
-
-
-def behind_anchor(network_px: np.ndarray, labels_px: np.ndarray) -> np.ndarray:
-    """The anchor where SGBM has no label, as `--method sgbm-fused` fills its holes: the
-    network's estimate, but never nearer than the devkit's background fill of the labels
-    (occluded pixels lie behind their neighbours); (H, W) float32 px."""
-    from stereo_cli.metrics import interpolate_background
-
-    background = interpolate_background(labels_px)  # NaN where nothing fills
-    return np.fmin(np.asarray(network_px, np.float64), background).astype(np.float32)
 
 
 def own_consistent_anchor(anchor_px: np.ndarray, left_px: np.ndarray, right_px: np.ndarray,
@@ -383,13 +376,14 @@ def adaptation_loss(model, crops: dict, recipe: AdaptRecipe):
 
 def begin_second_round(model, pairs: list[AdaptPair], recipe: AdaptRecipe) -> None:
     """Each pair's anchor becomes the model's own left-right-consistent estimate where it has
-    one (own_consistent_anchor; behind SGBM's background fill with --anchor behind)."""
+    one (own_consistent_anchor; with --anchor behind, never nearer than SGBM's
+    background fill: methods.fusion.behind_background)."""
     for pair in pairs:
         pair.anchor = own_consistent_anchor(
             pair.anchor, estimate(model, pair, recipe.iterations),
             estimate(model, pair, recipe.iterations, mirrored=True))
         if recipe.anchor == "behind":
-            pair.anchor = behind_anchor(pair.anchor, pair.labels)
+            pair.anchor = behind_background(pair.anchor, pair.labels)
 
 
 # --- the report ----------------------------------------------------------------------------
@@ -430,19 +424,25 @@ def proxies(model, pairs: list[AdaptPair], iterations: int) -> dict:
                          for p in pairs])
 
 
-def fused_proxies(graph: Path, pairs: list[AdaptPair]) -> dict:
-    """The same of `--method sgbm-fused --model GRAPH` (the right view's estimate: the
-    method on the mirrored pair)."""
+def predict_proxies(predict, pairs: list[AdaptPair]) -> dict:
+    """The same of a method, `predict(left, right)` -> (H, W) px (the right view's estimate:
+    the method on the mirrored pair)."""
     from stereo_cli.consistency import right_view_disparity
+
+    return mean_proxies([pair_proxies(p, predict(p.left, p.right),
+                                      right_view_disparity(predict, p.left, p.right))
+                         for p in pairs])
+
+
+def fused_proxies(graph: Path, pairs: list[AdaptPair]) -> dict:
+    """predict_proxies of `--method sgbm-fused --model GRAPH`."""
     from stereo_cli.methods import FusedMethod
     from stereo_cli.session import StereoModel
 
     if not pairs:
         return {}
-    fused = FusedMethod(StereoModel(str(graph), runtime="onnxruntime"))
-    return mean_proxies([pair_proxies(p, fused.predict(p.left, p.right),
-                                      right_view_disparity(fused.predict, p.left, p.right))
-                         for p in pairs])
+    return predict_proxies(FusedMethod(StereoModel(str(graph), runtime="onnxruntime")).predict,
+                           pairs)
 
 
 def starting_fused_proxies(model, checkpoint: dict, iterations: int,
@@ -654,7 +654,7 @@ def adapt(argv=None) -> dict:
             with_refiner_inputs(starting_model, pair)
         pair.anchor = estimate(starting_model, pair, recipe.iterations)
         if recipe.anchor == "behind":
-            pair.anchor = behind_anchor(pair.anchor, pair.labels)
+            pair.anchor = behind_background(pair.anchor, pair.labels)
     # a resumed run's scores before it began are its checkpoint's
     before = resumed["adaptation"]["before"] if resumed else \
         {"held_out": proxies(starting_model, held_out, recipe.iterations),
@@ -670,8 +670,7 @@ def adapt(argv=None) -> dict:
                         "label_confidence": recipe.label_confidence,
                         "photometric": recipe.photometric_weight,
                         "anchor": recipe.anchor_weight, "anchor_target": recipe.anchor,
-                        "second_round": recipe.second_round, "replay": recipe.replay,
-                        "lr_schedule": recipe.lr_schedule}}
+                        "second_round": recipe.second_round, "replay": recipe.replay}}
     if resumed:
         model.load_state_dict(resumed["model"])
         optimizer.load_state_dict(resumed["optimizer"])

@@ -12,9 +12,10 @@ import onnx
 import pytest
 import torch
 
-from export.adapt import (AdaptPair, AdaptRecipe, adaptation_loss, behind_anchor, main,
+from export.adapt import (AdaptPair, AdaptRecipe, adaptation_loss, main,
                           own_consistent_anchor, pair_proxies, random_crop, read_pairs,
                           input_pairs, scheduled_lr, sgbm_labels)
+from stereo_cli.methods.fusion import behind_background
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT, offset_model
 
 EXE = shutil.which("stereo-disp")
@@ -70,7 +71,7 @@ def test_behind_anchor_by_hand():
     # one row: labels 10 | hole | 4, one fully unlabelled row below (its column fill)
     labels = np.array([[10, np.nan, np.nan, 4], [np.nan] * 4], np.float32)
     network = np.array([[9, 12, 3, 8], [20, 1, 7, 2]], np.float32)
-    anchor = behind_anchor(network, labels)
+    anchor = behind_background(network, labels)
     # the row's hole fills with min(10, 4) = 4: the network's 12 is nearer, so 4; its 3 stays;
     # the labelled pixels' anchors do not count (the loss reads the anchor in holes only), but
     # are min(network, label) all the same; the empty row takes the row above's values
@@ -185,7 +186,8 @@ def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_ch
     assert json.loads(metadata["stereo_disp.adapted_losses"]) == {
         "labels": 1.0, "label_confidence": AdaptRecipe().label_confidence, "photometric": 0.2,
         "anchor": AdaptRecipe().anchor_weight, "anchor_target": "behind", "second_round": 0.5,
-        "replay": AdaptRecipe().replay, "lr_schedule": "cosine"}
+        "replay": AdaptRecipe().replay}
+    assert json.loads(metadata["stereo_disp.adapted_recipe"])["lr_schedule"] == "cosine"
     checkpoint = torch.load(out / "adapted.pt", weights_only=False)
     assert checkpoint["adaptation"]["second_round_done"] is True
     # the last of 3 steps ran at 2/3 of the run: (1 + cos(2 pi / 3)) / 2 = 1/4 of the lr
