@@ -5,7 +5,7 @@
 
 Rows: each shipped graph as `iresnet` (with --scales, also run on the pair resized by each
 factor; with --lr-check, also with the left-right consistency check), INT8 versions of them
-made on the fly (`bench/variants.py`), `sgbm-fused` over each i2 graph, `sgbm` (the product's
+made on the fly (`bench/variants.py`), `sgbm-fused` over each fp32 graph (i1, i2, i3), `sgbm` (the product's
 SGBM, its range from a coarse pass), and the issues' reference SGBM (80 disparities, holes
 filled as the KITTI devkit fills them).  Columns: synthetic validation set (the training
 loop's fixed scenes, 192x384)
@@ -139,10 +139,12 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
                 ("_lr" if checked else "") + \
                 ("" if runtime == runtimes[0] else f"_{runtime}")  # first engine: plain names
             add_row(run, f"iresnet: {Path(path).name} ({model.runtime}){suffix}", label)
-        if model.iterations == 2 and model.precision == "fp32":
+        if model.precision == "fp32":  # the fusion over each refinement count
+            default = model.iterations == DEFAULT_ITERATIONS_OF["sgbm-fused"]
             add_row(method_function(FusedMethod(model)),
                     f"sgbm-fused: {Path(path).name} ({model.runtime})",
-                    "sgbm-fused" + ("" if runtime == runtimes[0] else f"_{runtime}"))
+                    ("sgbm-fused" if default else f"sgbm-fused_i{model.iterations}")
+                    + ("" if runtime == runtimes[0] else f"_{runtime}"))
     add_row(method_function(ClassicalMethod()), "sgbm (its range from a coarse pass)", "sgbm")
 
     add_row(sgbm_filled, "reference: OpenCV SGBM (3-way, 80 disp)", "sgbm-reference")
