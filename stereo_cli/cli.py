@@ -4,6 +4,7 @@ from __future__ import annotations
 import click
 
 from stereo_cli.commands.batch_command import batch_command
+from stereo_cli.commands.calibrate_command import calibrate_command
 from stereo_cli.commands.eval_command import eval_command
 from stereo_cli.commands.kitti_command import kitti_command
 from stereo_cli.commands.predict_command import predict_command
@@ -55,6 +56,8 @@ def main():
       stereo-disp video IN.mp4 --sbs -o d.mp4  every frame of a stereo video
       stereo-disp kitti TESTING -o sub.zip     a KITTI submission
       stereo-disp eval PRED GT --benchmark B   devkit metrics
+      stereo-disp calibrate BOARDS/ --board 9x6 --square 0.025 -o stereo.yml
+                                               a rig's calibration from board views
     """
 
 
@@ -63,3 +66,4 @@ main.add_command(batch_command)
 main.add_command(kitti_command)
 main.add_command(eval_command)
 main.add_command(video_command)
+main.add_command(calibrate_command)

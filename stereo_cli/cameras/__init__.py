@@ -1,19 +1,24 @@
 """Cameras as they come, turned into the rectified pair a method runs on: one frame holding
 both views (`frames`), a raw pair and its calibration (`rig`, `rectify`), a video (`video`);
-and what a rectified pair's calibration gives: depth and point clouds (`calibration`)."""
+a rig calibrated from views of a board (`boards`, `calibration_inputs`, `rig_calibration`,
+`rig_files`: `stereo-disp calibrate`); and what a rectified pair's calibration gives: depth
+and point clouds (`calibration`)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 import numpy as np
 
+from stereo_cli.cameras.boards import Board
 from stereo_cli.cameras.calibration import Calibration
 from stereo_cli.cameras.frames import FRAME_LAYOUTS, split_frame
 from stereo_cli.cameras.rectify import Rectifier
 from stereo_cli.cameras.rig import RawRig, read_rig
+from stereo_cli.cameras.rig_calibration import CalibrationReport, calibrate
 from stereo_cli.errors import InputError
 
-__all__ = ["Camera", "FRAME_LAYOUTS", "RawRig", "Rectifier", "read_rig", "split_frame"]
+__all__ = ["Board", "CalibrationReport", "Camera", "FRAME_LAYOUTS", "RawRig", "Rectifier",
+           "calibrate", "read_rig", "split_frame"]
 
 
 @dataclass(frozen=True)

@@ -357,7 +357,9 @@ def confidence_path_option(command):
 def write_rectified_views(folder: Path, name: str, left: np.ndarray, right: np.ndarray
                           ) -> list[str]:
     """folder/name_left.png and name_right.png, 8-bit RGB, of a rectified pair (H, W, 3)
-    float32 0..255; returns the paths written."""
+    float32 0..255; returns the paths written.  The folder is made where it is missing, as
+    `--frames` and `batch -o` make theirs."""
+    folder.mkdir(parents=True, exist_ok=True)
     written = []
     for view, image in (("left", left), ("right", right)):
         path = folder / f"{name}_{view}.png"

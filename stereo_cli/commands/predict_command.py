@@ -77,8 +77,6 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
     camera = camera_for(**camera_options)
     if rectified_dir and not camera.rectifier:
         raise InputError("--write-rectified writes what --rectify makes: give --rectify CALIB")
-    if rectified_dir and not Path(rectified_dir).is_dir():
-        raise InputError(f"{rectified_dir}: no such folder (for --write-rectified)")
     left_image, right_image = camera.views(read_image_rgb(left),
                                            read_image_rgb(right) if right else None,
                                            name=str(left))
