@@ -10,6 +10,7 @@ with OpenCV's SGBM).
     calib = read_calibration("calib.txt")                 # KITTI, Middlebury, OpenCV, OAK-D
     depth_m = disparity_to_depth(disparity_px, calib)     # metres, NaN = invalid
     points_m, colours = point_cloud(disparity_px, left_rgb, calib)
+    rgb = colorize(disparity_px, colormap="turbo", color_range=(0, 64))  # (H, W, 3) uint8
 """
 from __future__ import annotations
 
@@ -22,13 +23,14 @@ import numpy as np
 from stereo_cli.cameras import Camera, camera_for
 from stereo_cli.cameras.calibration import (Calibration, disparity_to_depth, point_cloud,
                                             read_calibration)
+from stereo_cli.colormap import colorize
 from stereo_cli.errors import InputError
 from stereo_cli.io import read_image_rgb, to_rgb_float
 from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions, cached_method
 from stereo_cli.session import DEFAULT_PRECISION, StereoModel
 
 __all__ = ["predict", "METHODS", "StereoModel", "Calibration", "read_calibration",
-           "disparity_to_depth", "point_cloud"]
+           "disparity_to_depth", "point_cloud", "colorize"]
 
 
 def predict(left, right=None, iterations: int | None = None, model: str | None = None,

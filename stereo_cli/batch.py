@@ -8,9 +8,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from stereo_cli.cameras import Camera
-from stereo_cli.colormap import disparity_to_colour
-from stereo_cli.commands.common import (USER_ERRORS, Calibrations, write_geometry,
-                                        write_rectified_views)
+from stereo_cli.colormap import Colouring
+from stereo_cli.commands.common import (USER_ERRORS, Calibrations, depth_labels,
+                                        write_geometry, write_rectified_views)
 from stereo_cli.errors import one_line
 from stereo_cli.io import (leftover_temporaries, read_image_rgb, write_confidence,
                            write_disparity, write_rgb_png)
@@ -33,6 +33,7 @@ class BatchOutputs:
     max_depth_m: float | None = None
     rectified_folder: Path | None = None
     confidence: bool = False
+    colouring: Colouring = Colouring()  # the colour images' map, range and legend
 
     def confidence_path(self, key: str) -> Path:
         return self.folder / f"{key}_conf.png"
@@ -99,7 +100,9 @@ def run_pair(pair: Pair, images, model, options: ModelOptions,
         if outputs.confidence:
             write_confidence(outputs.confidence_path(pair.key), confidence)
         if outputs.colour:
-            write_rgb_png(outputs.folder / f"{pair.key}_color.png", disparity_to_colour(disparity))
+            write_rgb_png(outputs.folder / f"{pair.key}_color.png",
+                          outputs.colouring.image(disparity,
+                                                  depth_labels(calibration, outputs.depth)))
         if calibration and (outputs.depth or outputs.points):
             write_geometry(
                 disparity, images[0], calibration,

@@ -14,7 +14,7 @@ from onnx import TensorProto, helper
 
 from stereo_cli import predict
 from stereo_cli.cli import PairByDefault, main
-from stereo_cli.colormap import disparity_to_colour
+from stereo_cli.colormap import colorize
 from stereo_cli.io import read_disparity, read_pfm
 from stereo_cli.manifest import read_records
 from stereo_cli.methods import ModelOptions, cached_method
@@ -322,7 +322,7 @@ def test_without_an_output_name_the_files_go_to_the_current_folder(tmp_path, mon
     assert disparity.shape == (480, 640)
     if "--format" in args and "npy" not in args:  # float32 kept: the colours are of that map
         colour = cv2.cvtColor(cv2.imread(str(tmp_path / written[1])), cv2.COLOR_BGR2RGB)
-        np.testing.assert_array_equal(colour, disparity_to_colour(disparity))
+        np.testing.assert_array_equal(colour, colorize(disparity))
 
 
 def test_the_line_printed_names_the_pair_the_model_and_the_seconds_it_took(tmp_path):

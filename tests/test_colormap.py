@@ -71,3 +71,100 @@ def test_error_image_equals_the_devkit_loops_pixel_for_pixel(seed, density):
     noc = np.where(rng.random(truth.shape) < 0.8, truth, np.nan)
     np.testing.assert_array_equal(error_image(estimate, truth, noc),
                                   devkit_error_image(estimate, truth, noc))
+
+
+# --- colour images people read: --colormap, --color-range, --legend -------------------------
+
+def opencv_table(colormap):
+    """OpenCV's own 256 colours of a map, RGB."""
+    import cv2
+
+    codes = {"turbo": cv2.COLORMAP_TURBO, "magma": cv2.COLORMAP_MAGMA}
+    return cv2.applyColorMap(np.arange(256, dtype=np.uint8)[None], codes[colormap])[0, :, ::-1]
+
+
+@pytest.mark.parametrize("colormap", ["turbo", "magma"])
+def test_a_ramp_gives_the_maps_own_colours_at_the_ends_of_the_range(colormap):
+    from stereo_cli.colormap import colorize
+
+    ramp = np.linspace(10.0, 30.0, 256)[None]  # MIN..MAX in 255 equal steps
+    rgb = colorize(ramp, colormap, (10.0, 30.0))
+    table = opencv_table(colormap)
+    assert rgb[0, 0].tolist() == table[0].tolist() and rgb[0, -1].tolist() == table[-1].tolist()
+    np.testing.assert_array_equal(rgb[0], table)  # and every step between
+    # beyond the range: clipped to the ends
+    outside = colorize(np.array([[2.0, 80.0]]), colormap, (10.0, 30.0))
+    assert outside[0, 0].tolist() == table[0].tolist()
+    assert outside[0, 1].tolist() == table[-1].tolist()
+
+
+def test_gray_and_kitti_over_a_range():
+    from stereo_cli.colormap import colorize
+
+    assert colorize(np.array([[4.0, 6.0, 8.0]]), "gray", (4.0, 8.0))[0].tolist() == \
+        [[0, 0, 0], [128, 128, 128], [255, 255, 255]]
+    # kitti over 20..120 is the devkit's map of d - 20 over 0..100 (its test vectors)
+    d = np.array([list(SPEC_VECTORS)], np.float64) + 20
+    assert [tuple(c) for c in colorize(d, "kitti", (20.0, 120.0))[0]] == \
+        list(SPEC_VECTORS.values())
+
+
+def test_invalid_pixels_stay_black_in_every_map():
+    from stereo_cli.colormap import COLORMAPS, colorize
+
+    d = np.array([[np.nan, -1.0, np.inf, 5.0]])
+    for colormap in COLORMAPS:
+        rgb = colorize(d, colormap, (0.0, 10.0))
+        assert rgb[0, :3].tolist() == [[0, 0, 0]] * 3
+
+
+def test_the_default_range_is_zero_to_the_99th_percentile():
+    from stereo_cli.colormap import colorize, robust_range
+
+    d = np.concatenate([np.linspace(0, 99, 100), [5000.0]])[None]  # one false near match
+    low, high = robust_range(d)
+    assert low == 0 and high == pytest.approx(np.percentile(d, 99))
+    assert colorize(d).tolist() == colorize(d, "turbo", (low, high)).tolist()
+    assert robust_range(np.full((2, 2), np.nan)) == (0.0, 1.0)
+
+
+@pytest.mark.parametrize("bad", [(5.0, 5.0), (8.0, 2.0), (-1.0, 10.0)])
+def test_a_bad_range_is_refused(bad):
+    from stereo_cli.colormap import check_color_range
+    from stereo_cli.errors import InputError
+
+    with pytest.raises(InputError, match="--color-range"):
+        check_color_range(bad)
+
+
+def test_ticks_are_round_and_sit_where_their_colour_is():
+    from stereo_cli.colormap import legend_bar, nice_ticks, tick_x
+
+    assert nice_ticks(0, 37) == [0, 10, 20, 30]
+    assert nice_ticks(0, 1) == [0, 0.2, 0.4, 0.6, 0.8, 1.0]
+    assert nice_ticks(2.5, 83.2) == [20, 40, 60, 80]
+    assert tick_x(20, 0, 40, 401) == 200
+    bar = legend_bar(401, "gray", (0.0, 40.0))
+    # the tick mark under the bar is black at x = 0, 100, ..., 400 (10 px steps over 0..40)
+    marks = np.nonzero((bar[16] == 0).all(axis=1))[0].tolist()
+    assert marks == [0, 100, 200, 300, 400]
+    assert bar[0, 200].tolist() == [128, 128, 128]  # the bar's colour at 20 px: mid-grey
+
+
+def test_legend_labels_name_disparities_and_depths():
+    import cv2
+
+    from stereo_cli.colormap import legend_bar
+
+    plain = legend_bar(400, "turbo", (0.0, 40.0))
+    with_depth = legend_bar(400, "turbo", (0.0, 40.0), depth_of=lambda d: 100.0 / d if d else np.inf)
+    # the depth line adds text below the px line, and only there
+    assert (plain[34:] == 255).all() and not (with_depth[34:] == 255).all()
+    np.testing.assert_array_equal(plain[:30], with_depth[:30])
+    # the label under the 20 px tick is "20 px": its ink matches that text drawn alone
+    expected = np.full((12, 80, 3), 255, np.uint8)
+    (width, _), _ = cv2.getTextSize("20 px", cv2.FONT_HERSHEY_SIMPLEX, 0.35, 1)
+    cv2.putText(expected, "20 px", (40 - width // 2, 10), cv2.FONT_HERSHEY_SIMPLEX, 0.35,
+                (0, 0, 0), 1, cv2.LINE_AA)
+    x = int(round(20 / 40 * 399))
+    np.testing.assert_array_equal(plain[20:32, x - 40:x + 40], expected)

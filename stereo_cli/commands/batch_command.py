@@ -12,7 +12,7 @@ import click
 from stereo_cli.batch import BatchOutputs, pairs_to_run, read_pair, run_pair, skipped_record
 from stereo_cli.cameras import camera_for
 from stereo_cli.commands.common import (Calibrations, camera_and_model_options,
-                                        friendly_errors, progress_bar)
+                                        colour_options, friendly_errors, progress_bar)
 from stereo_cli.errors import InputError
 from stereo_cli.io import DISPARITY_FORMATS
 from stereo_cli.manifest import Record, append_record, manifest_path
@@ -47,6 +47,7 @@ from stereo_cli.shards import SHARD_HELP, parse_shard
                    "whose workers must see INPUT and OUT_DIR at the same paths.")
 @click.option("--ray-workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Model replicas (one per worker process) with --ray.")
+@colour_options
 @camera_and_model_options()
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
 @friendly_errors
@@ -62,8 +63,8 @@ def batch_command(**options):
     batch_folder(**options)
 
 
-def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, write_points,
-                 write_confidence, shard_text, retry_failed, ray_address, ray_workers, calib_path,
+def batch_folder(input_dir, output_dir, fmt, no_colour, colouring, overwrite, write_depth,
+                 write_points, write_confidence, shard_text, retry_failed, ray_address, ray_workers, calib_path,
                  explicit_calibration, max_depth_m, camera_options, rectified_dir,
                  model_options, quiet) -> None:
     """The batch command's work: find the pairs, skip those done, run the rest (here or on
@@ -76,7 +77,7 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, overwrite, write_depth, 
     shard = parse_shard(shard_text) if shard_text else None
     outputs = BatchOutputs(Path(output_dir), fmt, not no_colour, write_depth, write_points,
                            max_depth_m, Path(rectified_dir) if rectified_dir else None,
-                           write_confidence)
+                           write_confidence, colouring)
     if write_confidence:
         model_options = replace(model_options, confidence=True)
     if retry_failed and not any(outputs.folder.glob("manifest*.jsonl")):

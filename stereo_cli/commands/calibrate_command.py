@@ -12,7 +12,7 @@ from stereo_cli.cameras.calibration_inputs import calibration_input
 from stereo_cli.cameras.rig_calibration import calibrate
 from stereo_cli.cameras.rig_files import (check_storage_suffix, preview_image, ros_texts,
                                           storage_text)
-from stereo_cli.commands.common import friendly_errors, progress_bar
+from stereo_cli.commands.common import friendly_errors, frame_layout, progress_bar
 from stereo_cli.errors import InputError
 from stereo_cli.io import encode_png, write_bytes
 
@@ -83,12 +83,6 @@ def calibrate_command(input_path, right_path, board, charuco, dictionary, marker
     for line in report.lines(rig):
         click.echo(line)
     click.echo("-> " + ", ".join(str(path) for path in files))
-
-
-def frame_layout(sbs: bool, top_bottom: bool) -> str | None:
-    if sbs and top_bottom:
-        raise InputError("--sbs and --top-bottom: give one (how each frame holds the views)")
-    return "sbs" if sbs else "top-bottom" if top_bottom else None
 
 
 def board_of(board: str | None, charuco: str | None, dictionary: str, marker: float | None,

@@ -15,6 +15,8 @@ from stereo_cli.cameras import Camera
 from stereo_cli.cameras.calibration import (Calibration, CalibrationError, cloud_pixels,
                                             disparity_to_depth, explicit_calibration,
                                             ply_bytes, point_cloud, read_calibration)
+from stereo_cli.colormap import (COLORMAPS, DEFAULT_COLORMAP, ROBUST_PERCENTILE, Colouring,
+                                 check_color_range)
 from stereo_cli.errors import one_line
 from stereo_cli.evaluate import EvaluationError
 from stereo_cli.io import ImageError, write_bytes, write_depth, write_rgb_png
@@ -89,6 +91,49 @@ def with_options_as_one(command, options, names, argument, make=dict):
     for option in reversed(options):
         gathering = option(gathering)
     return gathering
+
+
+COLOUR_OPTION_NAMES = ("colormap", "color_range", "legend")
+
+
+def checked_color_range(ctx, param, value):
+    """--color-range's callback: MIN < MAX, both 0 or more (one usage line otherwise)."""
+    if value is None:
+        return None
+    try:
+        return check_color_range(value)
+    except InputError as error:
+        raise click.BadParameter(str(error).removeprefix("--color-range ")) from None
+
+
+def colour_options(command):
+    """--colormap, --color-range and --legend, given to the command as one `colouring`
+    (colormap.Colouring)."""
+    options = [
+        click.option("--colormap", type=click.Choice(COLORMAPS), default=DEFAULT_COLORMAP,
+                     show_default=True,
+                     help="The colour image's map: turbo or magma (perceptual), gray, or "
+                          "kitti (the KITTI devkit's)."),
+        click.option("--color-range", nargs=2, type=float, metavar="MIN MAX",
+                     callback=checked_color_range,
+                     help="Disparities (px) at the colour map's two ends, the same for every "
+                          f"file; default 0 to the {ROBUST_PERCENTILE:g}th percentile of each "
+                          "map's valid disparities."),
+        click.option("--legend", is_flag=True,
+                     help="Add a colour bar with disparity ticks under the colour image "
+                          "(and the depth at them, in metres, with a calibration)."),
+    ]
+    return with_options_as_one(command, options, COLOUR_OPTION_NAMES, "colouring",
+                               lambda given: Colouring(**given))
+
+
+def depth_labels(calibration: Calibration | None, depth_wanted=True):
+    """A legend's px -> metres (the depth a calibration gives a disparity), where depth is
+    written and a calibration is known; else None."""
+    if calibration is None or not depth_wanted:
+        return None
+    return lambda disparity_px: float(disparity_to_depth(
+        np.array([[disparity_px]], np.float32), calibration)[0, 0])
 
 
 def model_options_from(given: dict) -> ModelOptions:
@@ -223,17 +268,32 @@ def calibration_options(command):
                                "explicit_calibration")
 
 
-CAMERA_OPTION_NAMES = ("frame_layout", "rectify_path", "rectify_alpha")
+CAMERA_OPTION_NAMES = ("sbs", "top_bottom", "rectify_path", "rectify_alpha")
+
+
+def frame_layout(sbs: bool, top_bottom: bool) -> str | None:
+    """'sbs', 'top-bottom' or None of the two flags; a usage error (one line, exit 2) for
+    both."""
+    if sbs and top_bottom:
+        raise click.UsageError("--sbs and --top-bottom: give one (how each frame holds the "
+                               "two views)")
+    return "sbs" if sbs else "top-bottom" if top_bottom else None
+
+
+def camera_options_from(given: dict) -> dict:
+    """The camera options' values as cameras.camera_for's keyword arguments."""
+    return {"frame_layout": frame_layout(given["sbs"], given["top_bottom"]),
+            "rectify_path": given["rectify_path"], "rectify_alpha": given["rectify_alpha"]}
 
 
 def camera_options(command):
     """--sbs, --top-bottom, --rectify and --rectify-alpha, given to the command as one dict
     `camera_options` (the keyword arguments of cameras.camera_for)."""
     options = [
-        click.option("--sbs", "frame_layout", flag_value="sbs",
+        click.option("--sbs", is_flag=True,
                      help="Each input is one frame holding both views side by side (left "
                           "half | right half), as ZED and most USB stereo cameras give them."),
-        click.option("--top-bottom", "frame_layout", flag_value="top-bottom",
+        click.option("--top-bottom", is_flag=True,
                      help="Each input is one frame holding the left view above the right."),
         click.option("--rectify", "rectify_path",
                      type=click.Path(),  # pragma: no mutate (a string parses the same)
@@ -247,7 +307,8 @@ def camera_options(command):
                      help="cv2.stereoRectify's alpha (OpenCV rigs): 0 keeps only valid "
                           "pixels (zoomed in), 1 keeps every raw pixel (black borders)."),
     ]
-    return with_options_as_one(command, options, CAMERA_OPTION_NAMES, "camera_options")
+    return with_options_as_one(command, options, CAMERA_OPTION_NAMES, "camera_options",
+                               camera_options_from)
 
 
 def write_rectified_option(command):

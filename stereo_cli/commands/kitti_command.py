@@ -5,8 +5,9 @@ from pathlib import Path
 
 import click
 
-from stereo_cli.commands.common import friendly_errors, model_options, progress_bar
-from stereo_cli.io import read_image_rgb
+from stereo_cli.commands.common import (colour_options, friendly_errors, model_options,
+                                        progress_bar)
+from stereo_cli.io import read_image_rgb, write_rgb_png
 from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submission, sizes_of,
                               testing_frames, write_submission)
 
@@ -18,6 +19,10 @@ from stereo_cli.kitti import (check_entries, entry_name, png_bytes, read_submiss
 @click.option("--benchmark", type=click.Choice(["2015", "2012"]), required=True)
 @click.option("--check", "check_zip", type=click.Path(dir_okay=False),
               help="Validate this existing zip instead (sizes too, if TESTING_DIR is given).")
+@click.option("--previews", "previews_dir", type=click.Path(file_okay=False),
+              help="Also write each frame's colour image, DIR/000000_10.png ... (--colormap, "
+                   "--color-range, --legend).")
+@colour_options
 @model_options
 @click.option("-q", "--quiet", is_flag=True)
 @friendly_errors
@@ -28,7 +33,8 @@ def kitti_command(**options):
     kitti_submission(**options)
 
 
-def kitti_submission(testing_dir, output, benchmark, check_zip, model_options, quiet) -> None:
+def kitti_submission(testing_dir, output, benchmark, check_zip, previews_dir, colouring,
+                     model_options, quiet) -> None:
     """The kitti command's work: check an existing zip (--check), or run every frame and
     write the checked submission."""
     if check_zip:
@@ -42,11 +48,15 @@ def kitti_submission(testing_dir, output, benchmark, check_zip, model_options, q
     frames = testing_frames(testing_dir, benchmark)
     model = model_options.load(pairs=len(frames))
     entries = {}
+    if previews_dir:
+        Path(previews_dir).mkdir(parents=True, exist_ok=True)
     with progress_bar("frames", quiet, iterable=frames) as bar:
         for frame in bar:
             disparity = model_options.estimate(model, read_image_rgb(frame.left),
                                                read_image_rgb(frame.right))[0]
             entries[entry_name(frame, benchmark)] = png_bytes(disparity)
+            if previews_dir:  # each whole, as the frames go
+                write_rgb_png(Path(previews_dir) / frame.name, colouring.image(disparity))
     write_submission(output, entries, benchmark, sizes_of(frames))
     if not quiet:
         size_mb = Path(output).stat().st_size / 1e6

@@ -9,11 +9,11 @@ import click
 
 from stereo_cli.cameras import camera_for
 from stereo_cli.cameras.calibration import CalibrationError
-from stereo_cli.colormap import disparity_to_colour
 from stereo_cli.commands.common import (Calibrations, camera_and_model_options,
-                                        check_colour_path, colour_path_for,
-                                        confidence_path_option, format_for, friendly_errors,
-                                        write_geometry, write_rectified_views)
+                                        check_colour_path, colour_options, colour_path_for,
+                                        confidence_path_option, depth_labels, format_for,
+                                        friendly_errors, write_geometry,
+                                        write_rectified_views)
 from stereo_cli.errors import InputError
 from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, check_confidence_path,
                            read_image_rgb, write_confidence, write_disparity, write_rgb_png)
@@ -44,6 +44,7 @@ def check_folder_of(path) -> None:
               help="Coloured point cloud, binary PLY, metres in the left camera's frame "
                    "(needs a calibration).")
 @confidence_path_option
+@colour_options
 @camera_and_model_options()
 @click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
 @friendly_errors
@@ -52,14 +53,14 @@ def predict_command(**options):
     of one frame holding both views (LEFT alone, with --sbs or --top-bottom), or of a raw
     pair with its calibration (--rectify).
 
-    Writes the disparity (KITTI 16-bit PNG by default) and a colour image with the KITTI
-    devkit colormap, scaled to the map's own maximum.
+    Writes the disparity (KITTI 16-bit PNG by default) and a colour image (turbo by default,
+    from 0 to the 99th percentile of the valid disparities; invalid pixels black).
     """
     predict_pair(**options)
 
 
 def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, points_path,
-                 confidence_path, calib_path, explicit_calibration, max_depth_m,
+                 confidence_path, colouring, calib_path, explicit_calibration, max_depth_m,
                  camera_options, rectified_dir, model_options, quiet) -> None:
     """The predict command's work: check every output path, run the pair, write all the
     files or none, print one line."""
@@ -97,7 +98,8 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
         write_disparity(output, disparity, fmt)
         written.append(str(output))
         if colour:
-            write_rgb_png(colour, disparity_to_colour(disparity))
+            write_rgb_png(colour, colouring.image(disparity, depth_labels(calibration,
+                                                                          depth_path)))
             written.append(str(colour))
         if confidence_path:
             write_confidence(confidence_path, confidence)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import time
+from dataclasses import replace
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -13,9 +14,10 @@ import numpy as np
 from stereo_cli.cameras import Camera, camera_for
 from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
-from stereo_cli.colormap import disparity_to_colour
+from stereo_cli.colormap import Colouring, robust_range
 from stereo_cli.commands.common import (Calibrations, Terminated, camera_and_model_options,
-                                        friendly_errors, progress_bar, signals_deferred)
+                                        colour_options, depth_labels, friendly_errors,
+                                        progress_bar, signals_deferred)
 from stereo_cli.errors import InputError
 from stereo_cli.io import read_kitti_png, write_depth, write_disparity
 
@@ -39,6 +41,7 @@ from stereo_cli.io import read_kitti_png, write_depth, write_disparity
               help="Also write DIR/NNNNNN_depth.png (16-bit Z*256, 0 = invalid) per frame; "
                    "needs --frames and a calibration (--calib, --focal/--baseline or "
                    "--rectify).")
+@colour_options
 @camera_and_model_options(write_rectified=False)
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar; only the summary.")
 @friendly_errors
@@ -46,15 +49,15 @@ def video_command(**options):
     """Disparity of a stereo video: one video whose frames hold both views (--sbs,
     --top-bottom), or two synchronised videos INPUT (left) and RIGHT_INPUT.
 
-    The colour video uses the KITTI devkit colormap on one scale for every frame: --max-disp,
-    else the first frame's largest disparity.  Ctrl-C keeps the frames done so far: a
+    The colour video has one colour scale for every frame: --color-range, else 0 to
+    --max-disp, else 0 to the first frame's 99th percentile.  Ctrl-C keeps the frames done so far: a
     playable video of them, and every --frames PNG whole (run again to go on).
     """
     run_video(**options)
 
 
 def run_video(input_path, right_path, output, frames_dir, every, start, end, overwrite,
-              write_depth_too, calib_path, explicit_calibration, max_depth_m, camera_options,
+              write_depth_too, colouring, calib_path, explicit_calibration, max_depth_m, camera_options,
               model_options, quiet) -> None:
     """The video command's work: check the inputs and outputs, then run the frames in order,
     the next one read while one runs; print one summary line."""
@@ -87,6 +90,7 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
         sink = VideoOutput(output, video.info.fps / every)
         run = FrameRun(camera, calibrations, model_options, model, folder, overwrite,
                        write_depth_too, max_depth_m, str(input_path))
+        run.colouring = colouring
         started = time.perf_counter()
         try:
             run_frames(video.frames(start, end, every), run, sink, len(frames), quiet)
@@ -130,7 +134,9 @@ class FrameRun:
         self.camera, self.calibrations, self.options, self.model = \
             camera, calibrations, options, model
         self.folder, self.overwrite, self.depth, self.name = folder, overwrite, depth, name
-        self.colour_scale: float | None = options.max_disp
+        self.colouring: Colouring = Colouring()
+        self.colour_scale: tuple[float, float] | None = \
+            (0.0, options.max_disp) if options.max_disp else None
         self.done = self.read_back = 0
 
     def disparity(self, index: int, left: np.ndarray, right: np.ndarray | None) -> np.ndarray:
@@ -152,11 +158,15 @@ class FrameRun:
         return disparity
 
     def colour(self, disparity: np.ndarray) -> np.ndarray:
-        """The colour frame (H, W, 3) uint8 RGB; the first frame fixes the scale."""
+        """The colour frame (H, W, 3) uint8 RGB on one scale for every frame: --color-range,
+        else 0..--max-disp, else the first frame's robust range."""
         if self.colour_scale is None:
-            valid = disparity[np.isfinite(disparity) & (disparity > 0)]
-            self.colour_scale = float(valid.max()) if valid.size else 1.0
-        return disparity_to_colour(disparity, self.colour_scale)
+            self.colour_scale = self.colouring.color_range or robust_range(disparity)
+        depth_of = None
+        if self.depth and self.colouring.legend:
+            depth_of = depth_labels(self.calibrations.for_pair(
+                "video", disparity.shape[1], disparity.shape[0]))
+        return replace(self.colouring, color_range=self.colour_scale).image(disparity, depth_of)
 
 
 def run_frames(frames, run: FrameRun, sink: VideoOutput, count: int, quiet: bool) -> None:
