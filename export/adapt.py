@@ -613,18 +613,50 @@ def save(path: Path, model, optimizer, recipe: AdaptRecipe, start_checkpoint: di
     return {k: v for k, v in checkpoint.items() if k not in ("model", "optimizer")}
 
 
+@dataclass
+class AdaptRun:
+    """What one run of the command works with (start_run gathers it)."""
+    args: argparse.Namespace
+    out_dir: Path
+    checkpoint_path: Path
+    pairs: list  # every pair: those adapted on, then those held out
+    trained: list
+    held_out: list
+    resumed: dict | None  # the checkpoint a --resume goes on from
+    start_path: Path
+    model: object
+    start_checkpoint: dict
+    recipe: AdaptRecipe
+
+    @property
+    def refiner(self) -> bool:
+        return is_refiner(self.model)
+
+
 def adapt(argv=None) -> dict:
     """The command's work; returns the report.  Raises AdaptError for bad input."""
     args = parse_args(argv)
     check_torch()
     import torch
 
-    from export.train import stop_on_signals
-
     started = time.time()
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.set_flush_denormal(True)
+    run = start_run(args)
+    prepare_pairs(run)
+    before = scores_before(run)
+    optimizer, state = training_state(run, before)
+    interrupted, parts = train(run, optimizer, state, started)
+    state["last_losses"] = parts
+    return finish(run, optimizer, state, before, interrupted)
+
+
+def start_run(args: argparse.Namespace) -> AdaptRun:
+    """The run's folder, pairs (split into adapted and held out), starting model and recipe
+    (a --resume's own); AdaptError for a folder, --resume or --holdout that cannot be."""
+    import torch
+
     out_dir = Path(args.out_dir)
     checkpoint_path = out_dir / CHECKPOINT_NAME
     if checkpoint_path.exists() and not args.resume:
@@ -636,8 +668,6 @@ def adapt(argv=None) -> dict:
     if args.holdout < 0 or args.holdout >= len(pairs):
         raise AdaptError(f"--holdout {args.holdout} of {len(pairs)} pairs leaves none to adapt "
                          "on")
-    trained = pairs[:len(pairs) - args.holdout]
-    held_out = pairs[len(pairs) - args.holdout:]
     resumed = torch.load(checkpoint_path, map_location="cpu", weights_only=False) \
         if args.resume else None
     start_path = Path(resumed["adaptation"]["from"]) if resumed else \
@@ -647,47 +677,78 @@ def adapt(argv=None) -> dict:
                             "crop": tuple(resumed["adaptation"]["recipe"]["crop"])}) \
         if resumed else recipe_from(args, is_refiner(starting_model))
     out_dir.mkdir(parents=True, exist_ok=True)
-    refiner = is_refiner(starting_model)
-    for pair in pairs:
+    return AdaptRun(args, out_dir, checkpoint_path, pairs, pairs[:len(pairs) - args.holdout],
+                    pairs[len(pairs) - args.holdout:], resumed, start_path, starting_model,
+                    start_checkpoint, recipe)
+
+
+def prepare_pairs(run: AdaptRun) -> None:
+    """Each pair's SGBM labels, refiner inputs (for a refiner) and anchor (the starting
+    model's estimate, behind the background with --anchor behind)."""
+    recipe = run.recipe
+    for pair in run.pairs:
         pair.labels = sgbm_labels(pair.left, pair.right, recipe.label_confidence)
-        if refiner:
-            with_refiner_inputs(starting_model, pair)
-        pair.anchor = estimate(starting_model, pair, recipe.iterations)
+        if run.refiner:
+            with_refiner_inputs(run.model, pair)
+        pair.anchor = estimate(run.model, pair, recipe.iterations)
         if recipe.anchor == "behind":
             pair.anchor = behind_background(pair.anchor, pair.labels)
-    # a resumed run's scores before it began are its checkpoint's
-    before = resumed["adaptation"]["before"] if resumed else \
-        {"held_out": proxies(starting_model, held_out, recipe.iterations),
-         "adapted_on": proxies(starting_model, trained, recipe.iterations)}
-    if not resumed and not refiner:  # the default method with the network, as it comes
-        before["sgbm_fused"] = starting_fused_proxies(starting_model, start_checkpoint,
-                                                      recipe.iterations, held_out, trained)
-    model = starting_model
-    optimizer = torch.optim.Adam(model.parameters(), lr=recipe.lr)
-    state = {"from": str(start_path), "pairs": len(trained), "held_out": len(held_out),
-             "steps": 0, "seconds": 0.0,
+
+
+def scores_before(run: AdaptRun) -> dict:
+    """The proxies of the starting model on the held-out and adapted pairs (and, for the
+    network, of sgbm-fused with it); a resumed run's are its checkpoint's."""
+    if run.resumed:
+        return run.resumed["adaptation"]["before"]
+    iterations = run.recipe.iterations
+    before = {"held_out": proxies(run.model, run.held_out, iterations),
+              "adapted_on": proxies(run.model, run.trained, iterations)}
+    if not run.refiner:  # the default method with the network, as it comes
+        before["sgbm_fused"] = starting_fused_proxies(run.model, run.start_checkpoint,
+                                                      iterations, run.held_out, run.trained)
+    return before
+
+
+def training_state(run: AdaptRun, before: dict):
+    """(the optimizer, the run's state: counts, seconds, losses, scores before), a
+    --resume's carried on."""
+    import torch
+
+    recipe = run.recipe
+    optimizer = torch.optim.Adam(run.model.parameters(), lr=recipe.lr)
+    state = {"from": str(run.start_path), "pairs": len(run.trained),
+             "held_out": len(run.held_out), "steps": 0, "seconds": 0.0,
              "losses": {"labels": recipe.label_weight,
                         "label_confidence": recipe.label_confidence,
                         "photometric": recipe.photometric_weight,
                         "anchor": recipe.anchor_weight, "anchor_target": recipe.anchor,
                         "second_round": recipe.second_round, "replay": recipe.replay}}
-    if resumed:
-        model.load_state_dict(resumed["model"])
-        optimizer.load_state_dict(resumed["optimizer"])
-        state.update({k: resumed["adaptation"][k] for k in ("steps", "seconds")})
+    if run.resumed:
+        run.model.load_state_dict(run.resumed["model"])
+        optimizer.load_state_dict(run.resumed["optimizer"])
+        state.update({k: run.resumed["adaptation"][k] for k in ("steps", "seconds")})
     state["before"] = before
+    return optimizer, state
+
+
+def train(run: AdaptRun, optimizer, state: dict, started: float) -> tuple[bool, dict]:
+    """Steps until the minutes (counted from `started`), --steps or a signal end the run,
+    saving every --save-minutes; returns (whether a signal stopped it, the last losses)."""
+    from export.train import stop_on_signals
+
+    args, recipe = run.args, run.recipe
     rng = np.random.default_rng(recipe.seed + state["steps"])
-    replay = Replay(model, start_checkpoint["recipe"], recipe.crop, recipe.seed) \
+    replay = Replay(run.model, run.start_checkpoint["recipe"], recipe.crop, recipe.seed) \
         if recipe.replay else None
     budget_s = args.minutes * 60 - (time.time() - started)
-    print(f"adapting on {len(trained)} pairs ({len(held_out)} held out) for "
+    print(f"adapting on {len(run.trained)} pairs ({len(run.held_out)} held out) for "
           f"{max(budget_s, 0) / 60:.1f} min; Ctrl-C saves and writes the graphs",
           file=sys.stderr, flush=True)
     progress = None if args.no_progress else progress_bar(budget_s)
     loop_started = last_save = time.time()
     seconds_at_start = state["seconds"]
     parts: dict = {}
-    model.train()
+    run.model.train()
     interrupted = False
     with stop_on_signals() as stop_requested:
         while True:
@@ -699,46 +760,65 @@ def adapt(argv=None) -> dict:
             if replay is not None and rng.random() < recipe.replay:
                 crops = replay.crops(state["steps"])
             else:
-                crops = random_crop(rng, trained[int(rng.integers(len(trained)))], recipe.crop)
+                crops = random_crop(rng, run.trained[int(rng.integers(len(run.trained)))],
+                                    recipe.crop)
             # the share of the run spent: of its seconds (a resumed run's earlier ones too) or
             # of --steps, whichever ends it first
             done = max((seconds_at_start + elapsed) / max(seconds_at_start + budget_s, 1e-9),
                        state["steps"] / args.steps if args.steps else 0.0)
-            for group in optimizer.param_groups:
-                group["lr"] = scheduled_lr(recipe.lr, recipe.lr_schedule, done)
-            if recipe.second_round and done >= recipe.second_round and \
-                    not state.get("second_round_done"):
-                begin_second_round(model, trained, recipe)
-                state["second_round_done"] = True
-            loss, parts = adaptation_loss(model, crops, recipe)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            if torch.isfinite(torch.nn.utils.clip_grad_norm_(model.parameters(), 100.0)):
-                optimizer.step()
-            state["steps"] += 1
+            loss, parts = training_step(run, optimizer, state, crops, done)
             state["seconds"] = seconds_at_start + time.time() - loop_started
             if progress is not None:
                 progress.n = min(int(time.time() - loop_started), progress.total)
                 progress.set_postfix(step=state["steps"], loss=f"{float(loss):.3f}")
             if time.time() - last_save >= args.save_minutes * 60:
-                save(checkpoint_path, model, optimizer, recipe, start_checkpoint, state)
+                save(run.checkpoint_path, run.model, optimizer, recipe, run.start_checkpoint,
+                     state)
                 last_save = time.time()
     if progress is not None:
         progress.close()
-    state["last_losses"] = parts
-    after = {"held_out": proxies(model, held_out, recipe.iterations),
-             "adapted_on": proxies(model, trained, recipe.iterations)}
+    return interrupted, parts
+
+
+def training_step(run: AdaptRun, optimizer, state: dict, crops: dict, done: float):
+    """One step at `done` (the share of the run spent): the scheduled learning rate, the
+    second round when it is due, the loss and its update; returns (loss, its parts)."""
+    import torch
+
+    recipe = run.recipe
+    for group in optimizer.param_groups:
+        group["lr"] = scheduled_lr(recipe.lr, recipe.lr_schedule, done)
+    if recipe.second_round and done >= recipe.second_round and \
+            not state.get("second_round_done"):
+        begin_second_round(run.model, run.trained, recipe)
+        state["second_round_done"] = True
+    loss, parts = adaptation_loss(run.model, crops, recipe)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    if torch.isfinite(torch.nn.utils.clip_grad_norm_(run.model.parameters(), 100.0)):
+        optimizer.step()
+    state["steps"] += 1
+    return loss, parts
+
+
+def finish(run: AdaptRun, optimizer, state: dict, before: dict, interrupted: bool) -> dict:
+    """The scores after, the saved checkpoint, the graphs and report.json; returns the
+    report."""
+    recipe = run.recipe
+    after = {"held_out": proxies(run.model, run.held_out, recipe.iterations),
+             "adapted_on": proxies(run.model, run.trained, recipe.iterations)}
     state["after"] = after
-    saved = save(checkpoint_path, model, optimizer, recipe, start_checkpoint, state)
+    saved = save(run.checkpoint_path, run.model, optimizer, recipe, run.start_checkpoint, state)
     minutes = round(state["seconds"] / 60, 2)
-    adaptation = {"from": start_path.name, "pairs": len(trained), "steps": state["steps"],
-                  "minutes": minutes, "losses": state["losses"], "recipe": asdict(recipe)}
-    graphs = write_graphs(model, out_dir, saved, adaptation)
-    report = {"input": str(args.input), "from": str(start_path), "pairs": len(trained),
-              "held_out_pairs": [p.key for p in held_out],
-              "adapted_on_pairs": [p.key for p in trained], "steps": state["steps"],
+    adaptation = {"from": run.start_path.name, "pairs": len(run.trained),
+                  "steps": state["steps"], "minutes": minutes, "losses": state["losses"],
+                  "recipe": asdict(recipe)}
+    graphs = write_graphs(run.model, run.out_dir, saved, adaptation)
+    report = {"input": str(run.args.input), "from": str(run.start_path),
+              "pairs": len(run.trained), "held_out_pairs": [p.key for p in run.held_out],
+              "adapted_on_pairs": [p.key for p in run.trained], "steps": state["steps"],
               "minutes": minutes, "recipe": asdict(recipe), "interrupted": interrupted,
-              "method": "sgbm-refined" if refiner else "iresnet",
+              "method": "sgbm-refined" if run.refiner else "iresnet",
               "graphs": [str(g) for g in graphs],
               "held_out": {"before": before["held_out"], "after": after["held_out"]},
               "adapted_on": {"before": before["adapted_on"], "after": after["adapted_on"]}}
@@ -746,9 +826,9 @@ def adapt(argv=None) -> dict:
         graph = graphs[recipe.iterations - 1]
         report["sgbm_fused"] = {part: {"before": before["sgbm_fused"][part],
                                        "after": fused_proxies(graph, pairs_of)}
-                                for part, pairs_of in (("held_out", held_out),
-                                                       ("adapted_on", trained))}
-    write_bytes(out_dir / REPORT_NAME, (json.dumps(report, indent=2) + "\n").encode())
+                                for part, pairs_of in (("held_out", run.held_out),
+                                                       ("adapted_on", run.trained))}
+    write_bytes(run.out_dir / REPORT_NAME, (json.dumps(report, indent=2) + "\n").encode())
     return report
 
 
