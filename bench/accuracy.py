@@ -32,7 +32,7 @@ from bench.variants import (REAL_CALIBRATION, graph_runtimes, served_method,
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.consistency import (disagreement, left_right_checked,
                                     reconstruction_error, right_view_disparity)
-from stereo_cli.metrics import endpoint_metrics
+from stereo_cli.evaluation.metrics import endpoint_metrics
 from stereo_cli.methods import (DEFAULT_ITERATIONS_OF, ClassicalMethod, FusedMethod,
                                 RefinedMethod, initial_network)
 from stereo_cli.runtimes import RUNTIMES
@@ -56,8 +56,8 @@ def oakd_pairs() -> tuple:
     """The OAK-D pairs beside the checkout as (left, right) RGB float32, () when absent."""
     if not REAL_CALIBRATION.is_dir():
         return ()
-    from stereo_cli.io import read_image_rgb
-    from stereo_cli.pairs import find_pairs
+    from stereo_cli.io.files import read_image_rgb
+    from stereo_cli.runs.pairs import find_pairs
 
     return tuple((read_image_rgb(p.left), read_image_rgb(p.right))
                  for p in find_pairs(REAL_CALIBRATION))
@@ -181,12 +181,12 @@ def error_report(name: str, estimate: np.ndarray, truth: np.ndarray,
     """Write <name>_disparity.png and <name>_errors.png (devkit colours) of the motorcycle
     pair; return markdown rows: per region (`region_masks`), share of pixels, EPE, bad-2 and
     mean signed error (estimate - truth)."""
-    from stereo_cli.colormap import disparity_to_colour, error_image
-    from stereo_cli.io import write_rgb_png
+    from stereo_cli.colormap import colorize, error_image
+    from stereo_cli.io.files import write_rgb_png
 
     folder.mkdir(parents=True, exist_ok=True)
     top = float(np.nanmax(truth))
-    write_rgb_png(folder / f"{name}_disparity.png", disparity_to_colour(estimate, top))
+    write_rgb_png(folder / f"{name}_disparity.png", colorize(estimate, "turbo", (0.0, top)))
     write_rgb_png(folder / f"{name}_errors.png", error_image(estimate, truth))
     rows = []
     valid = np.isfinite(truth)
@@ -200,17 +200,18 @@ def error_report(name: str, estimate: np.ndarray, truth: np.ndarray,
 
 def side_by_side(truth: np.ndarray, estimates: dict[str, np.ndarray], path: Path,
                  width_px: int = 370) -> None:
-    """One PNG: the ground truth, then each labelled estimate, in the devkit colormap and one
-    colour scale (the truth's maximum), each shrunk to width_px, two per row."""
+    """One PNG: the ground truth, then each labelled estimate, in turbo and one colour scale
+    (0 to the truth's maximum), each shrunk to width_px, two per row, the scale's legend
+    under them."""
     import cv2
 
-    from stereo_cli.colormap import disparity_to_colour
-    from stereo_cli.io import write_rgb_png
+    from stereo_cli.colormap import colorize, legend_bar
+    from stereo_cli.io.files import write_rgb_png
 
     top = float(np.nanmax(truth))
     tiles = []
     for label, disparity in {"ground truth": truth, **estimates}.items():
-        colour = disparity_to_colour(np.nan_to_num(disparity, nan=0.0), top)
+        colour = colorize(disparity, "turbo", (0.0, top))
         height = int(round(colour.shape[0] * width_px / colour.shape[1]))
         tile = cv2.resize(colour, (width_px, height), interpolation=cv2.INTER_AREA)
         tile = np.ascontiguousarray(tile)
@@ -221,6 +222,7 @@ def side_by_side(truth: np.ndarray, estimates: dict[str, np.ndarray], path: Path
     if len(tiles) % 2:
         tiles.append(np.full_like(tiles[0], 255))
     rows = [np.hstack(tiles[i:i + 2]) for i in range(0, len(tiles), 2)]
+    rows.append(legend_bar(rows[0].shape[1], "turbo", (0.0, top)))
     write_rgb_png(path, np.vstack(rows))
 
 

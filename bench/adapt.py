@@ -26,7 +26,7 @@ from bench.accuracy import VALIDATION_CROP, motorcycle, pooled, scores
 from bench.variants import REAL_CALIBRATION
 from export.adapt import AdaptPair, predict_proxies, sgbm_labels
 from stereo_cli.methods import ClassicalMethod, FusedMethod
-from stereo_cli.pairs import find_pairs
+from stereo_cli.runs.pairs import find_pairs
 from stereo_cli.session import StereoModel, bundled_model_path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -87,7 +87,7 @@ def oakd_rows(work: Path, minutes: float, threads: int | None) -> tuple[list, di
     listing.write_text("".join(f"{p.left} {p.right}\n" for p in pairs))
     report = run_adapt(listing, work / "oakd-adapted", minutes, len(pairs) - OAKD_ADAPTED,
                        threads)
-    from stereo_cli.io import read_image_rgb
+    from stereo_cli.io.files import read_image_rgb
     held_out = []
     for pair in pairs[OAKD_ADAPTED:]:
         left, right = read_image_rgb(pair.left), read_image_rgb(pair.right)

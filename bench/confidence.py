@@ -123,18 +123,22 @@ def plot_curves(rows: dict, path: Path, size=(640, 400)) -> None:
 
 
 def plot_maps(method, path: Path) -> None:
-    """The motorcycle's disparity (devkit colours) beside its confidence (dark = unsure),
-    at half size."""
-    from stereo_cli.colormap import disparity_to_colour
+    """The motorcycle's disparity (turbo) beside its confidence (dark = unsure), at half size,
+    each with its scale under it."""
+    from stereo_cli.colormap import colorize, legend_bar, robust_range
 
     left, right, _ = motorcycle()
     disparity, confidence = predict_with_confidence(method, left.astype(np.float32),
                                                     right.astype(np.float32))
+    scale = robust_range(disparity)
     grey = np.repeat(np.rint(confidence * 255).astype(np.uint8)[:, :, None], 3, axis=2)
-    both = np.hstack([disparity_to_colour(disparity), grey])
-    half = cv2.resize(both, (both.shape[1] // 2, both.shape[0] // 2),
-                      interpolation=cv2.INTER_AREA)
-    cv2.imwrite(str(path), half[:, :, ::-1])
+    halves = [cv2.resize(image, (image.shape[1] // 2, image.shape[0] // 2),
+                         interpolation=cv2.INTER_AREA)
+              for image in (colorize(disparity, "turbo", scale), grey)]
+    width = halves[0].shape[1]
+    both = np.hstack([np.vstack([halves[0], legend_bar(width, "turbo", scale)]),
+                      np.vstack([halves[1], legend_bar(width, "gray", (0.0, 1.0), unit="")])])
+    cv2.imwrite(str(path), both[:, :, ::-1])
 
 
 def main() -> None:

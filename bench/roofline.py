@@ -129,7 +129,6 @@ def counted_nodes(model_path: str, feed: dict) -> list[dict]:
 
 def ort_matrix_product_rate(threads: int, size: int = 2048, runs: int = 5) -> float:
     """MACs per second of onnxruntime's float32 MatMul of two size x size matrices."""
-    import onnx
     from onnx import TensorProto, helper
 
     graph = helper.make_graph(

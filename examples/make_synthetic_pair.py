@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from export.data.synthetic import SceneConfig, render_scene  # noqa: E402
-from stereo_cli.io import write_kitti_png  # noqa: E402
+from stereo_cli.io.files import write_kitti_png  # noqa: E402
 
 SEED = 2_000_026  # outside the training and validation seeds; of 2,000,001-040 the one
 # with the most texture (mean horizontal Sobel) in colour, bar one periodic pattern

@@ -10,7 +10,7 @@ adapts online) and edge-aware smoothness where SGBM has none, and an anchor to t
 model's own estimates there, so that what it knew is not forgotten; halfway (a second round)
 the anchor becomes the adapted model's own left-right-consistent estimates.  The learning
 rate falls along a cosine to 0 over the time budget.  The recipe's defaults were chosen by
-measurement (models/MODEL_CARD.md, "Adapting to a camera").
+measurement (docs/experiments.md, "Adapting to a camera").
 
 OUT_DIR receives the adapted checkpoint (adapted.pt), its graphs i1/i2/i3 (metadata: adapted
 from which model, on how many pairs, steps, minutes, losses and weights) and report.json: the
@@ -34,9 +34,9 @@ import numpy as np
 from stereo_cli.confidence.model import METADATA_KEY
 from stereo_cli.consistency import disagreement, reconstruction_error
 from stereo_cli.errors import InputError, one_line
-from stereo_cli.io import ImageError, atomic_write, read_disparity, read_image_rgb, write_bytes
+from stereo_cli.io.files import ImageError, atomic_write, read_disparity, read_image_rgb, write_bytes
 from stereo_cli.methods.fusion import behind_background
-from stereo_cli.pairs import Pair, find_pairs
+from stereo_cli.runs.pairs import Pair, find_pairs
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
 DEFAULT_FROM = MODELS / "iresnet-eighth.pt"

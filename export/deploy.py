@@ -20,7 +20,7 @@ ConvTranspose is a GEMM plus a scatter (col2im) at the output resolution; the re
 of its well-tuned convolutions at the input resolution plus a reshuffle.  The reshuffle itself
 is written as transposed convolutions with one-hot weights, kernel = stride (no overlap, so
 no accumulation), which onnxruntime runs faster than its DepthToSpace (bench/profile.py; the
-model card has the numbers).
+docs/experiments.md has the numbers).
 Weights are moved, never refitted: the outputs agree to float rounding.
 """
 from __future__ import annotations
@@ -215,7 +215,7 @@ class PixelShuffle(nn.Module):
 
     A stride of 4 runs as two shuffles of 2: the first moves channel c*16 + a*4 + b to
     channel c*4 + (a%2)*2 + b%2 at offset (a//2, b//2), the second is the plain shuffle of 2.
-    onnxruntime runs the two faster than one stride-4 one-hot convolution (model card).
+    onnxruntime runs the two faster than one stride-4 one-hot convolution (docs/experiments.md).
     """
 
     def __init__(self, channels: int, stride: int):

@@ -72,7 +72,7 @@ PRESETS = {
         # capacity A/B): the refinement stage gets the width, the 1/4-scale trunk stays cheap.
         Preset("eighth-drs-half", 0.125, refine_width=0.5),
         # `--method sgbm-refined`: the stem and DRS-net of `eighth` (so the shipped weights
-        # fit) over SGBM's estimate, with and without its mask (the A/B of the model card).
+        # fit) over SGBM's estimate, with and without its mask (the A/B in docs/experiments.md).
         Preset("sgbm-refiner-eighth", 0.125, initialiser="sgbm", mask_input=True),
         Preset("sgbm-refiner-eighth-nomask", 0.125, initialiser="sgbm"),
         # the same over `--method sgbm-fused`'s map (SGBM where kept, the network in its holes)

@@ -22,7 +22,7 @@ def correlation_tile(channels: int, max_disp: int) -> int:
 
     Per output pixel a tile of t columns costs about channels * (t + span) / t values of
     windows and t + span + 1 of products (span = 2 * max_disp); the sum is least near
-    t = sqrt(channels * span) (bench/profile.py measures it; the model card has the numbers).
+    t = sqrt(channels * span) (bench/profile.py measures it; docs/experiments.md has the numbers).
     """
     span = 2 * max_disp
     best = math.ceil(math.sqrt(channels * span) / 16) * 16
@@ -76,7 +76,7 @@ def warp_right_to_left(right: torch.Tensor, disparity_px: torch.Tensor,
 
     Samples that fall outside the image are zero (grid_sample's bilinear "zeros" mode for a
     purely horizontal shift).  Built from gathers along the width, which onnxruntime runs
-    faster than GridSample (model card): with k = floor(x - d) + 2 clamped to 0..W+2, the
+    faster than GridSample (docs/experiments.md): with k = floor(x - d) + 2 clamped to 0..W+2, the
     left neighbour is column k of right padded with 2 zero columns before and 1 after, the right
     neighbour column k of right padded with 1 before and 2 after; every clamped index lands
     on real data or a zero column, so no masks are needed, and one index (expanded over the

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from export.data.synthetic import CALIBRATION_SEED_OFFSET, SceneConfig, render_scene
-from stereo_cli.io import read_image_rgb
-from stereo_cli.pairs import find_pairs
+from stereo_cli.io.files import read_image_rgb
+from stereo_cli.runs.pairs import find_pairs
 from stereo_cli.session import to_nchw
 
 

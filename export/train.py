@@ -27,7 +27,7 @@ from export.data.classical import WithClassicalEstimate
 from export.data.sources import MixedStereo, SyntheticValidation, parse_source
 from export.losses import iresnet_loss, refiner_loss, self_supervised_loss
 from export.model import PRESETS, IResNet, SgbmRefiner, build_model, start_unchanged
-from stereo_cli.metrics import endpoint_metrics
+from stereo_cli.evaluation.metrics import endpoint_metrics
 
 # Options a resumed run may change (extend it, decay it, move it to another data mix).
 RESUME_OVERRIDES = ("steps", "lr", "milestones", "data", "curriculum_steps",
@@ -56,7 +56,7 @@ class Recipe:
     reach_px: float = 16.0  # a refiner's loss: pixels whose initial error is within this
     # Per-view gain, gamma, blur and noise in the scenes we render, and the paper's chromatic
     # augmentation: off for an SGBM refiner, as they defeat SGBM far more than real cameras
-    # do (the model card: its kept pixels within 1 px, 95 % without, 51 % with).
+    # do (docs/experiments.md: its kept pixels within 1 px, 95 % without, 51 % with).
     view_differences: bool = True
 
 
@@ -352,14 +352,14 @@ def set_up(args: argparse.Namespace) -> Run:
     if args.threads:
         torch.set_num_threads(args.threads)
     # Denormal floats flushed to zero: the CPU's slow path for tiny values otherwise slows
-    # every step (models/MODEL_CARD.md, "Why the inference code looks as it does").
+    # every step (docs/experiments.md, "Why the inference code looks as it does").
     torch.set_flush_denormal(True)
     resume = torch.load(args.resume, map_location="cpu", weights_only=False) \
         if args.resume else None
     recipe = resolve_recipe(args, resume)
     torch.manual_seed(recipe.seed)
     # channels_last: the same arithmetic, faster training steps on CPU (oneDNN's NHWC
-    # convolutions; measured in the model card).
+    # convolutions; measured in docs/experiments.md).
     model = build_model(recipe.preset).to(device, memory_format=torch.channels_last)
     if args.init:
         initial_weights = torch.load(args.init, map_location="cpu", weights_only=False)["model"]

@@ -25,7 +25,7 @@ from stereo_cli.cameras.calibration import (Calibration, disparity_to_depth, poi
                                             read_calibration)
 from stereo_cli.colormap import colorize
 from stereo_cli.errors import InputError
-from stereo_cli.io import read_image_rgb, to_rgb_float
+from stereo_cli.io.files import read_image_rgb, to_rgb_float
 from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions, cached_method
 from stereo_cli.session import DEFAULT_PRECISION, StereoModel
 

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from stereo_cli.errors import InputError
-from stereo_cli.metrics import D1_ERROR_PX, D1_RELATIVE
+from stereo_cli.evaluation.metrics import D1_ERROR_PX, D1_RELATIVE
 
 COLORMAPS = ("turbo", "kitti", "magma", "gray")
 DEFAULT_COLORMAP = "turbo"
@@ -165,10 +165,10 @@ def tick_x(value: float, low: float, high: float, width: int) -> int:
 
 
 def legend_bar(width: int, colormap: str, color_range: tuple[float, float],
-               depth_of=None) -> np.ndarray:
+               depth_of=None, unit: str = "px") -> np.ndarray:
     """(LEGEND_HEIGHT_PX, width, 3) uint8 RGB: the colour bar of the range, with disparity
-    ticks labelled in px; with `depth_of` (px -> m, e.g. a calibration's depth), the ticks
-    are labelled with the depth at them too."""
+    ticks labelled in `unit`; with `depth_of` (px -> m, e.g. a calibration's depth), the
+    ticks are labelled with the depth at them too."""
     low, high = color_range
     ramp = np.linspace(low, high, width)[None, :].repeat(LEGEND_BAR_PX, axis=0)
     legend = np.full((LEGEND_HEIGHT_PX, width, 3), 255, np.uint8)
@@ -177,7 +177,7 @@ def legend_bar(width: int, colormap: str, color_range: tuple[float, float],
     for value in nice_ticks(low, high):
         x = tick_x(value, low, high, width)
         legend[LEGEND_BAR_PX:LEGEND_BAR_PX + 4, x] = 0
-        labels = [tick_label(value) + " px"]
+        labels = [f"{tick_label(value)} {unit}".rstrip()]
         if depth_of is not None:
             depth = float(depth_of(value))
             labels.append(f"{depth:.3g} m" if np.isfinite(depth) and depth > 0 else "far")

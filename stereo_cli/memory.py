@@ -4,7 +4,7 @@ The peak of one inference grows with the pixel count the network runs at: `bench
 measures it per engine, and RUN_BYTES_PER_PIXEL lies above the larger of the two
 (onnxruntime).  The command also holds the pair at its own size (decoded, as float, the
 result scaled back, its colour image): INPUT_BYTES_PER_PIXEL, from the peaks of a 6000x4000
-pair run downscaled (the model card's memory section has the numbers).
+pair run downscaled (docs/experiments.md, "Memory", has the numbers).
 """
 from __future__ import annotations
 

@@ -4,7 +4,7 @@ Both take the same graph file and give the same disparities (to ~1e-3 px); they 
 speed.  OpenVINO (an optional extra: `pip install "stereo-disp[openvino]"`) compiles the
 graph for each input size with oneDNN's kernels and runs it faster (bench/speed.py; the
 README's table).  It is told to keep float32 arithmetic: left to itself on a CPU with AMX it
-would pick bfloat16, which moves the disparities by tenths of a pixel (models/MODEL_CARD.md,
+would pick bfloat16, which moves the disparities by tenths of a pixel (docs/experiments.md,
 "Why the inference code looks as it does").
 """
 from __future__ import annotations
@@ -17,6 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from stereo_cli.errors import ModelError, one_line
+from stereo_cli.openvino_cache import (CompiledModelCache, cache_folder, cache_key,
+                                       compiled_with_cache, graph_digest)
 
 RUNTIMES = ("auto", "onnxruntime", "openvino")
 # Compiled OpenVINO models kept per input shape (a folder of one camera needs one; KITTI's
@@ -24,7 +26,7 @@ RUNTIMES = ("auto", "onnxruntime", "openvino")
 OPENVINO_SHAPES_KEPT = 6
 # OpenVINO's first pair of a size costs more than onnxruntime's (it compiles the graph for
 # it) and each later one less: it pays off from about this many pairs of one size (measured:
-# models/MODEL_CARD.md, "Why the inference code looks as it does").
+# docs/experiments.md, "Why the inference code looks as it does").
 OPENVINO_MIN_PAIRS = 8
 
 
@@ -80,7 +82,7 @@ def session_options(threads: int | None = None):
     layout pass (its reorders between blocked and plain layouts cost more than they save on
     this network), one thread per physical core, and denormal floats flushed to zero (tiny
     activations otherwise hit the CPU's slow path; the disparities do not change).  The
-    measurements are in models/MODEL_CARD.md, "Why the inference code looks as it does"."""
+    measurements are in docs/experiments.md, "Why the inference code looks as it does"."""
     import onnxruntime as ort
 
     options = ort.SessionOptions()
@@ -162,9 +164,21 @@ class OpenVinoGraph:
             "CPU_DENORMALS_OPTIMIZATION": True,
         }
         self.requests: OrderedDict[tuple[int, ...], object] = OrderedDict()
+        self.path = Path(path)
+        self.cache = CompiledModelCache(cache_folder())
+        self.digest: str | None = None  # of the graph's files, made on the first compile
+
+    def cache_key(self, shape: tuple[int, ...]) -> str:
+        import openvino as ov
+
+        if self.digest is None:
+            self.digest = graph_digest(graph_files(self.path))
+        return cache_key(self.digest, ov.get_version(), shape, {"device": "CPU", **self.config})
 
     def request_for(self, shape: tuple[int, ...]):
-        """The infer request of the model compiled for inputs of `shape`, made on first use."""
+        """The infer request of the model compiled for inputs of `shape`, made on first use
+        (imported from the compiled-model cache where a blob of it is kept:
+        stereo_cli.openvino_cache)."""
         if shape in self.requests:
             self.requests.move_to_end(shape)
             return self.requests[shape]
@@ -172,7 +186,9 @@ class OpenVinoGraph:
         try:
             model.reshape({name: [shape[0], channels, *shape[2:]]
                            for name, channels in zip(self.input_names, self.input_channels)})
-            request = self.core.compile_model(model, "CPU", self.config).create_infer_request()
+            key = self.cache_key(shape) if self.cache.folder else ""
+            request = compiled_with_cache(self.core, model, "CPU", self.config, self.cache,
+                                          key).create_infer_request()
         except Exception as error:  # OpenVINO reports what it cannot compile as RuntimeError
             raise ModelError(f"OpenVINO cannot compile this graph for inputs {shape} "
                              f"({first_line(error)}); try --runtime onnxruntime") from None
@@ -190,6 +206,15 @@ class OpenVinoGraph:
         request = self.request_for(tuple(left.shape))
         request.infer(feeds(self.input_names, left, right, maps))
         return [request.get_tensor(name).data.copy() for name in names]
+
+
+def graph_files(path: Path) -> list[Path]:
+    """The graph's .onnx file and the external-data files beside it that it names."""
+    data = path.read_bytes()
+    beside = sorted(p for p in path.parent.iterdir()
+                    if p.is_file() and p != path and p.suffix in (".weights", ".data", ".bin")
+                    and p.name.encode() in data)
+    return [path, *beside]
 
 
 def load_graph(path: Path, runtime: str = "auto", threads: int | None = None,

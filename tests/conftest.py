@@ -22,6 +22,17 @@ def offset_model(preset: str = "eighth", seed: int = 0):
     return model
 
 
+@pytest.fixture(scope="session", autouse=True)
+def openvino_cache_of_the_suite(tmp_path_factory):
+    """OpenVINO's compiled models (stereo_cli.openvino_cache) kept in a folder of the suite's
+    own, for the commands it runs in subprocesses too: never in the user's ~/.cache."""
+    import os
+
+    os.environ["STEREO_DISP_CACHE_DIR"] = str(tmp_path_factory.mktemp("openvino-cache"))
+    yield
+    os.environ.pop("STEREO_DISP_CACHE_DIR", None)
+
+
 @pytest.fixture(scope="session")
 def small_model():
     return offset_model()

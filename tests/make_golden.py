@@ -15,7 +15,7 @@ import hashlib
 import json
 from pathlib import Path
 
-from stereo_cli.io import read_image_rgb, write_kitti_png
+from stereo_cli.io.files import read_image_rgb, write_kitti_png
 from stereo_cli.methods import METHODS, ModelOptions
 from stereo_cli.session import StereoModel, bundled_model_path
 

@@ -294,8 +294,8 @@ def test_bad_inputs_are_one_line(tmp_path, pairs_folder, case, message, capsys):
 
 def test_ground_truth_beside_a_middlebury_scene_and_a_kitti_frame(tmp_path):
     from export.adapt import ground_truth_beside
-    from stereo_cli.io import write_kitti_png, write_pfm
-    from stereo_cli.pairs import Pair
+    from stereo_cli.io.files import write_kitti_png, write_pfm
+    from stereo_cli.runs.pairs import Pair
 
     scene = tmp_path / "scene"
     scene.mkdir()

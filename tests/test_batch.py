@@ -6,12 +6,12 @@ import sys
 import cv2
 import pytest
 
-from stereo_cli.batch import BatchOutputs, read_pair, remove_leftovers, run_pair, skipped_record
-from stereo_cli.commands.common import Calibrations
-from stereo_cli.manifest import Record, read_records
-from stereo_cli.pairs import Pair
+from stereo_cli.runs.batch import BatchOutputs, read_pair, remove_leftovers, run_pair, skipped_record
+from stereo_cli.runs.outputs import Calibrations
+from stereo_cli.runs.manifest import Record, read_records
+from stereo_cli.runs.pairs import Pair
 from stereo_cli.methods import ModelOptions
-from stereo_cli.shards import shard_of
+from stereo_cli.runs.shards import shard_of
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 from tests.test_cli import run
 from tests.test_io import killed_in_the_middle_of_writing

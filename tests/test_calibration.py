@@ -13,7 +13,7 @@ from plyfile import PlyData
 from stereo_cli import disparity_to_depth, point_cloud, read_calibration
 from stereo_cli.cameras.calibration import Calibration, CalibrationError, explicit_calibration, ply_bytes
 from stereo_cli.cli import main
-from stereo_cli.io import read_pfm
+from stereo_cli.io.files import read_pfm
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
 
 # KITTI 2015 calib_cam_to_cam.txt / benchmark calib values (P2, P3 of the colour pair).

@@ -15,8 +15,8 @@ from onnx import TensorProto, helper
 from stereo_cli import predict
 from stereo_cli.cli import PairByDefault, main
 from stereo_cli.colormap import colorize
-from stereo_cli.io import read_disparity, read_pfm
-from stereo_cli.manifest import read_records
+from stereo_cli.io.files import read_disparity, read_pfm
+from stereo_cli.runs.manifest import read_records
 from stereo_cli.methods import ModelOptions, cached_method
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
@@ -70,7 +70,7 @@ def test_max_disp_runs_downscaled_and_scales_back(tmp_path):
 
 def test_lr_check_refills_what_the_right_view_does_not_confirm(tmp_path):
     from stereo_cli.consistency import consistent_disparity, right_view_disparity
-    from stereo_cli.io import read_image_rgb
+    from stereo_cli.io.files import read_image_rgb
 
     result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "-o", tmp_path / "d.npy", "--lr-check",
                   "--no-color", "--quiet", "--runtime", "onnxruntime", "--method", "iresnet"])
@@ -344,7 +344,7 @@ def test_a_command_run_outside_the_main_thread_leaves_the_signals_alone(tmp_path
     (an application's worker) must not try to install its SIGTERM handler there."""
     import threading
 
-    from stereo_cli.io import write_pfm
+    from stereo_cli.io.files import write_pfm
 
     write_pfm(tmp_path / "gt.pfm", np.full((4, 4), 2.0, np.float32))
     results = []

@@ -5,7 +5,7 @@ import pytest
 
 from stereo_cli import colorize, predict
 from stereo_cli.colormap import COLORMAPS, LEGEND_HEIGHT_PX, robust_range
-from stereo_cli.io import read_npy
+from stereo_cli.io.files import read_npy
 from stereo_cli.methods import METHODS
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 from tests.test_cli import run

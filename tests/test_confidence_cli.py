@@ -13,7 +13,7 @@ from stereo_cli import predict
 from stereo_cli.cli import main
 from stereo_cli.confidence.model import METADATA_KEY
 from stereo_cli.confidence.sparsification import sparsification
-from stereo_cli.io import read_confidence, read_disparity, read_pfm, write_confidence
+from stereo_cli.io.files import read_confidence, read_disparity, read_pfm, write_confidence
 from stereo_cli.methods import METHODS
 from stereo_cli.session import bundled_models_dir
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
@@ -145,7 +145,7 @@ def test_eval_prints_the_sparsification_against_the_optimal(tmp_path):
     scene = tmp_path / "gt" / "synthetic"
     scene.mkdir(parents=True)
     truth = read_disparity(SYNTHETIC_TRUTH)
-    from stereo_cli.io import write_pfm
+    from stereo_cli.io.files import write_pfm
     write_pfm(scene / "disp0GT.pfm", truth)
     pred = tmp_path / "pred"
     (pred / "synthetic").mkdir(parents=True)
@@ -216,7 +216,7 @@ def test_the_api_returns_the_confidence_on_request():
 
 def layout(benchmark, root, estimate, truth, confidence):
     """(PRED, GT, CONFIDENCE) paths of one image in the benchmark's layout."""
-    from stereo_cli.io import write_kitti_png, write_pfm
+    from stereo_cli.io.files import write_kitti_png, write_pfm
     pred, gt, conf = root / "pred", root / "gt", root / "conf"
     if benchmark == "2015":
         (gt / "disp_occ_0").mkdir(parents=True)

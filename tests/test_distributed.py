@@ -1,4 +1,4 @@
-"""stereo_cli/distributed.py without a cluster: the actor's work on a batch as Ray Data hands
+"""stereo_cli/runs/distributed.py without a cluster: the actor's work on a batch as Ray Data hands
 it over, and the address checks that run before Ray starts (test_batch.py runs the cluster)."""
 import logging
 import socket
@@ -6,12 +6,12 @@ import socket
 import numpy as np
 import pytest
 
-from stereo_cli.batch import BatchOutputs, read_pair, run_pair
+from stereo_cli.runs.batch import BatchOutputs, read_pair, run_pair
 from stereo_cli.cameras import Camera
-from stereo_cli.commands.common import Calibrations
-from stereo_cli.distributed import RECORD_FIELDS, PairWorker, check_ray, quiet_ray
+from stereo_cli.runs.outputs import Calibrations
+from stereo_cli.runs.distributed import RECORD_FIELDS, PairWorker, check_ray, quiet_ray
 from stereo_cli.errors import InputError
-from stereo_cli.pairs import Pair
+from stereo_cli.runs.pairs import Pair
 from stereo_cli.methods import ModelOptions
 from tests.test_batch import make_scene, outputs_of
 

@@ -8,7 +8,7 @@ from click.testing import CliRunner
 from stereo_cli.cameras import Camera, split_frame
 from stereo_cli.cli import main
 from stereo_cli.errors import InputError
-from stereo_cli.pairs import find_frames
+from stereo_cli.runs.pairs import find_frames
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
 

@@ -21,10 +21,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from onnx import TensorProto, helper
 
-from stereo_cli.commands.common import USER_ERRORS
-from stereo_cli.image_header import claimed_size
-from stereo_cli.io import decode_image, read_disparity, write_pfm
-from stereo_cli.kitti import check_entries, read_submission
+from stereo_cli.runs.outputs import USER_ERRORS
+from stereo_cli.io.image_header import claimed_size
+from stereo_cli.io.files import decode_image, read_disparity, write_pfm
+from stereo_cli.evaluation.kitti import check_entries, read_submission
 from stereo_cli.session import StereoModel
 
 FUZZ_EXAMPLES = int(os.environ.get("STEREO_FUZZ_EXAMPLES", "150"))

@@ -18,7 +18,7 @@ from click.testing import CliRunner
 
 from stereo_cli import predict
 from stereo_cli.cli import main
-from stereo_cli.io import decode_kitti_png, read_disparity, read_image_rgb
+from stereo_cli.io.files import decode_kitti_png, read_disparity, read_image_rgb
 from stereo_cli.methods import DEFAULT_METHOD
 from tests.conftest import REPO
 from tests.make_golden import (GOLDEN, ITERATIONS, LEFT, RIGHT, OTHER_METHODS, golden_path,

@@ -7,9 +7,9 @@ import pytest
 from click.testing import CliRunner
 
 from stereo_cli.cli import main
-from stereo_cli.kitti import (MAX_ENTRIES, MAX_ENTRY_BYTES, SubmissionError, check_entries,
+from stereo_cli.evaluation.kitti import (MAX_ENTRIES, MAX_ENTRY_BYTES, SubmissionError, check_entries,
                               check_members, expected_names, png_bytes, read_submission)
-from stereo_cli.kitti_layout import KITTI
+from stereo_cli.evaluation.kitti_layout import KITTI
 
 
 def frame_shape(index):
@@ -58,7 +58,7 @@ def test_each_entry_holds_the_prediction_of_its_own_frame(tmp_path, kind):
     """Contents, not only structure: entry i is the model's disparity of frame i's left and
     right views, in that order (a swap, a shift of the names or zeros all fail)."""
     from stereo_cli import predict
-    from stereo_cli.io import decode_kitti_png, encode_kitti_png
+    from stereo_cli.io.files import decode_kitti_png, encode_kitti_png
 
     testing = fake_testing_tree(tmp_path / "testing", kind)
     rng = np.random.default_rng(3)
@@ -200,7 +200,7 @@ def test_check_says_what_a_wrong_entry_is(image, kind):
 
 
 def test_write_submission_checks_the_sizes_and_deflates(tmp_path):
-    from stereo_cli.kitti import write_submission
+    from stereo_cli.evaluation.kitti import write_submission
 
     sizes = dict.fromkeys(expected_names("2015"), (4, 4))
     entries = good_entries()
@@ -216,7 +216,7 @@ def test_write_submission_checks_the_sizes_and_deflates(tmp_path):
 
 
 def test_testing_folders_that_are_not_there_say_what_is_wanted(tmp_path):
-    from stereo_cli.kitti import testing_frames
+    from stereo_cli.evaluation.kitti import testing_frames
 
     here = re.escape(str(tmp_path))
     with pytest.raises(SubmissionError, match=f"^{here}/none: not a folder$"):
@@ -235,7 +235,7 @@ def test_testing_folders_that_are_not_there_say_what_is_wanted(tmp_path):
 def test_a_damaged_test_image_is_named(tmp_path):
     testing = fake_testing_tree(tmp_path / "testing", "2012")
     (testing / "colored_0" / "000007_10.png").write_bytes(b"\x89PNG\r\n\x1a\n damaged")
-    from stereo_cli.kitti import testing_frames
+    from stereo_cli.evaluation.kitti import testing_frames
 
     with pytest.raises(SubmissionError) as caught:
         testing_frames(testing, "2012")

@@ -6,7 +6,7 @@ from click.testing import CliRunner
 
 from stereo_cli.cli import main
 from stereo_cli.errors import InputError, ModelError
-from stereo_cli.io import read_disparity, read_image_rgb
+from stereo_cli.io.files import read_disparity, read_image_rgb
 from stereo_cli.methods import METHODS, ClassicalMethod, FusedMethod, ModelOptions, method_for
 from stereo_cli.methods.classical import classical_matches, disparity_range, fitting_range
 from stereo_cli.methods.fusion import fused_disparity

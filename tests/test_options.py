@@ -9,7 +9,8 @@ import pytest
 from click.testing import CliRunner
 
 from stereo_cli.cameras.calibration import CalibrationError
-from stereo_cli.commands.common import Calibrations, calibration_options, model_options
+from stereo_cli.commands.common import calibration_options, model_options
+from stereo_cli.runs.outputs import Calibrations
 from stereo_cli.commands.predict_command import predict_command
 from stereo_cli.methods import ModelOptions
 

@@ -2,7 +2,7 @@ import cv2
 import numpy as np
 import pytest
 
-from stereo_cli.pairs import find_pairs
+from stereo_cli.runs.pairs import find_pairs
 
 
 def touch_image(path):

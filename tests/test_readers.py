@@ -5,7 +5,7 @@ import numpy as np
 from export.data.kitti import kitti_pairs, read_kitti
 from export.data.middlebury import depth_mm, middlebury_scenes, read_calib, read_middlebury
 from export.data.sceneflow import read_sceneflow, sceneflow_pairs
-from stereo_cli.io import write_kitti_png, write_pfm
+from stereo_cli.io.files import write_kitti_png, write_pfm
 
 
 def image(path, value, shape=(8, 12)):

@@ -9,7 +9,7 @@ from stereo_cli.cameras.rectify import (Rectifier, rectification_of, remapped,
                                         undistort_rectify_map)
 from stereo_cli.cameras.rig import RawRig
 from stereo_cli.cli import main
-from stereo_cli.io import read_disparity, read_image_rgb
+from stereo_cli.io.files import read_disparity, read_image_rgb
 from tests.conftest import REPO
 
 LEFT, RIGHT = REPO / "examples" / "synthetic_left.png", REPO / "examples" / "synthetic_right.png"
@@ -191,7 +191,7 @@ def test_batch_rectifies_every_pair_and_writes_them_in_the_layout_it_reads(raw_p
 
 def test_the_api_rectifies_as_the_command_does(raw_pair, tmp_path):
     from stereo_cli import predict
-    from stereo_cli.io import write_kitti_png
+    from stereo_cli.io.files import write_kitti_png
     raw_left, raw_right, rig = raw_pair
     assert run([raw_left, raw_right, "--rectify", rig, "-o", tmp_path / "cli.png", "-q",
                 "--no-color"]).exit_code == 0

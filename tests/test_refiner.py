@@ -14,7 +14,7 @@ from export.onnx_export import (REFINER_INPUTS, export_graph, graph_metadata, gr
 from export.train import train, widen_first_layer
 from stereo_cli.cli import main
 from stereo_cli.errors import ModelError
-from stereo_cli.io import read_image_rgb
+from stereo_cli.io.files import read_image_rgb
 from stereo_cli.methods import ModelOptions, RefinedMethod
 from stereo_cli.methods.classical import classical_estimate
 from stereo_cli.session import StereoModel, bundled_model_path

@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from stereo_cli.image_header import claimed_size
-from stereo_cli.io import read_disparity, read_image_rgb
+from stereo_cli.io.image_header import claimed_size
+from stereo_cli.io.files import read_disparity, read_image_rgb
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
 from tests.test_kitti import fake_testing_tree
 
@@ -161,7 +161,7 @@ def test_each_bad_image_is_one_line_and_leaves_nothing(inputs, tmp_path, left, m
 def test_the_header_check_refuses_only_sizes_over_the_limit():
     """In this process, exactly on MAX_IMAGE_PIXELS: 10000x10000 passes the header check
     (and then fails to decode, the pixels are not there), 10000x10001 is refused by it."""
-    from stereo_cli.io import MAX_IMAGE_PIXELS, ImageError, decode_image
+    from stereo_cli.io.files import MAX_IMAGE_PIXELS, ImageError, decode_image
 
     assert MAX_IMAGE_PIXELS == 10000 * 10000
     with pytest.raises(ImageError, match="^at.png: not a readable image"):

@@ -6,7 +6,7 @@ import pytest
 
 from stereo_cli import runtimes
 from stereo_cli.errors import ModelError
-from stereo_cli.io import read_image_rgb
+from stereo_cli.io.files import read_image_rgb
 from stereo_cli.runtimes import (OnnxRuntimeGraph, cores_of, first_line, load_graph,
                                  physical_cores, resolve_runtime)
 from stereo_cli.session import StereoModel, to_nchw

@@ -7,7 +7,7 @@ import numpy as np
 import onnxruntime as ort
 import pytest
 
-from stereo_cli.io import read_image_rgb
+from stereo_cli.io.files import read_image_rgb
 from stereo_cli.errors import ModelError
 from stereo_cli.methods import ModelOptions
 from stereo_cli.session import (InputError, StereoModel, bundled_model_path,

@@ -1,4 +1,4 @@
-"""Shards of a batch (stereo_cli.shards) and the manifests it keeps (stereo_cli.manifest)."""
+"""Shards of a batch (stereo_cli.runs.shards) and the manifests it keeps (stereo_cli.runs.manifest)."""
 import os
 import subprocess
 import sys
@@ -6,8 +6,8 @@ import sys
 import pytest
 
 from stereo_cli.errors import InputError
-from stereo_cli.manifest import Record, append_record, failed_pairs, read_records
-from stereo_cli.shards import Shard, parse_shard, shard_of
+from stereo_cli.runs.manifest import Record, append_record, failed_pairs, read_records
+from stereo_cli.runs.shards import Shard, parse_shard, shard_of
 
 
 def test_shard_of_is_the_sha1_of_the_key():
@@ -20,7 +20,7 @@ def test_shard_of_is_the_sha1_of_the_key():
 
 
 def test_shards_do_not_depend_on_the_interpreter_hash_seed():
-    code = "from stereo_cli.shards import shard_of; print([shard_of(f'k{i}', 7) for i in range(50)])"
+    code = "from stereo_cli.runs.shards import shard_of; print([shard_of(f'k{i}', 7) for i in range(50)])"
     runs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            env={**os.environ, "PYTHONHASHSEED": seed}).stdout for seed in "12"}
     assert len(runs) == 1 and runs.pop().startswith("[")

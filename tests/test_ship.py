@@ -12,7 +12,7 @@ from stereo_cli.errors import ModelError
 from stereo_cli.session import StereoModel
 from export.train import train
 from stereo_cli.methods import ModelOptions
-from stereo_cli.io import read_image_rgb
+from stereo_cli.io.files import read_image_rgb
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
 
 

@@ -12,7 +12,7 @@ import pytest
 from click.testing import CliRunner
 
 from stereo_cli.cli import main
-from stereo_cli.io import read_kitti_png
+from stereo_cli.io.files import read_kitti_png
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
 
 EXE = shutil.which("stereo-disp")

@@ -6,8 +6,8 @@ from pathlib import Path
 import numpy as np
 
 from export.data.sample import StereoSample
-from stereo_cli.io import read_image_rgb, read_kitti_png
-from stereo_cli.kitti_layout import KITTI
+from stereo_cli.io.files import read_image_rgb, read_kitti_png
+from stereo_cli.evaluation.kitti_layout import KITTI
 
 
 def kitti_pairs(training_dir: str | Path, benchmark: str = "2015") -> list[tuple[Path, ...]]:

@@ -7,7 +7,7 @@ import cv2
 import numpy as np
 
 from export.data.sample import StereoSample
-from stereo_cli.io import read_image_rgb, read_pfm
+from stereo_cli.io.files import read_image_rgb, read_pfm
 
 
 def read_calib(path: str | Path) -> dict[str, object]:

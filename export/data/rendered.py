@@ -5,7 +5,7 @@
 
 Scene i is item i of the source mix (deterministic from the seed and i), rendered at --size
 without augmentation and stored as `NNNNNNN_left.jpg`, `_right.jpg` (JPEG quality 95) and
-`_disp.png` (KITTI's 16-bit disparity PNG, `stereo_cli.io`; written last, so a scene counts only
+`_disp.png` (KITTI's 16-bit disparity PNG, `stereo_cli.io.files`; written last, so a scene counts only
 once it is whole).  A second run renders only what is missing: the job can be stopped and
 resumed at any time.  Training reads it as the source `rendered:DIR`, with random zoomed
 crops and the chromatic augmentation on the fly.
@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 
 from export.data.sample import StereoSample
-from stereo_cli.io import decode_kitti_png, encode_kitti_png
+from stereo_cli.io.files import decode_kitti_png, encode_kitti_png
 
 JPEG_QUALITY = 95
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from export.data.sample import StereoSample
-from stereo_cli.io import read_image_rgb, read_pfm
+from stereo_cli.io.files import read_image_rgb, read_pfm
 
 
 def sceneflow_pairs(root: str | Path, passname: str = "frames_cleanpass",

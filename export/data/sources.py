@@ -77,7 +77,7 @@ class UnlabelledSource:
     them."""
 
     def __init__(self, folder: str, crop_hw: tuple[int, int]):
-        from stereo_cli.pairs import find_pairs
+        from stereo_cli.runs.pairs import find_pairs
 
         self.crop_hw = crop_hw
         self.pairs = find_pairs(folder)
@@ -86,7 +86,7 @@ class UnlabelledSource:
         self.cache: dict[int, StereoSample] = {}
 
     def sample(self, rng: np.random.Generator) -> StereoSample:
-        from stereo_cli.io import read_image_rgb
+        from stereo_cli.io.files import read_image_rgb
 
         index = int(rng.integers(len(self.pairs)))
         if index not in self.cache:

@@ -50,7 +50,7 @@ def photo_textures() -> tuple[np.ndarray, ...]:
     """The bundled photographs as (h, w, 3) float32 0..1 (needs scikit-image's data folder)."""
     import skimage.data
 
-    from stereo_cli.io import decoder_messages_silenced
+    from stereo_cli.io.files import decoder_messages_silenced
 
     folder = os.path.dirname(skimage.data.__file__)
     photos = []

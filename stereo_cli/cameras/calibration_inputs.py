@@ -12,8 +12,8 @@ from typing import Callable, Iterator
 from stereo_cli.cameras.frames import split_frame
 from stereo_cli.cameras.video import StereoVideo
 from stereo_cli.errors import InputError
-from stereo_cli.io import read_image_rgb
-from stereo_cli.pairs import Pair, find_frames, find_pairs, is_image, matching_file
+from stereo_cli.io.files import read_image_rgb
+from stereo_cli.runs.pairs import Pair, find_frames, find_pairs, is_image, matching_file
 
 SAMPLE_LEFT, SAMPLE_RIGHT = "left", "right"  # OpenCV's samples: left01.jpg, right01.jpg
 

@@ -9,15 +9,16 @@ from pathlib import Path
 
 import click
 
-from stereo_cli.batch import BatchOutputs, pairs_to_run, read_pair, run_pair, skipped_record
+from stereo_cli.runs.batch import BatchOutputs, pairs_to_run, read_pair, run_pair, skipped_record
 from stereo_cli.cameras import camera_for
-from stereo_cli.commands.common import (Calibrations, camera_and_model_options,
-                                        colour_options, friendly_errors, progress_bar)
+from stereo_cli.commands.common import (camera_and_model_options, colour_options, friendly_errors,
+                                        progress_bar)
+from stereo_cli.runs.outputs import Calibrations
 from stereo_cli.errors import InputError
-from stereo_cli.io import DISPARITY_FORMATS
-from stereo_cli.manifest import Record, append_record, manifest_path
-from stereo_cli.pairs import find_frames, find_pairs
-from stereo_cli.shards import SHARD_HELP, parse_shard
+from stereo_cli.io.files import DISPARITY_FORMATS
+from stereo_cli.runs.manifest import Record, append_record, manifest_path
+from stereo_cli.runs.pairs import find_frames, find_pairs
+from stereo_cli.runs.shards import SHARD_HELP, parse_shard
 
 
 @click.command("batch")
@@ -88,7 +89,7 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, colouring, overwrite, wr
         raise click.ClickException(f"{input_dir}: no {what} found")
     todo, done = pairs_to_run(pairs, outputs, shard, overwrite, retry_failed)
     if ray_address and todo:
-        from stereo_cli.distributed import check_ray, run_on_ray
+        from stereo_cli.runs.distributed import check_ray, run_on_ray
         check_ray(ray_address)
         if model_options.wants_confidence:  # fail here, not on every worker
             model_options.load(pairs=1)

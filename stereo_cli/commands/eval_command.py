@@ -6,7 +6,7 @@ import json
 import click
 
 from stereo_cli.commands.common import friendly_errors
-from stereo_cli.evaluate import BENCHMARKS, evaluate, evaluate_confidence
+from stereo_cli.evaluation.evaluate import BENCHMARKS, evaluate, evaluate_confidence
 
 
 def table(result: dict) -> str:

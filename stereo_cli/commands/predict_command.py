@@ -9,13 +9,13 @@ import click
 
 from stereo_cli.cameras import camera_for
 from stereo_cli.cameras.calibration import CalibrationError
-from stereo_cli.commands.common import (Calibrations, camera_and_model_options,
-                                        check_colour_path, colour_options, colour_path_for,
-                                        confidence_path_option, depth_labels, format_for,
-                                        friendly_errors, write_geometry,
-                                        write_rectified_views)
+from stereo_cli.commands.common import (camera_and_model_options, check_colour_path, colour_options,
+                                        colour_path_for, confidence_path_option, format_for,
+                                        friendly_errors)
+from stereo_cli.runs.outputs import (Calibrations, depth_labels, write_geometry,
+                                     write_rectified_views)
 from stereo_cli.errors import InputError
-from stereo_cli.io import (DEPTH_SUFFIXES, DISPARITY_FORMATS, check_confidence_path,
+from stereo_cli.io.files import (DEPTH_SUFFIXES, DISPARITY_FORMATS, check_confidence_path,
                            read_image_rgb, write_confidence, write_disparity, write_rgb_png)
 
 

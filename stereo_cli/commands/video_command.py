@@ -15,11 +15,11 @@ from stereo_cli.cameras import Camera, camera_for
 from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
 from stereo_cli.colormap import Colouring, robust_range
-from stereo_cli.commands.common import (Calibrations, Terminated, camera_and_model_options,
-                                        colour_options, depth_labels, friendly_errors,
-                                        progress_bar, signals_deferred)
+from stereo_cli.commands.common import (Terminated, camera_and_model_options, colour_options,
+                                        friendly_errors, progress_bar, signals_deferred)
+from stereo_cli.runs.outputs import Calibrations, depth_labels
 from stereo_cli.errors import InputError
-from stereo_cli.io import read_kitti_png, write_depth, write_disparity
+from stereo_cli.io.files import read_kitti_png, write_depth, write_disparity
 
 
 @click.command("video")

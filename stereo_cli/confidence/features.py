@@ -16,7 +16,7 @@ LR_DIFFERENCE_CAP_PX = 64.0  # a match outside the other view counts as this far
 # on real cameras the network is not sub-pixel precise (it agrees with SGBM's confident
 # matches within 1 px on about 60 % of the OAK-D pixels), so smaller differences are its
 # own error, not SGBM's.  Chosen among 0 to 4 px by export/confidence_fit.py's rule (the
-# model card, "Confidence").
+# docs/experiments.md, "Confidence").
 NETWORK_MARGIN_PX = 2.0
 
 

@@ -36,7 +36,7 @@ METHODS = ("iresnet", "sgbm", "sgbm-fused", "sgbm-refined")
 # Chosen by the rule in docs/methods.md over bench/accuracy.py's real pairs.
 DEFAULT_METHOD = "sgbm-fused"
 # The refinements each method's graph runs unless --iters says otherwise: the refiner was
-# trained with one pass, and one scores better than two on the proxies (the model card).
+# trained with one pass, and one scores better than two on the proxies (docs/experiments.md).
 DEFAULT_ITERATIONS_OF = {"iresnet": DEFAULT_ITERATIONS, "sgbm-fused": DEFAULT_ITERATIONS,
                          "sgbm-refined": 1}
 # SGBM runs no graph: its confidence model, fitted by export/confidence_fit.py, is a file.

@@ -5,12 +5,12 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
-from stereo_cli import metrics
+from stereo_cli.evaluation import metrics
 from stereo_cli.colormap import error_image
-from stereo_cli.io import (decode_image, kitti_codes_to_disparity, read_disparity,
+from stereo_cli.io.files import (decode_image, kitti_codes_to_disparity, read_disparity,
                            read_file_bytes, write_rgb_png)
-from stereo_cli.kitti import read_submission
-from stereo_cli.kitti_layout import KITTI
+from stereo_cli.evaluation.kitti import read_submission
+from stereo_cli.evaluation.kitti_layout import KITTI
 
 BENCHMARKS = ("2015", "2012", "middlebury", "sceneflow")
 # KITTI benchmark -> (all-pixels GT folder, non-occluded GT folder)
@@ -218,7 +218,7 @@ def confidence_file(confidence: Path, name: str, prediction: Path | None) -> Pat
     """The confidence map of the image `name` (its prediction at `prediction`): `confidence`
     itself when it is a file, else NAME_conf.* in it (or beside the prediction's own name
     there: SCENE/disp0_conf.png), as `batch --confidence` writes them."""
-    from stereo_cli.io import CONFIDENCE_SUFFIXES
+    from stereo_cli.io.files import CONFIDENCE_SUFFIXES
 
     if confidence.is_file():
         return confidence
@@ -238,7 +238,7 @@ def evaluate_confidence(pred: str | Path, gt: str | Path, benchmark: str,
     first, as the devkits score them): {'epe', 'bad': stereo_cli.confidence.sparsification
     results, 'shares', 'bad_px', 'images'}."""
     from stereo_cli.confidence.sparsification import SHARES, sparsification
-    from stereo_cli.io import read_confidence
+    from stereo_cli.io.files import read_confidence
 
     pred, gt, confidence = Path(pred), Path(gt), Path(confidence)
     for path in (pred, gt, confidence):

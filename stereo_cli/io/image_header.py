@@ -3,7 +3,7 @@
 A decoder allocates the pixels its header claims before it finds the data missing: a JPEG of
 a few kilobytes that claims 30000x30000 pixels made OpenCV take 23 GB.  `claimed_size` reads
 the width and height of PNG, JPEG, BMP, PNM (PBM/PGM/PPM) and TIFF headers from the first
-bytes, so that `stereo_cli.io` can refuse a claim above its limit first.
+bytes, so that `stereo_cli.io.files` can refuse a claim above its limit first.
 """
 from __future__ import annotations
 

@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from stereo_cli.errors import InputError, one_line
-from stereo_cli.image_header import claimed_size
+from stereo_cli.io.image_header import claimed_size
 
 KITTI_SCALE = 256.0  # a KITTI disparity PNG stores d * 256; 0 = invalid
 

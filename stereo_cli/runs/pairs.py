@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-from stereo_cli.kitti_layout import KITTI
+from stereo_cli.evaluation.kitti_layout import KITTI
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".ppm", ".pgm", ".bmp", ".tif", ".tiff"}
 FOLDER_PAIRS = (*(views for layout in KITTI.values() for views in layout.views),

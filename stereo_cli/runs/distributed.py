@@ -2,7 +2,7 @@
 
 Ray Data streams the pairs through a pool of actors, each holding one StereoModel (loaded
 once per worker process) and writing each pair's outputs itself with the atomic writers of
-`stereo_cli.io`; the driver gets one manifest record back per pair.  The workers must see the
+`stereo_cli.io.files`; the driver gets one manifest record back per pair.  The workers must see the
 input and output folders at the same paths as the driver (one machine, or a shared file
 system).  Needs the `ray` extra: pip install "stereo-disp[ray]".
 """
@@ -16,12 +16,12 @@ from typing import Iterator
 
 import numpy as np
 
-from stereo_cli.batch import BatchOutputs, read_pair, remove_leftovers, run_pair
+from stereo_cli.runs.batch import BatchOutputs, read_pair, remove_leftovers, run_pair
 from stereo_cli.cameras import Camera
-from stereo_cli.commands.common import Calibrations
+from stereo_cli.runs.outputs import Calibrations
 from stereo_cli.errors import InputError
-from stereo_cli.manifest import Record
-from stereo_cli.pairs import Pair
+from stereo_cli.runs.manifest import Record
+from stereo_cli.runs.pairs import Pair
 from stereo_cli.methods import ModelOptions
 
 RECORD_FIELDS = ("pair", "output", "status", "seconds", "error")

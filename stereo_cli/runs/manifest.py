@@ -13,7 +13,7 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from stereo_cli.shards import Shard
+from stereo_cli.runs.shards import Shard
 
 STATUSES = ("written", "skipped", "failed")
 

@@ -1,5 +1,5 @@
 """One batch run's work, apart from how it is driven (the `batch` command in one process,
-`stereo_cli.distributed` on a Ray cluster): which pairs to run, and one pair from its files to
+`stereo_cli.runs.distributed` on a Ray cluster): which pairs to run, and one pair from its files to
 its outputs and manifest record."""
 from __future__ import annotations
 
@@ -9,15 +9,15 @@ from pathlib import Path
 
 from stereo_cli.cameras import Camera
 from stereo_cli.colormap import Colouring
-from stereo_cli.commands.common import (USER_ERRORS, Calibrations, depth_labels,
-                                        write_geometry, write_rectified_views)
+from stereo_cli.runs.outputs import (Calibrations, depth_labels, USER_ERRORS, write_geometry,
+                                     write_rectified_views)
 from stereo_cli.errors import one_line
-from stereo_cli.io import (leftover_temporaries, read_image_rgb, write_confidence,
+from stereo_cli.io.files import (leftover_temporaries, read_image_rgb, write_confidence,
                            write_disparity, write_rgb_png)
-from stereo_cli.manifest import Record, failed_pairs
-from stereo_cli.pairs import Pair
+from stereo_cli.runs.manifest import Record, failed_pairs
+from stereo_cli.runs.pairs import Pair
 from stereo_cli.methods import ModelOptions
-from stereo_cli.shards import Shard
+from stereo_cli.runs.shards import Shard
 
 
 @dataclass(frozen=True)
