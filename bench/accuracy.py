@@ -5,7 +5,8 @@
 
 Rows: each shipped graph as `iresnet` (with --scales, also run on the pair resized by each
 factor; with --lr-check, also with the left-right consistency check), INT8 versions of them
-made on the fly (`bench/variants.py`), `sgbm-fused` over each fp32 graph (i1, i2, i3), `sgbm` (the product's
+made on the fly (`bench/variants.py`), `sgbm-fused` over each fp32 graph (i1, i2, i3),
+`sgbm` (the product's
 SGBM, its range from a coarse pass), and the issues' reference SGBM (80 disparities, holes
 filled as the KITTI devkit fills them).  Columns: synthetic validation set (the training
 loop's fixed scenes, 192x384)

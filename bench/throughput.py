@@ -33,11 +33,12 @@ def make_pairs(folder: Path, count: int) -> None:
         cv2.imwrite(str(scene / "pair_right.png"), right)
 
 
-def timed(commands: list[list[str]]) -> float:
-    """Seconds from starting the commands side by side until the last one exits."""
+def timed(commands: list[list[str]], env: dict | None = None) -> float:
+    """Seconds from starting the commands side by side (in `env`, default this process's)
+    until the last one exits."""
     started = time.perf_counter()
-    processes = [subprocess.Popen(c, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-                 for c in commands]
+    processes = [subprocess.Popen(c, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                  env=env) for c in commands]
     for process, command in zip(processes, commands):
         _, stderr = process.communicate()
         if process.returncode:

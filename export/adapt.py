@@ -34,7 +34,8 @@ import numpy as np
 from stereo_cli.confidence.model import METADATA_KEY
 from stereo_cli.consistency import disagreement, reconstruction_error
 from stereo_cli.errors import InputError, one_line
-from stereo_cli.io.files import ImageError, atomic_write, read_disparity, read_image_rgb, write_bytes
+from stereo_cli.io.files import (ImageError, atomic_write, read_disparity, read_image_rgb,
+                                 write_bytes)
 from stereo_cli.methods.fusion import behind_background
 from stereo_cli.runs.pairs import Pair, find_pairs
 

@@ -291,6 +291,11 @@ def open_log(path: Path, resumed_step: int | None):
     return log_file, log
 
 
+def at_least_float32(tensor: torch.Tensor) -> torch.Tensor:
+    """bfloat16 (autocast's) up to float32 for the loss; float32 and float64 as they are."""
+    return tensor.float() if tensor.dtype in (torch.bfloat16, torch.float16) else tensor
+
+
 def training_loss(net: torch.nn.Module, batch: dict, device: torch.device, recipe: Recipe,
                   step: int) -> tuple[torch.Tensor, dict[str, float]]:
     """The recipe's loss on one batch: supervised L1 and, when weighted, the photometric
@@ -301,8 +306,9 @@ def training_loss(net: torch.nn.Module, batch: dict, device: torch.device, recip
     disparity = batch["disparity"].to(device)
     with torch.autocast(device.type, dtype=torch.bfloat16, enabled=recipe.bf16):
         outputs = net(*inputs, recipe.refine_iterations)
-    outputs = {key: [[d.float() for d in scales] if isinstance(scales, list) else scales.float()
-                     for scales in outputs[key]] for key in ("initial", "refined")}
+    outputs = {key: [[at_least_float32(d) for d in scales] if isinstance(scales, list)
+                     else at_least_float32(scales) for scales in outputs[key]]
+               for key in ("initial", "refined")}
     if refiner:
         loss, parts = refiner_loss(outputs, disparity, recipe.reach_px)
     else:

@@ -6,7 +6,8 @@ import sys
 import cv2
 import pytest
 
-from stereo_cli.runs.batch import BatchOutputs, read_pair, remove_leftovers, run_pair, skipped_record
+from stereo_cli.runs.batch import (BatchOutputs, read_pair, remove_leftovers, run_pair,
+                                   skipped_record)
 from stereo_cli.runs.outputs import Calibrations
 from stereo_cli.runs.manifest import Record, read_records
 from stereo_cli.runs.pairs import Pair

@@ -11,7 +11,8 @@ from click.testing import CliRunner
 from plyfile import PlyData
 
 from stereo_cli import disparity_to_depth, point_cloud, read_calibration
-from stereo_cli.cameras.calibration import Calibration, CalibrationError, explicit_calibration, ply_bytes
+from stereo_cli.cameras.calibration import (Calibration, CalibrationError, explicit_calibration,
+                                            ply_bytes)
 from stereo_cli.cli import main
 from stereo_cli.io.files import read_pfm
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT

@@ -157,7 +157,8 @@ def test_legend_labels_name_disparities_and_depths():
     from stereo_cli.colormap import legend_bar
 
     plain = legend_bar(400, "turbo", (0.0, 40.0))
-    with_depth = legend_bar(400, "turbo", (0.0, 40.0), depth_of=lambda d: 100.0 / d if d else np.inf)
+    with_depth = legend_bar(400, "turbo", (0.0, 40.0),
+                            depth_of=lambda d: 100.0 / d if d else np.inf)
     # the depth line adds text below the px line, and only there
     assert (plain[34:] == 255).all() and not (with_depth[34:] == 255).all()
     np.testing.assert_array_equal(plain[:30], with_depth[:30])

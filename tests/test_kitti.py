@@ -7,8 +7,9 @@ import pytest
 from click.testing import CliRunner
 
 from stereo_cli.cli import main
-from stereo_cli.evaluation.kitti import (MAX_ENTRIES, MAX_ENTRY_BYTES, SubmissionError, check_entries,
-                              check_members, expected_names, png_bytes, read_submission)
+from stereo_cli.evaluation.kitti import (MAX_ENTRIES, MAX_ENTRY_BYTES, SubmissionError,
+                                         check_entries, check_members, expected_names, png_bytes,
+                                         read_submission)
 from stereo_cli.evaluation.kitti_layout import KITTI
 
 

@@ -1,4 +1,5 @@
-"""Shards of a batch (stereo_cli.runs.shards) and the manifests it keeps (stereo_cli.runs.manifest)."""
+"""Shards of a batch (stereo_cli.runs.shards) and the manifests it keeps
+(stereo_cli.runs.manifest)."""
 import os
 import subprocess
 import sys
@@ -20,7 +21,8 @@ def test_shard_of_is_the_sha1_of_the_key():
 
 
 def test_shards_do_not_depend_on_the_interpreter_hash_seed():
-    code = "from stereo_cli.runs.shards import shard_of; print([shard_of(f'k{i}', 7) for i in range(50)])"
+    code = ("from stereo_cli.runs.shards import shard_of; "
+            "print([shard_of(f'k{i}', 7) for i in range(50)])")
     runs = {subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            env={**os.environ, "PYTHONHASHSEED": seed}).stdout for seed in "12"}
     assert len(runs) == 1 and runs.pop().startswith("[")

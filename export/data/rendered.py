@@ -5,9 +5,9 @@
 
 Scene i is item i of the source mix (deterministic from the seed and i), rendered at --size
 without augmentation and stored as `NNNNNNN_left.jpg`, `_right.jpg` (JPEG quality 95) and
-`_disp.png` (KITTI's 16-bit disparity PNG, `stereo_cli.io.files`; written last, so a scene counts only
-once it is whole).  A second run renders only what is missing: the job can be stopped and
-resumed at any time.  Training reads it as the source `rendered:DIR`, with random zoomed
+`_disp.png` (KITTI's 16-bit disparity PNG, `stereo_cli.io.files`; written last, so a scene
+counts only once it is whole).  A second run renders only what is missing: the job can be
+stopped and resumed at any time.  Training reads it as the source `rendered:DIR`, with random zoomed
 crops and the chromatic augmentation on the fly.
 """
 from __future__ import annotations

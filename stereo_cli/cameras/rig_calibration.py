@@ -128,7 +128,8 @@ def solve_stereo(views: list[BoardView], size: tuple[int, int]) -> StereoSolutio
             flags=cv2.CALIB_USE_INTRINSIC_GUESS, criteria=SOLVER_CRITERIA)
     rig = RawRig(k1, d1.ravel(), k2, d2.ravel(), rotation, translation.ravel(),
                  image_size=size, source="stereo-disp calibrate")
-    return StereoSolution(rig, essential, fundamental, float(rms), np.asarray(errors).reshape(-1, 2))
+    return StereoSolution(rig, essential, fundamental, float(rms),
+                          np.asarray(errors).reshape(-1, 2))
 
 
 def outliers(errors_px: np.ndarray) -> np.ndarray:
@@ -194,7 +195,8 @@ def vertical_disparity(rig: RawRig, views: list[BoardView], size: tuple[int, int
                                            rig.right_intrinsics, rig.right_distortion, size,
                                            rig.rotation, rig.translation.reshape(3, 1),
                                            flags=cv2.CALIB_ZERO_DISPARITY, alpha=0)
-    rows = [np.abs(rectified_points(v.left_px, rig.left_intrinsics, rig.left_distortion, r1, p1)[:, 1]
+    rows = [np.abs(rectified_points(v.left_px, rig.left_intrinsics, rig.left_distortion, r1,
+                                    p1)[:, 1]
                    - rectified_points(v.right_px, rig.right_intrinsics, rig.right_distortion,
                                       r2, p2)[:, 1]) for v in views]
     return float(np.concatenate(rows).mean())

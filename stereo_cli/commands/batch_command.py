@@ -9,7 +9,8 @@ from pathlib import Path
 
 import click
 
-from stereo_cli.runs.batch import BatchOutputs, pairs_to_run, read_pair, run_pair, skipped_record
+from stereo_cli.runs.batch import (BatchOutputs, estimate_pair, pairs_to_run, read_pair,
+                                   skipped_record, write_pair)
 from stereo_cli.cameras import camera_for
 from stereo_cli.commands.common import (camera_and_model_options, colour_options, friendly_errors,
                                         progress_bar)
@@ -65,9 +66,9 @@ def batch_command(**options):
 
 
 def batch_folder(input_dir, output_dir, fmt, no_colour, colouring, overwrite, write_depth,
-                 write_points, write_confidence, shard_text, retry_failed, ray_address, ray_workers, calib_path,
-                 explicit_calibration, max_depth_m, camera_options, rectified_dir,
-                 model_options, quiet) -> None:
+                 write_points, write_confidence, shard_text, retry_failed, ray_address,
+                 ray_workers, calib_path, explicit_calibration, max_depth_m, camera_options,
+                 rectified_dir, model_options, quiet) -> None:
     """The batch command's work: find the pairs, skip those done, run the rest (here or on
     Ray), append each outcome to the manifest, print the summary; exit 1 if any failed."""
     camera = camera_for(**camera_options)
@@ -127,13 +128,21 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, colouring, overwrite, wr
 
 
 def run_in_process(todo, model, options, outputs, calibrations, camera):
-    """Records of the pairs run one after another in this process, the next pair read (and
-    made a rectified pair by `camera`) while one runs."""
-    # one pair is read ahead at a time whatever the pool's size: other sizes are equivalent
-    with ThreadPoolExecutor(max_workers=1) as reader:  # pragma: no mutate
+    """Records of the pairs run one after another in this process, in order: the next pair
+    read (and made a rectified pair by `camera`) while one runs, and each pair's files
+    written while the next one runs."""
+    # one pair is read ahead and one written behind at a time, whatever the pools' sizes
+    with ThreadPoolExecutor(max_workers=1) as reader, \
+            ThreadPoolExecutor(max_workers=1) as writer:  # pragma: no mutate
         pending = reader.submit(read_pair, todo[0], camera) if todo else None
+        written = None
         for index, pair in enumerate(todo):
             images = pending.result()
             if index + 1 < len(todo):
                 pending = reader.submit(read_pair, todo[index + 1], camera)
-            yield run_pair(pair, images, model, options, outputs, calibrations)
+            estimate = estimate_pair(pair, images, model, options, calibrations)
+            if written is not None:
+                yield written.result()
+            written = writer.submit(write_pair, pair, images, estimate, outputs)
+        if written is not None:
+            yield written.result()

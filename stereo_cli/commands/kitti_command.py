@@ -7,8 +7,8 @@ import click
 
 from stereo_cli.commands.common import colour_options, friendly_errors, model_options, progress_bar
 from stereo_cli.io.files import read_image_rgb, write_rgb_png
-from stereo_cli.evaluation.kitti import (check_entries, entry_name, png_bytes, read_submission, sizes_of,
-                              testing_frames, write_submission)
+from stereo_cli.evaluation.kitti import (check_entries, entry_name, png_bytes, read_submission,
+                                         sizes_of, testing_frames, write_submission)
 
 
 @click.command("kitti")

@@ -57,8 +57,8 @@ def video_command(**options):
 
 
 def run_video(input_path, right_path, output, frames_dir, every, start, end, overwrite,
-              write_depth_too, colouring, calib_path, explicit_calibration, max_depth_m, camera_options,
-              model_options, quiet) -> None:
+              write_depth_too, colouring, calib_path, explicit_calibration, max_depth_m,
+              camera_options, model_options, quiet) -> None:
     """The video command's work: check the inputs and outputs, then run the frames in order,
     the next one read while one runs; print one summary line."""
     layout = camera_options["frame_layout"]

@@ -83,19 +83,42 @@ def read_pair(pair: Pair, camera: Camera = Camera()):
         return error
 
 
-def run_pair(pair: Pair, images, model, options: ModelOptions,
-             outputs: BatchOutputs, calibrations: Calibrations) -> Record:
-    """Run one pair (its images from read_pair) and write its outputs, each file atomically;
-    a failure a user can cause is returned in the record, not raised."""
+@dataclass(frozen=True)
+class PairEstimate:
+    """A pair's estimate, to be written: its disparity, confidence and calibration, or the
+    error a user can cause that stopped it; `started` (perf_counter) is when it began."""
+    started: float
+    disparity: object = None
+    confidence: object = None
+    calibration: object = None
+    error: Exception | None = None
+
+
+def estimate_pair(pair: Pair, images, model, options: ModelOptions,
+                  calibrations: Calibrations) -> PairEstimate:
+    """The method's estimate of one pair (its images from read_pair); a failure a user can
+    cause is kept in it, not raised."""
     started = time.perf_counter()
-    target = outputs.disparity_path(pair.key)
-    relative = target.relative_to(outputs.folder).as_posix()
     try:
         if isinstance(images, Exception):
             raise images
         height, width = images[0].shape[:2]
         calibration = calibrations.for_pair(pair.key, width, height)
         disparity, confidence = options.estimate(model, *images)
+    except USER_ERRORS as error:
+        return PairEstimate(started, error=error)
+    return PairEstimate(started, disparity, confidence, calibration)
+
+
+def write_pair(pair: Pair, images, estimate: PairEstimate, outputs: BatchOutputs) -> Record:
+    """Write one pair's outputs, each file atomically, the disparity last; its record."""
+    target = outputs.disparity_path(pair.key)
+    relative = target.relative_to(outputs.folder).as_posix()
+    disparity, confidence, calibration = \
+        estimate.disparity, estimate.confidence, estimate.calibration
+    try:
+        if estimate.error is not None:
+            raise estimate.error
         target.parent.mkdir(parents=True, exist_ok=True)
         if outputs.confidence:
             write_confidence(outputs.confidence_path(pair.key), confidence)
@@ -115,9 +138,17 @@ def run_pair(pair: Pair, images, model, options: ModelOptions,
         # last: a pair counts as done (and is skipped by a rerun) once its disparity exists
         write_disparity(target, disparity, outputs.fmt)
     except USER_ERRORS as error:
-        return Record(pair.key, relative, "failed", time.perf_counter() - started,
+        return Record(pair.key, relative, "failed", time.perf_counter() - estimate.started,
                       one_line(error))
-    return Record(pair.key, relative, "written", time.perf_counter() - started)
+    return Record(pair.key, relative, "written", time.perf_counter() - estimate.started)
+
+
+def run_pair(pair: Pair, images, model, options: ModelOptions,
+             outputs: BatchOutputs, calibrations: Calibrations) -> Record:
+    """Run one pair (its images from read_pair) and write its outputs, each file atomically;
+    a failure a user can cause is returned in the record, not raised."""
+    return write_pair(pair, images, estimate_pair(pair, images, model, options, calibrations),
+                      outputs)
 
 
 def skipped_record(pair: Pair, outputs: BatchOutputs) -> Record:
