@@ -299,3 +299,31 @@ def test_a_shard_run_again_counts_its_pairs_as_skipped(scenes, tmp_path):
     again = run(["batch", scenes, "-o", out, "-q", "--no-color", "--shard", "1/3"])
     assert again.stdout == (f"{count} of 7 pairs (shard 1/3): 0 written, {count} skipped "
                             "(output exists), 0 failed\n")
+
+
+def test_the_pipelined_batch_writes_exactly_what_pairs_run_one_by_one_write(scenes, tmp_path,
+                                                                          exported_graphs):
+    """`batch` writes each pair's files while the next pair runs: the same bytes as running
+    each pair alone and then writing it, and the records in the pairs' order."""
+    from stereo_cli.colormap import Colouring
+    from stereo_cli.runs.pairs import find_pairs
+
+    bad = scenes / "zz_bad"
+    bad.mkdir()
+    (bad / "desk_left.png").write_bytes(b"not a png")
+    (bad / "desk_right.png").write_bytes(b"not a png")
+    result = run(["batch", scenes, "-o", tmp_path / "piped", "--model", exported_graphs[1],
+                  "--legend", "-q"])
+    assert result.exit_code == 1  # the bad pair, reported and skipped
+    options = ModelOptions(model_path=str(exported_graphs[1]))
+    model = options.load()
+    outputs = BatchOutputs(tmp_path / "alone", colouring=Colouring(legend=True))
+    statuses = []
+    for pair in find_pairs(scenes):
+        statuses.append(run_pair(pair, read_pair(pair), model, options, outputs,
+                                 Calibrations(None, {})).status)
+    assert statuses == ["written"] * len(SCENES) + ["failed"]
+    assert outputs_of(tmp_path / "piped") == outputs_of(tmp_path / "alone")
+    records = read_records(tmp_path / "piped")
+    assert [r.pair for r in records] == [p.key for p in find_pairs(scenes)]
+    assert [r.status for r in records] == statuses
