@@ -103,3 +103,64 @@ def test_the_coarse_range_covers_the_scene_without_a_network():
     assert coarse_range(left, right) in (48, 64)
     assert coarse_range(left, right, max_disp=30) == 32
     assert coarse_range(*shifted_pair(100, height=240, width=320)) in (128, 144)
+
+
+def slanted_pair_with_walls(max_disp_px: float, wall_share: float, noise: float,
+                            height=480, width=640, seed=0):
+    """A textured plane whose disparity runs from 10 px (top row) to max_disp_px (bottom),
+    with a band of rows (`wall_share` of the image) replaced in each view by a bare wall
+    (grey 120) under sensor noise of its own (`noise` grey levels): the low texture where
+    SGBM's checks keep false matches.  The true disparity never exceeds max_disp_px."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    texture = cv2.GaussianBlur(rng.uniform(0, 255, (height, width + 400)).astype(np.float32),
+                               (0, 0), 1.2)
+    disparity = np.linspace(10, max_disp_px, height, dtype=np.float32)[:, None]
+    xs = np.arange(width, dtype=np.float32)[None, :].repeat(height, 0)
+    ys = np.arange(height, dtype=np.float32)[:, None].repeat(width, 1)
+    left = cv2.remap(texture, xs + 100, ys, cv2.INTER_LINEAR)  # left(x) = right(x - d)
+    right = cv2.remap(texture, xs + 100 + disparity, ys, cv2.INTER_LINEAR)
+    band = slice(int(height * 0.1), int(height * (0.1 + wall_share)))
+    noise_rng = np.random.default_rng(seed + 1)
+    for view in (left, right):
+        view[band] = 120 + noise_rng.normal(0, noise, view[band].shape)
+    return (np.repeat(np.clip(v, 0, 255)[:, :, None], 3, axis=2) for v in (left, right))
+
+
+@pytest.mark.parametrize("max_disp_px", [40, 60, 100])
+@pytest.mark.parametrize("wall_share,noise", [(0.0, 0.0), (0.25, 6.0), (0.4, 2.0), (0.4, 6.0)])
+def test_the_coarse_range_covers_the_scene_and_no_more_despite_bare_walls(
+        max_disp_px, wall_share, noise):
+    # the rule's own range for the true maximum: x 1.1 + 4 px, up to a multiple of 16
+    expected = up_to_step(max_disp_px * 1.1 + 4)
+    searched = coarse_range(*slanted_pair_with_walls(max_disp_px, wall_share, noise))
+    assert searched == expected  # covers max_disp_px, exceeds it by the margin only
+
+
+def test_confirmed_matches_keep_what_the_coarser_pass_agrees_with():
+    from stereo_cli.methods.classical import confirmed_matches
+
+    nan = np.nan
+    coarse = np.full((4, 4), 20.0, np.float32)  # full-resolution px, from the 1/4 pass
+    coarse[0, 0] = 100.0  # a false match
+    coarse[3, 3] = nan
+    coarser = np.full((2, 2), 22.0, np.float32)  # the 1/8 pass: tolerance 8 px
+    coarser[1, 0] = nan  # it found nothing under the bottom-left block
+    kept = confirmed_matches(coarse, coarser)
+    assert np.isnan(kept[0, 0]) and np.isnan(kept[3, 3])
+    assert np.isnan(kept[2:, :2]).all()  # nothing there to confirm them
+    assert kept[0, 1] == 20.0 and kept[3, 2] == 20.0
+    # where too few are confirmed, the coarse matches as they are
+    assert np.array_equal(confirmed_matches(coarse, np.full((2, 2), 90.0, np.float32)),
+                          coarse, equal_nan=True)
+    assert confirmed_matches(coarse, None) is coarse
+
+
+def test_the_summary_names_the_range_sgbm_searched(tmp_path):
+    from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
+    from tests.test_cli import run
+
+    result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "--method", "sgbm", "-o", tmp_path / "d.png"])
+    assert result.exit_code == 0, result.output
+    assert "OpenCV SGBM (3-way, searched 0-47 px)" in result.output  # the desk: 48 px

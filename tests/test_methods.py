@@ -120,7 +120,7 @@ def test_batch_and_kitti_take_every_method_without_a_graph(tmp_path):
     result = run(["batch", tmp_path / "in", "-o", tmp_path / "out", "--method", "sgbm",
                   "--depth", "--focal", "100", "--baseline", "0.1", "--shard", "1/1"])
     assert result.exit_code == 0, result.output
-    assert "[OpenCV SGBM (3-way)]" in result.output
+    assert "[OpenCV SGBM (3-way, searched 0-" in result.output  # the last pair's range
     for name in SCENES[:3]:
         assert (tmp_path / "out" / name / "desk.png").is_file()
         assert (tmp_path / "out" / name / "desk_depth.png").is_file()

@@ -54,9 +54,20 @@ class ClassicalMethod:
 
     def __init__(self):
         self.confidence_models = None  # models/confidence-sgbm.json, read on first use
+        self.searched: int | None = None  # the disparities the last pair searched
 
     def describe(self) -> str:
-        return "OpenCV SGBM (3-way)"
+        """'OpenCV SGBM (3-way)', with the range the last pair searched once one ran."""
+        if self.searched is None:
+            return "OpenCV SGBM (3-way)"
+        return f"OpenCV SGBM (3-way, searched 0-{self.searched - 1} px)"
+
+    def matches(self, left: np.ndarray, right: np.ndarray, max_disp: float | None
+                ) -> ClassicalMatches:
+        """SGBM over the pair's range (classical_estimate), the range kept for describe()."""
+        classical = classical_estimate(left, right, max_disp)
+        self.searched = classical.num_disparities
+        return classical
 
     def run_scale(self, height: int, width: int, max_disp: float | None = None,
                   max_memory_bytes: int | None = None) -> float:
@@ -65,13 +76,13 @@ class ClassicalMethod:
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
         """(H, W) float32 px.  lr_check changes nothing: SGBM checks both views itself."""
-        return classical_estimate(left, right, max_disp).filled()
+        return self.matches(left, right, max_disp).filled()
 
     def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                  lr_check: bool = False, max_memory_bytes: int | None = None
                  ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(`predict`'s disparity, SGBM's checks as signals)."""
-        classical = classical_estimate(left, right, max_disp)
+        classical = self.matches(left, right, max_disp)
         return classical.filled(), sgbm_features(classical.kept)
 
     def confidence_model(self, lr_check: bool = False) -> ConfidenceModel:

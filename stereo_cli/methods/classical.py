@@ -20,8 +20,12 @@ DISPARITY_STEP_PX = 16  # SGBM's numDisparities is a multiple of 16
 RANGE_PERCENTILE = 99.5
 RANGE_MARGIN = 1.1
 RANGE_PAD_PX = 4.0
-# Without a network, the range is first estimated by SGBM on the pair shrunk this much.
+# Without a network, the range is first estimated by SGBM on the pair shrunk this much, over
+# the matches that a second pass, shrunk CONFIRMING_SCALE more, confirms (coarse_range); where
+# fewer than MIN_CONFIRMED_SHARE of them are confirmed, over all of them.
 COARSE_SCALE = 0.25
+CONFIRMING_SCALE = 0.5
+MIN_CONFIRMED_SHARE = 0.1
 LR_TOLERANCE_PX = 1  # SGBM's disp12MaxDiff: the left-right check
 BLOCK_SIZE_PX = 5
 SMALL_IMAGE_BLOCK_SIZE_PX = 3  # below SMALL_IMAGE_PX on the short side
@@ -188,14 +192,47 @@ def classical_estimate(left: np.ndarray, right: np.ndarray, max_disp: float | No
 def coarse_range(left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                  widest_px: float = 160.0) -> int:
     """The range rule of `disparity_range` applied to SGBM's own estimate on the pair shrunk
-    by COARSE_SCALE (searched up to max_disp, else widest_px): a scene range without a
+    by COARSE_SCALE (searched up to max_disp, else widest_px), over the matches that a
+    second pass at half that scale confirms (confirmed_matches): a scene range without a
     network, at a sixteenth of the pixels."""
     height, width = np.asarray(left).shape[:2]
-    size = (max(1, int(round(width * COARSE_SCALE))), max(1, int(round(height * COARSE_SCALE))))
+    coarse = shrunk_matches(left, right, COARSE_SCALE, max_disp or widest_px)
+    if coarse is None:  # too small to shrink: search what fits
+        return fitting_range(up_to_step(max_disp or widest_px), width)
+    coarser = shrunk_matches(left, right, COARSE_SCALE * CONFIRMING_SCALE, max_disp or widest_px)
+    return disparity_range(confirmed_matches(coarse, coarser), max_disp)
+
+
+def shrunk_matches(left: np.ndarray, right: np.ndarray, scale: float, widest_px: float
+                   ) -> np.ndarray | None:
+    """SGBM's kept matches (H', W') float32 in full-resolution px (NaN elsewhere) on the pair
+    shrunk by `scale`, searched up to widest_px; None where the shrunk pair is too narrow."""
+    height, width = np.asarray(left).shape[:2]
+    size = (max(1, int(round(width * scale))), max(1, int(round(height * scale))))
+    if min(size) < 2 * SMALL_IMAGE_BLOCK_SIZE_PX + 1:
+        return None
+    widest_small = min(up_to_step(widest_px * scale), widest_range(size[0]))
+    if widest_small < DISPARITY_STEP_PX:
+        return None
     small_left = cv2.resize(np.asarray(left, np.float32), size, interpolation=cv2.INTER_AREA)
     small_right = cv2.resize(np.asarray(right, np.float32), size, interpolation=cv2.INTER_AREA)
-    widest_small = min(up_to_step((max_disp or widest_px) * COARSE_SCALE), widest_range(size[0]))
-    if widest_small < DISPARITY_STEP_PX:  # too small to shrink: search what fits
-        return fitting_range(up_to_step(max_disp or widest_px), width)
-    coarse = classical_matches(small_left, small_right, widest_small)
-    return disparity_range(coarse.disparity_px / COARSE_SCALE, max_disp)
+    return classical_matches(small_left, small_right, widest_small).disparity_px / scale
+
+
+def confirmed_matches(coarse_px: np.ndarray, coarser_px: np.ndarray | None) -> np.ndarray:
+    """(H', W') float32: the coarse pass's matches (full-resolution px, NaN = none) where the
+    coarser pass, brought to its size, agrees within one of its own pixels (1 / its scale in
+    full-resolution px).  False matches in low texture (a bare wall's sensor noise) are
+    kept by SGBM's checks at one scale but land elsewhere at the other; the scene's
+    structure does not.  The coarse matches as they are where too few are confirmed."""
+    if coarser_px is None:
+        return coarse_px
+    scale_ratio = coarser_px.shape[1] / coarse_px.shape[1]
+    tolerance_px = 1.0 / (COARSE_SCALE * scale_ratio)
+    coarser = cv2.resize(np.nan_to_num(coarser_px, nan=-1.0),
+                         (coarse_px.shape[1], coarse_px.shape[0]),
+                         interpolation=cv2.INTER_NEAREST)
+    agree = np.isfinite(coarse_px) & (coarser >= 0) & (np.abs(coarse_px - coarser) <= tolerance_px)
+    if agree.sum() < MIN_CONFIRMED_SHARE * np.isfinite(coarse_px).sum():
+        return coarse_px
+    return np.where(agree, coarse_px, np.nan).astype(np.float32)
