@@ -8,7 +8,9 @@ factor; with --lr-check, also with the left-right consistency check), INT8 versi
 made on the fly (`bench/variants.py`), `sgbm-fused` over each fp32 graph (i1, i2, i3),
 `sgbm` (the product's
 SGBM, its range from a coarse pass), and the issues' reference SGBM (80 disparities, holes
-filled as the KITTI devkit fills them).  Columns: synthetic validation set (the training
+filled as the KITTI devkit fills them), and "SGBM at its best": each motorcycle metric at its
+lowest over bench.sgbm's grid of settings, picked by the motorcycle's own ground truth (an
+oracle).  Columns: synthetic validation set (the training
 loop's fixed scenes, 192x384)
 EPE, >1 px, >3 px; scikit-image's Middlebury motorcycle pair (evaluation only) EPE, bad-1, bad-2,
 bad-3 over its valid ground truth; where the OAK-D pairs lie beside the checkout
@@ -149,7 +151,24 @@ def accuracy_rows(model_paths: list[str], validation_count: int = 32,
     add_row(method_function(ClassicalMethod()), "sgbm (its range from a coarse pass)", "sgbm")
 
     add_row(sgbm_filled, "reference: OpenCV SGBM (3-way, 80 disp)", "sgbm-reference")
+    rows.append(sgbm_at_its_best(moto_left, moto_right, moto_truth))
     return rows
+
+
+def sgbm_at_its_best(left, right, truth) -> dict:
+    """The row 'SGBM at its best': each motorcycle metric at its lowest over bench.sgbm's
+    grid (block, mode, P1/P2, uniqueness, speckle filter), each picked by the pair's own
+    ground truth: an oracle-tuned SGBM, the anchor a method must beat."""
+    from bench.sgbm import best_of_grid, grid_scores
+
+    grid = grid_scores(left, right, truth)
+    best, chosen = best_of_grid(grid)
+    by_bad2 = next(estimate for setting, _, estimate in grid if setting == chosen["bad2"])
+    return {"method": "SGBM at its best (oracle over bench.sgbm's grid, each motorcycle "
+                      f"metric picked on its own; bad-2 by {chosen['bad2'].describe()}, "
+                      f"EPE by {chosen['epe'].describe()})",
+            "synthetic": None, "motorcycle": best, "moto_estimate": by_bad2, "oakd": None,
+            "label": "sgbm-at-its-best"}
 
 
 def region_masks(left_rgb: np.ndarray, truth: np.ndarray,
@@ -234,7 +253,8 @@ def markdown(rows: list[dict]) -> str:
     for row in rows:
         s, m, o = row["synthetic"], row["motorcycle"], row["oakd"]
         real = f"{o['error']:.2f} | {o['consistent']:.1f}" if o else "- | -"
-        lines.append(f"| {row['method']} | {s['epe']:.2f} | {s['bad1']:.1f} | {s['bad3']:.1f} "
+        synthetic = f"{s['epe']:.2f} | {s['bad1']:.1f} | {s['bad3']:.1f}" if s else "- | - | -"
+        lines.append(f"| {row['method']} | {synthetic} "
                      f"| {m['epe']:.2f} | {m['bad1']:.1f} | {m['bad2']:.1f} | {m['bad3']:.1f} "
                      f"| {real} |")
     return "\n".join(lines)

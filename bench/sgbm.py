@@ -4,6 +4,9 @@ fills them.  The product's own SGBM, with its parameters and range fitted to eac
 stereo_cli.methods.classical; both run through its `matches_with`."""
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import cv2
 import numpy as np
 
 from stereo_cli.methods.classical import (ClassicalMatches, SgbmParameters, matcher_for,
@@ -37,3 +40,75 @@ def sgbm_filled(left: np.ndarray, right: np.ndarray,
 def reference_kept(left: np.ndarray, right: np.ndarray) -> np.ndarray:
     """(H, W) bool: the pixels the reference SGBM keeps (its left-right check and filters)."""
     return reference_matches(left, right).kept
+
+
+# "SGBM at its best" (issue 33): the grid of OpenCV SGBM's settings that the best-of row of
+# bench.accuracy searches on each evaluation pair with that pair's own ground truth.  An
+# oracle: no user can tune this way, which is why it is the honest anchor.
+GRID_BLOCKS = (3, 5, 7)
+GRID_MODES = {"3-way": cv2.STEREO_SGBM_MODE_SGBM_3WAY, "HH": cv2.STEREO_SGBM_MODE_HH,
+              "SGBM": cv2.STEREO_SGBM_MODE_SGBM}
+GRID_SMOOTHNESS = ((4, 16), (8, 32), (16, 64))  # (P1, P2) = factor x channels x block^2
+GRID_UNIQUENESS = (5, 10, 15)
+GRID_SPECKLE = (0, 100)  # window, px (0: no speckle filter)
+
+
+@dataclass(frozen=True)
+class SgbmSetting:
+    """One point of the grid."""
+    block: int
+    mode: str
+    p1_factor: int
+    p2_factor: int
+    uniqueness: int
+    speckle: int
+
+    def describe(self) -> str:
+        return (f"{self.mode}, block {self.block}, P1/P2 {self.p1_factor}/{self.p2_factor} "
+                f"C b^2, uniqueness {self.uniqueness}, speckle {self.speckle or 'off'}")
+
+    def matches(self, left: np.ndarray, right: np.ndarray,
+                num_disparities: int = REFERENCE_DISPARITIES) -> ClassicalMatches:
+        """SGBM with this setting on a pair of (H, W, 3) RGB 0..255 images, as the reference
+        takes them."""
+        left_u8, right_u8 = (np.clip(v, 0, 255).astype(np.uint8) for v in (left, right))
+        channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
+        area = channels * self.block ** 2
+        matcher = cv2.StereoSGBM_create(
+            minDisparity=0, numDisparities=num_disparities, blockSize=self.block,
+            P1=self.p1_factor * area, P2=self.p2_factor * area, disp12MaxDiff=1,
+            uniquenessRatio=self.uniqueness, speckleWindowSize=self.speckle,
+            speckleRange=2 if self.speckle else 0, mode=GRID_MODES[self.mode])
+        fixed_point = matcher.compute(left_u8, right_u8)
+        kept = fixed_point >= 0
+        disparity = np.where(kept, fixed_point.astype(np.float32) / 16.0, np.float32(np.nan))
+        return ClassicalMatches(disparity.astype(np.float32), kept, num_disparities)
+
+
+SGBM_GRID = tuple(SgbmSetting(block, mode, p1, p2, uniqueness, speckle)
+                  for block in GRID_BLOCKS for mode in GRID_MODES
+                  for p1, p2 in GRID_SMOOTHNESS for uniqueness in GRID_UNIQUENESS
+                  for speckle in GRID_SPECKLE)
+
+
+def grid_scores(left: np.ndarray, right: np.ndarray, truth: np.ndarray,
+                grid=SGBM_GRID) -> list[tuple[SgbmSetting, dict[str, float], np.ndarray]]:
+    """(setting, its scores (endpoint_metrics at 1, 2, 3 px), its filled estimate) for every
+    setting of the grid on one pair with ground truth."""
+    from stereo_cli.evaluation.metrics import endpoint_metrics
+
+    rows = []
+    for setting in grid:
+        estimate = setting.matches(left, right).filled()
+        rows.append((setting, endpoint_metrics(estimate, truth, (1, 2, 3)), estimate))
+    return rows
+
+
+def best_of_grid(rows) -> tuple[dict[str, float], dict[str, SgbmSetting]]:
+    """({metric: its lowest value over the grid}, {metric: the setting that reaches it}):
+    each metric picked on its own, SGBM at its best on each."""
+    best, chosen = {}, {}
+    for metric in rows[0][1]:
+        setting, scores, _ = min(rows, key=lambda row: row[1][metric])
+        best[metric], chosen[metric] = scores[metric], setting
+    return best, chosen

@@ -25,3 +25,24 @@ def test_a_wrong_disparity_costs_photometric_error():
     left, right = shifted_pair(3)
     wrong = photometric_proxy([(left, right)], lambda a, b: np.full(a.shape[:2], 5.0))
     assert wrong["error"] > 40  # uniform noise: mean |a - b| of independent values is 85
+
+
+def test_sgbm_at_its_best_picks_each_metric_on_its_own():
+    from bench.sgbm import SgbmSetting, best_of_grid
+
+    a, b = SgbmSetting(3, "HH", 8, 32, 10, 0), SgbmSetting(5, "3-way", 8, 32, 10, 100)
+    rows = [(a, {"epe": 1.5, "bad2": 9.0}, None), (b, {"epe": 1.7, "bad2": 8.0}, None)]
+    best, chosen = best_of_grid(rows)
+    assert best == {"epe": 1.5, "bad2": 8.0} and chosen == {"epe": a, "bad2": b}
+
+
+def test_every_grid_setting_matches_a_shifted_pair():
+    from bench.sgbm import GRID_MODES, SGBM_GRID, SgbmSetting
+    from tests.test_classical import shifted_pair
+
+    assert len(SGBM_GRID) == 3 * 3 * 3 * 3 * 2  # blocks, modes, P1/P2, uniqueness, speckle
+    left, right = shifted_pair(12, height=96, width=160)
+    for mode in GRID_MODES:
+        matches = SgbmSetting(5, mode, 8, 32, 10, 100).matches(left, right, 32)
+        assert matches.kept[:, 40:].mean() > 0.8, mode  # left of 32 px: no partner searched
+        assert np.median(matches.disparity_px[:, 40:][matches.kept[:, 40:]]) == 12.0

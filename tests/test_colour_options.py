@@ -15,11 +15,16 @@ def rgb_of(path):
     return cv2.cvtColor(cv2.imread(str(path)), cv2.COLOR_BGR2RGB)
 
 
+EXAMPLE_PAIRS = {"desk": (SAMPLE_LEFT, SAMPLE_RIGHT),
+                 "synthetic": (SAMPLE_LEFT.with_name("synthetic_left.png"),
+                               SAMPLE_LEFT.with_name("synthetic_right.png"))}
+
+
 @pytest.fixture(scope="module")
 def estimates():
-    """Each method's disparity of the sample pair."""
-    return {method: predict(SAMPLE_LEFT, SAMPLE_RIGHT, method=method, runtime="onnxruntime")
-            for method in METHODS}
+    """Each method's disparity of each example pair the tests use."""
+    return {(pair, method): predict(*paths, method=method, runtime="onnxruntime")
+            for pair, paths in EXAMPLE_PAIRS.items() for method in METHODS}
 
 
 @pytest.mark.parametrize("colormap", COLORMAPS)
@@ -27,7 +32,7 @@ def test_a_colour_image_of_each_method_in_each_colormap(estimates, colormap):
     for method, disparity in estimates.items():
         rgb = colorize(disparity, colormap)
         valid = np.isfinite(disparity) & (disparity >= 0)
-        assert rgb.shape == (480, 640, 3) and rgb.dtype == np.uint8
+        assert rgb.shape == (*disparity.shape, 3) and rgb.dtype == np.uint8
         assert (rgb[~valid] == 0).all()
         # the scale spans the map: near its 99th percentile, the top colour of the map
         low, high = robust_range(disparity)

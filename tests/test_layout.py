@@ -48,3 +48,9 @@ def test_the_layout_page_names_every_subpackage():
     page = (REPO / "docs" / "architecture.md").read_text()
     packages = sorted(p.parent.name for p in (REPO / "stereo_cli").glob("*/__init__.py"))
     assert packages and all(f"{name}/" in page for name in packages)
+
+
+def test_the_model_card_is_a_page_and_the_log_is_its_own_document():
+    card = (REPO / "models" / "MODEL_CARD.md").read_text()
+    assert len(card.splitlines()) <= 250
+    assert "docs/experiments.md" in card and (REPO / "docs" / "experiments.md").is_file()
