@@ -130,19 +130,26 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, colouring, overwrite, wr
 def run_in_process(todo, model, options, outputs, calibrations, camera):
     """Records of the pairs run one after another in this process, in order: the next pair
     read (and made a rectified pair by `camera`) while one runs, and each pair's files
-    written while the next one runs."""
+    written while the next one runs.  Interrupted (Ctrl-C, SIGTERM), the pair being written
+    is finished and recorded first."""
     # one pair is read ahead and one written behind at a time, whatever the pools' sizes
     with ThreadPoolExecutor(max_workers=1) as reader, \
             ThreadPoolExecutor(max_workers=1) as writer:  # pragma: no mutate
         pending = reader.submit(read_pair, todo[0], camera) if todo else None
         written = None
-        for index, pair in enumerate(todo):
-            images = pending.result()
-            if index + 1 < len(todo):
-                pending = reader.submit(read_pair, todo[index + 1], camera)
-            estimate = estimate_pair(pair, images, model, options, calibrations)
-            if written is not None:
-                yield written.result()
-            written = writer.submit(write_pair, pair, images, estimate, outputs)
+        try:
+            for index, pair in enumerate(todo):
+                images = pending.result()
+                if index + 1 < len(todo):
+                    pending = reader.submit(read_pair, todo[index + 1], camera)
+                estimate = estimate_pair(pair, images, model, options, calibrations)
+                if written is not None:
+                    record, written = written.result(), None
+                    yield record
+                written = writer.submit(write_pair, pair, images, estimate, outputs)
+        except BaseException as stop:
+            if written is not None and not isinstance(stop, GeneratorExit):
+                yield written.result()  # its files are written: the manifest says so
+            raise
         if written is not None:
             yield written.result()
