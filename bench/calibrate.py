@@ -4,28 +4,20 @@
 
 The views are rendered boards (tests/board_scenes.py: a 9x6 chessboard and a 10x7 ChArUco
 board seen by a known rig, blurred and noisy); each row times finding the board in both
-images of every view (BoardFinder, as the command runs it), best of --rounds, and then the
+images of every view (BoardFinder, as the command runs it), best of --rounds after one
+warm-up, and then the
 whole calibration (detection and solving) over the same views.
 """
 from __future__ import annotations
 
 import argparse
-import time
 
 import cv2
 
+from bench.roofline import best_time
 from stereo_cli.cameras.boards import Board, BoardFinder
 from stereo_cli.cameras.rig_calibration import calibrate
 from tests.board_scenes import SQUARE_M, charuco_texture, stereo_views
-
-
-def best_seconds(run, rounds: int) -> float:
-    times = []
-    for _ in range(rounds):
-        started = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - started)
-    return min(times)
 
 
 def main() -> None:
@@ -46,10 +38,10 @@ def main() -> None:
     for name, (board, texture) in boards.items():
         views = stereo_views(args.views, texture=texture)
         finder = BoardFinder(board)
-        detect = best_seconds(lambda: [finder.find(v) for pair in views for v in pair],
+        detect = best_time(lambda: [finder.find(v) for pair in views for v in pair],
                               args.rounds)
         named = [(f"v{i}", left, right) for i, (left, right) in enumerate(views)]
-        whole = best_seconds(lambda: calibrate(named, board), args.rounds)
+        whole = best_time(lambda: calibrate(named, board), args.rounds)
         print(f"| {name} | {len(views) / detect:.1f} | {whole:.2f} |")
 
 

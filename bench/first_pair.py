@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import tempfile
 from pathlib import Path
 
 import cv2
 
-from bench.throughput import timed
+from bench.throughput import installed_command, timed
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -27,9 +26,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--method", default="sgbm-fused")
     args = parser.parse_args()
-    exe = shutil.which("stereo-disp")
-    if not exe:
-        raise SystemExit("stereo-disp is not installed: pip install -e .")
+    exe = installed_command()
     print(f"| one pair, --method {args.method}, start to exit | size (HxW) | best of "
           f"{args.rounds}, s |")
     print("|---|---|---|")

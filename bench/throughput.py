@@ -33,6 +33,14 @@ def make_pairs(folder: Path, count: int) -> None:
         cv2.imwrite(str(scene / "pair_right.png"), right)
 
 
+def installed_command() -> str:
+    """The `stereo-disp` on PATH; SystemExit with the fix when there is none."""
+    exe = shutil.which("stereo-disp")
+    if not exe:
+        raise SystemExit("stereo-disp is not installed: pip install -e .")
+    return exe
+
+
 def timed(commands: list[list[str]], env: dict | None = None) -> float:
     """Seconds from starting the commands side by side (in `env`, default this process's)
     until the last one exits."""
@@ -51,9 +59,7 @@ def main() -> None:
     parser.add_argument("--pairs", type=int, default=32)
     parser.add_argument("--iters", default="2")
     args = parser.parse_args()
-    exe = shutil.which("stereo-disp")
-    if not exe:
-        raise SystemExit("stereo-disp is not installed: pip install -e .")
+    exe = installed_command()
     with tempfile.TemporaryDirectory() as work:
         work = Path(work)
         make_pairs(work / "in", args.pairs)

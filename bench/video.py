@@ -15,14 +15,13 @@ sets.  The rounds alternate the rows, and each gives its best round.
 from __future__ import annotations
 
 import argparse
-import shutil
 import tempfile
 from pathlib import Path
 
 import cv2
 import numpy as np
 
-from bench.throughput import timed
+from bench.throughput import installed_command, timed
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -99,9 +98,7 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--method", default="sgbm-fused")
     args = parser.parse_args()
-    exe = shutil.which("stereo-disp")
-    if not exe:
-        raise SystemExit("stereo-disp is not installed: pip install -e .")
+    exe = installed_command()
     print(f"| {args.frames} side-by-side frames, best of {args.rounds} rounds | view size "
           "| seconds | frames/s |")
     print("|---|---|---|---|")
