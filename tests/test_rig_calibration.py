@@ -213,3 +213,11 @@ def test_the_preview_draws_rows_over_the_rectified_pair(views, calibrated):
     frame = preview_image(rig, views[0][0], views[0][1], every_px=32)
     assert frame.shape == (480, 1280, 3) and frame.dtype == np.uint8
     assert (frame[::32] == (0, 255, 0)).all() and not (frame[1::32] == (0, 255, 0)).all()
+
+
+def test_views_opencv_cannot_solve_are_one_clear_error():
+    points = np.array([[i * 0.03, 0, 0] for i in range(9)], np.float32)  # a line, not a board
+    corners = np.array([[100 + 30 * i, 200] for i in range(9)], np.float32)
+    views = [BoardView(f"v{k}", points, corners + k, corners + k - 20) for k in range(6)]
+    with pytest.raises(InputError, match="could not solve the calibration"):
+        calibrate_views(views, (640, 480), CalibrationReport(image_size=(640, 480)))

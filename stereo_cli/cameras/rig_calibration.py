@@ -18,6 +18,7 @@ from stereo_cli.cameras.rig import RawRig
 from stereo_cli.errors import InputError
 
 MIN_VIEWS = 5
+MIN_COMMON_CORNERS = 6  # corners found in both images of a view, for it to count
 # A view is dropped when its reprojection error (px, the worse of its two images) is above
 # OUTLIER_FACTOR times the median of the views' and above OUTLIER_FLOOR_PX.
 OUTLIER_FACTOR = 3.0
@@ -86,12 +87,17 @@ def board_views(images, finder: BoardFinder, report: CalibrationReport) -> list[
             (report.views_without_board if left_board is right_board
              else report.views_one_side).append(name)
             continue
-        views.append(view_of(name, finder.board, left_board, right_board))
+        view = view_of(name, finder.board, left_board, right_board)
+        if len(view.points) < MIN_COMMON_CORNERS:  # ChArUco: too little seen by both
+            report.views_one_side.append(name)
+            continue
+        views.append(view)
     report.views_found = len(views)
     return views
 
 
 def view_of(name: str, board: Board, left: FoundBoard, right: FoundBoard) -> BoardView:
+    """The view of the corners found in both images."""
     ids, left_px, right_px = common_corners(left, right)
     return BoardView(name, board.points[ids], left_px, right_px)
 
@@ -152,6 +158,16 @@ def calibrate_views(views: list[BoardView], size: tuple[int, int],
     """The stereo solution over `views`, dropping outlier views (each camera's own errors
     first, then the pair's) for up to MAX_ROUNDS rounds; fills `report`."""
     check_enough(views, report)
+    try:
+        return solved_views(views, size, report)
+    except cv2.error:  # degenerate views (all alike, a board seen edge-on)
+        raise InputError("OpenCV could not solve the calibration from these views: take the "
+                         "board at more distances and tilts, over the whole image") from None
+
+
+def solved_views(views: list[BoardView], size: tuple[int, int], report: CalibrationReport
+                 ) -> StereoSolution:
+    """calibrate_views' rounds, once the views are enough."""
     for _ in range(MAX_ROUNDS):  # each camera alone: a misdetected board shows here first
         dropped = outliers(np.maximum(camera_view_errors(views, size, "left")[2],
                                       camera_view_errors(views, size, "right")[2]))
