@@ -105,3 +105,17 @@ def test_smoothness_by_hand_and_lower_across_image_edges():
     weight = math.exp(-10 * 100 / 255)
     assert edge_aware_smoothness(disparity, edge).item() == \
         pytest.approx(weight * 2 / 2.001 / 3, rel=1e-6)
+
+
+def test_photometric_error_mixes_ssim_and_l1_by_hand():
+    from export.losses import photometric_error
+
+    left = torch.full((1, 3, 8, 8), 0.5 * 255)
+    right = torch.full((1, 3, 8, 8), 0.6 * 255)  # rebuilt as it is: disparity 0
+    error, inside = photometric_error(left, right, torch.zeros((1, 1, 8, 8)))
+    c1 = 0.01 ** 2  # flat images: no variance, so SSIM is its luminance term alone
+    ssim = (2 * 0.5 * 0.6 + c1) / (0.5 ** 2 + 0.6 ** 2 + c1)
+    expected = 0.85 * (1 - ssim) / 2 + 0.15 * 0.1
+    # float32: E[x^2] - E[x]^2 leaves 1e-8 of variance against c2 = 9e-4
+    assert error.flatten().tolist() == pytest.approx([expected] * 64, rel=2e-3)
+    assert inside.all()
