@@ -22,14 +22,15 @@ PREVIEW_NAME = "rectified_preview.png"
 @click.command("calibrate")
 @click.argument("input_path", metavar="INPUT", type=click.Path())
 @click.argument("right_path", metavar="[RIGHT_INPUT]", type=click.Path(), required=False)
-@click.option("--board", help="A chessboard's inner corners, COLSxROWS (OpenCV's patternSize), "
-                              "e.g. 9x6.")
-@click.option("--charuco", help="A ChArUco board's squares, COLSxROWS (with --dictionary and "
-                                "--marker).")
-@click.option("--dictionary", default="DICT_4X4_50", show_default=True,
+@click.option("--board", metavar="COLSxROWS",
+              help="A chessboard's inner corners, COLSxROWS (OpenCV's patternSize), e.g. 9x6.")
+@click.option("--charuco", metavar="COLSxROWS",
+              help="A ChArUco board's squares, COLSxROWS (with --dictionary and --marker).")
+@click.option("--dictionary", default="DICT_4X4_50", show_default=True, metavar="NAME",
               help="The ChArUco board's ArUco dictionary (cv2.aruco's names).")
-@click.option("--marker", type=float, help="A ChArUco marker's side, in --square's unit.")
-@click.option("--square", type=float, default=1.0, show_default=True,
+@click.option("--marker", type=float, metavar="SIZE",
+              help="A ChArUco marker's side, in --square's unit.")
+@click.option("--square", type=float, default=1.0, show_default=True, metavar="SIZE",
               help="A square's side, in the unit depth is to come out in (metres for "
                    "--depth and --points); the baseline and T are in it.")
 @click.option("--sbs", is_flag=True, help="Each image or video frame holds both views side by "
