@@ -1,7 +1,9 @@
 """stereo_cli.openvino_cache: OpenVINO's compiled models kept on disk; keyed by what the
 compile depends on, and never the reason a run fails."""
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,8 +14,7 @@ from stereo_cli.openvino_cache import (BLOB_SUFFIX, CompiledModelCache, cache_fo
 
 def test_the_folder_follows_the_environment(tmp_path):
     assert cache_folder({"STEREO_DISP_CACHE_DIR": str(tmp_path)}) == tmp_path
-    assert cache_folder({"XDG_CACHE_HOME": "/x/cache"}) == \
-        __import__("pathlib").Path("/x/cache/stereo-disp/openvino")
+    assert cache_folder({"XDG_CACHE_HOME": "/x/cache"}) == Path("/x/cache/stereo-disp/openvino")
     for off in ("off", "0", "no", "OFF"):
         assert cache_folder({"STEREO_DISP_CACHE": off, "STEREO_DISP_CACHE_DIR": "/y"}) is None
 
@@ -102,7 +103,7 @@ def test_two_processes_compiling_one_size_at_once_both_run(exported_graphs, tmp_
               "d = StereoModel(sys.argv[1], runtime='openvino').predict(left, "
               "np.roll(left, -3, axis=1))\n"
               "np.save(sys.argv[2], d)\n")
-    env = {**__import__("os").environ, "STEREO_DISP_CACHE_DIR": str(tmp_path / "cache")}
+    env = {**os.environ, "STEREO_DISP_CACHE_DIR": str(tmp_path / "cache")}
     env.pop("STEREO_DISP_CACHE", None)
     runs = [subprocess.Popen([sys.executable, "-c", script, str(exported_graphs[1]),
                               str(tmp_path / f"{i}.npy")], env=env, stderr=subprocess.PIPE,
