@@ -38,6 +38,15 @@ def cache_folder(environ=os.environ) -> Path | None:
     return Path(base) / "stereo-disp" / "openvino"
 
 
+def graph_files(path: Path) -> list[Path]:
+    """The graph's .onnx file and the external-data files beside it that it names."""
+    data = path.read_bytes()
+    beside = sorted(p for p in path.parent.iterdir()
+                    if p.is_file() and p != path and p.suffix in (".weights", ".data", ".bin")
+                    and p.name.encode() in data)
+    return [path, *beside]
+
+
 def graph_digest(paths) -> str:
     """sha256 of the files a graph is made of (the .onnx and its external weights), in order."""
     digest = hashlib.sha256()

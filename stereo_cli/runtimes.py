@@ -18,7 +18,7 @@ import numpy as np
 
 from stereo_cli.errors import ModelError, one_line
 from stereo_cli.openvino_cache import (CompiledModelCache, cache_folder, cache_key,
-                                       compiled_with_cache, graph_digest)
+                                       compiled_with_cache, graph_digest, graph_files)
 
 RUNTIMES = ("auto", "onnxruntime", "openvino")
 # Compiled OpenVINO models kept per input shape (a folder of one camera needs one; KITTI's
@@ -206,15 +206,6 @@ class OpenVinoGraph:
         request = self.request_for(tuple(left.shape))
         request.infer(feeds(self.input_names, left, right, maps))
         return [request.get_tensor(name).data.copy() for name in names]
-
-
-def graph_files(path: Path) -> list[Path]:
-    """The graph's .onnx file and the external-data files beside it that it names."""
-    data = path.read_bytes()
-    beside = sorted(p for p in path.parent.iterdir()
-                    if p.is_file() and p != path and p.suffix in (".weights", ".data", ".bin")
-                    and p.name.encode() in data)
-    return [path, *beside]
 
 
 def load_graph(path: Path, runtime: str = "auto", threads: int | None = None,

@@ -209,3 +209,28 @@ def test_bad_videos_are_one_line_and_write_nothing(tmp_path, case, message):
     assert result.exit_code == 1 and message in result.output, result.output
     assert len(result.output.splitlines()) == 1
     assert list((tmp_path / "out").iterdir()) == []  # not even the --frames folder
+
+
+def test_the_colour_range_wins_over_max_disp_and_holds_for_every_frame():
+    import numpy as np
+
+    from stereo_cli.cameras import Camera
+    from stereo_cli.colormap import Colouring, colorize
+    from stereo_cli.commands.video_command import FrameRun
+    from stereo_cli.methods import ModelOptions
+    from stereo_cli.runs.outputs import Calibrations
+
+    def frame_run(options, colouring):
+        return FrameRun(Camera(), Calibrations(None, {}), options, None, None, False, False,
+                        None, "v", colouring)
+
+    first, later = np.full((4, 4), 10.0, np.float32), np.full((4, 4), 40.0, np.float32)
+    given = frame_run(ModelOptions(max_disp=30.0), Colouring(color_range=(0.0, 10.0)))
+    np.testing.assert_array_equal(given.colour(first), colorize(first, "turbo", (0.0, 10.0)))
+    by_max_disp = frame_run(ModelOptions(max_disp=30.0), Colouring())
+    np.testing.assert_array_equal(by_max_disp.colour(first), colorize(first, "turbo", (0, 30)))
+    own = frame_run(ModelOptions(), Colouring())
+    ramp = np.linspace(0, 20, 16, dtype=np.float32).reshape(4, 4)
+    scale = (0.0, float(np.percentile(ramp, 99)))
+    own.colour(ramp)  # the first frame fixes the scale for the rest
+    np.testing.assert_array_equal(own.colour(later), colorize(later, "turbo", scale))

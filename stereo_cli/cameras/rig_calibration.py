@@ -123,10 +123,16 @@ def camera_view_errors(views: list[BoardView], size: tuple[int, int], side: str
     return matrix, distortion.ravel(), errors.ravel()
 
 
-def solve_stereo(views: list[BoardView], size: tuple[int, int]) -> StereoSolution:
-    """Each camera alone, then the pair (intrinsics refined from there)."""
-    k1, d1, _ = camera_view_errors(views, size, "left")
-    k2, d2, _ = camera_view_errors(views, size, "right")
+def camera_solutions(views: list[BoardView], size: tuple[int, int]) -> tuple:
+    """(K1, D1, errors1, K2, D2, errors2): each camera alone over the views."""
+    return (*camera_view_errors(views, size, "left"), *camera_view_errors(views, size, "right"))
+
+
+def solve_stereo(views: list[BoardView], size: tuple[int, int], cameras: tuple | None = None
+                 ) -> StereoSolution:
+    """The pair, its intrinsics refined from each camera's own solution (`cameras`, as
+    camera_solutions gives it for these views; solved here when None)."""
+    k1, d1, _, k2, d2, _ = cameras or camera_solutions(views, size)
     rms, k1, d1, k2, d2, rotation, translation, essential, fundamental, _, _, errors = \
         cv2.stereoCalibrateExtended(
             [v.points for v in views], [v.left_px for v in views],
@@ -168,14 +174,16 @@ def calibrate_views(views: list[BoardView], size: tuple[int, int],
 def solved_views(views: list[BoardView], size: tuple[int, int], report: CalibrationReport
                  ) -> StereoSolution:
     """calibrate_views' rounds, once the views are enough."""
+    cameras = None
     for _ in range(MAX_ROUNDS):  # each camera alone: a misdetected board shows here first
-        dropped = outliers(np.maximum(camera_view_errors(views, size, "left")[2],
-                                      camera_view_errors(views, size, "right")[2]))
+        cameras = camera_solutions(views, size)
+        dropped = outliers(np.maximum(cameras[2], cameras[5]))
         if not dropped.any():
             break
-        views = drop(views, dropped, report)
+        views, cameras = drop(views, dropped, report), None
     for _ in range(MAX_ROUNDS):
-        solution = solve_stereo(views, size)
+        solution = solve_stereo(views, size, cameras)
+        cameras = None  # the views change below: each camera is solved again
         dropped = outliers(solution.view_errors_px)
         if not dropped.any() or len(views) - dropped.sum() < MIN_VIEWS:
             break

@@ -46,12 +46,6 @@ def storage_text(rig: RawRig, report, suffix: str = ".yml") -> str:
     return storage.releaseAndGetString()
 
 
-def ros_rectification(rig: RawRig, size: tuple[int, int]):
-    """The Rectification cv2.stereoRectify gives the rig (zero disparity at infinity, alpha
-    0: only valid pixels), as `--rectify` makes it from the OpenCV file."""
-    return rectification_of(rig, size, alpha=0.0)
-
-
 def ros_matrix(name: str, matrix: np.ndarray) -> str:
     rows, cols = np.atleast_2d(matrix).shape
     values = ", ".join(f"{v:.10g}" for v in np.ravel(matrix))
@@ -72,8 +66,9 @@ def ros_camera_info_text(camera: str, intrinsics: np.ndarray, distortion: np.nda
 
 
 def ros_texts(rig: RawRig, size: tuple[int, int]) -> dict[str, str]:
-    """{'left.yaml': ..., 'right.yaml': ...}: the rig as two ROS camera_info files."""
-    rectification = ros_rectification(rig, size)
+    """{'left.yaml': ..., 'right.yaml': ...}: the rig as two ROS camera_info files, with the
+    rectification `--rectify` makes from the OpenCV file (alpha 0: only valid pixels)."""
+    rectification = rectification_of(rig, size, alpha=0.0)
     return {"left.yaml": ros_camera_info_text("left", rig.left_intrinsics, rig.left_distortion,
                                               rectification.left_rotation,
                                               rectification.left_projection, size),

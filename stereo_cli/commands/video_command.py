@@ -89,8 +89,7 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
         model = model_options.load(pairs=len(frames))
         sink = VideoOutput(output, video.info.fps / every)
         run = FrameRun(camera, calibrations, model_options, model, folder, overwrite,
-                       write_depth_too, max_depth_m, str(input_path))
-        run.colouring = colouring
+                       write_depth_too, max_depth_m, str(input_path), colouring)
         started = time.perf_counter()
         try:
             run_frames(video.frames(start, end, every), run, sink, len(frames), quiet)
@@ -130,13 +129,16 @@ class FrameRun:
     and its colour frame on the run's one colour scale."""
 
     def __init__(self, camera: Camera, calibrations: Calibrations, options, model,
-                 folder: Path | None, overwrite: bool, depth: bool, max_depth_m, name: str):
+                 folder: Path | None, overwrite: bool, depth: bool, max_depth_m, name: str,
+                 colouring: Colouring = Colouring()):
         self.camera, self.calibrations, self.options, self.model = \
             camera, calibrations, options, model
         self.folder, self.overwrite, self.depth, self.name = folder, overwrite, depth, name
-        self.colouring: Colouring = Colouring()
-        self.colour_scale: tuple[float, float] | None = \
-            (0.0, options.max_disp) if options.max_disp else None
+        # one scale for every frame: --color-range, else 0..--max-disp, else (on the first
+        # frame) that frame's robust range
+        scale = colouring.color_range or ((0.0, options.max_disp) if options.max_disp else None)
+        self.colouring = replace(colouring, color_range=scale)
+        self.depth_of = None  # the legend's depth labels, made on the first frame
         self.done = self.read_back = 0
 
     def disparity(self, index: int, left: np.ndarray, right: np.ndarray | None) -> np.ndarray:
@@ -160,13 +162,12 @@ class FrameRun:
     def colour(self, disparity: np.ndarray) -> np.ndarray:
         """The colour frame (H, W, 3) uint8 RGB on one scale for every frame: --color-range,
         else 0..--max-disp, else the first frame's robust range."""
-        if self.colour_scale is None:
-            self.colour_scale = self.colouring.color_range or robust_range(disparity)
-        depth_of = None
-        if self.depth and self.colouring.legend:
-            depth_of = depth_labels(self.calibrations.for_pair(
+        if self.colouring.color_range is None:
+            self.colouring = replace(self.colouring, color_range=robust_range(disparity))
+        if self.depth and self.colouring.legend and self.depth_of is None:
+            self.depth_of = depth_labels(self.calibrations.for_pair(
                 "video", disparity.shape[1], disparity.shape[0]))
-        return replace(self.colouring, color_range=self.colour_scale).image(disparity, depth_of)
+        return self.colouring.image(disparity, self.depth_of)
 
 
 def run_frames(frames, run: FrameRun, sink: VideoOutput, count: int, quiet: bool) -> None:

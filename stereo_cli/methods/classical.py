@@ -195,11 +195,11 @@ def coarse_range(left: np.ndarray, right: np.ndarray, max_disp: float | None = N
     by COARSE_SCALE (searched up to max_disp, else widest_px), over the matches that a
     second pass at half that scale confirms (confirmed_matches): a scene range without a
     network, at a sixteenth of the pixels."""
-    height, width = np.asarray(left).shape[:2]
-    coarse = shrunk_matches(left, right, COARSE_SCALE, max_disp or widest_px)
+    widest = max_disp or widest_px
+    coarse = shrunk_matches(left, right, COARSE_SCALE, widest)
     if coarse is None:  # too small to shrink: search what fits
-        return fitting_range(up_to_step(max_disp or widest_px), width)
-    coarser = shrunk_matches(left, right, COARSE_SCALE * CONFIRMING_SCALE, max_disp or widest_px)
+        return fitting_range(up_to_step(widest), np.shape(left)[1])
+    coarser = shrunk_matches(left, right, COARSE_SCALE * CONFIRMING_SCALE, widest)
     return disparity_range(confirmed_matches(coarse, coarser), max_disp)
 
 
