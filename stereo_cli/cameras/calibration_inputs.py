@@ -24,7 +24,6 @@ class CalibrationInput:
     iterator of (name, left, right)."""
     count: int
     views: Callable[[], Iterator[tuple]]
-    description: str
 
 
 def sample_named_pairs(folder: Path) -> list[Pair]:
@@ -113,8 +112,7 @@ def calibration_input(path, right_path=None, layout: str | None = None, every: i
             pairs = find_frames(path)
         else:
             pairs = folder_pairs(path)
-        return CalibrationInput(len(pairs), lambda: pair_views(pairs, layout),
-                                f"{len(pairs)} views in {path}")
+        return CalibrationInput(len(pairs), lambda: pair_views(pairs, layout))
     if right is None and not layout:
         raise InputError(f"{path}: one video holds both views only with --sbs or "
                          "--top-bottom; or give the right camera's video too")
@@ -122,5 +120,4 @@ def calibration_input(path, right_path=None, layout: str | None = None, every: i
     frames = video.info.frame_count
     video.close()
     count = -(-frames // every)
-    return CalibrationInput(count, lambda: video_views(path, right, layout, every),
-                            f"{count} frames of {path.name}")
+    return CalibrationInput(count, lambda: video_views(path, right, layout, every))

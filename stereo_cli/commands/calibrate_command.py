@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-import numpy as np
+import cv2
 
 from stereo_cli.cameras.boards import Board, parse_size
 from stereo_cli.cameras.calibration_inputs import calibration_input
@@ -73,10 +73,12 @@ def calibrate_command(input_path, right_path, board, charuco, dictionary, marker
     if ros_dir:
         files.update({Path(ros_dir) / name: text.encode()
                       for name, text in ros_texts(rig, report.image_size).items()})
-    if preview_dir:
-        first = next(v for v in source.views() if v[0] == report.views_used[0])
+    if preview_dir:  # the first used view, read again (up to it only; a video is closed)
+        views = source.views()
+        _, left, right = next(v for v in views if v[0] == report.views_used[0])
+        views.close()
         files[Path(preview_dir) / PREVIEW_NAME] = encode_png(
-            np.ascontiguousarray(preview_image(rig, first[1], first[2])[:, :, ::-1]))
+            cv2.cvtColor(preview_image(rig, left, right), cv2.COLOR_RGB2BGR))
     for path, data in files.items():  # everything made before anything is written
         path.parent.mkdir(parents=True, exist_ok=True)
         write_bytes(path, data)

@@ -133,7 +133,6 @@ def write_pair(pair: Pair, images, estimate: PairEstimate, outputs: BatchOutputs
                 outputs.folder / f"{pair.key}.ply" if outputs.points else None,
                 outputs.max_depth_m, confidence)
         if outputs.rectified_folder:
-            (outputs.rectified_folder / pair.key).parent.mkdir(parents=True, exist_ok=True)
             write_rectified_views(outputs.rectified_folder, pair.key, *images)
         # last: a pair counts as done (and is skipped by a rerun) once its disparity exists
         write_disparity(target, disparity, outputs.fmt)

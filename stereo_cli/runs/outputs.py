@@ -112,12 +112,12 @@ def depth_labels(calibration: Calibration | None, depth_wanted=True):
 def write_rectified_views(folder: Path, name: str, left: np.ndarray, right: np.ndarray
                           ) -> list[str]:
     """folder/name_left.png and name_right.png, 8-bit RGB, of a rectified pair (H, W, 3)
-    float32 0..255; returns the paths written.  The folder is made where it is missing, as
-    `--frames` and `batch -o` make theirs."""
-    folder.mkdir(parents=True, exist_ok=True)
+    float32 0..255 (`name` may hold subfolders, as a batch's keys do); returns the paths
+    written.  Missing folders are made, as `--frames` and `batch -o` make theirs."""
     written = []
     for view, image in (("left", left), ("right", right)):
         path = folder / f"{name}_{view}.png"
+        path.parent.mkdir(parents=True, exist_ok=True)
         write_rgb_png(path, np.clip(np.rint(image), 0, 255).astype(np.uint8))
         written.append(str(path))
     return written
