@@ -1,0 +1,245 @@
+"""A seeded sample of mutants per module, each scored by the tests named for it (issue 37).
+
+mutmut's first step instruments the whole suite (about ten minutes on two cores) and its forked
+workers lose the engines' thread pools; this makes mutants of mutmut's kinds straight from a
+module's syntax tree instead, samples them with a fixed seed, and runs each in one worktree of
+HEAD per module (the mutant's expression written in place of the original's span, PYTHONPATH at
+the worktree, the module's tests with -x in a new process; the original put back after).
+
+    python -m tests.mutation_sample [--per-module 20] [--seed 37] [--only PATTERN] OUT.jsonl
+
+One line per mutant goes to OUT.jsonl (module, line, what changed, "killed" / "survived" /
+"timeout"); mutants already there are skipped, so a stopped run resumes.  Lines marked
+`# pragma: no mutate` are left alone.  docs/development.md has the last run's table.
+"""
+from __future__ import annotations
+
+import argparse
+import ast
+import copy
+import json
+import os
+import random
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+TIMEOUT_S = 600
+TRAINING = "tests/test_training_step.py"
+# module -> the tests that must catch its bugs (fastest first: -x stops at the first failure)
+MODULES = {
+    "export/losses.py": f"tests/test_losses.py {TRAINING}",
+    "export/ops.py": f"tests/test_ops.py {TRAINING}",
+    "export/data/augment.py": f"tests/test_augment.py {TRAINING}",
+    "export/data/synthetic.py": f"tests/test_synthetic.py {TRAINING}",
+    "export/data/classical.py": "tests/test_refiner.py",
+    "export/deploy.py": "tests/test_deploy.py",
+    "export/onnx_export.py": "tests/test_onnx_export.py",
+    "export/adapt.py": "tests/test_adapt.py",
+    "export/confidence_fit.py": "tests/test_confidence.py",
+    "export/ship.py": "tests/test_ship.py",
+    "stereo_cli/methods/classical.py": "tests/test_classical.py tests/test_methods.py",
+    "stereo_cli/methods/fusion.py": "tests/test_fusion.py tests/test_methods.py",
+    "stereo_cli/methods/__init__.py": "tests/test_methods.py tests/test_confidence_cli.py",
+    "stereo_cli/cameras/boards.py": "tests/test_rig_calibration.py",
+    "stereo_cli/cameras/rig_calibration.py": "tests/test_rig_calibration.py",
+    "stereo_cli/cameras/calibration_inputs.py": "tests/test_calibrate_command.py",
+    "stereo_cli/cameras/rig_files.py": "tests/test_rig_calibration.py "
+                                       "tests/test_calibrate_command.py",
+    "stereo_cli/cameras/rectify.py": "tests/test_rectify.py tests/test_rig.py",
+    "stereo_cli/cameras/rig.py": "tests/test_rig.py tests/test_rectify.py",
+    "stereo_cli/cameras/calibration.py": "tests/test_calibration.py tests/test_rig.py",
+    "stereo_cli/cameras/frames.py": "tests/test_frames.py",
+    "stereo_cli/cameras/video.py": "tests/test_video.py",
+    "stereo_cli/confidence/features.py": "tests/test_confidence.py",
+    "stereo_cli/confidence/model.py": "tests/test_confidence.py",
+    "stereo_cli/confidence/sparsification.py": "tests/test_confidence.py",
+}
+SWAPPED_OPERATORS = {
+    ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult,
+    ast.FloorDiv: ast.Div, ast.Pow: ast.Mult, ast.Mod: ast.FloorDiv,
+    ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt,
+    ast.Eq: ast.NotEq, ast.NotEq: ast.Eq, ast.Is: ast.IsNot, ast.IsNot: ast.Is,
+    ast.In: ast.NotIn, ast.NotIn: ast.In, ast.And: ast.Or, ast.Or: ast.And,
+}
+# functions and methods whose counterpart computes the other extreme
+SWAPPED_NAMES = {"min": "max", "max": "min", "fmin": "fmax", "fmax": "fmin",
+                 "minimum": "maximum", "maximum": "minimum", "any": "all", "all": "any",
+                 "floor": "ceil", "ceil": "floor", "argmin": "argmax", "argmax": "argmin"}
+
+
+@dataclass(frozen=True)
+class Mutant:
+    """One changed expression: its span in the file and the text put there."""
+    module: str
+    line: int
+    col: int
+    end_line: int
+    end_col: int
+    original: str
+    replacement: str
+
+    @property
+    def key(self) -> str:
+        return f"{self.module}:{self.line}:{self.col}:{self.replacement}"
+
+
+def variants(node: ast.AST) -> list[ast.AST]:
+    """The mutants of one expression node (a copy each): an operator swapped, a number plus
+    one, a boolean flipped, a `not` or a unary minus dropped, a minimum for a maximum."""
+    out = []
+    if isinstance(node, (ast.BinOp, ast.BoolOp)) and type(node.op) in SWAPPED_OPERATORS:
+        mutant = copy.deepcopy(node)
+        mutant.op = SWAPPED_OPERATORS[type(node.op)]()
+        out.append(mutant)
+    elif isinstance(node, ast.Compare) and len(node.ops) == 1 and \
+            type(node.ops[0]) in SWAPPED_OPERATORS:
+        mutant = copy.deepcopy(node)
+        mutant.ops = [SWAPPED_OPERATORS[type(node.ops[0])]()]
+        out.append(mutant)
+    elif isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.Not, ast.USub)):
+        out.append(copy.deepcopy(node.operand))
+    elif isinstance(node, ast.Constant) and isinstance(node.value, bool):
+        out.append(ast.Constant(not node.value))
+    elif isinstance(node, ast.Constant) and isinstance(node.value, (int, float)):
+        out.append(ast.Constant(node.value + 1))
+    elif isinstance(node, ast.Attribute) and node.attr in SWAPPED_NAMES:
+        mutant = copy.deepcopy(node)
+        mutant.attr = SWAPPED_NAMES[node.attr]
+        out.append(mutant)
+    elif isinstance(node, ast.Name) and node.id in SWAPPED_NAMES and \
+            isinstance(node.ctx, ast.Load):
+        out.append(ast.Name(SWAPPED_NAMES[node.id], ast.Load()))
+    return out
+
+
+def skipped_nodes(tree: ast.AST) -> set[int]:
+    """ids of the nodes no mutant is made in: annotations and f-strings' pieces."""
+    skipped = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.JoinedStr):
+            skipped.update(id(n) for n in ast.walk(node))
+        for field in ("annotation", "returns"):
+            if getattr(node, field, None) is not None:
+                skipped.update(id(n) for n in ast.walk(getattr(node, field)))
+    return skipped
+
+
+def mutants_of(module: str) -> list[Mutant]:
+    """Every mutant of a file, in the file's order."""
+    text = (ROOT / module).read_text()
+    lines = text.split("\n")
+    tree = ast.parse(text)
+    skipped = skipped_nodes(tree)
+    out = []
+    for node in ast.walk(tree):
+        if id(node) in skipped or not hasattr(node, "lineno"):
+            continue
+        if "pragma: no mutate" in lines[node.lineno - 1]:
+            continue
+        for mutant in variants(node):
+            out.append(Mutant(module, node.lineno, node.col_offset, node.end_lineno,
+                              node.end_col_offset, ast.get_source_segment(text, node),
+                              f"({ast.unparse(mutant)})"))
+    return sorted(out, key=lambda m: (m.line, m.col, m.replacement))
+
+
+def mutated_text(text: str, mutant: Mutant) -> str:
+    """The file's text with the mutant's span replaced."""
+    lines = text.split("\n")
+    offsets = [0]
+    for line in lines:
+        offsets.append(offsets[-1] + len(line.encode()) + 1)
+    encoded = text.encode()
+    start = offsets[mutant.line - 1] + mutant.col
+    end = offsets[mutant.end_line - 1] + mutant.end_col
+    return (encoded[:start] + mutant.replacement.encode() + encoded[end:]).decode()
+
+
+def sample(module: str, per_module: int, seed: int) -> tuple[list[Mutant], int]:
+    """(the sampled mutants, how many the module has)."""
+    everything = mutants_of(module)
+    chosen = random.Random(f"{seed}:{module}").sample(everything,
+                                                      min(per_module, len(everything)))
+    return sorted(chosen, key=lambda m: (m.line, m.col)), len(everything)
+
+
+def tests_fail(tree: Path, tests: str) -> bool | None:
+    """Whether the tests fail in the worktree as it is (None: they ran past TIMEOUT_S)."""
+    try:
+        run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p",
+                              "no:cacheprovider", *tests.split()], cwd=tree,
+                             env={**os.environ, "PYTHONPATH": str(tree)},
+                             capture_output=True, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        return None
+    return run.returncode != 0
+
+
+def score(tree: Path, mutant: Mutant, tests: str) -> str:
+    """'killed', 'survived', 'timeout' or 'invalid' (not Python) for one mutant in the
+    worktree."""
+    path = tree / mutant.module
+    original = path.read_text()
+    text = mutated_text(original, mutant)
+    try:
+        compile(text, str(path), "exec")
+    except SyntaxError:
+        return "invalid"
+    path.write_text(text)
+    try:
+        failed = tests_fail(tree, tests)
+    finally:
+        path.write_text(original)
+    return "timeout" if failed is None else "killed" if failed else "survived"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--per-module", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=37)
+    parser.add_argument("--only", default="", help="modules whose path contains this")
+    args = parser.parse_args()
+    done = set()
+    if args.out.exists():
+        done = {json.loads(line)["key"] for line in args.out.read_text().splitlines() if line}
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                          cwd=ROOT, check=True).stdout.strip()
+    work = Path(tempfile.mkdtemp())
+    tree = work / "tree"
+    subprocess.run(["git", "worktree", "add", "-q", "--detach", str(tree), head], cwd=ROOT,
+                   check=True)
+    try:
+        for module, tests in MODULES.items():
+            if args.only not in module:
+                continue
+            chosen, total = sample(module, args.per_module, args.seed)
+            if all(mutant.key in done for mutant in chosen):
+                continue
+            if tests_fail(tree, tests) is not False:
+                print(f"{module}: its tests fail unmutated ({tests}): skipped", flush=True)
+                continue
+            for mutant in chosen:
+                if mutant.key in done:
+                    continue
+                status = score(tree, mutant, tests)
+                row = {"key": mutant.key, "module": module, "line": mutant.line,
+                       "original": mutant.original, "replacement": mutant.replacement,
+                       "status": status, "mutants_in_module": total, "seed": args.seed,
+                       "per_module": args.per_module}
+                with args.out.open("a") as out:
+                    out.write(json.dumps(row) + "\n")
+                print(f"{module}:{mutant.line} {mutant.original!r} -> "
+                      f"{mutant.replacement!r}: {status}", flush=True)
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
