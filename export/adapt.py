@@ -228,11 +228,12 @@ def is_refiner(model) -> bool:
 
 @functools.lru_cache(maxsize=None)
 def fused_method():
-    """sgbm-fused over the shipped network, loaded once (the fused refiner's initialiser)."""
-    from stereo_cli.methods import FusedMethod
+    """sgbm-fused over the shipped network, loaded once (the fused refiner's initialiser, as
+    the refiner was trained on it)."""
+    from stereo_cli.methods import REFINER_EDGE_PASSES, FusedMethod
     from stereo_cli.session import StereoModel
 
-    return FusedMethod(StereoModel(runtime="onnxruntime"))
+    return FusedMethod(StereoModel(runtime="onnxruntime"), REFINER_EDGE_PASSES)
 
 
 def refiner_inputs(model, left: np.ndarray, right: np.ndarray) -> dict:

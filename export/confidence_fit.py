@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from stereo_cli.confidence.features import DIRECTIONS
-from stereo_cli.confidence.model import METADATA_KEY, ConfidenceModel, variant
+from stereo_cli.confidence.model import (METADATA_KEY, ConfidenceModel, models_from_json,
+                                         variant)
 from stereo_cli.confidence.sparsification import sparsification
 from stereo_cli.methods import all_signals
 
@@ -172,6 +173,27 @@ def shipped_confidence_models(graph_file: str) -> str | None:
     return json.dumps(models)
 
 
+# the methods with fitted confidence models (main fits each where it belongs)
+CONFIDENT_METHODS = ("sgbm", "iresnet", "sgbm-fused", "sgbm-refined")
+
+
+def kept_models(path: Path, refitted: set[str]) -> dict[str, ConfidenceModel]:
+    """The models a file (a graph's metadata, or SGBM's JSON) holds for methods other than
+    `refitted`: what a partial refit keeps."""
+    if not path.is_file():
+        return {}
+    if path.suffix == ".onnx":
+        import onnx
+
+        graph = onnx.load(str(path), load_external_data=False)
+        text = {p.key: p.value for p in graph.metadata_props}.get(METADATA_KEY)
+    else:
+        text = path.read_text()
+    held = models_from_json(text, str(path)) if text else {}
+    return {key: model for key, model in held.items()
+            if key.split("+")[0] not in refitted}
+
+
 def write_confidence_metadata(graph_path: Path, models: dict[str, ConfidenceModel]) -> None:
     """Set the graph's metadata `stereo_disp.confidence` to these models (its weights, kept
     as external data beside it, are not touched)."""
@@ -198,6 +220,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--models-dir", type=Path, default=Path("models"))
     parser.add_argument("--scenes", type=int, default=24, help="scenes to fit on")
     parser.add_argument("--crop", type=int, nargs=2, default=(384, 768), metavar=("H", "W"))
+    parser.add_argument("--methods", nargs="+", choices=CONFIDENT_METHODS,
+                        default=list(CONFIDENT_METHODS),
+                        help="refit only these methods' models; the others' stay as they are")
     args = parser.parse_args(argv)
     fit = fit_scenes(range(args.scenes), tuple(args.crop))
     select = fit_scenes(range(args.scenes, args.scenes + SELECT_SCENES), tuple(args.crop))
@@ -205,7 +230,10 @@ def main(argv: list[str] | None = None) -> int:
              f", {args.scenes} in all, {args.crop[0]}x{args.crop[1]}")
 
     def fit_all(graph_path: Path, methods: dict) -> None:
-        models = {}
+        methods = {name: method for name, method in methods.items() if name in args.methods}
+        if not methods:
+            return
+        models = kept_models(graph_path, set(methods))
         for name, method in methods.items():
             for lr_check in (False, True):
                 if name == "sgbm" and lr_check:

@@ -28,6 +28,7 @@ from stereo_cli.consistency import left_right_checked
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.methods.classical import (ClassicalMatches, classical_estimate,
                                           classical_matches, disparity_range, fitting_range)
+from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import (DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel,
                                 bundled_models_dir, checked_estimate)
@@ -39,6 +40,11 @@ DEFAULT_METHOD = "sgbm-fused"
 # trained with one pass, and one scores better than two on the proxies (docs/experiments.md).
 DEFAULT_ITERATIONS_OF = {"iresnet": DEFAULT_ITERATIONS, "sgbm-fused": DEFAULT_ITERATIONS,
                          "sgbm-refined": 1}
+# The passes of the edge step (stereo_cli.methods.edges) sgbm-fused runs over its fused map:
+# chosen by the rule in docs/methods.md ("How an edge step is to be chosen").
+EDGE_PASSES = 1
+# The shipped refiner was trained on sgbm-fused's map without the edge step, and is given it.
+REFINER_EDGE_PASSES = 0
 # SGBM runs no graph: its confidence model, fitted by export/confidence_fit.py, is a file.
 SGBM_CONFIDENCE_FILE = "confidence-sgbm.json"
 # The methods that run a graph, and the method whose graph it is.
@@ -101,10 +107,11 @@ class ClassicalMethod:
 
 class FusedMethod:
     """`--method sgbm-fused`: the network first, SGBM over the range its estimate gives,
-    then stereo_cli.methods.fusion."""
+    then stereo_cli.methods.fusion, then `edge_passes` passes of stereo_cli.methods.edges."""
 
-    def __init__(self, network: StereoModel):
+    def __init__(self, network: StereoModel, edge_passes: int = EDGE_PASSES):
         self.network = network
+        self.edge_passes = edge_passes
 
     @property
     def runtime(self) -> str:
@@ -128,7 +135,10 @@ class FusedMethod:
         """As `fused`, given the network's estimate."""
         num_disparities = fitting_range(disparity_range(network_px, max_disp), left.shape[1])
         classical = classical_matches(left, right, num_disparities)
-        return fused_disparity(classical, network_px), classical
+        fused = fused_disparity(classical, network_px)
+        for _ in range(self.edge_passes):
+            fused = snapped_to_image_edges(left, fused)
+        return fused, classical
 
     def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                  lr_check: bool = False, max_memory_bytes: int | None = None
@@ -176,7 +186,8 @@ class RefinedMethod:
         if self.initialiser == "sgbm-fused" and network is None:
             raise ModelError(f"{refiner.path}: refines sgbm-fused's map, which needs the "
                              "network's graph")
-        self.fused = FusedMethod(network) if self.initialiser == "sgbm-fused" else None
+        self.fused = (FusedMethod(network, REFINER_EDGE_PASSES)
+                      if self.initialiser == "sgbm-fused" else None)
 
     @property
     def runtime(self) -> str:

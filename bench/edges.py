@@ -1,0 +1,97 @@
+"""The edge step's A/B (issue 33): `sgbm-fused` with 0, 1 and 2 passes of
+stereo_cli.methods.edges, scored by the rule of docs/methods.md ("How an edge step is to be
+chosen"): the motorcycle's EPE and bad-2, the OAK-D photometric proxy, and each step's time at
+375x1242 beside the default's in the same run.
+
+    python -m bench.edges [--repeats 10] [--threads 2]
+
+Prints a markdown table and the rule's winner.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+
+import numpy as np
+
+from bench.accuracy import motorcycle, oakd_pairs, photometric_proxy, scores
+from bench.speed import sample_pair, time_it
+from stereo_cli.methods import FusedMethod
+from stereo_cli.methods.edges import snapped_to_image_edges
+from stereo_cli.session import StereoModel
+
+CANDIDATES = {"none": 0, "A": 1, "B": 2}  # name: edge passes
+TIME_BUDGET = 0.10  # of the default's own time (docs/methods.md, rule 2)
+BAD2_TIE_POINTS = 0.2
+
+
+def candidate_rows(model: StereoModel, repeats: int) -> list[dict]:
+    """{'name', 'passes', 'motorcycle', 'oakd', 'default_s', 'step_s'} per candidate: the
+    step's time on the fused map of the desk pair at 375x1242, the default's time on it."""
+    left, right, truth = motorcycle()
+    pairs = oakd_pairs()
+    desk_left, desk_right = (v[:, :, ::-1].astype(np.float32) for v in sample_pair(375, 1242))
+    plain = FusedMethod(model, edge_passes=0)
+    default_s = statistics.median(time_it(lambda: plain.predict(desk_left, desk_right),
+                                          repeats))
+    fused = plain.predict(desk_left, desk_right)
+    rows = []
+    for name, passes in CANDIDATES.items():
+        method = FusedMethod(model, edge_passes=passes)
+
+        def run(a, b):
+            return method.predict(a.astype(np.float32), b.astype(np.float32))
+
+        def step():
+            out = fused
+            for _ in range(passes):
+                out = snapped_to_image_edges(desk_left, out)
+        rows.append({"name": name, "passes": passes,
+                     "motorcycle": scores(run(left, right), truth),
+                     "oakd": photometric_proxy(pairs, run) if pairs else None,
+                     "default_s": default_s,
+                     "step_s": statistics.median(time_it(step, repeats)) if passes else 0.0})
+    return rows
+
+
+def winner(rows: list[dict]) -> dict:
+    """The rule's winner: the row `none` unless a candidate qualifies (docs/methods.md)."""
+    plain = next(r for r in rows if r["passes"] == 0)
+
+    def qualifies(row: dict) -> bool:
+        moto, base = row["motorcycle"], plain["motorcycle"]
+        oakd_ok = row["oakd"] is None or row["oakd"]["error"] <= plain["oakd"]["error"]
+        return (moto["epe"] < base["epe"] and moto["bad2"] < base["bad2"] and oakd_ok
+                and row["step_s"] <= TIME_BUDGET * row["default_s"])
+    qualified = [r for r in rows if r["passes"] and qualifies(r)]
+    if not qualified:
+        return plain
+    best = min(r["motorcycle"]["bad2"] for r in qualified)
+    near = [r for r in qualified if r["motorcycle"]["bad2"] <= best + BAD2_TIE_POINTS]
+    return min(near, key=lambda r: r["step_s"])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--threads", type=int, default=2)
+    args = parser.parse_args()
+    import cv2
+    cv2.setNumThreads(args.threads)
+    model = StereoModel(None, threads=args.threads, runtime="onnxruntime")
+    rows = candidate_rows(model, args.repeats)
+    print("| candidate | edge passes | moto EPE | moto bad-2 % | OAK-D photo error | "
+          "OAK-D LR-consistent % | step ms at 375x1242 | of the default's time |")
+    print("|---|---|---|---|---|---|---|---|")
+    for row in rows:
+        moto, oakd = row["motorcycle"], row["oakd"]
+        real = f"{oakd['error']:.3f} | {oakd['consistent']:.1f}" if oakd else "- | -"
+        print(f"| {row['name']} | {row['passes']} | {moto['epe']:.3f} | {moto['bad2']:.2f} | "
+              f"{real} | {1000 * row['step_s']:.1f} | "
+              f"{100 * row['step_s'] / row['default_s']:.1f} % |")
+    print(f"\nthe default without a step: {1000 * rows[0]['default_s']:.0f} ms; "
+          f"the rule's winner: {winner(rows)['name']}")
+
+
+if __name__ == "__main__":
+    main()
