@@ -32,10 +32,11 @@ TIMEOUT_S = 600
 TRAINING = "tests/test_training_step.py"
 # module -> the tests that must catch its bugs (fastest first: -x stops at the first failure)
 MODULES = {
-    "export/losses.py": f"tests/test_losses.py {TRAINING}",
+    "export/losses.py": f"tests/test_losses.py tests/test_self_supervised.py {TRAINING}",
     "export/ops.py": f"tests/test_ops.py {TRAINING}",
     "export/data/augment.py": f"tests/test_augment.py {TRAINING}",
-    "export/data/synthetic.py": f"tests/test_synthetic.py {TRAINING}",
+    "export/data/synthetic.py": f"tests/test_synthetic.py tests/test_photo_scenes.py "
+                                f"tests/test_self_supervised.py {TRAINING}",
     "export/data/classical.py": "tests/test_refiner.py",
     "export/deploy.py": "tests/test_deploy.py",
     "export/onnx_export.py": "tests/test_onnx_export.py",
@@ -129,9 +130,9 @@ def skipped_nodes(tree: ast.AST) -> set[int]:
     return skipped
 
 
-def mutants_of(module: str) -> list[Mutant]:
-    """Every mutant of a file, in the file's order."""
-    text = (ROOT / module).read_text()
+def mutants_of(module: str, root: Path = ROOT) -> list[Mutant]:
+    """Every mutant of a file (as it is under root), in the file's order."""
+    text = (root / module).read_text()
     lines = text.split("\n")
     tree = ast.parse(text)
     skipped = skipped_nodes(tree)
@@ -160,9 +161,10 @@ def mutated_text(text: str, mutant: Mutant) -> str:
     return (encoded[:start] + mutant.replacement.encode() + encoded[end:]).decode()
 
 
-def sample(module: str, per_module: int, seed: int) -> tuple[list[Mutant], int]:
+def sample(module: str, per_module: int, seed: int, root: Path = ROOT
+           ) -> tuple[list[Mutant], int]:
     """(the sampled mutants, how many the module has)."""
-    everything = mutants_of(module)
+    everything = mutants_of(module, root)
     chosen = random.Random(f"{seed}:{module}").sample(everything,
                                                       min(per_module, len(everything)))
     return sorted(chosen, key=lambda m: (m.line, m.col)), len(everything)
@@ -198,16 +200,54 @@ def score(tree: Path, mutant: Mutant, tests: str) -> str:
     return "timeout" if failed is None else "killed" if failed else "survived"
 
 
+# Survivors that compute the same thing as the original (key: the reason).
+EQUIVALENT: dict[str, str] = {}
+
+
+def latest_rows(path: Path) -> dict[str, dict]:
+    """{mutant key: its latest row} of an OUT.jsonl ({} when there is none)."""
+    if not path.exists():
+        return {}
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line]
+    return {row["key"]: row for row in rows}
+
+
+def table(rows: dict[str, dict]) -> str:
+    """The markdown table of docs/development.md: per module, its mutants, the sample, and
+    the share of the non-equivalent sampled mutants that its tests kill."""
+    lines = ["| module | mutants | sampled | killed | equivalent | survived | score |",
+             "|---|---|---|---|---|---|---|"]
+    for module in MODULES:
+        scored = [r for r in rows.values() if r["module"] == module and
+                  r["status"] in ("killed", "survived", "timeout")]
+        if not scored:
+            continue
+        killed = sum(r["status"] != "survived" for r in scored)  # a timeout is caught too
+        equivalent = sum(r["status"] == "survived" and r["key"] in EQUIVALENT for r in scored)
+        survived = len(scored) - killed - equivalent
+        score = 100 * killed / max(killed + survived, 1)
+        lines.append(f"| {module} | {scored[0]['mutants_in_module']} | {len(scored)} | "
+                     f"{killed} | {equivalent} | {survived} | {score:.0f} % |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("out", type=Path)
     parser.add_argument("--per-module", type=int, default=20)
     parser.add_argument("--seed", type=int, default=37)
     parser.add_argument("--only", default="", help="modules whose path contains this")
+    parser.add_argument("--rescore", action="store_true",
+                        help="score the survivors again (after tests were added)")
+    parser.add_argument("--table", action="store_true",
+                        help="print OUT.jsonl's table (docs/development.md) and stop")
     args = parser.parse_args()
-    done = set()
-    if args.out.exists():
-        done = {json.loads(line)["key"] for line in args.out.read_text().splitlines() if line}
+    rows = latest_rows(args.out)
+    if args.table:
+        print(table(rows))
+        return
+    done = {key for key, row in rows.items()
+            if not (args.rescore and row["status"] == "survived")}
     head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                           cwd=ROOT, check=True).stdout.strip()
     work = Path(tempfile.mkdtemp())
@@ -218,7 +258,7 @@ def main() -> None:
         for module, tests in MODULES.items():
             if args.only not in module:
                 continue
-            chosen, total = sample(module, args.per_module, args.seed)
+            chosen, total = sample(module, args.per_module, args.seed, tree)
             if all(mutant.key in done for mutant in chosen):
                 continue
             if tests_fail(tree, tests) is not False:

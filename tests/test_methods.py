@@ -7,7 +7,9 @@ from click.testing import CliRunner
 from stereo_cli.cli import main
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.io.files import read_disparity, read_image_rgb
-from stereo_cli.methods import METHODS, ClassicalMethod, FusedMethod, ModelOptions, method_for
+from stereo_cli.methods import (EDGE_PASSES, METHODS, ClassicalMethod, FusedMethod,
+                                ModelOptions, method_for)
+from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.classical import classical_matches, disparity_range, fitting_range
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import StereoModel, bundled_model_path
@@ -34,7 +36,7 @@ def test_fitting_range_by_hand():
 
 def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk):
     left, right = desk
-    fused = FusedMethod(network).predict(left, right)
+    fused = FusedMethod(network, edge_passes=0).predict(left, right)
     network_px = network.predict(left, right)
     classical = classical_matches(left, right, disparity_range(network_px))
     np.testing.assert_array_equal(fused, fused_disparity(classical, network_px))
@@ -42,6 +44,10 @@ def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk)
     kept = classical.kept
     assert 0.5 < kept.mean() < 1  # SGBM keeps most of the desk, not all
     np.testing.assert_array_equal(fused[kept], classical.disparity_px[kept])
+    # the default then moves the map's depth edges onto the image's (EDGE_PASSES passes)
+    assert EDGE_PASSES == 1
+    np.testing.assert_array_equal(FusedMethod(network).predict(left, right),
+                                  snapped_to_image_edges(left, fused))
 
 
 def test_lr_check_runs_the_whole_method_on_both_views(network, desk):
