@@ -201,7 +201,21 @@ def score(tree: Path, mutant: Mutant, tests: str) -> str:
 
 
 # Survivors that compute the same thing as the original (key: the reason).
-EQUIVALENT: dict[str, str] = {}
+BOX_ONLY = ("the box only bounds where the layer is evaluated: any box that holds the "
+            "layer's pixels renders the same")
+NOT_BELOW_ZERO = "disparities are clipped at 0, so x_l >= x >= 0 and x - d <= W - 1"
+EQUIVALENT: dict[str, str] = {
+    "export/data/augment.py:14:18:(False)": "frozen only forbids assignment; nothing assigns",
+    "export/data/synthetic.py:109:7:(scale <= 1.0)": "a scale of exactly 1.0 has probability 0",
+    "export/data/synthetic.py:243:22:(self.mask != self.label)": BOX_ONLY,
+    "export/data/synthetic.py:243:77:(self.mask >= 0)": BOX_ONLY,
+    "export/data/synthetic.py:256:14:(4.0)": BOX_ONLY,
+    "export/data/synthetic.py:268:45:(x1 > x0 or y1 > y0)": "an empty window has no pixel to win",
+    "export/data/synthetic.py:292:24:(x_source > -0.5)": NOT_BELOW_ZERO,
+    "export/data/synthetic.py:292:37:(1.5)": NOT_BELOW_ZERO,
+    "export/data/synthetic.py:371:42:(width + 1)": NOT_BELOW_ZERO,
+    "export/data/classical.py:54:80:(2)": "the network's thread count changes only its speed",
+}
 
 
 def latest_rows(path: Path) -> dict[str, dict]:

@@ -119,3 +119,86 @@ def test_photometric_error_mixes_ssim_and_l1_by_hand():
     # float32: E[x^2] - E[x]^2 leaves 1e-8 of variance against c2 = 9e-4
     assert error.flatten().tolist() == pytest.approx([expected] * 64, rel=2e-3)
     assert inside.all()
+
+
+def smoothness_by_loops(disparity: list, grey: list) -> float:
+    """edge_aware_smoothness by its definition, one (H, W) map and its grey image 0..1."""
+    height, width = len(disparity), len(disparity[0])
+    mean = sum(map(sum, disparity)) / (height * width)
+    d = [[value / (mean + 1e-3) for value in row] for row in disparity]
+    across = [abs(d[y][x + 1] - d[y][x]) * math.exp(-10 * abs(grey[y][x + 1] - grey[y][x]))
+              for y in range(height) for x in range(width - 1)]
+    down = [abs(d[y + 1][x] - d[y][x]) * math.exp(-10 * abs(grey[y + 1][x] - grey[y][x]))
+            for y in range(height - 1) for x in range(width)]
+    return sum(across) / len(across) + sum(down) / len(down)
+
+
+def test_smoothness_against_its_definition_in_both_directions():
+    from export.losses import edge_aware_smoothness
+
+    generator = torch.Generator().manual_seed(3)
+    disparity = torch.rand((1, 1, 4, 5), generator=generator, dtype=torch.float64) * 9
+    image = torch.rand((1, 3, 4, 5), generator=generator, dtype=torch.float64) * 255
+    grey = (image.mean(dim=1)[0] / 255).tolist()
+    assert edge_aware_smoothness(disparity, image).item() == \
+        pytest.approx(smoothness_by_loops(disparity[0, 0].tolist(), grey), rel=1e-9)
+
+
+def ssim_distance_by_loops(x: list, y: list) -> list:
+    """(1 - SSIM) / 2 of two (H, W) images 0..1 over 3x3 windows, borders reflected."""
+    c1, c2 = 0.01 ** 2, 0.03 ** 2
+    height, width = len(x), len(x[0])
+
+    def reflected(i: int, n: int) -> int:
+        return -i if i < 0 else 2 * (n - 1) - i if i >= n else i
+    out = []
+    for row in range(height):
+        out.append([])
+        for col in range(width):
+            window = [(reflected(row + dy, height), reflected(col + dx, width))
+                      for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
+            xs, ys = [x[r][c] for r, c in window], [y[r][c] for r, c in window]
+            mx, my = sum(xs) / 9, sum(ys) / 9
+            vx = sum(v * v for v in xs) / 9 - mx * mx
+            vy = sum(v * v for v in ys) / 9 - my * my
+            cov = sum(a * b for a, b in zip(xs, ys)) / 9 - mx * my
+            ssim = (2 * mx * my + c1) * (2 * cov + c2) / ((mx * mx + my * my + c1) *
+                                                          (vx + vy + c2))
+            out[-1].append(min(max((1 - ssim) / 2, 0.0), 1.0))
+    return out
+
+
+def test_ssim_distance_against_its_definition():
+    from export.losses import ssim_distance
+
+    generator = torch.Generator().manual_seed(4)
+    x = torch.rand((1, 1, 4, 6), generator=generator, dtype=torch.float64)
+    y = (x + 0.2 * torch.rand((1, 1, 4, 6), generator=generator, dtype=torch.float64)) / 1.2
+    expected = ssim_distance_by_loops(x[0, 0].tolist(), y[0, 0].tolist())
+    assert ssim_distance(x, y)[0, 0].tolist() == \
+        [pytest.approx(row, rel=1e-9, abs=1e-12) for row in expected]
+
+
+def test_self_supervised_loss_is_the_mean_over_every_full_resolution_output():
+    from export.losses import (SMOOTHNESS_WEIGHT, edge_aware_smoothness, photometric_error,
+                               self_supervised_loss)
+
+    generator = torch.Generator().manual_seed(5)
+
+    def field(scale: int = 1, low: float = -2.0) -> torch.Tensor:  # some negative values
+        return low + 8 * torch.rand((2, 1, 6 // scale, 8 // scale), generator=generator,
+                                    dtype=torch.float64)
+    left = torch.rand((2, 3, 6, 8), generator=generator, dtype=torch.float64) * 255
+    right = torch.rand((2, 3, 6, 8), generator=generator, dtype=torch.float64) * 255
+    outputs = {"initial": [field(), field(2)], "refined": [[field(), field(2)],
+                                                           [field(), field(2)]]}
+    unlabelled = torch.tensor([False, True])
+    expected = []
+    for prediction in (outputs["initial"][0], outputs["refined"][0][0],
+                       outputs["refined"][1][0]):
+        disparity = prediction[1:].clamp(min=0)
+        error, inside = photometric_error(left[1:], right[1:], disparity)
+        expected.append(float((error * inside).sum() / inside.sum()) +
+                        SMOOTHNESS_WEIGHT * float(edge_aware_smoothness(disparity, left[1:])))
+    loss = self_supervised_loss(outputs, left, right, unlabelled)
+    assert loss.item() == pytest.approx(sum(expected) / 3, rel=1e-9)

@@ -21,6 +21,7 @@ def test_correlation_tile_by_hand():
     assert correlation_tile(4, 20) == 16  # sqrt(4 * 40) = 12.6 -> 16 (the DRS-net's)
     assert correlation_tile(16, 40) == 48  # sqrt(16 * 80) = 35.8 -> 48 (the DES-net's)
     assert correlation_tile(64, 40) == 80  # sqrt(64 * 80) = 71.6 -> 80, the cap (span 80)
+    assert correlation_tile(32, 40) == 64  # sqrt(32 * 80) = 50.6 -> 64
     assert correlation_tile(1, 4) == 16  # never below 16
 
 

@@ -113,6 +113,23 @@ def test_training_sees_the_very_sgbm_the_command_runs():
     assert kept.float().mean() > 0.6 and close[kept & torch.isfinite(truth)].float().mean() > 0.6
 
 
+@pytest.mark.parametrize("initialiser", ["sgbm", "sgbm-fused"])
+def test_each_initialiser_gives_the_estimate_the_command_starts_the_refiner_from(initialiser):
+    from stereo_cli.methods import REFINER_EDGE_PASSES, FusedMethod
+
+    dataset = SyntheticValidation(1, (96, 192), 48, photometric=False)
+    item = WithClassicalEstimate(dataset, initialiser)[0]
+    left, right = (item[k].permute(1, 2, 0).numpy() for k in ("left", "right"))
+    if initialiser == "sgbm":
+        matches = classical_estimate(left, right)
+        expected = matches.filled()
+    else:  # the fused map the shipped refiner was trained on, without the edge step
+        fused = FusedMethod(StereoModel(runtime="onnxruntime", threads=1), REFINER_EDGE_PASSES)
+        expected, matches = fused.fused(left, right)
+    np.testing.assert_array_equal(item["initial"][0].numpy(), expected)
+    np.testing.assert_array_equal(item["kept"][0].numpy(), matches.kept.astype(np.float32))
+
+
 def test_a_short_run_from_the_shipped_weights_starts_unchanged_and_learns(tmp_path):
     checkpoint = tmp_path / "refiner.pt"
     args = ["--preset", "sgbm-refiner-eighth", "--init", str(bundled_model_path(2).parent /
