@@ -6,7 +6,8 @@
   used only to evaluate) and the default method's disparity, the README's first picture;
 - desk_color.png: the sample pair with the default method, as `stereo-disp` writes it;
 - methods_motorcycle.png: the ground truth and each method in one colour scale
-  (bench.accuracy.side_by_side);
+  (bench.accuracy.side_by_side), with SGBM at its best (bench.accuracy.sgbm_at_its_best: the
+  grid's setting of lowest bad-2, picked by the motorcycle's own ground truth);
 - confidence_motorcycle.png: the default's disparity beside its confidence
   (bench.confidence.plot_maps).
 Every network method runs in onnxruntime with the shipped graphs.
@@ -19,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from bench.accuracy import motorcycle, side_by_side
+from bench.accuracy import motorcycle, sgbm_at_its_best, side_by_side
 from bench.confidence import plot_maps
 from bench.sgbm import sgbm_filled
 from stereo_cli.colormap import Colouring, colorize, legend_bar, robust_range
@@ -56,7 +57,9 @@ def main() -> None:
     side_by_side(truth, {"OpenCV SGBM": sgbm_filled(left, right),
                          "iresnet (i2)": estimates["iresnet"],
                          "sgbm-fused": estimates["sgbm-fused"],
-                         "sgbm-refined": estimates["sgbm-refined"]},
+                         "sgbm-refined": estimates["sgbm-refined"],
+                         "SGBM at its best (oracle)":
+                             sgbm_at_its_best(left, right, truth)["moto_estimate"]},
                  args.out / "methods_motorcycle.png")
     plot_maps(methods["sgbm-fused"], args.out / "confidence_motorcycle.png")
     for name in ("motorcycle_left.jpg", "motorcycle_default.png", "desk_color.png",
