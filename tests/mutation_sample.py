@@ -39,7 +39,7 @@ MODULES = {
                                 f"tests/test_self_supervised.py {TRAINING}",
     "export/data/classical.py": "tests/test_refiner.py",
     "export/deploy.py": "tests/test_deploy.py",
-    "export/onnx_export.py": "tests/test_onnx_export.py",
+    "export/onnx_export.py": "tests/test_onnx_export.py tests/test_refiner.py",
     "export/adapt.py": "tests/test_adapt.py",
     "export/confidence_fit.py": "tests/test_confidence.py",
     "export/ship.py": "tests/test_ship.py",
@@ -215,6 +215,11 @@ EQUIVALENT: dict[str, str] = {
     "export/data/synthetic.py:292:37:(1.5)": NOT_BELOW_ZERO,
     "export/data/synthetic.py:371:42:(width + 1)": NOT_BELOW_ZERO,
     "export/data/classical.py:54:80:(2)": "the network's thread count changes only its speed",
+    "export/onnx_export.py:166:25:(2)": "the example only traces the graph, whose axes are dynamic",
+    "export/onnx_export.py:166:42:(256)": "the example's values only trace the graph",
+    "export/onnx_export.py:204:28:(8 - torch.rand(1, 1, height, width, generator=generator))":
+        "a parity check's input: any initial estimate compares the two forms alike",
+    "export/onnx_export.py:237:65:(65)": "the sizes --check compares at: any size checks it",
 }
 
 

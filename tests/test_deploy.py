@@ -149,3 +149,36 @@ def test_the_inference_form_keeps_the_state_dict_keys():
     from export.deploy import InferenceIResNet
     loaded = InferenceIResNet("eighth")
     loaded.load_state_dict(model.state_dict())  # strict: the same keys
+
+
+def test_the_inference_form_computes_a_masked_refiner_s_training_form():
+    from export.model import SgbmRefiner
+
+    torch.manual_seed(2)
+    model = SgbmRefiner("fused-refiner-eighth").eval()  # SGBM's mask is its last input
+    with torch.no_grad():
+        for parameter in model.parameters():
+            parameter.add_(0.02 * torch.randn_like(parameter))
+    left = torch.rand(1, 3, 64, 128) * 255
+    right = torch.roll(left, -6, dims=3)
+    initial = 6 + torch.rand(1, 1, 64, 128)
+    kept = (torch.rand(1, 1, 64, 128) > 0.3).float()
+    with torch.no_grad():
+        expected = model(left, right, initial, kept, 2)["refined"]
+        actual = inference_form(model)(left, right, initial, kept, 2)["refined"]
+    for e, a in zip([t for step in expected for t in step], [t for step in actual for t in step]):
+        assert e.shape == a.shape and torch.allclose(e, a, atol=1e-4)
+
+
+def test_a_transposed_convolution_with_a_non_square_kernel_is_refused():
+    with pytest.raises(ValueError, match="not exactly stride x input"):
+        subpixel_conv(nn.ConvTranspose2d(2, 2, (4, 2), 2, 1))
+
+
+def test_the_inference_form_runs_the_training_form_s_default_refinements():
+    torch.manual_seed(3)
+    model = IResNet("eighth").eval()
+    left = torch.rand(1, 3, 64, 128) * 255
+    with torch.no_grad():
+        assert len(inference_form(model)(left, left)["refined"]) == \
+            len(model(left, left)["refined"]) == 1

@@ -89,3 +89,55 @@ def test_the_signals_match_pytorch(small_model, exported_graphs):
                                                                torch.from_numpy(right))[1]
     _, signals = graph_outputs(exported_graphs[3], left, right)
     np.testing.assert_allclose(signals, expected.numpy(), atol=2e-3)
+
+
+def test_the_signals_by_hand_from_a_forward_built_by_hand(small_model):
+    from export.onnx_export import confidence_signals
+
+    generator = torch.Generator().manual_seed(3)
+
+    def rand(*shape):
+        return torch.rand(*shape, generator=generator)
+    channels = small_model.drs_net.c_conv1[0].in_channels
+    conv1 = rand(2, channels, 8, 12)  # batch 2: the cosine keeps its channel axis per pair
+    up_12a, up_12b = rand(2, 5, 16, 24), rand(2, 5, 16, 24)
+    before, final = 3 * rand(2, 1, 16, 24), torch.zeros(2, 1, 16, 24)
+    outputs = {"stem": {"conv1a": conv1, "conv1b": conv1.clone(), "up_12a": up_12a,
+                        "up_12b": up_12b},
+               "refined": [[before], [final]], "initial": [rand(2, 1, 16, 24)]}
+    with torch.no_grad():
+        signals = confidence_signals(small_model, outputs)
+    assert signals.shape == (2, 3, 16, 24)
+    # at disparity 0 the warp is the identity: the change, the features' mean |difference|,
+    # and the cosine of identical features
+    torch.testing.assert_close(signals[:, 0:1], before)
+    torch.testing.assert_close(signals[:, 1:2], (up_12a - up_12b).abs().mean(1, keepdim=True))
+    with torch.no_grad():
+        half = small_model.drs_net.c_conv1(conv1)
+    squares = (half * half).sum(1, keepdim=True)
+    cosine = squares / torch.sqrt(squares * squares + 1e-6)  # 1 where the features are not 0
+    expected = torch.nn.functional.interpolate(cosine, size=(16, 24), mode="bilinear",
+                                               align_corners=False)
+    torch.testing.assert_close(signals[:, 2:3], expected)
+    assert (cosine > 0.999).float().mean() > 0.5
+
+
+def test_graph_names_by_hand(small_model):
+    from export.model import SgbmRefiner
+    from export.onnx_export import graph_name
+
+    assert graph_name(small_model, 2) == "iresnet-eighth-i2.onnx"
+    assert graph_name(SgbmRefiner("fused-refiner-eighth"), 3) == "fused-refiner-eighth-i3.onnx"
+
+
+def test_the_export_command_writes_i1_to_i3_by_default(small_model, tmp_path, monkeypatch):
+    from export import onnx_export
+
+    checkpoint = tmp_path / "small.pt"
+    torch.save({"model": small_model.state_dict(), "recipe": {"preset": "eighth"},
+                "step": 7}, checkpoint)
+    monkeypatch.setattr("sys.argv", ["onnx_export", "--checkpoint", str(checkpoint),
+                                     "--out-dir", str(tmp_path / "out")])
+    onnx_export.main()
+    written = sorted(p.name for p in (tmp_path / "out").iterdir() if p.suffix == ".onnx")
+    assert written == [f"iresnet-eighth-i{i}.onnx" for i in (1, 2, 3)]
