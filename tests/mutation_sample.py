@@ -41,7 +41,7 @@ MODULES = {
     "export/deploy.py": "tests/test_deploy.py",
     "export/onnx_export.py": "tests/test_onnx_export.py tests/test_refiner.py",
     "export/adapt.py": "tests/test_adapt.py",
-    "export/confidence_fit.py": "tests/test_confidence.py",
+    "export/confidence_fit.py": "tests/test_confidence_fit.py tests/test_confidence.py",
     "export/ship.py": "tests/test_ship.py",
     "stereo_cli/methods/classical.py": "tests/test_classical.py tests/test_methods.py",
     "stereo_cli/methods/fusion.py": "tests/test_fusion.py tests/test_methods.py",

@@ -1,0 +1,117 @@
+"""export/confidence_fit.py: the fit's choices and the files it writes (issue 37)."""
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+
+from export.confidence_fit import (fit_directed, fit_logistic, gathered, kept_models, main,
+                                   shipped_confidence_models, write_confidence_metadata)
+from stereo_cli.confidence.model import METADATA_KEY, ConfidenceModel, models_from_json
+
+MODELS = Path(__file__).resolve().parent.parent / "models"
+
+
+def test_the_bias_is_not_penalised():
+    rng = np.random.default_rng(0)
+    features = rng.normal(size=(4000, 2))  # two signals that say nothing
+    labels = rng.random(4000) < 0.9
+    weights, bias = fit_logistic(features, labels, l2=10.0)
+    # a heavy penalty takes the weights to 0, and the bias is then the labels' log-odds
+    assert np.abs(weights).max() < 1e-2
+    share = labels.mean()
+    assert bias == pytest.approx(np.log(share / (1 - share)), abs=1e-3)
+
+
+def test_the_signal_most_against_its_direction_is_dropped_first():
+    rng = np.random.default_rng(1)
+    z1, z2 = rng.normal(size=(2, 20000))
+    first, second = z1 - z2, z2  # second is against its direction only beside first
+    labels = rng.random(20000) < 1 / (1 + np.exp(-(2 * first + 0.5 * second)))
+    weights, _ = fit_directed(np.stack([first, second], 1), labels, ["a", "b"],
+                              {"a": -1, "b": -1})
+    # a (weight about +2) breaks its direction most and goes; b alone then weighs < 0
+    assert weights[0] == 0 and weights[1] < -0.2
+
+
+def test_a_signal_without_a_direction_is_never_dropped():
+    rng = np.random.default_rng(2)
+    signal = rng.normal(size=5000)
+    labels = rng.random(5000) < 1 / (1 + np.exp(-signal))
+    weights, _ = fit_directed(signal[:, None], labels, ["free"], {})
+    assert weights[0] == pytest.approx(1.0, abs=0.15)
+
+
+class OneSignalMethod:
+    """A method whose only signal numbers each pixel (so that a sample's pixels show)."""
+
+    def estimate(self, left, right, max_disp=None, lr_check=False, max_memory_bytes=None):
+        height, width = left.shape[:2]
+        return (np.zeros((height, width), np.float32),
+                {"index": np.arange(height * width, dtype=np.float32).reshape(height, width)})
+
+
+class Scene:
+    def __init__(self, height=20, width=30):
+        rng = np.random.default_rng(height)
+        self.left = self.right = (rng.random((height, width, 3)) * 255).astype(np.float32)
+        self.disparity_px = np.ones((height, width), np.float32)
+
+
+def test_a_sample_draws_each_pixel_at_most_once():
+    names, columns, errors = gathered(OneSignalMethod(), [Scene(), Scene()], False, 500)
+    index = columns[:, names.index("index")]
+    assert len(index) == 1000 and len(np.unique(index[:500])) == 500
+    assert np.allclose(errors, 1.0)  # |0 - 1| everywhere
+
+
+def test_the_shipped_models_say_they_were_fitted_for_the_shipped_graph(tmp_path):
+    found = json.loads(shipped_confidence_models("iresnet-eighth-i2.onnx"))
+    assert set(found) >= {"iresnet", "sgbm-fused"}
+    assert all(m["fitted_on"].endswith("for the shipped iresnet-eighth-i2.onnx")
+               for m in found.values())
+    assert shipped_confidence_models("no-such-graph.onnx") is None
+
+
+def test_a_partial_refit_keeps_the_other_methods_models_and_the_graph(tmp_path):
+    graph = tmp_path / "iresnet-eighth-i1.onnx"  # its weights file is not needed beside it
+    shutil.copy(MODELS / graph.name, graph)
+    before = {p.key: p.value for p in onnx.load(str(graph), load_external_data=False)
+              .metadata_props}
+    kept = kept_models(graph, {"sgbm-fused"})
+    assert set(kept) == {"iresnet", "iresnet+lr"}
+    new = ConfidenceModel(("kept",), (1.5,), -0.5, 2.0, "a test")
+    write_confidence_metadata(graph, {**kept, "sgbm-fused": new})
+    loaded = onnx.load(str(graph), load_external_data=False)
+    after = {p.key: p.value for p in loaded.metadata_props}
+    assert {k: v for k, v in after.items() if k != METADATA_KEY} == \
+        {k: v for k, v in before.items() if k != METADATA_KEY}
+    models = models_from_json(after[METADATA_KEY], "test")
+    assert set(models) == {"iresnet", "iresnet+lr", "sgbm-fused"}
+    assert models["sgbm-fused"] == new
+    old = models_from_json(before[METADATA_KEY], "test")
+    assert models["iresnet"] == old["iresnet"] and models["iresnet+lr"] == old["iresnet+lr"]
+
+
+def test_kept_models_of_sgbm_s_json_and_of_a_missing_file(tmp_path):
+    path = tmp_path / "confidence-sgbm.json"
+    shutil.copy(MODELS / path.name, path)
+    assert set(kept_models(path, {"iresnet"})) == {"sgbm"}
+    assert kept_models(path, {"sgbm"}) == {}
+    assert kept_models(tmp_path / "none.json", {"sgbm"}) == {}
+
+
+def test_the_command_refits_only_the_methods_asked_for(tmp_path, capsys):
+    for path in [*MODELS.glob("*.onnx"), *MODELS.glob("*.weights"),
+                 MODELS / "confidence-sgbm.json"]:  # main loads every graph it could refit
+        shutil.copy(path, tmp_path / path.name)
+    graph_before = (tmp_path / "iresnet-eighth-i1.onnx").read_bytes()
+    assert main(["--models-dir", str(tmp_path), "--scenes", "2", "--crop", "64", "128",
+                 "--methods", "sgbm"]) == 0
+    fitted = json.loads((tmp_path / "confidence-sgbm.json").read_text())
+    assert set(fitted) == {"sgbm"}  # SGBM checks both views itself: no sgbm+lr
+    assert "64x128" in fitted["sgbm"]["fitted_on"]
+    assert (tmp_path / "iresnet-eighth-i1.onnx").read_bytes() == graph_before
+    assert "confidence-sgbm.json" in capsys.readouterr().out
