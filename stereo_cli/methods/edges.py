@@ -68,14 +68,29 @@ def side_model(channels: list[np.ndarray], disparity_px: np.ndarray, weights: np
     count = window_sum(weights, radius_px)
     inverse = 1.0 / np.maximum(count, 1e-3)
     score = np.zeros(count.shape, np.float32)
+    weighted = np.empty_like(score)  # the buffers each channel reuses (in place: the step
+    # runs on whole images, and a copy per operation would double its memory)
     for value in channels:
-        weighted = weights * value
-        mean = window_sum(weighted, radius_px) * inverse
-        variance = np.maximum(window_sum(weighted * value, radius_px) * inverse - mean * mean,
-                              0.0) + variance_floor
-        deviation = value - mean
-        score += deviation * deviation / variance + cv2.log(variance)
-    return count, score / len(channels), window_sum(weights * disparity_px, radius_px) * inverse
+        np.multiply(weights, value, out=weighted)
+        mean = window_sum(weighted, radius_px)
+        mean *= inverse
+        weighted *= value
+        variance = window_sum(weighted, radius_px)
+        variance *= inverse
+        np.multiply(mean, mean, out=weighted)
+        variance -= weighted
+        np.maximum(variance, 0.0, out=variance)
+        variance += variance_floor
+        np.subtract(value, mean, out=mean)  # the deviation from the side's mean
+        mean *= mean
+        mean /= variance
+        score += mean
+        score += cv2.log(variance)
+    score /= len(channels)
+    np.multiply(weights, disparity_px, out=weighted)
+    mean_disparity = window_sum(weighted, radius_px)
+    mean_disparity *= inverse
+    return count, score, mean_disparity
 
 
 def snapped_to_image_edges(left: np.ndarray, disparity_px: np.ndarray) -> np.ndarray:
