@@ -255,7 +255,8 @@ def main() -> None:
     parser.add_argument("out", type=Path)
     parser.add_argument("--per-module", type=int, default=20)
     parser.add_argument("--seed", type=int, default=37)
-    parser.add_argument("--only", default="", help="modules whose path contains this")
+    parser.add_argument("--only", default="",
+                        help="modules whose path contains one of these (comma-separated)")
     parser.add_argument("--rescore", action="store_true",
                         help="score the survivors again (after tests were added)")
     parser.add_argument("--table", action="store_true",
@@ -275,7 +276,7 @@ def main() -> None:
                    check=True)
     try:
         for module, tests in MODULES.items():
-            if args.only not in module:
+            if not any(part in module for part in args.only.split(",")):
                 continue
             chosen, total = sample(module, args.per_module, args.seed, tree)
             if all(mutant.key in done for mutant in chosen):
