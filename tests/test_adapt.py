@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import cv2
 import numpy as np
 import onnx
 import pytest
@@ -325,3 +326,23 @@ def test_a_refiner_adapts_too(pairs_folder, tmp_path):
                           tmp_path / "d.png", "--model", graph, "--method", "sgbm-refined"],
                          capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
+
+
+def test_ground_truth_of_another_size_is_left_out(tmp_path):
+    from export.adapt import read_pairs
+    from stereo_cli.io.files import write_pfm
+    from stereo_cli.runs.pairs import Pair
+
+    rng = np.random.default_rng(0)
+    pairs = []
+    for name, truth_shape in (("fits", (64, 80)), ("other", (32, 40))):
+        scene = tmp_path / name
+        scene.mkdir()
+        for view in ("im0", "im1"):
+            cv2.imwrite(str(scene / f"{view}.png"),
+                        (rng.random((64, 80, 3)) * 255).astype(np.uint8))
+        write_pfm(scene / "disp0.pfm", np.full(truth_shape, 4.0, np.float32))
+        pairs.append(Pair(scene / "im0.png", scene / "im1.png", name))
+    fits, other = read_pairs(pairs)
+    assert fits.truth is not None and fits.truth.shape == (64, 80)
+    assert other.truth is None  # a map of another size is not this pair's
