@@ -129,6 +129,19 @@ def test_a_few_steps_lower_the_loss_on_one_crop():
     last, parts = adaptation_loss(model, crops, recipe)
     assert float(last) < 0.8 * float(first)
     assert set(parts) == {"labels", "photometric", "anchor"}
+    # the loss is the recipe's weighted sum of its parts
+    assert float(last) == pytest.approx(
+        recipe.label_weight * parts["labels"] + recipe.photometric_weight *
+        parts["photometric"] + recipe.anchor_weight * parts["anchor"], rel=1e-5)
+    assert min(parts.values()) > 0
+
+
+def test_a_crop_larger_than_the_pair_shrinks_to_multiples_of_64():
+    left, right = textured_pair(8, size=(100, 150))
+    full = np.full((100, 150), 8.0, np.float32)
+    pair = AdaptPair("p", left, right, labels=full, anchor=full)
+    crops = random_crop(np.random.default_rng(0), pair, (128, 256))
+    assert crops["left"].shape == (1, 3, 64, 128) and crops["labels"].shape == (1, 1, 64, 128)
 
 
 @pytest.fixture(scope="module")
