@@ -220,6 +220,10 @@ EQUIVALENT: dict[str, str] = {
     "export/onnx_export.py:204:28:(8 - torch.rand(1, 1, height, width, generator=generator))":
         "a parity check's input: any initial estimate compares the two forms alike",
     "export/onnx_export.py:237:65:(65)": "the sizes --check compares at: any size checks it",
+    "export/confidence_fit.py:146:15:(trial_ratio <= model_ratio * (1 - ELIMINATION_GAIN))":
+        "a ratio exactly at the threshold has probability 0",
+    "export/confidence_fit.py:149:11:(model_ratio <= ratio)":
+        "two targets' ratios tie with probability 0",
 }
 
 

@@ -107,6 +107,29 @@ def test_proxies_by_hand():
     off = pair_proxies(pair, exact + 3.0, exact + 3.0)
     assert off["sgbm_agreement"] == 0.0 and off["epe"] == 3.0 and off["bad2"] == 100.0
     assert off["photometric"] > 10
+    # agreement is within 1 px: 1.5 px off agrees nowhere, 0.5 px everywhere
+    assert pair_proxies(pair, exact + 1.5, exact + 1.5)["sgbm_agreement"] == 0.0
+    assert pair_proxies(pair, exact + 0.5, exact + 0.5)["sgbm_agreement"] == 100.0
+
+
+def test_the_report_table_keeps_a_row_known_on_one_side_only():
+    from export.adapt import report_table
+
+    def scores(epe):
+        known = {"sgbm_agreement": 90.0, "photometric": 5.0, "consistent": 80.0}
+        return {"before": {**known, **epe}, "after": {**known, **epe}}
+    report = {"method": "iresnet", "held_out": scores({}),  # no ground truth held out
+              "adapted_on": scores({"epe": 1.25})}
+    table = report_table(report)
+    assert "| iresnet: EPE (px), ground truth |  |  | 1.25 | 1.25 |" in table
+    assert "bad-2" not in table  # known nowhere: no row
+
+
+def test_by_default_every_pair_is_adapted_on():
+    from export.adapt import parse_args
+
+    args = parse_args(["pairs", "-o", "out"])
+    assert args.holdout == 0 and args.start is None and not args.resume
 
 
 def test_a_few_steps_lower_the_loss_on_one_crop():

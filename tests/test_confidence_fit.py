@@ -115,3 +115,29 @@ def test_the_command_refits_only_the_methods_asked_for(tmp_path, capsys):
     assert "64x128" in fitted["sgbm"]["fitted_on"]
     assert (tmp_path / "iresnet-eighth-i1.onnx").read_bytes() == graph_before
     assert "confidence-sgbm.json" in capsys.readouterr().out
+
+
+class NoisyMethod:
+    """A method that errs by 3 px on a random half of the pixels, with one signal that knows
+    where ("kept", +1: high where right) and one that knows nothing ("hole_distance")."""
+
+    def __init__(self):
+        self.rng = np.random.default_rng(7)
+
+    def estimate(self, left, right, max_disp=None, lr_check=False, max_memory_bytes=None):
+        shape = left.shape[:2]
+        wrong = self.rng.random(shape) < 0.5
+        disparity = np.where(wrong, 4.0, 1.0).astype(np.float32)  # the truth is 1 px
+        return disparity, {"kept": (~wrong).astype(np.float32),
+                           "hole_distance": self.rng.random(shape).astype(np.float32)}
+
+
+def test_the_fitted_model_uses_what_it_did_not_drop():
+    from export.confidence_fit import fitted_model
+
+    model, report = fitted_model(NoisyMethod(), [Scene(), Scene(24, 30)], [Scene(22, 28)],
+                                 False, "a test")
+    assert set(report) == {1.0, 2.0, 3.0, "signals dropped", "ratio"}
+    assert "kept" in model.features and model.weights[model.features.index("kept")] > 0
+    assert not set(model.features) & set(report["signals dropped"])
+    assert report["ratio"] <= min(report[t] for t in (1.0, 2.0, 3.0)) + 1e-12  # elimination only helps

@@ -141,3 +141,15 @@ def test_the_export_command_writes_i1_to_i3_by_default(small_model, tmp_path, mo
     onnx_export.main()
     written = sorted(p.name for p in (tmp_path / "out").iterdir() if p.suffix == ".onnx")
     assert written == [f"iresnet-eighth-i{i}.onnx" for i in (1, 2, 3)]
+
+
+def test_a_refiner_of_any_size_gives_the_input_size():
+    from export.model import SgbmRefiner
+    from export.onnx_export import PaddedRefiner
+
+    refiner = SgbmRefiner("fused-refiner-eighth").eval()
+    left = torch.rand(1, 3, 70, 130) * 255
+    with torch.no_grad():
+        out = PaddedRefiner(refiner, 1)(left, left, torch.full((1, 1, 70, 130), 5.0),
+                                        torch.ones(1, 1, 70, 130))
+    assert out.shape == (1, 1, 70, 130)
