@@ -164,3 +164,41 @@ def test_the_summary_names_the_range_sgbm_searched(tmp_path):
     result = run([SAMPLE_LEFT, SAMPLE_RIGHT, "--method", "sgbm", "-o", tmp_path / "d.png"])
     assert result.exit_code == 0, result.output
     assert "OpenCV SGBM (3-way, searched 0-47 px)" in result.output  # the desk: 48 px
+
+
+def test_a_short_side_of_240_px_takes_the_5_px_block():
+    assert sgbm_parameters(240, 320, 1, 16).block_size == 5
+    assert sgbm_parameters(239, 320, 1, 16).block_size == 3
+
+
+def test_only_three_equal_channels_are_grey():
+    image = np.zeros((4, 5, 3), np.uint8)
+    image[..., 1] = 7  # red and blue equal, green not: a colour image
+    assert to_sgbm_image(image).shape == (4, 5, 3)
+    image[..., 1] = 0
+    assert to_sgbm_image(image).shape == (4, 5)
+
+
+def test_sgbm_finds_zero_disparity():
+    left, _ = shifted_pair(0)
+    matches = classical_matches(left, left.copy(), 16)
+    kept = matches.disparity_px[matches.kept]
+    assert matches.kept.mean() > 0.5 and np.abs(kept).max() < 0.5
+
+
+def test_a_pair_too_short_to_shrink_has_no_shrunk_matches():
+    from stereo_cli.methods.classical import shrunk_matches
+
+    left, right = shifted_pair(8, height=24, width=400)
+    assert shrunk_matches(left, right, 0.25, 64.0) is None  # 6 rows: under SGBM's 7
+
+
+def test_the_shrunk_pass_searches_the_shrunk_range():
+    from stereo_cli.methods.classical import shrunk_matches
+
+    left, right = shifted_pair(40, height=128, width=512)
+    small = shrunk_matches(left, right, 0.25, 64.0)  # 16 disparities at a quarter
+    assert small.shape == (32, 128)
+    middle = small[4:-4, 20:100]
+    assert np.isfinite(middle).mean() > 0.7  # a wider search would leave its first columns
+    assert np.nanmedian(middle) == pytest.approx(40, abs=2)
