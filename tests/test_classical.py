@@ -202,3 +202,11 @@ def test_the_shrunk_pass_searches_the_shrunk_range():
     middle = small[4:-4, 20:100]
     assert np.isfinite(middle).mean() > 0.7  # a wider search would leave its first columns
     assert np.nanmedian(middle) == pytest.approx(40, abs=2)
+
+
+def test_a_wide_pair_few_rows_high_is_searched_over_its_width():
+    from stereo_cli.methods.classical import shrunk_matches
+
+    left, right = shifted_pair(40, height=64, width=512)  # 16 x 128 at a quarter
+    small = shrunk_matches(left, right, 0.25, 64.0)
+    assert small is not None and np.isfinite(small).mean() > 0.3
