@@ -224,6 +224,9 @@ EQUIVALENT: dict[str, str] = {
         "a ratio exactly at the threshold has probability 0",
     "export/confidence_fit.py:149:11:(model_ratio <= ratio)":
         "two targets' ratios tie with probability 0",
+    "stereo_cli/methods/__init__.py:88:34:(True)": "every caller passes lr_check",
+    "stereo_cli/methods/__init__.py:94:48:(True)": "SGBM's model is the same either way",
+    "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
 }
 
 

@@ -155,6 +155,11 @@ def test_confirmed_matches_keep_what_the_coarser_pass_agrees_with():
     assert np.array_equal(confirmed_matches(coarse, np.full((2, 2), 90.0, np.float32)),
                           coarse, equal_nan=True)
     assert confirmed_matches(coarse, None) is coarse
+    # the tolerance is one pixel of the coarser pass: 8 full-resolution px
+    near, far = np.full((4, 4), 29.5, np.float32), np.full((4, 4), 30.5, np.float32)
+    everywhere = np.full((2, 2), 22.0, np.float32)
+    assert np.isfinite(confirmed_matches(near, everywhere)).all()  # 7.5 px from 22
+    assert np.array_equal(confirmed_matches(far, everywhere), far)  # 8.5: none confirmed
 
 
 def test_the_summary_names_the_range_sgbm_searched(tmp_path):

@@ -50,6 +50,14 @@ def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk)
                                   snapped_to_image_edges(left, fused))
 
 
+def test_the_fused_signals_with_the_left_right_check(network, desk):
+    left, right = desk
+    disparity, signals = FusedMethod(network).estimate(left, right, lr_check=True)
+    assert disparity.shape == (480, 640) and "lr_difference" in signals
+    difference = signals["lr_difference"]
+    assert np.isfinite(difference).all() and difference.min() >= 0 and difference.max() > 0
+
+
 def test_lr_check_runs_the_whole_method_on_both_views(network, desk):
     left, right = desk
     plain = FusedMethod(network).predict(left, right)

@@ -115,7 +115,7 @@ def test_training_sees_the_very_sgbm_the_command_runs():
 
 @pytest.mark.parametrize("initialiser", ["sgbm", "sgbm-fused"])
 def test_each_initialiser_gives_the_estimate_the_command_starts_the_refiner_from(initialiser):
-    from stereo_cli.methods import REFINER_EDGE_PASSES, FusedMethod
+    from stereo_cli.methods import FusedMethod
 
     dataset = SyntheticValidation(1, (96, 192), 48, photometric=False)
     item = WithClassicalEstimate(dataset, initialiser)[0]
@@ -124,7 +124,7 @@ def test_each_initialiser_gives_the_estimate_the_command_starts_the_refiner_from
         matches = classical_estimate(left, right)
         expected = matches.filled()
     else:  # the fused map the shipped refiner was trained on, without the edge step
-        fused = FusedMethod(StereoModel(runtime="onnxruntime", threads=1), REFINER_EDGE_PASSES)
+        fused = FusedMethod(StereoModel(runtime="onnxruntime", threads=1), edge_passes=0)
         expected, matches = fused.fused(left, right)
     np.testing.assert_array_equal(item["initial"][0].numpy(), expected)
     np.testing.assert_array_equal(item["kept"][0].numpy(), matches.kept.astype(np.float32))
