@@ -156,10 +156,10 @@ def test_confirmed_matches_keep_what_the_coarser_pass_agrees_with():
                           coarse, equal_nan=True)
     assert confirmed_matches(coarse, None) is coarse
     # the tolerance is one pixel of the coarser pass: 8 full-resolution px
-    near, far = np.full((4, 4), 29.5, np.float32), np.full((4, 4), 30.5, np.float32)
-    everywhere = np.full((2, 2), 22.0, np.float32)
-    assert np.isfinite(confirmed_matches(near, everywhere)).all()  # 7.5 px from 22
-    assert np.array_equal(confirmed_matches(far, everywhere), far)  # 8.5: none confirmed
+    mixed = np.full((4, 4), 29.5, np.float32)  # 7.5 px from 22 ...
+    mixed[2:] = 30.5  # ... and 8.5
+    kept = confirmed_matches(mixed, np.full((2, 2), 22.0, np.float32))
+    assert np.isfinite(kept[:2]).all() and np.isnan(kept[2:]).all()
 
 
 def test_the_summary_names_the_range_sgbm_searched(tmp_path):
