@@ -226,6 +226,7 @@ EQUIVALENT: dict[str, str] = {
         "two targets' ratios tie with probability 0",
     "stereo_cli/methods/__init__.py:88:34:(True)": "every caller passes lr_check",
     "stereo_cli/methods/__init__.py:94:48:(True)": "SGBM's model is the same either way",
+    "stereo_cli/methods/__init__.py:159:48:(True)": "every caller passes lr_check",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
 }
 
