@@ -227,6 +227,8 @@ EQUIVALENT: dict[str, str] = {
     "stereo_cli/methods/__init__.py:88:34:(True)": "every caller passes lr_check",
     "stereo_cli/methods/__init__.py:94:48:(True)": "SGBM's model is the same either way",
     "stereo_cli/methods/__init__.py:159:48:(True)": "every caller passes lr_check",
+    "stereo_cli/confidence/features.py:81:48:(2)":
+        "a wider right border is never read: the neighbours' slices start at the top left",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
 }
 

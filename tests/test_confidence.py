@@ -129,7 +129,8 @@ def test_hole_distance_and_kept_density_by_hand():
     kept[20, 20] = False
     distance = hole_distance(kept)
     assert distance[20, 20] == 0.0
-    assert distance[20, 21] == pytest.approx(1 / HOLE_DISTANCE_CAP_PX)
+    assert distance[20, 21] == pytest.approx(1 / 16)  # capped at 16 px, as the shipped
+    assert HOLE_DISTANCE_CAP_PX == 16.0  # models were fitted (a new cap: fit them again)
     assert distance[0, 0] == 1.0  # beyond the cap
     density = kept_density(kept)
     assert density[20, 20] == pytest.approx(1 - 1 / 225) and density[0, 0] == 1.0
@@ -193,6 +194,24 @@ def test_census_by_hand():
     assert census(np.full((3, 3), 7.0, np.float32)).max() == 0  # nothing darker
     corner = census(image)[0, 0]  # edges replicated: (-1, *) and (*, -1) read 1 itself
     assert corner == 0
+    # each bit reads its own neighbour: only (-1, 0) and (1, 0) are darker than 5 here
+    lone = np.array([[9, 2, 9], [9, 5, 9], [9, 2, 9]], np.float32)
+    assert census(lone)[1, 1] == (1 << 1) | (1 << 6)
+
+
+def test_the_shipped_confidence_models_follow_the_signals_directions():
+    from stereo_cli.confidence.features import DIRECTIONS
+    from stereo_cli.session import StereoModel, bundled_model_path
+
+    graph = StereoModel(bundled_model_path(2), runtime="onnxruntime", threads=1)
+    for variant_name in ("iresnet", "sgbm-fused", "sgbm-fused+lr"):
+        model = graph.confidence_model(variant_name.endswith("+lr"),
+                                       variant_name.split("+")[0])
+        for name, weight in zip(model.features, model.weights):
+            # a signal with a direction (+1: higher means more likely right) never weighs
+            # against it
+            assert DIRECTIONS.get(name, 0) * weight >= 0, (variant_name, name, weight)
+        assert any(DIRECTIONS.get(name, 0) for name in model.features)
 
 
 def test_census_cost_is_zero_at_the_true_shift_and_ignores_gain():
