@@ -229,6 +229,13 @@ EQUIVALENT: dict[str, str] = {
     "stereo_cli/methods/__init__.py:159:48:(True)": "every caller passes lr_check",
     "stereo_cli/confidence/features.py:81:48:(2)":
         "a wider right border is never read: the neighbours' slices start at the top left",
+    "stereo_cli/methods/__init__.py:224:34:(True)": "every caller passes lr_check",
+    "stereo_cli/methods/__init__.py:256:33:(True)": "every caller passes lr_check",
+    "stereo_cli/methods/__init__.py:342:53:(True)": "load() does not read lr_check",
+    "stereo_cli/confidence/model.py:18:18:(False)": "frozen only forbids assignment; nothing assigns",
+    "stereo_cli/confidence/model.py:38:25:(1)": "the confidence is set to 0 there after",
+    "export/ship.py:57:44:(1)": "the first graph's table compared with itself changes nothing",
+    "export/ship.py:29:46:(65)": "a size of the parity check: any size checks the graph",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
 }
 

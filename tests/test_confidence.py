@@ -223,3 +223,32 @@ def test_census_cost_is_zero_at_the_true_shift_and_ignores_gain():
     wrong = census_cost(left, right, np.full(left.shape, 9.0, np.float32))
     inner = (slice(3, -3), slice(12, -3))
     assert np.allclose(at_truth[inner], 0.0) and wrong[inner].mean() > 2
+
+
+def test_image_features_are_what_was_asked_for():
+    from stereo_cli.confidence.features import image_features, local_range, median_deviation
+
+    rng = np.random.default_rng(8)
+    left = right = (rng.random((20, 30, 3)) * 255).astype(np.float32)
+    disparity = (rng.random((20, 30)) * 5).astype(np.float32)
+    found = image_features(left, right, disparity, ("local_range", "median_deviation"))
+    assert set(found) == {"local_range", "median_deviation"}
+    assert np.array_equal(found["local_range"], local_range(disparity))
+    assert np.array_equal(found["median_deviation"], median_deviation(disparity))
+
+
+def test_network_signals_are_logged_but_the_correlation():
+    from stereo_cli.confidence.features import network_features
+
+    signals = np.array([[[3.0]], [[1.0]], [[-0.5]]], np.float32)
+    found = network_features(signals, ("refinement_change_px", "feature_error", "correlation"))
+    assert found["refinement_change_px"][0, 0] == pytest.approx(np.log(4.0))
+    assert found["feature_error"][0, 0] == pytest.approx(np.log(2.0))
+    assert found["correlation"][0, 0] == -0.5
+
+
+def test_a_model_of_one_signal():
+    model = ConfidenceModel(("kept",), (2.0,), -1.0, 1.0)
+    confidence = model({"kept": np.array([[0.0, 1.0]], np.float32)})
+    expected = [1 / (1 + np.exp(1.0)), 1 / (1 + np.exp(-1.0))]
+    assert confidence[0].tolist() == pytest.approx(expected, rel=1e-6)

@@ -77,3 +77,26 @@ def test_graphs_sharing_one_weights_file_give_what_they_gave(tmp_path, runtime,
     weights.unlink()
     with pytest.raises(ModelError, match="not a loadable ONNX model"):
         StereoModel(paths[0], runtime=runtime)
+
+
+def test_weights_differing_in_one_graph_are_not_shared(tmp_path):
+    import onnx
+    from onnx import TensorProto, helper, numpy_helper
+
+    def graph(path, weight_value):
+        weight = numpy_helper.from_array(np.full((64, 64), weight_value, np.float32), "w")
+        common = numpy_helper.from_array(np.full((64, 64), 1.0, np.float32), "c")
+        nodes = [helper.make_node("Add", ["x", "w"], ["y"]),
+                 helper.make_node("Add", ["y", "c"], ["z"])]
+        model = helper.make_model(helper.make_graph(
+            nodes, "g", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [64, 64])],
+            [helper.make_tensor_value_info("z", TensorProto.FLOAT, [64, 64])], [weight, common]))
+        onnx.save(model, str(path))
+        return path
+    paths = [graph(tmp_path / "a.onnx", 5.0), graph(tmp_path / "b.onnx", 2.0),
+             graph(tmp_path / "c.onnx", 2.0)]  # w differs in the first graph only
+    share_weights(paths, tmp_path / "shared.weights")
+    for path in paths:
+        external = {t.name for t in onnx.load(str(path), load_external_data=False).graph
+                    .initializer if t.data_location == onnx.TensorProto.EXTERNAL}
+        assert external == {"c"}
