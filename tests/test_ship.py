@@ -79,7 +79,8 @@ def test_graphs_sharing_one_weights_file_give_what_they_gave(tmp_path, runtime,
         StereoModel(paths[0], runtime=runtime)
 
 
-def test_weights_differing_in_one_graph_are_not_shared(tmp_path):
+@pytest.mark.parametrize("differing", [0, 1, 2])
+def test_weights_differing_in_one_graph_are_not_shared(tmp_path, differing):
     import onnx
     from onnx import TensorProto, helper, numpy_helper
 
@@ -93,8 +94,8 @@ def test_weights_differing_in_one_graph_are_not_shared(tmp_path):
             [helper.make_tensor_value_info("z", TensorProto.FLOAT, [64, 64])], [weight, common]))
         onnx.save(model, str(path))
         return path
-    paths = [graph(tmp_path / "a.onnx", 5.0), graph(tmp_path / "b.onnx", 2.0),
-             graph(tmp_path / "c.onnx", 2.0)]  # w differs in the first graph only
+    paths = [graph(tmp_path / f"{name}.onnx", 5.0 if k == differing else 2.0)
+             for k, name in enumerate("abc")]  # w differs in one graph
     share_weights(paths, tmp_path / "shared.weights")
     for path in paths:
         external = {t.name for t in onnx.load(str(path), load_external_data=False).graph
