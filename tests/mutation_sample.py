@@ -236,6 +236,11 @@ EQUIVALENT: dict[str, str] = {
     "stereo_cli/confidence/model.py:38:25:(1)": "the confidence is set to 0 there after",
     "export/ship.py:57:44:(1)": "the first graph's table compared with itself changes nothing",
     "export/ship.py:29:46:(65)": "a size of the parity check: any size checks the graph",
+    "stereo_cli/cameras/boards.py:44:18:(False)": "frozen only forbids assignment; nothing assigns",
+    "stereo_cli/cameras/boards.py:135:52:(3)":
+        "reshaped to the board's grid at once: the same values in the same order",
+    "stereo_cli/cameras/rig_calibration.py:105:18:(False)":
+        "frozen only forbids assignment; nothing assigns",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
 }
 

@@ -221,3 +221,27 @@ def test_views_opencv_cannot_solve_are_one_clear_error():
     views = [BoardView(f"v{k}", points, corners + k, corners + k - 20) for k in range(6)]
     with pytest.raises(InputError, match="could not solve the calibration"):
         calibrate_views(views, (640, 480), CalibrationReport(image_size=(640, 480)))
+
+
+def test_no_views_at_all_is_one_clear_error():
+    with pytest.raises(InputError, match="no images to calibrate from"):
+        calibrate(iter([]), Board(9, 6, 0.025))
+
+
+def test_an_rgba_image_is_calibrated_from_its_colours():
+    from stereo_cli.cameras.rig_calibration import to_grey
+
+    rgba = np.zeros((4, 5, 4), np.uint8)
+    rgba[..., 0], rgba[..., 3] = 200, 255  # red, opaque
+    grey = to_grey(rgba)
+    assert grey.shape == (4, 5) and grey.dtype == np.uint8
+    assert grey[0, 0] == cv2.cvtColor(rgba[..., :3], cv2.COLOR_RGB2GRAY)[0, 0]
+
+
+def test_canonical_order_by_hand():
+    row = np.array([[10.0, 20.0], [30.0, 20.5], [50.0, 20.5]], np.float32)
+    # the last corner is half a pixel below the first: already in order
+    assert np.array_equal(canonical_order(row), row)
+    assert np.array_equal(canonical_order(row[::-1].copy()), row)  # the last above: reversed
+    level = np.array([[50.0, 20.0], [10.0, 20.0]], np.float32)  # level: left first
+    assert np.array_equal(canonical_order(level), level[::-1])
