@@ -241,6 +241,8 @@ EQUIVALENT: dict[str, str] = {
         "reshaped to the board's grid at once: the same values in the same order",
     "stereo_cli/cameras/rig_calibration.py:105:18:(False)":
         "frozen only forbids assignment; nothing assigns",
+    "stereo_cli/cameras/calibration_inputs.py:21:18:(False)":
+        "frozen only forbids assignment; nothing assigns",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
 }
 

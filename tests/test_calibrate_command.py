@@ -160,3 +160,12 @@ def test_mismatched_inputs_are_refused(tmp_path, views):
     (broken / "2_left.png").write_bytes(b"not a png")
     result = refused(tmp_path, broken, "--board", "9x6")
     assert_refused(result, tmp_path, "2_left.png")
+
+
+def test_opencv_sample_names_pair_only_numbered_views_with_a_partner(tmp_path):
+    from stereo_cli.cameras.calibration_inputs import sample_named_pairs
+
+    for name in ("left01.jpg", "right01.jpg", "left02.jpg", "left.png", "right.png"):
+        cv2.imwrite(str(tmp_path / name), np.zeros((4, 4), np.uint8))
+    pairs = sample_named_pairs(tmp_path)
+    assert [(p.left.name, p.right.name) for p in pairs] == [("left01.jpg", "right01.jpg")]

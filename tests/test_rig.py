@@ -210,3 +210,40 @@ def test_a_rectified_calibration_is_no_raw_rig(tmp_path):
     (tmp_path / "other.txt").write_text("hello")
     with pytest.raises(CalibrationError, match="no left.yaml"):
         read_rig(tmp_path)
+
+
+def test_kitti_raw_without_one_of_its_matrices_is_not_read_as_kitti():
+    from stereo_cli.cameras.rig import read_kitti_raw
+
+    assert read_kitti_raw(KITTI_RAW) is not None
+    partial = "\n".join(line for line in KITTI_RAW.splitlines()
+                        if not line.startswith("S_rect_03"))
+    assert read_kitti_raw(partial) is None
+
+
+def test_a_folder_s_only_calibration_file_is_found_beside_images(tmp_path):
+    (tmp_path / "calib.txt").write_text(KITTI_RAW)
+    cv2.imwrite(str(tmp_path / "frame.png"), np.zeros((4, 4), np.uint8))
+    (tmp_path / "notes.yml").mkdir()  # a folder with a calibration's suffix is not a file
+    assert read_rig(tmp_path).source == "KITTI raw"
+
+
+def rectification_with(left_offset: tuple, right_offset: tuple):
+    from stereo_cli.cameras.rig import Rectification
+
+    def projection(offset):
+        p = np.array([[500.0, 0, 320, 0], [0, 500.0, 240, 0], [0, 0, 1, 0]])
+        p[0, 3], p[1, 3] = offset
+        return p
+    return Rectification(np.eye(3), np.eye(3), projection(left_offset),
+                         projection(right_offset), (640, 480))
+
+
+def test_the_rectified_calibration_of_a_tiny_baseline_and_a_vertical_rig():
+    from stereo_cli.cameras.rectify import rectified_calibration
+
+    # 1 mm at f = 500 px: P_right[0, 3] = -f B = -0.5 px m
+    tiny = rectified_calibration(rectification_with((0, 0), (-0.5, 0)), "tiny")
+    assert tiny.baseline_m == pytest.approx(0.001)
+    with pytest.raises(CalibrationError, match="one above the other"):
+        rectified_calibration(rectification_with((0, 0), (-0.5, -60.0)), "vertical")

@@ -245,3 +245,14 @@ def test_canonical_order_by_hand():
     assert np.array_equal(canonical_order(row[::-1].copy()), row)  # the last above: reversed
     level = np.array([[50.0, 20.0], [10.0, 20.0]], np.float32)  # level: left first
     assert np.array_equal(canonical_order(level), level[::-1])
+
+
+def test_a_ros_camera_names_its_distortion_model_by_its_coefficients():
+    from stereo_cli.cameras.rig_files import ros_camera_info_text
+
+    def model(count):
+        text = ros_camera_info_text("left", np.eye(3), np.zeros(count), np.eye(3),
+                                    np.zeros((3, 4)), (640, 480))
+        return next(line for line in text.splitlines() if line.startswith("distortion_model"))
+    assert model(5) == "distortion_model: plumb_bob"
+    assert model(8) == "distortion_model: rational_polynomial"
