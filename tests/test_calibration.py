@@ -395,3 +395,16 @@ def test_depth_goes_to_a_known_suffix_before_anything_runs(tmp_path):
     assert result.exit_code == 1
     assert result.output == f"Error: {tmp_path / 'z.tif'}: depth goes to .png, .pfm or .npy\n"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_point_cloud_with_its_confidence_reads_back_vertex_by_vertex():
+    points = np.array([[1.0, 2.0, 3.0], [-1.5, 0.5, 9.0]], np.float32)
+    colours = np.array([[255, 0, 10], [1, 2, 3]], np.uint8)
+    data = ply_bytes(points, colours, np.array([0.25, 1.0], np.float32))
+    header, body = data.split(b"end_header\n")
+    assert b"element vertex 2" in header and b"property float confidence" in header
+    vertices = np.frombuffer(body, dtype=[("xyz", "<f4", 3), ("rgb", "u1", 3),
+                                          ("confidence", "<f4")])  # 19 bytes each
+    assert len(body) == 2 * 19
+    assert np.array_equal(vertices["xyz"], points) and np.array_equal(vertices["rgb"], colours)
+    assert vertices["confidence"].tolist() == [0.25, 1.0]
