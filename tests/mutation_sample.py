@@ -282,7 +282,8 @@ def main() -> None:
     parser.add_argument("--only", default="",
                         help="modules whose path contains one of these (comma-separated)")
     parser.add_argument("--rescore", action="store_true",
-                        help="score the survivors again (after tests were added)")
+                        help="score the survivors again (after tests were added), and no "
+                             "mutant not scored before")
     parser.add_argument("--table", action="store_true",
                         help="print OUT.jsonl's table (docs/development.md) and stop")
     args = parser.parse_args()
@@ -303,14 +304,14 @@ def main() -> None:
             if not any(part in module for part in args.only.split(",")):
                 continue
             chosen, total = sample(module, args.per_module, args.seed, tree)
-            if all(mutant.key in done for mutant in chosen):
+            to_score = [mutant for mutant in chosen if mutant.key not in done and
+                        (mutant.key in rows or not args.rescore)]
+            if not to_score:
                 continue
             if tests_fail(tree, tests) is not False:
                 print(f"{module}: its tests fail unmutated ({tests}): skipped", flush=True)
                 continue
-            for mutant in chosen:
-                if mutant.key in done:
-                    continue
+            for mutant in to_score:
                 status = score(tree, mutant, tests)
                 row = {"key": mutant.key, "module": module, "line": mutant.line,
                        "original": mutant.original, "replacement": mutant.replacement,
