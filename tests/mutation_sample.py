@@ -243,6 +243,8 @@ EQUIVALENT: dict[str, str] = {
         "frozen only forbids assignment; nothing assigns",
     "stereo_cli/cameras/calibration_inputs.py:21:18:(False)":
         "frozen only forbids assignment; nothing assigns",
+    "export/adapt.py:798:36:(False)": "the gradients are zero before the next step either way",
+    "export/adapt.py:833:70:(3)": "the report's JSON indentation: the same values",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
 }
 
