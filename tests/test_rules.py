@@ -1,0 +1,38 @@
+"""The choices of docs/methods.md, reproduced from their recorded tables (docs/experiments.md):
+SGBM's own setting (bench.sgbm_choice) and the edge step (bench.edges)."""
+from bench.edges import winner
+from bench.sgbm import SgbmSetting
+from bench.sgbm_choice import CURRENT, chosen
+
+
+def test_sgbm_s_setting_is_the_recorded_winner_of_its_recorded_rows():
+    def row(mode, block, uniqueness, speckle, bad2, error, consistent):
+        return {"setting": SgbmSetting(block, mode, 8, 32, uniqueness, speckle),
+                "bad2": bad2, "error": error, "consistent": consistent}
+    rows = [row("3-way", 5, 10, 100, 20.97, 5.492, 70.4),  # the current setting
+            row("HH", 3, 10, 0, 20.05, 5.104, 70.2),
+            row("HH", 3, 5, 0, 20.06, 5.033, 70.7),
+            row("HH", 3, 5, 100, 19.78, 5.259, 71.0),
+            row("HH", 3, 15, 0, 20.28, 5.165, 69.7),
+            row("HH", 5, 5, 0, 20.62, 5.234, 72.9),
+            row("SGBM", 3, 10, 0, 20.73, 5.196, 68.8),
+            row("3-way", 3, 5, 100, 20.76, 5.267, 68.5),
+            row("3-way", 3, 5, 0, 19.00, 4.900, 60.0)]  # keeps too few pixels: out
+    assert rows[0]["setting"] == CURRENT
+    # rank sums 2 + 2 and 3 + 1 tie: the lower synthetic bad-2 wins
+    assert chosen(rows)["setting"] == SgbmSetting(3, "HH", 8, 32, 10, 0)
+
+
+def edge_rows(a_step_s: float) -> list[dict]:
+    """bench.edges' recorded rows (docs/experiments.md), A's step taking a_step_s."""
+    def row(name, passes, epe, bad2, error, step_s):
+        return {"name": name, "passes": passes, "motorcycle": {"epe": epe, "bad2": bad2},
+                "oakd": {"error": error}, "default_s": 0.558, "step_s": step_s}
+    return [row("none", 0, 1.305, 8.84, 5.517, 0.0), row("A", 1, 1.259, 8.31, 5.510, a_step_s),
+            row("B", 2, 1.273, 8.36, 5.523, 0.0655)]
+
+
+def test_the_edge_step_is_the_recorded_winner_within_its_time_budget():
+    assert winner(edge_rows(0.0331))["name"] == "A"
+    # B raises the OAK-D error; A at its first form's 18 % is over the 10 % budget
+    assert winner(edge_rows(0.18 * 0.558))["name"] == "none"
