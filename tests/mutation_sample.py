@@ -245,6 +245,9 @@ EQUIVALENT: dict[str, str] = {
         "frozen only forbids assignment; nothing assigns",
     "export/adapt.py:798:36:(False)": "the gradients are zero before the next step either way",
     "export/adapt.py:833:70:(3)": "the report's JSON indentation: the same values",
+    "stereo_cli/methods/classical.py:129:38:(1)":
+        "equality is transitive: channels 0 = 1 = 2 either way",
+    "stereo_cli/cameras/rig_files.py:63:80:(2)": "numpy reads any negative size as the unknown one",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
 }
 

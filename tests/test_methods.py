@@ -50,6 +50,18 @@ def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk)
                                   snapped_to_image_edges(left, fused))
 
 
+def test_the_refiner_starts_from_the_fused_map_without_the_edge_step(network, desk):
+    from stereo_cli.methods import RefinedMethod
+    from stereo_cli.session import bundled_models_dir
+
+    refiner = StereoModel(str(bundled_models_dir() / "fused-refiner-eighth-i1.onnx"),
+                          runtime="onnxruntime", threads=1, method="sgbm-refined")
+    left, right = desk
+    initial = RefinedMethod(refiner, network).refiner_inputs(left, right, None, None)[2]
+    np.testing.assert_array_equal(initial, FusedMethod(network, edge_passes=0)
+                                  .fused(left, right)[0])
+
+
 def test_the_fused_signals_with_the_left_right_check(network, desk):
     left, right = desk
     disparity, signals = FusedMethod(network).estimate(left, right, lr_check=True)

@@ -245,5 +245,6 @@ def test_the_rectified_calibration_of_a_tiny_baseline_and_a_vertical_rig():
     # 1 mm at f = 500 px: P_right[0, 3] = -f B = -0.5 px m
     tiny = rectified_calibration(rectification_with((0, 0), (-0.5, 0)), "tiny")
     assert tiny.baseline_m == pytest.approx(0.001)
-    with pytest.raises(CalibrationError, match="one above the other"):
-        rectified_calibration(rectification_with((0, 0), (-0.5, -60.0)), "vertical")
+    for left, right in (((0, 0), (-0.5, -60.0)), ((0, 60.0), (-0.5, 0))):  # either camera's
+        with pytest.raises(CalibrationError, match="one above the other"):  # offset
+            rectified_calibration(rectification_with(left, right), "vertical")
