@@ -230,10 +230,10 @@ def is_refiner(model) -> bool:
 def fused_method():
     """sgbm-fused over the shipped network, loaded once (the fused refiner's initialiser, as
     the refiner was trained on it)."""
-    from stereo_cli.methods import REFINER_EDGE_PASSES, FusedMethod
+    from stereo_cli.methods import refiner_initialiser
     from stereo_cli.session import StereoModel
 
-    return FusedMethod(StereoModel(runtime="onnxruntime"), REFINER_EDGE_PASSES)
+    return refiner_initialiser(StereoModel(runtime="onnxruntime"))
 
 
 def refiner_inputs(model, left: np.ndarray, right: np.ndarray) -> dict:

@@ -153,18 +153,25 @@ def fitted_model(method, fit_scenes, select_scenes, lr_check: bool, label: str
     return best, report
 
 
+def held_confidence_text(path: Path) -> str | None:
+    """The confidence models a file holds, as their JSON: a graph's `stereo_disp.confidence`
+    metadata (its weights not read), or SGBM's JSON file; None where there are none."""
+    if not path.is_file():
+        return None
+    if path.suffix != ".onnx":
+        return path.read_text()
+    import onnx
+
+    graph = onnx.load(str(path), load_external_data=False)
+    return {p.key: p.value for p in graph.metadata_props}.get(METADATA_KEY) or None
+
+
 def shipped_confidence_models(graph_file: str) -> str | None:
     """The `stereo_disp.confidence` metadata of the shipped graph of that name (JSON, each
     model's `fitted_on` saying that it was fitted for the shipped graph), or None."""
-    import onnx
-
     from stereo_cli.session import bundled_models_dir
 
-    path = bundled_models_dir() / graph_file
-    if not path.is_file():
-        return None
-    graph = onnx.load(str(path), load_external_data=False)
-    found = {p.key: p.value for p in graph.metadata_props}.get(METADATA_KEY)
+    found = held_confidence_text(bundled_models_dir() / graph_file)
     if not found:
         return None
     models = json.loads(found)
@@ -180,15 +187,7 @@ CONFIDENT_METHODS = ("sgbm", "iresnet", "sgbm-fused", "sgbm-refined")
 def kept_models(path: Path, refitted: set[str]) -> dict[str, ConfidenceModel]:
     """The models a file (a graph's metadata, or SGBM's JSON) holds for methods other than
     `refitted`: what a partial refit keeps."""
-    if not path.is_file():
-        return {}
-    if path.suffix == ".onnx":
-        import onnx
-
-        graph = onnx.load(str(path), load_external_data=False)
-        text = {p.key: p.value for p in graph.metadata_props}.get(METADATA_KEY)
-    else:
-        text = path.read_text()
+    text = held_confidence_text(path)
     held = models_from_json(text, str(path)) if text else {}
     return {key: model for key, model in held.items()
             if key.split("+")[0] not in refitted}
@@ -250,11 +249,15 @@ def main(argv: list[str] | None = None) -> int:
             write_bytes(graph_path, json.dumps({k: json.loads(m.to_json())
                                                 for k, m in models.items()}, indent=1).encode())
 
-    fit_all(args.models_dir / SGBM_CONFIDENCE_FILE, {"sgbm": ClassicalMethod()})
-    for iterations in (1, 2, 3):
+    wanted = set(args.methods)  # only the graphs of the methods refitted are loaded
+    if "sgbm" in wanted:
+        fit_all(args.models_dir / SGBM_CONFIDENCE_FILE, {"sgbm": ClassicalMethod()})
+    for iterations in (1, 2, 3) if wanted & {"iresnet", "sgbm-fused"} else ():
         path = args.models_dir / f"iresnet-eighth-i{iterations}.onnx"
         network = StereoModel(path, iterations, runtime="onnxruntime")
         fit_all(path, {"iresnet": network, "sgbm-fused": FusedMethod(network)})
+    if "sgbm-refined" not in wanted:
+        return 0
     initial = StereoModel(args.models_dir / "iresnet-eighth-i2.onnx", 2, runtime="onnxruntime")
     for iterations in (1, 2, 3):
         path = args.models_dir / f"fused-refiner-eighth-i{iterations}.onnx"

@@ -24,6 +24,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -170,6 +171,22 @@ def sample(module: str, per_module: int, seed: int, root: Path = ROOT
     return sorted(chosen, key=lambda m: (m.line, m.col)), len(everything)
 
 
+@contextmanager
+def head_worktree():
+    """A worktree of HEAD (models/ included) in a temporary folder, removed after."""
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
+                          cwd=ROOT, check=True).stdout.strip()
+    work = Path(tempfile.mkdtemp())
+    tree = work / "tree"
+    subprocess.run(["git", "worktree", "add", "-q", "--detach", str(tree), head], cwd=ROOT,
+                   check=True)
+    try:
+        yield tree
+    finally:
+        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
+        shutil.rmtree(work, ignore_errors=True)
+
+
 def tests_fail(tree: Path, tests: str) -> bool | None:
     """Whether the tests fail in the worktree as it is (None: they ran past TIMEOUT_S)."""
     try:
@@ -298,13 +315,7 @@ def main() -> None:
         return
     done = {key for key, row in rows.items()
             if not (args.rescore and row["status"] == "survived")}
-    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                          cwd=ROOT, check=True).stdout.strip()
-    work = Path(tempfile.mkdtemp())
-    tree = work / "tree"
-    subprocess.run(["git", "worktree", "add", "-q", "--detach", str(tree), head], cwd=ROOT,
-                   check=True)
-    try:
+    with head_worktree() as tree:
         for module, tests in MODULES.items():
             if not any(part in module for part in args.only.split(",")):
                 continue
@@ -326,9 +337,6 @@ def main() -> None:
                     out.write(json.dumps(row) + "\n")
                 print(f"{module}:{mutant.line} {mutant.original!r} -> "
                       f"{mutant.replacement!r}: {status}", flush=True)
-    finally:
-        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
-        shutil.rmtree(work, ignore_errors=True)
 
 
 if __name__ == "__main__":

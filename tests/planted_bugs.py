@@ -1,6 +1,6 @@
 """Planted bugs of the kind that train a worse model without an error (issue 37): each one
-patched into a fresh worktree of HEAD, the tests named beside it run there (PYTHONPATH at the
-worktree); killed when they fail.
+patched in turn into one worktree of HEAD, the tests named beside it run there (PYTHONPATH at
+the worktree, tests.mutation_sample's way); killed when they fail.
 
     python -m tests.planted_bugs            # one line per bug, then the JSON of all
 
@@ -8,13 +8,10 @@ Each bug names its file, the exact text it replaces (found once) and the tests t
 catch it; docs/development.md has the last run's table.
 """
 import json
-import os
-import shutil
-import subprocess
-import sys
-import tempfile
 from pathlib import Path
-ROOT = Path(__file__).resolve().parent.parent
+
+from tests.mutation_sample import head_worktree, tests_fail
+
 # (name, file, the text replaced, the bug, the tests that must catch it)
 BUGS = [
     ('signed L1',
@@ -113,33 +110,25 @@ BUGS = [
      'ROBUST_PERCENTILE = 100.0',
      'tests/test_colormap.py tests/test_colour_options.py'),
 ]
-def caught(path: str, old: str, new: str, tests: str, head: str) -> str:
-    """'killed', 'survived' or 'n/a' (the text is not found exactly once) for one bug."""
-    work = Path(tempfile.mkdtemp())
-    tree = work / "tree"
-    subprocess.run(["git", "worktree", "add", "-q", "--detach", str(tree), head], cwd=ROOT,
-                   check=True)
+def caught(tree: Path, path: str, old: str, new: str, tests: str) -> str:
+    """'killed', 'survived' or 'n/a' (the text is not found exactly once) for one bug,
+    patched into the worktree and taken out again after its tests."""
+    original = (tree / path).read_text()
+    if original.count(old) != 1:
+        return "n/a"
+    (tree / path).write_text(original.replace(old, new))
     try:
-        text = (tree / path).read_text()
-        if text.count(old) != 1:
-            return "n/a"
-        (tree / path).write_text(text.replace(old, new))
-        run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-x", "-p",
-                              "no:cacheprovider", *tests.split()], cwd=tree,
-                             env={**os.environ, "PYTHONPATH": str(tree)}, capture_output=True)
-        return "killed" if run.returncode else "survived"
+        return "survived" if tests_fail(tree, tests) is False else "killed"
     finally:
-        subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT)
-        shutil.rmtree(work, ignore_errors=True)
+        (tree / path).write_text(original)
 
 
 def main() -> None:
-    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
-                          cwd=ROOT, check=True).stdout.strip()
     results = []
-    for name, path, old, new, tests in BUGS:
-        results.append((name, caught(path, old, new, tests, head)))
-        print(f"{name}: {results[-1][1]}", flush=True)
+    with head_worktree() as tree:
+        for name, path, old, new, tests in BUGS:
+            results.append((name, caught(tree, path, old, new, tests)))
+            print(f"{name}: {results[-1][1]}", flush=True)
     print(json.dumps(results))
 
 

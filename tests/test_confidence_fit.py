@@ -104,9 +104,8 @@ def test_kept_models_of_sgbm_s_json_and_of_a_missing_file(tmp_path):
 
 
 def test_the_command_refits_only_the_methods_asked_for(tmp_path, capsys):
-    for path in [*MODELS.glob("*.onnx"), *MODELS.glob("*.weights"),
-                 MODELS / "confidence-sgbm.json"]:  # main loads every graph it could refit
-        shutil.copy(path, tmp_path / path.name)
+    for name in ("confidence-sgbm.json", "iresnet-eighth-i1.onnx"):  # no weights: the
+        shutil.copy(MODELS / name, tmp_path / name)  # graphs not refitted are not loaded
     graph_before = (tmp_path / "iresnet-eighth-i1.onnx").read_bytes()
     assert main(["--models-dir", str(tmp_path), "--scenes", "2", "--crop", "64", "128",
                  "--methods", "sgbm"]) == 0

@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from stereo_cli.methods import REFINER_EDGE_PASSES, FusedMethod
+from stereo_cli.methods import FusedMethod, refiner_initialiser
 from stereo_cli.methods.classical import classical_estimate
 from stereo_cli.session import StereoModel
 
@@ -51,8 +51,7 @@ class WithClassicalEstimate(Dataset):
 
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         if self.initialiser == "sgbm-fused" and self.fused is None:  # once per process
-            self.fused = FusedMethod(StereoModel(runtime="onnxruntime", threads=1),
-                                     REFINER_EDGE_PASSES)
+            self.fused = refiner_initialiser(StereoModel(runtime="onnxruntime", threads=1))
         item = self.dataset[index]
         if self.remembered is not None and index in self.remembered:
             return {**item, **self.remembered[index]}

@@ -43,7 +43,7 @@ DEFAULT_ITERATIONS_OF = {"iresnet": DEFAULT_ITERATIONS, "sgbm-fused": DEFAULT_IT
 # The passes of the edge step (stereo_cli.methods.edges) sgbm-fused runs over its fused map:
 # chosen by the rule in docs/methods.md ("How an edge step is to be chosen").
 EDGE_PASSES = 1
-# The shipped refiner was trained on sgbm-fused's map without the edge step, and is given it.
+# The shipped refiner was trained on sgbm-fused's map without the edge step (refiner_initialiser).
 REFINER_EDGE_PASSES = 0
 # SGBM runs no graph: its confidence model, fitted by export/confidence_fit.py, is a file.
 SGBM_CONFIDENCE_FILE = "confidence-sgbm.json"
@@ -169,6 +169,12 @@ class FusedMethod:
         return left_right_checked(match, left, right) if lr_check else match(left, right)
 
 
+def refiner_initialiser(network: StereoModel) -> FusedMethod:
+    """sgbm-fused over `network` as the shipped refiner was trained on its map (without the
+    edge step): what the command, its training and export.adapt start a refiner from."""
+    return FusedMethod(network, REFINER_EDGE_PASSES)
+
+
 class RefinedMethod:
     """`--method sgbm-refined`: the initial estimate the refiner's graph was trained on
     (SGBM over its coarse pass's range, holes filled, as `sgbm`; or `sgbm-fused`'s map, which
@@ -186,8 +192,7 @@ class RefinedMethod:
         if self.initialiser == "sgbm-fused" and network is None:
             raise ModelError(f"{refiner.path}: refines sgbm-fused's map, which needs the "
                              "network's graph")
-        self.fused = (FusedMethod(network, REFINER_EDGE_PASSES)
-                      if self.initialiser == "sgbm-fused" else None)
+        self.fused = refiner_initialiser(network) if self.initialiser == "sgbm-fused" else None
 
     @property
     def runtime(self) -> str:
