@@ -210,11 +210,13 @@ def write_confidence_metadata(graph_path: Path, models: dict[str, ConfidenceMode
     write_atomically(graph_path, lambda tmp: onnx.save(graph, str(tmp)))
 
 
-def main(argv: list[str] | None = None) -> int:
-    from stereo_cli.methods import (ClassicalMethod, FusedMethod, RefinedMethod,
-                                    SGBM_CONFIDENCE_FILE)
-    from stereo_cli.session import StereoModel
+def fit_description(scenes: int, crop_hw: tuple[int, int]) -> str:
+    """What a fitted model's 'fitted_on' says of its scenes."""
+    return (f"synthetic validation scenes {FIT_FIRST}.. and photo scenes of seed {PHOTO_SEED}"
+            f", {scenes} in all, {crop_hw[0]}x{crop_hw[1]}")
 
+
+def parse_arguments(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--models-dir", type=Path, default=Path("models"))
     parser.add_argument("--scenes", type=int, default=24, help="scenes to fit on")
@@ -222,11 +224,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--methods", nargs="+", choices=CONFIDENT_METHODS,
                         default=list(CONFIDENT_METHODS),
                         help="refit only these methods' models; the others' stay as they are")
-    args = parser.parse_args(argv)
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from stereo_cli.methods import (ClassicalMethod, FusedMethod, RefinedMethod,
+                                    SGBM_CONFIDENCE_FILE)
+    from stereo_cli.session import StereoModel
+
+    args = parse_arguments(argv)
     fit = fit_scenes(range(args.scenes), tuple(args.crop))
     select = fit_scenes(range(args.scenes, args.scenes + SELECT_SCENES), tuple(args.crop))
-    where = (f"synthetic validation scenes {FIT_FIRST}.. and photo scenes of seed {PHOTO_SEED}"
-             f", {args.scenes} in all, {args.crop[0]}x{args.crop[1]}")
+    where = fit_description(args.scenes, tuple(args.crop))
 
     def fit_all(graph_path: Path, methods: dict) -> None:
         methods = {name: method for name, method in methods.items() if name in args.methods}

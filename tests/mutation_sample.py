@@ -61,6 +61,8 @@ MODULES = {
     "stereo_cli/confidence/model.py": "tests/test_confidence.py",
     "stereo_cli/confidence/sparsification.py": "tests/test_confidence.py",
 }
+# the cameras' modules are sampled at 10 mutants (their tests render and calibrate rigs)
+SAMPLE_SIZES = {module: 10 for module in MODULES if module.startswith("stereo_cli/cameras/")}
 SWAPPED_OPERATORS = {
     ast.Add: ast.Sub, ast.Sub: ast.Add, ast.Mult: ast.Div, ast.Div: ast.Mult,
     ast.FloorDiv: ast.Div, ast.Pow: ast.Mult, ast.Mod: ast.FloorDiv,
@@ -164,10 +166,11 @@ def mutated_text(text: str, mutant: Mutant) -> str:
 
 def sample(module: str, per_module: int, seed: int, root: Path = ROOT
            ) -> tuple[list[Mutant], int]:
-    """(the sampled mutants, how many the module has)."""
+    """(the sampled mutants: per_module of them, or the module's SAMPLE_SIZES; how many the
+    module has)."""
     everything = mutants_of(module, root)
-    chosen = random.Random(f"{seed}:{module}").sample(everything,
-                                                      min(per_module, len(everything)))
+    size = SAMPLE_SIZES.get(module, per_module)
+    chosen = random.Random(f"{seed}:{module}").sample(everything, min(size, len(everything)))
     return sorted(chosen, key=lambda m: (m.line, m.col)), len(everything)
 
 
@@ -277,13 +280,16 @@ def latest_rows(path: Path) -> dict[str, dict]:
     return {row["key"]: row for row in rows}
 
 
-def table(rows: dict[str, dict]) -> str:
-    """The markdown table of docs/development.md: per module, its mutants, the sample, and
-    the share of the non-equivalent sampled mutants that its tests kill."""
+def table(rows: dict[str, dict], per_module: int, seed: int, root: Path = ROOT) -> str:
+    """The markdown table of docs/development.md: per module, its mutants, the sample (as
+    the module is under root now: rows of mutants it no longer draws are left out), and the
+    share of the non-equivalent sampled mutants that its tests kill."""
     lines = ["| module | mutants | sampled | killed | equivalent | survived | score |",
              "|---|---|---|---|---|---|---|"]
     for module in MODULES:
-        scored = [r for r in rows.values() if r["module"] == module and
+        chosen, total = sample(module, per_module, seed, root)
+        drawn = {mutant.key for mutant in chosen}
+        scored = [r for r in rows.values() if r["key"] in drawn and
                   r["status"] in ("killed", "survived", "timeout")]
         if not scored:
             continue
@@ -291,7 +297,7 @@ def table(rows: dict[str, dict]) -> str:
         equivalent = sum(r["status"] == "survived" and r["key"] in EQUIVALENT for r in scored)
         survived = len(scored) - killed - equivalent
         score = 100 * killed / max(killed + survived, 1)
-        lines.append(f"| {module} | {scored[0]['mutants_in_module']} | {len(scored)} | "
+        lines.append(f"| {module} | {total} | {len(scored)} | "
                      f"{killed} | {equivalent} | {survived} | {score:.0f} % |")
     return "\n".join(lines)
 
@@ -311,7 +317,7 @@ def main() -> None:
     args = parser.parse_args()
     rows = latest_rows(args.out)
     if args.table:
-        print(table(rows))
+        print(table(rows, args.per_module, args.seed))
         return
     done = {key for key, row in rows.items()
             if not (args.rescore and row["status"] == "survived")}

@@ -13,9 +13,10 @@ import onnx
 import pytest
 import torch
 
-from export.adapt import (AdaptPair, AdaptRecipe, adaptation_loss, main,
+import export.adapt
+from export.adapt import (AdaptPair, AdaptRecipe, adaptation_loss, begin_second_round, main,
                           own_consistent_anchor, pair_proxies, random_crop, read_pairs,
-                          input_pairs, scheduled_lr, sgbm_labels)
+                          input_pairs, save, scheduled_lr, sgbm_labels)
 from stereo_cli.methods.fusion import behind_background
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT, offset_model
 
@@ -90,6 +91,37 @@ def test_second_round_anchor_by_hand():
     # within the tolerance a 0.5 px difference confirms, beyond it not
     assert np.array_equal(own_consistent_anchor(previous, own_left, own_right + 0.5, 0.4),
                           previous)
+
+
+def test_the_second_round_checks_the_left_estimate_against_the_right_views(monkeypatch):
+    """begin_second_round asks the model for the left view's and the mirrored (right view's)
+    estimate; with those of test_second_round_anchor_by_hand, its anchor by hand."""
+    asked = []
+
+    def estimate(model, pair, iterations, mirrored=False):
+        asked.append((pair.key, iterations, mirrored))
+        return np.array([[2, 2, 2, 9, 9, 9]] if mirrored else [[2] * 6], np.float32)
+    monkeypatch.setattr(export.adapt, "estimate", estimate)
+    pair = AdaptPair("a", np.zeros((1, 6, 3), np.float32), np.zeros((1, 6, 3), np.float32),
+                     anchor=np.full((1, 6), 7.0, np.float32))
+    begin_second_round(None, [pair], AdaptRecipe(iterations=3, anchor="network"))
+    assert sorted(asked) == [("a", 3, False), ("a", 3, True)]
+    assert np.array_equal(pair.anchor, [[7, 7, 2, 2, 2, 7]])
+
+
+@pytest.mark.parametrize("step, seconds", [(None, None), (40, 12.5)])
+def test_an_adapted_checkpoint_carries_its_starts_step_and_time(tmp_path, step, seconds):
+    """export.train --resume reads the adapted checkpoint's step and wall time: the start's,
+    or 0 where the start has none."""
+    model = torch.nn.Linear(2, 1)
+    start = {"recipe": {"preset": "eighth"}}
+    start.update({} if step is None else {"step": step, "wall_seconds": seconds})
+    saved = save(tmp_path / "adapted.pt", model, torch.optim.Adam(model.parameters()),
+                 AdaptRecipe(), start, {"steps": 3})
+    loaded = torch.load(tmp_path / "adapted.pt", weights_only=False)
+    assert loaded["step"] == saved["step"] == (0 if step is None else step)
+    assert loaded["wall_seconds"] == saved["wall_seconds"] == (0.0 if step is None else seconds)
+    assert loaded["adaptation"]["steps"] == 3
 
 
 def test_proxies_by_hand():
@@ -227,6 +259,8 @@ def test_steps_write_graphs_the_command_runs_and_a_report(pairs_folder, small_ch
     assert json.loads(metadata["stereo_disp.adapted_recipe"])["lr_schedule"] == "cosine"
     checkpoint = torch.load(out / "adapted.pt", weights_only=False)
     assert checkpoint["adaptation"]["second_round_done"] is True
+    # the report's minutes are the checkpoint's seconds, to the hundredth
+    assert report["minutes"] == round(checkpoint["adaptation"]["seconds"] / 60, 2)
     # the last of 3 steps ran at 2/3 of the run: (1 + cos(2 pi / 3)) / 2 = 1/4 of the lr
     assert checkpoint["optimizer"]["param_groups"][0]["lr"] == pytest.approx(
         AdaptRecipe().lr / 4)

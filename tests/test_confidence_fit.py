@@ -7,7 +7,8 @@ import numpy as np
 import onnx
 import pytest
 
-from export.confidence_fit import (fit_directed, fit_logistic, gathered, kept_models, main,
+from export.confidence_fit import (fit_description, fit_directed, fit_logistic, gathered,
+                                   held_confidence_text, kept_models, main, parse_arguments,
                                    shipped_confidence_models, write_confidence_metadata)
 from stereo_cli.confidence.model import METADATA_KEY, ConfidenceModel, models_from_json
 
@@ -140,3 +141,16 @@ def test_the_fitted_model_uses_what_it_did_not_drop():
     assert "kept" in model.features and model.weights[model.features.index("kept")] > 0
     assert not set(model.features) & set(report["signals dropped"])
     assert report["ratio"] <= min(report[t] for t in (1.0, 2.0, 3.0)) + 1e-12  # elimination only helps
+
+
+def test_the_commands_defaults_are_what_the_shipped_models_were_fitted_on():
+    """python -m export.confidence_fit with no options remakes the shipped models: every one
+    says it was fitted on the scenes and crop that the command's defaults name."""
+    defaults = parse_arguments([])
+    expected = fit_description(defaults.scenes, tuple(defaults.crop))
+    held = [path for path in sorted(MODELS.iterdir())
+            if path.suffix in (".onnx", ".json") and held_confidence_text(path)]
+    assert MODELS / "confidence-sgbm.json" in held and len(held) >= 4
+    for path in held:
+        for key, model in json.loads(held_confidence_text(path)).items():
+            assert model["fitted_on"] == expected, f"{path.name} {key}"

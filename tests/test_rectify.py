@@ -121,6 +121,12 @@ def test_an_identity_rig_changes_nothing(tmp_path):
     assert (tmp_path / "rect.png").read_bytes() == (tmp_path / "plain.png").read_bytes()
     assert undistort_rectify_map(k, np.zeros(5), np.eye(3), np.hstack([k, np.zeros((3, 1))]),
                                  (WIDTH, HEIGHT)) is None
+    # a hundredth of a pixel off the identity is a remap
+    shifted = k + np.array([[0, 0, 0.01], [0, 0, 0], [0, 0, 0]])
+    map_x, map_y = undistort_rectify_map(k, np.zeros(5), np.eye(3),
+                                         np.hstack([shifted, np.zeros((3, 1))]), (WIDTH, HEIGHT))
+    assert np.allclose(map_x - np.arange(WIDTH), -0.01, atol=1e-4)
+    assert np.allclose(map_y - np.arange(HEIGHT)[:, None], 0, atol=1e-4)
     image = np.zeros((2, 2, 3), np.float32)
     assert remapped(image, None) is image
 

@@ -1,6 +1,8 @@
 """Raw stereo rigs read from the files each calibration tool writes: OpenCV's stereoCalibrate
 results (FileStorage YAML / XML / JSON, OpenCV's samples' intrinsics.yml + extrinsics.yml),
 ROS camera_info pairs and KITTI raw calib_cam_to_cam.txt."""
+import shutil
+
 import cv2
 import numpy as np
 import pytest
@@ -70,7 +72,7 @@ def test_opencv_stereo_calibrate_files_in_each_format(tmp_path, suffix):
     assert rig.image_size == SIZE and rig.source == "OpenCV" and rig.rectification is None
 
 
-def test_opencv_samples_intrinsics_and_extrinsics_are_one_rig(tmp_path):
+def test_opencv_samples_intrinsics_and_extrinsics_are_one_rig(tmp_path, capfd):
     k1, d1, k2, d2, r, t = RIG
     write_storage(tmp_path / "intrinsics.yml", {"M1": k1, "D1": d1, "M2": k2, "D2": d2}, None)
     write_storage(tmp_path / "extrinsics.yml", {"R": r, "T": t}, size=None)
@@ -78,6 +80,15 @@ def test_opencv_samples_intrinsics_and_extrinsics_are_one_rig(tmp_path):
         rig = read_rig(given)
         assert np.allclose(rig.right_intrinsics, k2) and np.allclose(rig.rotation, r)
         assert rig.image_size is None  # stereo_calib.cpp writes none: the frames' is used
+    # intrinsics in JSON beside extrinsics in YAML: found after three absent suffixes, which
+    # are not opened (OpenCV says nothing on stderr)
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    write_storage(mixed / "intrinsics.json", {"M1": k1, "D1": d1, "M2": k2, "D2": d2}, None)
+    shutil.copy(tmp_path / "extrinsics.yml", mixed / "extrinsics.yml")
+    capfd.readouterr()
+    assert np.allclose(read_rig(mixed / "extrinsics.yml").left_intrinsics, k1)
+    assert capfd.readouterr().err == ""
     (tmp_path / "extrinsics.yml").unlink()
     with pytest.raises(CalibrationError, match="no R T here, nor in extrinsics.yml"):
         read_rig(tmp_path / "intrinsics.yml")

@@ -129,18 +129,34 @@ def test_a_view_of_mismatched_frames_is_dropped_and_named(views):
         < 0.01
 
 
-def test_a_misdetected_board_is_dropped(views):
+def misdetected_views(views, count: int) -> list[BoardView]:
+    """The first `count` views, the third with two rows of its right corners swapped (as a
+    detector that mis-orders them would)."""
     finder = BoardFinder(BOARD)
     board_views = []
-    for i, (left, right) in enumerate(views[:8]):
+    for i, (left, right) in enumerate(views[:count]):
         found_left, found_right = finder.find(left), finder.find(right)
         right_px = found_right.corners_px
-        if i == 2:  # two rows of corners swapped, as a detector that mis-orders them would
+        if i == 2:
             right_px = right_px.reshape(6, 9, 2)[[1, 0, 2, 3, 4, 5]].reshape(-1, 2)
         board_views.append(BoardView(f"v{i}", BOARD.points, found_left.corners_px, right_px))
+    return board_views
+
+
+def test_a_misdetected_board_is_dropped(views):
     report = CalibrationReport(image_size=(640, 480))
-    calibrate_views(board_views, (640, 480), report)
+    calibrate_views(misdetected_views(views, 8), (640, 480), report)
     assert report.views_dropped == ["v2"] and report.rms_px < 0.3
+
+
+def test_a_misdetected_board_is_never_used_even_when_it_leaves_too_few_views(views):
+    """Five views, one misdetected: each camera's own round finds it, and the four left are
+    too few; the calibration is refused rather than solved with the bad view."""
+    report = CalibrationReport(image_size=(640, 480))
+    with pytest.raises(InputError, match=r"^v2: the board's corners there fit far worse .* "
+                                         r"4 view\(s\) are left, and a calibration needs at "
+                                         r"least 5$"):
+        calibrate_views(misdetected_views(views, 5), (640, 480), report)
 
 
 def test_too_few_views_and_mixed_sizes_are_refused(views):
@@ -213,6 +229,11 @@ def test_the_preview_draws_rows_over_the_rectified_pair(views, calibrated):
     frame = preview_image(rig, views[0][0], views[0][1], every_px=32)
     assert frame.shape == (480, 1280, 3) and frame.dtype == np.uint8
     assert (frame[::32] == (0, 255, 0)).all() and not (frame[1::32] == (0, 255, 0)).all()
+    # black and white views stay black and white between the lines, grey as grey
+    for level in (0, 255):
+        flat = np.full((480, 640), level, np.uint8)
+        frame = preview_image(rig, flat, flat, every_px=32)
+        assert (np.delete(frame, np.s_[::32], axis=0) == level).all()
 
 
 def test_views_opencv_cannot_solve_are_one_clear_error():

@@ -20,7 +20,7 @@ def test_thinning_keeps_every_tenth_step_the_validations_and_the_last_by_hand():
     header = ["step", "loss", "val_epe"]
     rows = [header] + [[str(step), "1.0", "2.5" if step == 13 else ""]
                        for step in range(1, 24)]
-    kept = thinned_rows(rows, every=10)
+    kept = thinned_rows(rows)  # what export.ship ships: one row in ten
     assert kept[0] == header
     assert [row[0] for row in kept[1:]] == ["10", "13", "20", "23"]
     assert thinned_rows([header, ["10", "1", ""]], every=10) == [header, ["10", "1", ""]]

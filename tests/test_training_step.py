@@ -4,11 +4,13 @@ import json
 
 import pytest
 
-from tests.training_reference import REFERENCE, STEPS, training_steps
+from tests.training_reference import DATA_REFERENCE, REFERENCE, STEPS, data_stream, training_steps
 
 # float64 throughout; the data stream renders float32 images, so the last digits can move
 # with the CPU's vector unit: far below what any change of code moves
 RELATIVE = 1e-6
+# the scenes are float32 images from OpenCV's resampling, whose last bits move with the CPU
+DATA_RELATIVE = 1e-5
 
 
 @pytest.fixture(scope="module")
@@ -45,3 +47,20 @@ def test_every_gradient_matches_the_reference(steps, reference):
         differing = [name for name in theirs if not same_gradient(ours[name], theirs[name])]
         assert differing == [], f"step {step}: gradients moved in {differing[:5]} ... " \
             "(if meant: python -m tests.training_reference)"
+
+
+def test_the_data_streams_scenes_match_the_reference():
+    """Every rendered scene's left, right and disparity against the reference: a change in a
+    texture's, silhouette's or surface's distribution shows even where no test of its own
+    looks (if meant: python -m tests.training_reference)."""
+    reference = json.loads(DATA_REFERENCE.read_text())
+    ours = data_stream()
+    assert sorted(ours) == sorted(reference)
+    for source, scenes in reference.items():
+        assert len(ours[source]) == len(scenes)
+        for index, (mine, theirs) in enumerate(zip(ours[source], scenes)):
+            for name, values in theirs.items():
+                assert mine[name][0] == values[0], f"{source} {index} {name}: other NaNs"
+                assert mine[name][1:] == pytest.approx(values[1:], rel=DATA_RELATIVE,
+                                                       abs=DATA_RELATIVE * abs(values[2]) ** 0.5), \
+                    f"{source} scene {index}: {name} moved"

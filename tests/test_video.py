@@ -30,8 +30,8 @@ def views(index: int, size=None):
     return np.roll(left, 3 * index, axis=1), np.roll(right, 3 * index, axis=1)
 
 
-def write_video(path, frames):
-    height, width = frames[0].shape[:2]
+def write_video(path, frames, width_height=None):
+    width, height = width_height or frames[0].shape[1::-1]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 10, (width, height))
     for frame in frames:
         writer.write(frame)
@@ -82,6 +82,13 @@ def test_one_output_frame_per_input_frame_and_each_frame_as_the_pair_command_run
     cv2.imwrite(str(tmp_path / "frame2.png"), decoded(video)[2])
     assert run([tmp_path / "frame2.png", "--sbs", "-o", tmp_path / "f2.png", "-q"]).exit_code == 0
     assert (tmp_path / "f2.png").read_bytes() == (tmp_path / "frames/000002.png").read_bytes()
+
+
+def test_a_video_of_one_frame_gives_one_frame(tmp_path):
+    video = sbs_video(tmp_path / "one.avi", 1, size=(160, 120))
+    result = run(["video", video, "--sbs", "-o", tmp_path / "out.mp4", "-q"])
+    assert result.exit_code == 0, result.output
+    assert len(decoded(tmp_path / "out.mp4")) == 1
 
 
 def test_two_videos_every_start_end_and_resuming(tmp_path):
@@ -178,6 +185,7 @@ def test_a_signal_inside_a_deferred_block_takes_effect_at_its_end():
 
 @pytest.mark.parametrize("case, message", [
     ("not a video", "not a video OpenCV can open"),
+    ("empty", "not a video OpenCV can open (no frames)"),
     ("lengths", "has 3 frames"),
     ("sizes", "two views must have one size"),
     ("suffix", "the video goes to .mp4 or .avi"),
@@ -194,6 +202,7 @@ def test_bad_videos_are_one_line_and_write_nothing(tmp_path, case, message):
     output.parent.mkdir()
     args = {
         "not a video": [SAMPLE_LEFT, "--sbs"],
+        "empty": [write_video(inputs / "empty.avi", [], (1280, 480)), "--sbs"],
         "lengths": [three, write_video(inputs / "four.avi", [right] * 4)],
         "sizes": [three, write_video(inputs / "small.avi", [cv2.resize(right, (64, 48))] * 3)],
         "suffix": [three, "--sbs"],

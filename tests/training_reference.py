@@ -1,8 +1,10 @@
 """The training step's reference: two steps of export.train's own code path (the data
 stream, the model, the loss, the optimiser) in float64 from a fixed seed, summed up per
-parameter, for tests/test_training_step.py.
+parameter, and the data stream's first scenes of each kind we render, summed up per array,
+for tests/test_training_step.py.
 
-    python -m tests.training_reference     # writes tests/golden/training_steps.json
+    python -m tests.training_reference     # writes tests/golden/training_steps.json and
+                                           # tests/golden/data_stream.json
 
 Run it only when a change to the losses, the model or the data path is meant (the test
 says so when it fails); the commit that changes them then carries the new reference.
@@ -15,17 +17,49 @@ from pathlib import Path
 import numpy as np
 
 REFERENCE = Path(__file__).resolve().parent / "golden" / "training_steps.json"
+DATA_REFERENCE = Path(__file__).resolve().parent / "golden" / "data_stream.json"
 CROP_HW = (64, 128)
 BATCH = 2
 STEPS = 2
+# the rendered kinds of the data stream and how many of each: enough that every texture kind,
+# silhouette kind and photometric difference is drawn
+DATA_SOURCES = ("synthetic", "photos")
+DATA_SCENES = 24
 
 
 def fingerprint(tensor) -> list[float]:
     """[sum, sum of squares, dot with a fixed random sign pattern] of a gradient: any change
     to it moves at least one of the three."""
-    values = tensor.detach().double().flatten().numpy()
+    return values_fingerprint(tensor.detach().double().flatten().numpy())
+
+
+def values_fingerprint(values: np.ndarray) -> list[float]:
+    """fingerprint of a flat float64 array."""
     signs = np.random.default_rng(values.size).choice([-1.0, 1.0], values.size)
     return [float(values.sum()), float((values * values).sum()), float(values @ signs)]
+
+
+def array_fingerprint(array: np.ndarray) -> list[float]:
+    """fingerprint of an array, its NaNs counted and read as -1."""
+    values = np.asarray(array, np.float64).ravel()
+    invalid = np.isnan(values)
+    return [float(invalid.sum())] + values_fingerprint(np.where(invalid, -1.0, values))
+
+
+def data_stream() -> dict:
+    """{source: [{'left', 'right', 'disparity_px': fingerprint}, ...]}: the first DATA_SCENES
+    items export.train draws from each rendered source (augmentation included), at CROP_HW."""
+    from export.data.sources import MixedStereo, parse_source
+    from export.train import Recipe
+
+    seed = Recipe().seed
+    out = {}
+    for source in DATA_SOURCES:
+        dataset = MixedStereo([parse_source(source)], CROP_HW, seed)
+        samples = (dataset.sample(index) for index in range(DATA_SCENES))
+        out[source] = [{name: array_fingerprint(getattr(sample, name))
+                        for name in ("left", "right", "disparity_px")} for sample in samples]
+    return out
 
 
 def training_steps() -> dict:
@@ -61,7 +95,8 @@ def training_steps() -> dict:
 
 def main() -> None:
     REFERENCE.write_text(json.dumps(training_steps(), indent=1) + "\n")
-    print(REFERENCE)
+    DATA_REFERENCE.write_text(json.dumps(data_stream(), indent=1) + "\n")
+    print(REFERENCE, DATA_REFERENCE)
 
 
 if __name__ == "__main__":

@@ -198,9 +198,13 @@ def solved_views(views: list[BoardView], size: tuple[int, int], report: Calibrat
 
 def drop(views: list[BoardView], dropped: np.ndarray, report: CalibrationReport
          ) -> list[BoardView]:
-    report.views_dropped += [v.name for v, out in zip(views, dropped) if out]
+    names = [v.name for v, out in zip(views, dropped) if out]
+    report.views_dropped += names
     kept = [v for v, out in zip(views, dropped) if not out]
-    check_enough(kept, report)
+    if len(kept) < MIN_VIEWS:
+        raise InputError(f"{', '.join(names)}: the board's corners there fit far worse than in "
+                         f"the other views; without them {len(kept)} view(s) are left, and a "
+                         f"calibration needs at least {MIN_VIEWS}")
     return kept
 
 
