@@ -310,8 +310,8 @@ def main() -> None:
     parser.add_argument("--only", default="",
                         help="modules whose path contains one of these (comma-separated)")
     parser.add_argument("--rescore", action="store_true",
-                        help="score the survivors again (after tests were added), and no "
-                             "mutant not scored before")
+                        help="score the survivors not listed as equivalent again (after "
+                             "tests were added), and no mutant not scored before")
     parser.add_argument("--table", action="store_true",
                         help="print OUT.jsonl's table (docs/development.md) and stop")
     args = parser.parse_args()
@@ -320,7 +320,7 @@ def main() -> None:
         print(table(rows, args.per_module, args.seed))
         return
     done = {key for key, row in rows.items()
-            if not (args.rescore and row["status"] == "survived")}
+            if not (args.rescore and row["status"] == "survived" and key not in EQUIVALENT)}
     with head_worktree() as tree:
         for module, tests in MODULES.items():
             if not any(part in module for part in args.only.split(",")):
