@@ -5,9 +5,9 @@
 Run it when the shipped model changes (tests/test_golden.py says so): it writes
 tests/golden/synthetic-iN.png (the disparity of iresnet-eighth-iN.onnx on
 examples/synthetic_{left,right}.png, onnxruntime, as a KITTI 16-bit PNG),
-tests/golden/synthetic-METHOD.png for the other methods (stereo_cli.methods; i2) and
-tests/golden/graphs.json (the SHA-256 of each graph it used).  The accuracy floor of
-test_golden.py is fixed and is not rewritten here.
+tests/golden/synthetic-METHOD.png for the other methods (stereo_cli.methods, each at its
+default refinements) and tests/golden/graphs.json (the SHA-256 of each graph it used).  The
+accuracy floor of test_golden.py is fixed and is not rewritten here.
 """
 from __future__ import annotations
 

@@ -1,5 +1,7 @@
 """The choices of docs/methods.md, reproduced from their recorded tables (docs/experiments.md):
-SGBM's own setting (bench.sgbm_choice) and the edge step (bench.edges)."""
+SGBM's own setting (bench.sgbm_choice), the edge step (bench.edges) and sgbm-fused's
+refinements (bench.iterations)."""
+from bench import iterations
 from bench.edges import winner
 from bench.sgbm import SgbmSetting
 from bench.sgbm_choice import CURRENT, chosen
@@ -36,3 +38,20 @@ def test_the_edge_step_is_the_recorded_winner_within_its_time_budget():
     assert winner(edge_rows(0.0331))["name"] == "A"
     # B raises the OAK-D error; A at its first form's 18 % is over the 10 % budget
     assert winner(edge_rows(0.18 * 0.558))["name"] == "none"
+
+
+def refinement_rows(i1_seconds: float) -> list[dict]:
+    """bench.iterations' recorded rows (docs/experiments.md), i1 taking i1_seconds."""
+    def row(count, epe, bad2, error, seconds):
+        return {"iterations": count, "motorcycle": {"epe": epe, "bad2": bad2},
+                "oakd": {"error": error}, "seconds": seconds}
+    return [row(1, 1.251, 8.50, 5.502, i1_seconds), row(2, 1.259, 8.31, 5.510, 0.358),
+            row(3, 1.265, 8.26, 5.516, 0.416)]
+
+
+def test_sgbm_fused_keeps_two_refinements_as_its_recorded_table_says():
+    # i3 has the lowest bad-2 but the highest OAK-D error: out; i2 and i1 are within 0.2
+    # points, and i1 was not the faster at 375x1242
+    assert iterations.winner(refinement_rows(0.365), current=2)["iterations"] == 2
+    # had i1 been faster, it would have won
+    assert iterations.winner(refinement_rows(0.300), current=2)["iterations"] == 1
