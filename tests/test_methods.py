@@ -96,6 +96,22 @@ def test_each_method_has_its_object_and_its_description(network):
         method_for("bm", network)
 
 
+@pytest.mark.parametrize("method, too_small", [
+    ("sgbm", "image is 64x6: too small for SGBM's 3x3 block"),
+    ("sgbm-fused", "image is 64x6; the model needs at least 16x16"),
+    ("iresnet", "image is 64x6; the model needs at least 16x16"),
+    ("sgbm-refined", "image is 64x6; the model needs at least 16x16")])
+def test_each_method_checks_a_pair_before_running_it(method, too_small):
+    """What the video command asks before it writes anything."""
+    runner = ModelOptions(method=method, runtime="onnxruntime").load()
+    views = np.zeros((48, 64, 3), np.float32)
+    runner.check_pair(views, views)
+    with pytest.raises(InputError, match="left is 64x48 but right is 64x40"):
+        runner.check_pair(views, views[:40])
+    with pytest.raises(InputError, match=too_small):
+        runner.check_pair(views[:6], views[:6])
+
+
 def test_sgbm_takes_no_graph():
     with pytest.raises(ModelError, match="--method sgbm runs no graph: leave out --model"):
         ModelOptions(method="sgbm", model_path="models/iresnet-eighth-i2.onnx").load()

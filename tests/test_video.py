@@ -186,6 +186,7 @@ def test_a_signal_inside_a_deferred_block_takes_effect_at_its_end():
 @pytest.mark.parametrize("case, message", [
     ("not a video", "not a video OpenCV can open"),
     ("empty", "not a video OpenCV can open (no frames)"),
+    ("one row", "image is 64x1; the model needs at least 16x16"),
     ("lengths", "has 3 frames"),
     ("sizes", "two views must have one size"),
     ("suffix", "the video goes to .mp4 or .avi"),
@@ -203,6 +204,8 @@ def test_bad_videos_are_one_line_and_write_nothing(tmp_path, case, message):
     args = {
         "not a video": [SAMPLE_LEFT, "--sbs"],
         "empty": [write_video(inputs / "empty.avi", [], (1280, 480)), "--sbs"],
+        "one row": [write_video(inputs / "row.avi", [np.full((1, 128, 3), 90, np.uint8)] * 3),
+                    "--sbs"],
         "lengths": [three, write_video(inputs / "four.avi", [right] * 4)],
         "sizes": [three, write_video(inputs / "small.avi", [cv2.resize(right, (64, 48))] * 3)],
         "suffix": [three, "--sbs"],

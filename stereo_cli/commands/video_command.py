@@ -82,11 +82,11 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
         if not frames:
             raise InputError(f"{input_path}: no frame from {start} to {end or 'the end'} (the "
                              f"video has {video.info.frame_count})")
-        check_views(camera, calibrations, video.info, str(input_path), write_depth_too)
+        model = model_options.load(pairs=len(frames))
+        check_views(camera, calibrations, video.info, str(input_path), write_depth_too, model)
         folder = Path(frames_dir) if frames_dir else None
         if folder:
             folder.mkdir(parents=True, exist_ok=True)
-        model = model_options.load(pairs=len(frames))
         sink = VideoOutput(output, video.info.fps / every)
         run = FrameRun(camera, calibrations, model_options, model, folder, overwrite,
                        write_depth_too, max_depth_m, str(input_path), colouring)
@@ -115,11 +115,12 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
 
 
 def check_views(camera: Camera, calibrations: Calibrations, info, name: str,
-                depth: bool) -> None:
+                depth: bool, method) -> None:
     """Before anything is written: the frames split into two views, the rig's calibration
-    for their size, and a calibration for depth."""
+    for their size, views of a size the method takes, and a calibration for depth."""
     frame = np.zeros((info.height, info.width, 3), np.float32)
     left, right = camera.views(frame, None if camera.frame_layout else frame, name=name)
+    method.check_pair(left, right)
     if depth:
         calibrations.for_pair("video", left.shape[1], left.shape[0])
 

@@ -26,8 +26,9 @@ from stereo_cli.confidence.features import (IMAGE_SIGNALS, gross_difference, ima
 from stereo_cli.confidence.model import ConfidenceModel, models_from_json
 from stereo_cli.consistency import left_right_checked
 from stereo_cli.errors import InputError, ModelError
-from stereo_cli.methods.classical import (ClassicalMatches, classical_estimate,
-                                          classical_matches, disparity_range, fitting_range)
+from stereo_cli.methods.classical import (DISPARITY_STEP_PX, ClassicalMatches,
+                                          classical_estimate, classical_matches,
+                                          disparity_range, fitting_range, sgbm_parameters)
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import (DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel,
@@ -79,6 +80,13 @@ class ClassicalMethod:
                   max_memory_bytes: int | None = None) -> float:
         return 1.0
 
+    def check_pair(self, left: np.ndarray, right: np.ndarray) -> None:
+        """Raise InputError unless left and right are one size SGBM can take."""
+        if left.shape != right.shape:
+            raise InputError(f"left is {left.shape[1]}x{left.shape[0]} but right is "
+                             f"{right.shape[1]}x{right.shape[0]}: a rectified pair has one size")
+        sgbm_parameters(*left.shape[:2], 1, DISPARITY_STEP_PX)
+
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
         """(H, W) float32 px.  lr_check changes nothing: SGBM checks both views itself."""
@@ -124,6 +132,10 @@ class FusedMethod:
                   max_memory_bytes: int | None = None) -> float:
         return self.network.run_scale(height, width, max_disp, max_memory_bytes)
 
+    def check_pair(self, left: np.ndarray, right: np.ndarray) -> None:
+        """Raise InputError unless the network takes the pair (SGBM takes any it takes)."""
+        self.network.check_pair(left, right)
+
     def fused(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
               max_memory_bytes: int | None = None) -> tuple[np.ndarray, ClassicalMatches]:
         """(the fused map (H, W) float32 px, SGBM's matches it was made from)."""
@@ -146,7 +158,7 @@ class FusedMethod:
         """(`predict`'s disparity; the signals: SGBM's checks, the network's graph's, how far
         the network's estimate is from the fused map, and the left-right difference when
         lr_check)."""
-        self.network.check_pair(left, right)
+        self.check_pair(left, right)
         network_px, signals = self.network.estimate(left, right, max_disp, False,
                                                     max_memory_bytes)
         fused, classical = self.fused_with(left, right, network_px, max_disp)
@@ -165,7 +177,7 @@ class FusedMethod:
         views and what the two disagree on is refilled (stereo_cli.consistency)."""
         def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             return self.fused(a, b, max_disp, max_memory_bytes)[0]
-        self.network.check_pair(left, right)
+        self.check_pair(left, right)
         return left_right_checked(match, left, right) if lr_check else match(left, right)
 
 
@@ -206,12 +218,16 @@ class RefinedMethod:
                   max_memory_bytes: int | None = None) -> float:
         return 1.0
 
+    def check_pair(self, left: np.ndarray, right: np.ndarray) -> None:
+        """Raise InputError unless the refiner's graph takes the pair."""
+        self.refiner.check_pair(left, right)
+
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
         """(H, W) float32 px; lr_check as for sgbm-fused."""
         def match(a: np.ndarray, b: np.ndarray) -> np.ndarray:
             return self.refiner.run(*self.refiner_inputs(a, b, max_disp, max_memory_bytes))
-        self.refiner.check_pair(left, right)
+        self.check_pair(left, right)
         return left_right_checked(match, left, right) if lr_check else match(left, right)
 
     def refiner_inputs(self, left: np.ndarray, right: np.ndarray, max_disp: float | None,
@@ -230,7 +246,7 @@ class RefinedMethod:
                  ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """(`predict`'s disparity, the refiner's graph's signals and SGBM's checks, and the
         left-right difference when lr_check)."""
-        self.refiner.check_pair(left, right)
+        self.check_pair(left, right)
         inputs = self.refiner_inputs(left, right, max_disp, max_memory_bytes)
         refined, signals = self.refiner.run_with_signals(*inputs)
         features = {**network_features(signals, self.refiner.signal_names),
