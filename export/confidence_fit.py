@@ -138,19 +138,31 @@ def fitted_model(method, fit_scenes, select_scenes, lr_check: bool, label: str
         return model, sparsification(select_error, confidence)["ratio"]
 
     report, best, ratio, used = {}, None, float("inf"), []
-    for target in TARGETS_PX:  # each target with one pass of backward elimination
-        kept, (model, model_ratio) = list(names), scored(target, names)
-        report[target] = model_ratio
-        for name in names:
-            trial, trial_ratio = scored(target, [n for n in kept if n != name])
-            if trial_ratio < model_ratio * (1 - ELIMINATION_GAIN):
-                kept.remove(name)
-                model, model_ratio = trial, trial_ratio
+    for target in TARGETS_PX:
+        every_signal = scored(target, names)
+        report[target] = every_signal[1]
+        kept, model, model_ratio = backward_elimination(
+            names, lambda signals: scored(target, signals), every_signal)
         if model_ratio < ratio:
             best, ratio, used = model, model_ratio, kept
     report["signals dropped"] = [n for n in names if n not in used]
     report["ratio"] = ratio
     return best, report
+
+
+def backward_elimination(names: list[str], scored, every_signal: tuple | None = None
+                         ) -> tuple[list[str], object, float]:
+    """One pass of backward elimination over `names` in their order: each signal is left out
+    when the AUC ratio without it (`scored(signals)` -> (model, ratio), lower is better) is
+    below the current one by more than ELIMINATION_GAIN of it.  `every_signal`: scored(names)
+    where it is known.  (kept, model, ratio)."""
+    kept, (model, ratio) = list(names), every_signal or scored(list(names))
+    for name in names:
+        trial, trial_ratio = scored([n for n in kept if n != name])
+        if trial_ratio < ratio * (1 - ELIMINATION_GAIN):
+            kept.remove(name)
+            model, ratio = trial, trial_ratio
+    return kept, model, ratio
 
 
 def held_confidence_text(path: Path) -> str | None:

@@ -271,6 +271,8 @@ EQUIVALENT: dict[str, str] = {
         "equality is transitive: channels 0 = 1 = 2 either way",
     "stereo_cli/cameras/rig_files.py:63:80:(2)": "numpy reads any negative size as the unknown one",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
+    "export/confidence_fit.py:57:41:(1.000000001)":
+        "the ridge only guards the solve: Newton's steps reach the same optimum (gradient 0)",
 }
 
 

@@ -7,9 +7,11 @@ import numpy as np
 import onnx
 import pytest
 
-from export.confidence_fit import (fit_description, fit_directed, fit_logistic, gathered,
-                                   held_confidence_text, kept_models, main, parse_arguments,
-                                   shipped_confidence_models, write_confidence_metadata)
+from export.confidence_fit import (ELIMINATION_GAIN, PHOTO_SEED, FIT_FIRST,
+                                   backward_elimination, fit_description, fit_directed,
+                                   fit_logistic, fit_scenes, gathered, held_confidence_text,
+                                   kept_models, main, parse_arguments, shipped_confidence_models,
+                                   write_confidence_metadata)
 from stereo_cli.confidence.model import METADATA_KEY, ConfidenceModel, models_from_json
 
 MODELS = Path(__file__).resolve().parent.parent / "models"
@@ -154,3 +156,33 @@ def test_the_commands_defaults_are_what_the_shipped_models_were_fitted_on():
     for path in held:
         for key, model in json.loads(held_confidence_text(path)).items():
             assert model["fitted_on"] == expected, f"{path.name} {key}"
+
+
+def test_backward_elimination_by_hand():
+    """Each signal in turn, left out when its absence lowers the ratio by more than
+    ELIMINATION_GAIN (0.5 %) of it."""
+    ratios = {("a", "b", "c"): 1.0,
+              ("b", "c"): 0.99,  # 1 % better without a: a goes
+              ("c",): 0.99 * (1 - ELIMINATION_GAIN) + 1e-6,  # b's absence is not enough
+              ("b",): 0.5}  # nor c's presence: c goes
+    def scored(signals):
+        return f"model of {signals}", ratios[tuple(signals)]
+    kept, model, ratio = backward_elimination(["a", "b", "c"], scored)
+    assert kept == ["b"] and model == "model of ['b']" and ratio == 0.5
+    # a ratio known beforehand is not scored again
+    assert backward_elimination(["a", "b", "c"], scored, ("given", 1.0))[0] == ["b"]
+
+
+def test_the_fit_scenes_alternate_procedural_and_photo_scenes():
+    from export.data.sources import MixedStereo, parse_source
+    from export.data.synthetic import SceneConfig, validation_scene
+
+    crop = (64, 128)
+    scenes = fit_scenes(range(4), crop)
+    photos = MixedStereo([parse_source("photos")], crop, seed=PHOTO_SEED)
+    config = SceneConfig(height=crop[0], width=crop[1])
+    expected = [validation_scene(FIT_FIRST, config), photos.sample(1),
+                validation_scene(FIT_FIRST + 1, config), photos.sample(3)]
+    for ours, theirs in zip(scenes, expected):
+        assert np.array_equal(ours.left, theirs.left)
+        assert np.array_equal(ours.disparity_px, theirs.disparity_px, equal_nan=True)
