@@ -142,6 +142,7 @@ def test_the_fitted_model_uses_what_it_did_not_drop():
     assert set(report) == {1.0, 2.0, 3.0, "signals dropped", "ratio"}
     assert "kept" in model.features and model.weights[model.features.index("kept")] > 0
     assert not set(model.features) & set(report["signals dropped"])
+    assert 0 not in model.weights  # a signal of weight 0 would be computed for nothing
     assert report["ratio"] <= min(report[t] for t in (1.0, 2.0, 3.0)) + 1e-12  # elimination only helps
 
 
