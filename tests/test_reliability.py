@@ -466,7 +466,7 @@ def wait_for(condition, timeout_s=120):
                                                     (signal.SIGTERM, 143, "terminated")])
 def test_a_signal_in_the_middle_of_a_batch(tmp_path, sent, exit_code, word):
     names = [f"s{i:02d}" for i in range(24)]
-    make_pairs(tmp_path / "in", names, size=(640, 480))
+    make_pairs(tmp_path / "in", names, size=(320, 240))
     out = tmp_path / "out"
     process = subprocess.Popen([EXE, "batch", tmp_path / "in", "-o", out, "-q", "--threads", "1"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -481,7 +481,7 @@ def test_a_signal_in_the_middle_of_a_batch(tmp_path, sent, exit_code, word):
     done = [f for f in written if f.endswith("desk.png")]
     assert 2 <= len(done) < len(names)
     for name in done:  # whole, with their colour images
-        assert read_disparity(out / name).shape == (480, 640)
+        assert read_disparity(out / name).shape == (240, 320)
         assert (out / name.replace("desk.png", "desk_color.png")).is_file()
     again = command("batch", tmp_path / "in", "-o", out, "-q")
     assert again.returncode == 0
