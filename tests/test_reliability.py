@@ -217,7 +217,8 @@ def test_an_unreadable_file_is_one_line():
 
 def stored_disparity(left, right, tmp_path):
     out = tmp_path / f"{Path(left).stem}-{Path(left).suffix[1:]}.npy"
-    result = command(left, right, "-o", out, "--no-color", "-q", "--threads", "1")
+    result = command(left, right, "-o", out, "--no-color", "-q", "--threads", "1", "--method",
+                     "sgbm")  # the readers are under test: the fastest method will do
     assert result.returncode == 0, result.stderr
     return np.load(out)
 
