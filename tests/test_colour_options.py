@@ -38,7 +38,8 @@ def test_a_colour_image_of_each_method_in_each_colormap(estimates, colormap):
         low, high = robust_range(disparity)
         top = colorize(np.array([[high]]), colormap, (low, high))[0, 0]
         assert (rgb[valid & (disparity >= high)] == top).all(), method
-        assert len(np.unique(rgb[valid].reshape(-1, 3), axis=0)) > 20, method
+        packed = rgb[valid].astype(np.int32) @ np.array([1 << 16, 1 << 8, 1], np.int32)
+        assert len(np.unique(packed)) > 20, method  # distinct colours
 
 
 def test_the_pair_command_takes_a_colormap_a_range_and_a_legend(tmp_path):
