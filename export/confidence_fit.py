@@ -53,7 +53,8 @@ def fit_logistic(features: np.ndarray, labels: np.ndarray, l2: float = L2_PENALT
     for _ in range(iterations):
         p = 1.0 / (1.0 + np.exp(-design @ theta))
         gradient = design.T @ (p - y) + penalty * theta
-        hessian = (design * (p * (1 - p))[:, None]).T @ design + np.diag(penalty)
+        rooted = design * np.sqrt(p * (1 - p))[:, None]
+        hessian = rooted.T @ rooted + np.diag(penalty)  # X^T W X as one symmetric product
         step = np.linalg.solve(hessian + 1e-9 * np.eye(len(theta)), gradient)
         theta -= step
         if np.abs(step).max() < 1e-8:

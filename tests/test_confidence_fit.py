@@ -119,6 +119,23 @@ def test_the_command_refits_only_the_methods_asked_for(tmp_path, capsys):
     assert "confidence-sgbm.json" in capsys.readouterr().out
 
 
+def test_a_refit_of_the_refiner_fits_both_variants_in_each_of_its_graphs(tmp_path,
+                                                                        monkeypatch):
+    monkeypatch.setattr("export.confidence_fit.SELECT_SCENES", 1)  # what is checked: the files
+    refiners = [f"fused-refiner-eighth-i{i}.onnx" for i in (1, 2, 3)]
+    for name in (*refiners, "fused-refiner-eighth.weights", "iresnet-eighth-i2.onnx",
+                 "iresnet-eighth.weights"):
+        shutil.copy(MODELS / name, tmp_path / name)
+    network_before = (tmp_path / "iresnet-eighth-i2.onnx").read_bytes()
+    assert main(["--models-dir", str(tmp_path), "--scenes", "2", "--crop", "64", "128",
+                 "--methods", "sgbm-refined"]) == 0
+    for name in refiners:
+        fitted = json.loads(held_confidence_text(tmp_path / name))
+        assert set(fitted) == {"sgbm-refined", "sgbm-refined+lr"}, name
+        assert all("2 in all, 64x128" in m["fitted_on"] for m in fitted.values()), name
+    assert (tmp_path / "iresnet-eighth-i2.onnx").read_bytes() == network_before
+
+
 class NoisyMethod:
     """A method that errs by 3 px on a random half of the pixels, with one signal that knows
     where ("kept", +1: high where right) and one that knows nothing ("hole_distance")."""
