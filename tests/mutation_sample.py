@@ -236,24 +236,18 @@ EQUIVALENT: dict[str, str] = {
     "export/data/synthetic.py:292:24:(x_source > -0.5)": NOT_BELOW_ZERO,
     "export/data/synthetic.py:292:37:(1.5)": NOT_BELOW_ZERO,
     "export/data/synthetic.py:371:42:(width + 1)": NOT_BELOW_ZERO,
-    "export/data/classical.py:54:80:(2)": "the network's thread count changes only its speed",
+    "export/data/classical.py:54:88:(2)": "the network's thread count changes only its speed",
     "export/onnx_export.py:166:25:(2)": "the example only traces the graph, whose axes are dynamic",
     "export/onnx_export.py:166:42:(256)": "the example's values only trace the graph",
     "export/onnx_export.py:204:28:(8 - torch.rand(1, 1, height, width, generator=generator))":
         "a parity check's input: any initial estimate compares the two forms alike",
     "export/onnx_export.py:237:65:(65)": "the sizes --check compares at: any size checks it",
-    "export/confidence_fit.py:146:15:(trial_ratio <= model_ratio * (1 - ELIMINATION_GAIN))":
+    "export/confidence_fit.py:163:11:(trial_ratio <= ratio * (1 - ELIMINATION_GAIN))":
         "a ratio exactly at the threshold has probability 0",
-    "export/confidence_fit.py:149:11:(model_ratio <= ratio)":
+    "export/confidence_fit.py:147:11:(model_ratio <= ratio)":
         "two targets' ratios tie with probability 0",
-    "stereo_cli/methods/__init__.py:88:34:(True)": "every caller passes lr_check",
-    "stereo_cli/methods/__init__.py:94:48:(True)": "SGBM's model is the same either way",
-    "stereo_cli/methods/__init__.py:159:48:(True)": "every caller passes lr_check",
     "stereo_cli/confidence/features.py:81:48:(2)":
         "a wider right border is never read: the neighbours' slices start at the top left",
-    "stereo_cli/methods/__init__.py:224:34:(True)": "every caller passes lr_check",
-    "stereo_cli/methods/__init__.py:256:33:(True)": "every caller passes lr_check",
-    "stereo_cli/methods/__init__.py:342:53:(True)": "load() does not read lr_check",
     "stereo_cli/confidence/model.py:18:18:(False)": "frozen only forbids assignment; nothing assigns",
     "stereo_cli/confidence/model.py:38:25:(1)": "the confidence is set to 0 there after",
     "export/ship.py:57:44:(1)": "the first graph's table compared with itself changes nothing",
@@ -271,7 +265,16 @@ EQUIVALENT: dict[str, str] = {
         "equality is transitive: channels 0 = 1 = 2 either way",
     "stereo_cli/cameras/rig_files.py:63:80:(2)": "numpy reads any negative size as the unknown one",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
-    "export/confidence_fit.py:57:41:(1.000000001)":
+    "stereo_cli/methods/__init__.py:88:41:(2)":
+        "the channels only scale P1 and P2: the size check raises alike",
+    "stereo_cli/methods/__init__.py:96:34:(True)": "SGBM's predict does not read lr_check",
+    "stereo_cli/methods/__init__.py:102:48:(True)": "SGBM's estimate does not read lr_check",
+    "stereo_cli/methods/edges.py:69:38:(1.001)":
+        "a count under MIN_SIDE_PIXELS is never decided on: the floor only avoids 1/0",
+    "stereo_cli/methods/edges.py:109:28:(3)": "the pool's size changes only the speed",
+    "stereo_cli/methods/edges.py:117:41:(near_score + SWITCH_MARGIN <= far_score)":
+        "float scores exactly a margin apart have probability 0",
+    "export/confidence_fit.py:58:41:(1.000000001)":
         "the ridge only guards the solve: Newton's steps reach the same optimum (gradient 0)",
 }
 
@@ -322,6 +325,10 @@ def main() -> None:
     rows = latest_rows(args.out)
     if args.table:
         print(table(rows, args.per_module, args.seed))
+        current = {m.key for module in MODULES for m in mutants_of(module)}
+        for key in sorted(set(EQUIVALENT) - current):
+            print(f"EQUIVALENT names a mutant the code no longer has (moved?): {key}",
+                  file=sys.stderr)
         return
     done = {key for key, row in rows.items()
             if not (args.rescore and row["status"] == "survived" and key not in EQUIVALENT)}

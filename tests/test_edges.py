@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from stereo_cli.methods.edges import (BAND_RADIUS_PX, COLOUR_VARIANCE_FLOOR, edge_band,
-                                      foreground_side, side_model, snapped_to_image_edges,
-                                      window_sum)
+from stereo_cli.methods.edges import (BAND_RADIUS_PX, COLOUR_VARIANCE_FLOOR, SIDE_RADIUS_PX,
+                                      SWITCH_MARGIN, edge_band, foreground_side, side_model,
+                                      snapped_to_image_edges, window_sum)
 
 HEIGHT, WIDTH, IMAGE_EDGE = 40, 80, 40  # the foreground begins at column IMAGE_EDGE
 NEAR_PX, FAR_PX = 20.0, 5.0
@@ -71,6 +71,8 @@ def test_edge_band_is_the_pixels_within_its_radius_of_a_jump():
     assert np.array_equal(np.nonzero(band[4])[0], np.arange(7, 13))
     assert band.all(axis=0)[7:13].all()
     assert not edge_band(disparity, radius_px=3, jump_px=5.0).any()  # not above 5 px
+    # the window is square: a jump between rows 9 and 10 bands rows 7..12
+    assert np.array_equal(edge_band(disparity.T.copy(), radius_px=3, jump_px=3.0), band.T)
 
 
 def test_foreground_side_is_at_or_above_the_windows_middle():
@@ -83,6 +85,8 @@ def test_foreground_side_is_at_or_above_the_windows_middle():
     expected = np.ones(30, bool)
     expected[[1, 2, 4, 5, 13, 14]] = False
     assert np.array_equal(near, np.tile(expected, (5, 1)))
+    # the window is square: the same across rows
+    assert np.array_equal(foreground_side(disparity.T.copy(), radius_px=2), near.T)
 
 
 def test_window_sum_sums_the_window_with_zero_outside():
@@ -118,3 +122,32 @@ def test_side_model_averages_the_channels_scores():
     alone = [side_model([c], disparity, weights, 2)[1] for c in channels]
     assert np.allclose(together, np.mean(alone, axis=0), rtol=1e-5)
     assert COLOUR_VARIANCE_FLOOR > 0
+
+
+def test_a_side_is_modelled_within_its_radius_and_above_the_variance_floor():
+    """side_model's defaults by hand: two side pixels at the ends of a 1 x 27 row, each side's
+    window reaching SIDE_RADIUS_PX (12) columns; a flat side's variance is the floor (25)."""
+    assert (SIDE_RADIUS_PX, COLOUR_VARIANCE_FLOOR) == (12, 25.0)
+    value = np.full((1, 27), 10.0, np.float32)
+    value[0, 12] = 20.0
+    weights = np.zeros((1, 27), np.float32)
+    weights[0, [0, 26]] = 1.0
+    count, score, _ = side_model([value], np.zeros((1, 27), np.float32), weights)
+    # column 12's window spans 0..24, column 13's 1..25, column 14's 2..26
+    assert count[0, [12, 13, 14]].tolist() == [1.0, 0.0, 1.0]
+    assert score[0, 12] == pytest.approx((20 - 10) ** 2 / 25 + np.log(25), rel=1e-6)
+
+
+def test_a_pixel_moves_only_when_the_other_side_fits_it_better_by_the_margin():
+    """Flat sides (0 far, 100 near; variances at the floor of 25) and a map fattened by two
+    columns: the fattened pixel of grey v scores (v - 100)^2 / 25 near and v^2 / 25 far,
+    better far by 400 - 8 v.  At v = 49.7 that is 2.4: above the margin of 2, so it moves;
+    at v = 49.8 it is 1.6, and it stays."""
+    assert SWITCH_MARGIN == 2.0
+    image = np.where(np.arange(40) < 20, 0.0, 100.0)[None, :].repeat(9, axis=0)
+    disparity = np.where(np.arange(40) < 18, FAR_PX, NEAR_PX)[None, :].repeat(9, axis=0)
+    for grey, moves in ((49.7, True), (49.8, False)):
+        image[:, 19] = grey
+        snapped = snapped_to_image_edges(image.astype(np.float32), disparity.astype(np.float32))
+        assert np.all(snapped[:, 18] == FAR_PX)  # black: clearly the background's
+        assert np.all(snapped[:, 19] == (FAR_PX if moves else NEAR_PX)), grey
