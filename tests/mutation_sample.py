@@ -268,6 +268,7 @@ EQUIVALENT: dict[str, str] = {
     "stereo_cli/methods/__init__.py:88:41:(2)":
         "the channels only scale P1 and P2: the size check raises alike",
     "stereo_cli/methods/__init__.py:96:34:(True)": "SGBM's predict does not read lr_check",
+    "stereo_cli/methods/__init__.py:226:34:(True)": "every caller passes lr_check",
     "stereo_cli/methods/__init__.py:102:48:(True)": "SGBM's estimate does not read lr_check",
     "stereo_cli/methods/edges.py:69:38:(1.001)":
         "a count under MIN_SIDE_PIXELS is never decided on: the floor only avoids 1/0",

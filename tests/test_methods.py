@@ -70,6 +70,16 @@ def test_the_fused_signals_with_the_left_right_check(network, desk):
     assert np.isfinite(difference).all() and difference.min() >= 0 and difference.max() > 0
 
 
+@pytest.mark.parametrize("method", ["sgbm-fused", "sgbm-refined"])
+def test_with_the_left_right_check_the_estimate_is_the_checked_prediction(method, desk):
+    """estimate(lr_check=True) gives predict(lr_check=True)'s map: each view run once."""
+    runner = ModelOptions(method=method, runtime="onnxruntime", threads=1).load()
+    left, right = (cv2.resize(view, (320, 240), interpolation=cv2.INTER_AREA) for view in desk)
+    disparity, signals = runner.estimate(left, right, lr_check=True)
+    np.testing.assert_array_equal(disparity, runner.predict(left, right, lr_check=True))
+    assert "lr_difference" in signals
+
+
 def test_lr_check_runs_the_whole_method_on_both_views(network, desk):
     left, right = desk
     plain = FusedMethod(network).predict(left, right)
