@@ -267,9 +267,12 @@ EQUIVALENT: dict[str, str] = {
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
     "stereo_cli/methods/__init__.py:88:41:(2)":
         "the channels only scale P1 and P2: the size check raises alike",
-    "stereo_cli/methods/__init__.py:96:34:(True)": "SGBM's predict does not read lr_check",
-    "stereo_cli/methods/__init__.py:226:34:(True)": "every caller passes lr_check",
-    "stereo_cli/methods/__init__.py:102:48:(True)": "SGBM's estimate does not read lr_check",
+    "stereo_cli/methods/__init__.py:96:34:(True)": "SGBM's estimate does not read lr_check",
+    "stereo_cli/methods/__init__.py:102:48:(True)":
+        "SGBM's confidence model does not read lr_check",
+    "stereo_cli/methods/__init__.py:226:33:(True)": "every caller passes lr_check",
+    "stereo_cli/methods/__init__.py:260:48:(True)":
+        "every caller passes lr_check (export.adapt's call without it is SGBM's)",
     "stereo_cli/methods/edges.py:69:38:(1.001)":
         "a count under MIN_SIDE_PIXELS is never decided on: the floor only avoids 1/0",
     "stereo_cli/methods/edges.py:109:28:(3)": "the pool's size changes only the speed",
