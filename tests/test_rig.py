@@ -259,3 +259,27 @@ def test_the_rectified_calibration_of_a_tiny_baseline_and_a_vertical_rig():
     for left, right in (((0, 0), (-0.5, -60.0)), ((0, 60.0), (-0.5, 0))):  # either camera's
         with pytest.raises(CalibrationError, match="one above the other"):  # offset
             rectified_calibration(rectification_with(left, right), "vertical")
+
+
+def test_filestorage_nodes_read_as_their_numbers(tmp_path):
+    """stereo_cli.cameras.file_storage by hand: a number, nested sequences, an opencv-matrix,
+    ROS {rows, cols, data} maps (a one-number data field too), and what is none of them."""
+    from stereo_cli.cameras.file_storage import node_numbers, opened_storage, storage_matrix
+
+    path = tmp_path / "nodes.yml"
+    path.write_text("%YAML:1.0\n---\n"
+                    "number: 2.5\n"
+                    "nested: [[1, 2], [3]]\n"
+                    "matrix: !!opencv-matrix\n   rows: 1\n   cols: 2\n   dt: d\n"
+                    "   data: [ 4., 5. ]\n"
+                    "ros: {rows: 1, cols: 2, data: [6, 7]}\n"
+                    "ros_one: {rows: 1, cols: 1, data: 8}\n"
+                    "words: text\n"
+                    "mixed: [1, text]\n")
+    with opened_storage(path) as storage:
+        read = {name: node_numbers(storage.getNode(name)) for name in
+                ("number", "nested", "matrix", "ros", "ros_one", "words", "mixed", "absent")}
+        assert storage_matrix(storage, "nested", (3,)).tolist() == [1, 2, 3]
+        assert storage_matrix(storage, "nested", (2, 2)) is None  # three numbers, not four
+    assert read == {"number": [2.5], "nested": [1, 2, 3], "matrix": [4, 5], "ros": [6, 7],
+                    "ros_one": [8], "words": None, "mixed": None, "absent": None}
