@@ -283,3 +283,19 @@ def test_filestorage_nodes_read_as_their_numbers(tmp_path):
         assert storage_matrix(storage, "nested", (2, 2)) is None  # three numbers, not four
     assert read == {"number": [2.5], "nested": [1, 2, 3], "matrix": [4, 5], "ros": [6, 7],
                     "ros_one": [8], "words": None, "mixed": None, "absent": None}
+
+
+@pytest.mark.parametrize("text, size", [
+    ("imageSize: [640, 480]\n", (640, 480)),
+    ("image_size: [320, 240]\n", (320, 240)),
+    ("imageSize: [640, 480, 3]\n", None),  # not a size
+    ("image_width: 1242\nimage_height: 375\n", (1242, 375)),
+    ("image_width: 1242\n", None),
+    ("", None)])
+def test_a_files_image_size_by_hand(tmp_path, text, size):
+    from stereo_cli.cameras.file_storage import opened_storage, storage_image_size
+
+    path = tmp_path / "size.yml"
+    path.write_text("%YAML:1.0\n---\nother: 1\n" + text)
+    with opened_storage(path) as storage:
+        assert storage_image_size(storage) == size
