@@ -270,7 +270,13 @@ EQUIVALENT: dict[str, str] = {
     "stereo_cli/methods/__init__.py:96:34:(True)": "SGBM's estimate does not read lr_check",
     "stereo_cli/methods/__init__.py:102:48:(True)":
         "SGBM's confidence model does not read lr_check",
+    "stereo_cli/methods/__init__.py:156:34:(True)": "every caller passes lr_check",
+    "stereo_cli/methods/__init__.py:171:48:(True)":
+        "every caller passes lr_check (export.adapt's call without it is SGBM's)",
     "stereo_cli/methods/__init__.py:226:33:(True)": "every caller passes lr_check",
+    "stereo_cli/methods/__init__.py:311:19:(5)": "the cache's size changes only memory and speed",
+    "stereo_cli/methods/__init__.py:363:53:(True)":
+        "the cache key sets lr_check to one constant: any constant makes the same keys",
     "stereo_cli/methods/__init__.py:260:48:(True)":
         "every caller passes lr_check (export.adapt's call without it is SGBM's)",
     "stereo_cli/methods/edges.py:69:38:(1.001)":
