@@ -108,9 +108,7 @@ class StereoModel:
 
     def check_pair(self, left: np.ndarray, right: np.ndarray) -> None:
         """Raise InputError unless left and right are one size the model accepts."""
-        if left.shape != right.shape:
-            raise InputError(f"left is {left.shape[1]}x{left.shape[0]} but right is "
-                             f"{right.shape[1]}x{right.shape[0]}: a rectified pair has one size")
+        check_one_size(left, right)
         height, width = left.shape[:2]
         if min(height, width) < self.min_size:
             raise InputError(f"image is {width}x{height}; the model needs at least "
@@ -246,6 +244,13 @@ def back_to_size(small: np.ndarray, size: tuple[int, int], in_px: bool) -> np.nd
     back = cv2.resize(small, (width, height),
                       interpolation=cv2.INTER_LINEAR)  # pragma: no mutate
     return back * np.float32(width / small.shape[1]) if in_px else back
+
+
+def check_one_size(left: np.ndarray, right: np.ndarray) -> None:
+    """Raise InputError unless the two views are one size."""
+    if left.shape != right.shape:
+        raise InputError(f"left is {left.shape[1]}x{left.shape[0]} but right is "
+                         f"{right.shape[1]}x{right.shape[0]}: a rectified pair has one size")
 
 
 def checked_estimate(disparity_px: np.ndarray, features: dict[str, np.ndarray], match,

@@ -32,7 +32,7 @@ from stereo_cli.methods.classical import (DISPARITY_STEP_PX, ClassicalMatches,
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import (DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel,
-                                bundled_models_dir, checked_estimate)
+                                bundled_models_dir, check_one_size, checked_estimate)
 
 METHODS = ("iresnet", "sgbm", "sgbm-fused", "sgbm-refined")
 # Chosen by the rule in docs/methods.md over bench/accuracy.py's real pairs.
@@ -82,9 +82,7 @@ class ClassicalMethod:
 
     def check_pair(self, left: np.ndarray, right: np.ndarray) -> None:
         """Raise InputError unless left and right are one size SGBM can take."""
-        if left.shape != right.shape:
-            raise InputError(f"left is {left.shape[1]}x{left.shape[0]} but right is "
-                             f"{right.shape[1]}x{right.shape[0]}: a rectified pair has one size")
+        check_one_size(left, right)
         sgbm_parameters(*left.shape[:2], 1, DISPARITY_STEP_PX)
 
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
