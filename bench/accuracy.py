@@ -82,6 +82,17 @@ def photometric_proxy(pairs, method, tolerance_px: float = 1.0) -> dict[str, flo
     return {"error": float(np.concatenate(errors).mean()), "consistent": 100 * consistent / total}
 
 
+BAD2_TIE_POINTS = 0.2  # docs/methods.md, rule 3
+
+
+def fastest_near_best(rows: list[dict], seconds) -> dict:
+    """docs/methods.md's rule 3 over candidate rows (each with a 'motorcycle' score): the
+    lowest bad-2 wins; within BAD2_TIE_POINTS of it, the fastest by seconds(row)."""
+    best = min(r["motorcycle"]["bad2"] for r in rows)
+    return min((r for r in rows if r["motorcycle"]["bad2"] <= best + BAD2_TIE_POINTS),
+               key=seconds)
+
+
 def scores(estimate: np.ndarray, truth: np.ndarray, thresholds=(1, 2, 3)) -> dict[str, float]:
     return endpoint_metrics(estimate, truth, thresholds)
 

@@ -14,7 +14,7 @@ import statistics
 
 import numpy as np
 
-from bench.accuracy import motorcycle, oakd_pairs, photometric_proxy, scores
+from bench.accuracy import fastest_near_best, motorcycle, oakd_pairs, photometric_proxy, scores
 from bench.speed import sample_pair, time_it
 from stereo_cli.methods import FusedMethod
 from stereo_cli.methods.edges import snapped_to_image_edges
@@ -22,7 +22,6 @@ from stereo_cli.session import StereoModel
 
 CANDIDATES = {"none": 0, "A": 1, "B": 2}  # name: edge passes
 TIME_BUDGET = 0.10  # of the default's own time (docs/methods.md, rule 2)
-BAD2_TIE_POINTS = 0.2
 
 
 def candidate_rows(model: StereoModel, repeats: int) -> list[dict]:
@@ -64,11 +63,7 @@ def winner(rows: list[dict]) -> dict:
         return (moto["epe"] < base["epe"] and moto["bad2"] < base["bad2"] and oakd_ok
                 and row["step_s"] <= TIME_BUDGET * row["default_s"])
     qualified = [r for r in rows if r["passes"] and qualifies(r)]
-    if not qualified:
-        return plain
-    best = min(r["motorcycle"]["bad2"] for r in qualified)
-    near = [r for r in qualified if r["motorcycle"]["bad2"] <= best + BAD2_TIE_POINTS]
-    return min(near, key=lambda r: r["step_s"])
+    return fastest_near_best(qualified, lambda r: r["step_s"]) if qualified else plain
 
 
 def main() -> None:

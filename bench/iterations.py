@@ -14,13 +14,12 @@ import statistics
 
 import numpy as np
 
-from bench.accuracy import motorcycle, oakd_pairs, photometric_proxy, scores
+from bench.accuracy import fastest_near_best, motorcycle, oakd_pairs, photometric_proxy, scores
 from bench.speed import sample_pair, time_it
 from stereo_cli.methods import FusedMethod
 from stereo_cli.session import StereoModel
 
 REFINEMENTS = (1, 2, 3)
-BAD2_TIE_POINTS = 0.2  # docs/methods.md, rule 3
 
 
 def candidate_rows(threads: int, repeats: int) -> list[dict]:
@@ -44,13 +43,11 @@ def candidate_rows(threads: int, repeats: int) -> list[dict]:
 
 def winner(rows: list[dict], current: int) -> dict:
     """The rule's choice: among the rows no worse than the current count on the OAK-D proxy,
-    the fastest whose motorcycle bad-2 is within BAD2_TIE_POINTS of the lowest."""
+    the fastest whose motorcycle bad-2 is within 0.2 points of the lowest (rule 3)."""
     base = next(r for r in rows if r["iterations"] == current)
     allowed = [r for r in rows if r["oakd"] is None or base["oakd"] is None or
                r["oakd"]["error"] <= base["oakd"]["error"]]
-    best = min(r["motorcycle"]["bad2"] for r in allowed)
-    near = [r for r in allowed if r["motorcycle"]["bad2"] <= best + BAD2_TIE_POINTS]
-    return min(near, key=lambda r: r["seconds"])
+    return fastest_near_best(allowed, lambda r: r["seconds"])
 
 
 def main() -> None:
