@@ -91,6 +91,16 @@ def test_a_video_of_one_frame_gives_one_frame(tmp_path):
     assert len(decoded(tmp_path / "out.mp4")) == 1
 
 
+def test_end_1_runs_the_first_frame_into_a_new_nested_frames_folder(tmp_path):
+    video = sbs_video(tmp_path / "three.avi", 3, size=(160, 120))
+    frames = tmp_path / "not" / "yet" / "frames"
+    result = run(["video", video, "--sbs", "--end", "1", "-o", tmp_path / "out.mp4",
+                  "--frames", frames, "-q"])
+    assert result.exit_code == 0, result.output
+    assert len(decoded(tmp_path / "out.mp4")) == 1
+    assert files_under(frames) == ["000000.png"]
+
+
 def test_two_videos_every_start_end_and_resuming(tmp_path):
     lefts, rights = zip(*(views(i) for i in range(6)))
     left, right = write_video(tmp_path / "l.avi", lefts), write_video(tmp_path / "r.avi", rights)
