@@ -82,8 +82,9 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
         if not frames:
             raise InputError(f"{input_path}: no frame from {start} to {end or 'the end'} (the "
                              f"video has {video.info.frame_count})")
+        views = check_views(camera, calibrations, video.info, str(input_path), write_depth_too)
         model = model_options.load(pairs=len(frames))
-        check_views(camera, calibrations, video.info, str(input_path), write_depth_too, model)
+        model.check_pair(*views)  # a frame size the method takes, before anything is written
         folder = Path(frames_dir) if frames_dir else None
         if folder:
             folder.mkdir(parents=True, exist_ok=True)
@@ -115,14 +116,15 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
 
 
 def check_views(camera: Camera, calibrations: Calibrations, info, name: str,
-                depth: bool, method) -> None:
-    """Before anything is written: the frames split into two views, the rig's calibration
-    for their size, views of a size the method takes, and a calibration for depth."""
+                depth: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Before the model is loaded and anything is written: the frames split into two views,
+    the rig's calibration for their size, and a calibration for depth.  Returns a blank pair
+    of the views' size."""
     frame = np.zeros((info.height, info.width, 3), np.float32)
     left, right = camera.views(frame, None if camera.frame_layout else frame, name=name)
-    method.check_pair(left, right)
     if depth:
         calibrations.for_pair("video", left.shape[1], left.shape[0])
+    return left, right
 
 
 class FrameRun:

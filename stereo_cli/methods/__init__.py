@@ -26,9 +26,8 @@ from stereo_cli.confidence.features import (IMAGE_SIGNALS, gross_difference, ima
 from stereo_cli.confidence.model import ConfidenceModel, models_from_json
 from stereo_cli.consistency import left_right_checked
 from stereo_cli.errors import InputError, ModelError
-from stereo_cli.methods.classical import (DISPARITY_STEP_PX, ClassicalMatches,
-                                          classical_estimate, classical_matches,
-                                          disparity_range, fitting_range, sgbm_parameters)
+from stereo_cli.methods.classical import (ClassicalMatches, block_size_for, classical_estimate,
+                                          classical_matches, disparity_range, fitting_range)
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import (DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel,
@@ -83,7 +82,7 @@ class ClassicalMethod:
     def check_pair(self, left: np.ndarray, right: np.ndarray) -> None:
         """Raise InputError unless left and right are one size SGBM can take."""
         check_one_size(left, right)
-        sgbm_parameters(*left.shape[:2], 1, DISPARITY_STEP_PX)
+        block_size_for(*left.shape[:2])
 
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:

@@ -88,6 +88,16 @@ def up_to_step(disparity_px: float) -> int:
                int(np.ceil(disparity_px / DISPARITY_STEP_PX)) * DISPARITY_STEP_PX)
 
 
+def block_size_for(height: int, width: int) -> int:
+    """SGBM's block for an image of that size: 5 px (3 px on images under 240 px); InputError
+    for an image too small for it."""
+    block = SMALL_IMAGE_BLOCK_SIZE_PX if min(height, width) < SMALL_IMAGE_PX else BLOCK_SIZE_PX
+    if min(height, width) < 2 * block + 1:
+        raise InputError(f"image is {width}x{height}: too small for SGBM's {block}x{block} "
+                         "block")
+    return block
+
+
 def sgbm_parameters(height: int, width: int, channels: int, num_disparities: int
                     ) -> SgbmParameters:
     """SGBM's parameters for an image of that size and channel count: a 5 px block (3 px on
@@ -96,10 +106,7 @@ def sgbm_parameters(height: int, width: int, channels: int, num_disparities: int
     if num_disparities % DISPARITY_STEP_PX or num_disparities <= 0:
         raise InputError(f"SGBM searches a positive multiple of 16 disparities, not "
                          f"{num_disparities}")
-    block = SMALL_IMAGE_BLOCK_SIZE_PX if min(height, width) < SMALL_IMAGE_PX else BLOCK_SIZE_PX
-    if min(height, width) < 2 * block + 1:
-        raise InputError(f"image is {width}x{height}: too small for SGBM's {block}x{block} "
-                         "block")
+    block = block_size_for(height, width)
     if num_disparities >= width:
         raise InputError(f"a disparity range of {num_disparities} px does not fit an image "
                          f"{width} px wide: give a smaller --max-disp")
