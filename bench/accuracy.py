@@ -83,6 +83,7 @@ def photometric_proxy(pairs, method, tolerance_px: float = 1.0) -> dict[str, flo
 
 
 BAD2_TIE_POINTS = 0.2  # docs/methods.md, rule 3
+CHANGE_TIME_BUDGET = 0.10  # of the default's own time: what one change may add (rule 2)
 
 
 def fastest_near_best(rows: list[dict], seconds) -> dict:

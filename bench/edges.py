@@ -14,14 +14,14 @@ import statistics
 
 import numpy as np
 
-from bench.accuracy import fastest_near_best, motorcycle, oakd_pairs, photometric_proxy, scores
+from bench.accuracy import (CHANGE_TIME_BUDGET, fastest_near_best, motorcycle, oakd_pairs,
+                            photometric_proxy, scores)
 from bench.speed import sample_pair, time_it
 from stereo_cli.methods import FusedMethod
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.session import StereoModel
 
 CANDIDATES = {"none": 0, "A": 1, "B": 2}  # name: edge passes
-TIME_BUDGET = 0.10  # of the default's own time (docs/methods.md, rule 2)
 
 
 def candidate_rows(model: StereoModel, repeats: int) -> list[dict]:
@@ -61,7 +61,7 @@ def winner(rows: list[dict]) -> dict:
         moto, base = row["motorcycle"], plain["motorcycle"]
         oakd_ok = row["oakd"] is None or row["oakd"]["error"] <= plain["oakd"]["error"]
         return (moto["epe"] < base["epe"] and moto["bad2"] < base["bad2"] and oakd_ok
-                and row["step_s"] <= TIME_BUDGET * row["default_s"])
+                and row["step_s"] <= CHANGE_TIME_BUDGET * row["default_s"])
     qualified = [r for r in rows if r["passes"] and qualifies(r)]
     return fastest_near_best(qualified, lambda r: r["step_s"]) if qualified else plain
 

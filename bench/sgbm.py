@@ -4,21 +4,20 @@ fills them.  The product's own SGBM, with its parameters and range fitted to eac
 stereo_cli.methods.classical; both run through its `matches_with`."""
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-import cv2
 import numpy as np
 
-from stereo_cli.methods.classical import (ClassicalMatches, SgbmParameters, matcher_for,
-                                          matches_with)
+from stereo_cli.methods.classical import (MODES, ClassicalMatches, SgbmParameters, SgbmSetting,
+                                          matcher_for, matches_with)
 
 REFERENCE_DISPARITIES = 80
+# the issues' reference: 3-way, 5 px block, P1/P2 8/32 C b^2, uniqueness 10, speckle 100 px
+REFERENCE = SgbmSetting(5, "3-way", 8, 32, 10, 100)
 
 
 def sgbm_matcher(num_disparities: int = REFERENCE_DISPARITIES, block_size: int = 5,
                  channels: int = 3):
     """StereoSGBM with the issues' fixed parameters (3-way mode)."""
-    return matcher_for(SgbmParameters(num_disparities, block_size, channels, 100))
+    return matcher_for(SgbmParameters(num_disparities, block_size, channels, 100, REFERENCE))
 
 
 def reference_matches(left: np.ndarray, right: np.ndarray,
@@ -28,7 +27,7 @@ def reference_matches(left: np.ndarray, right: np.ndarray,
     left_u8, right_u8 = (np.clip(v, 0, 255).astype(np.uint8) for v in (left, right))
     channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
     return matches_with(left_u8, right_u8,
-                        SgbmParameters(num_disparities, 5, channels, 100))
+                        SgbmParameters(num_disparities, 5, channels, 100, REFERENCE))
 
 
 def sgbm_filled(left: np.ndarray, right: np.ndarray,
@@ -46,43 +45,20 @@ def reference_kept(left: np.ndarray, right: np.ndarray) -> np.ndarray:
 # bench.accuracy searches on each evaluation pair with that pair's own ground truth.  An
 # oracle: no user can tune this way, which is why it is the honest anchor.
 GRID_BLOCKS = (3, 5, 7)
-GRID_MODES = {"3-way": cv2.STEREO_SGBM_MODE_SGBM_3WAY, "HH": cv2.STEREO_SGBM_MODE_HH,
-              "SGBM": cv2.STEREO_SGBM_MODE_SGBM}
+GRID_MODES = tuple(MODES)
 GRID_SMOOTHNESS = ((4, 16), (8, 32), (16, 64))  # (P1, P2) = factor x channels x block^2
 GRID_UNIQUENESS = (5, 10, 15)
 GRID_SPECKLE = (0, 100)  # window, px (0: no speckle filter)
 
 
-@dataclass(frozen=True)
-class SgbmSetting:
-    """One point of the grid."""
-    block: int
-    mode: str
-    p1_factor: int
-    p2_factor: int
-    uniqueness: int
-    speckle: int
-
-    def describe(self) -> str:
-        return (f"{self.mode}, block {self.block}, P1/P2 {self.p1_factor}/{self.p2_factor} "
-                f"C b^2, uniqueness {self.uniqueness}, speckle {self.speckle or 'off'}")
-
-    def matches(self, left: np.ndarray, right: np.ndarray,
-                num_disparities: int = REFERENCE_DISPARITIES) -> ClassicalMatches:
-        """SGBM with this setting on a pair of (H, W, 3) RGB 0..255 images, as the reference
-        takes them."""
-        left_u8, right_u8 = (np.clip(v, 0, 255).astype(np.uint8) for v in (left, right))
-        channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
-        area = channels * self.block ** 2
-        matcher = cv2.StereoSGBM_create(
-            minDisparity=0, numDisparities=num_disparities, blockSize=self.block,
-            P1=self.p1_factor * area, P2=self.p2_factor * area, disp12MaxDiff=1,
-            uniquenessRatio=self.uniqueness, speckleWindowSize=self.speckle,
-            speckleRange=2 if self.speckle else 0, mode=GRID_MODES[self.mode])
-        fixed_point = matcher.compute(left_u8, right_u8)
-        kept = fixed_point >= 0
-        disparity = np.where(kept, fixed_point.astype(np.float32) / 16.0, np.float32(np.nan))
-        return ClassicalMatches(disparity.astype(np.float32), kept, num_disparities)
+def fixed_matches(setting: SgbmSetting, left: np.ndarray, right: np.ndarray,
+                  num_disparities: int = REFERENCE_DISPARITIES) -> ClassicalMatches:
+    """SGBM in this setting, its block and speckle window as they are whatever the image,
+    on a pair of (H, W, 3) RGB 0..255 images, as the reference takes them."""
+    left_u8, right_u8 = (np.clip(v, 0, 255).astype(np.uint8) for v in (left, right))
+    channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
+    return matches_with(left_u8, right_u8, SgbmParameters(
+        num_disparities, setting.block_px, channels, setting.speckle_window_px, setting))
 
 
 SGBM_GRID = tuple(SgbmSetting(block, mode, p1, p2, uniqueness, speckle)
@@ -99,7 +75,7 @@ def grid_scores(left: np.ndarray, right: np.ndarray, truth: np.ndarray,
 
     rows = []
     for setting in grid:
-        estimate = setting.matches(left, right).filled()
+        estimate = fixed_matches(setting, left, right).filled()
         rows.append((setting, endpoint_metrics(estimate, truth, (1, 2, 3)), estimate))
     return rows
 

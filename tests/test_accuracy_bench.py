@@ -28,7 +28,8 @@ def test_a_wrong_disparity_costs_photometric_error():
 
 
 def test_sgbm_at_its_best_picks_each_metric_on_its_own():
-    from bench.sgbm import SgbmSetting, best_of_grid
+    from bench.sgbm import best_of_grid
+    from stereo_cli.methods.classical import SgbmSetting
 
     a, b = SgbmSetting(3, "HH", 8, 32, 10, 0), SgbmSetting(5, "3-way", 8, 32, 10, 100)
     rows = [(a, {"epe": 1.5, "bad2": 9.0}, None), (b, {"epe": 1.7, "bad2": 8.0}, None)]
@@ -37,12 +38,13 @@ def test_sgbm_at_its_best_picks_each_metric_on_its_own():
 
 
 def test_every_grid_setting_matches_a_shifted_pair():
-    from bench.sgbm import GRID_MODES, SGBM_GRID, SgbmSetting
+    from bench.sgbm import GRID_MODES, SGBM_GRID, fixed_matches
+    from stereo_cli.methods.classical import SgbmSetting
     from tests.test_classical import shifted_pair
 
     assert len(SGBM_GRID) == 3 * 3 * 3 * 3 * 2  # blocks, modes, P1/P2, uniqueness, speckle
     left, right = shifted_pair(12, height=96, width=160)
     for mode in GRID_MODES:
-        matches = SgbmSetting(5, mode, 8, 32, 10, 100).matches(left, right, 32)
+        matches = fixed_matches(SgbmSetting(5, mode, 8, 32, 10, 100), left, right, 32)
         assert matches.kept[:, 40:].mean() > 0.8, mode  # left of 32 px: no partner searched
         assert np.median(matches.disparity_px[:, 40:][matches.kept[:, 40:]]) == 12.0

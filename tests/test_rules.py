@@ -3,8 +3,8 @@ SGBM's own setting (bench.sgbm_choice), the edge step (bench.edges) and sgbm-fus
 refinements (bench.iterations)."""
 from bench import iterations
 from bench.edges import winner
-from bench.sgbm import SgbmSetting
-from bench.sgbm_choice import CURRENT, chosen
+from bench.sgbm_choice import chosen, passes_gate, within_budget
+from stereo_cli.methods.classical import SgbmSetting
 
 
 def test_sgbm_s_setting_is_the_recorded_winner_of_its_recorded_rows():
@@ -20,9 +20,28 @@ def test_sgbm_s_setting_is_the_recorded_winner_of_its_recorded_rows():
             row("SGBM", 3, 10, 0, 20.73, 5.196, 68.8),
             row("3-way", 3, 5, 100, 20.76, 5.267, 68.5),
             row("3-way", 3, 5, 0, 19.00, 4.900, 60.0)]  # keeps too few pixels: out
-    assert rows[0]["setting"] == CURRENT
     # rank sums 2 + 2 and 3 + 1 tie: the lower synthetic bad-2 wins
-    assert chosen(rows)["setting"] == SgbmSetting(3, "HH", 8, 32, 10, 0)
+    assert chosen(rows, rows[0]["setting"])["setting"] == SgbmSetting(3, "HH", 8, 32, 10, 0)
+
+
+def test_only_settings_within_the_time_budget_are_scored():
+    current, quick, slow = (SgbmSetting(5, "3-way", 8, 32, 10, 100),
+                            SgbmSetting(3, "3-way", 8, 32, 5, 0), SgbmSetting(3, "HH", 8, 32, 10, 0))
+    seconds = {current: 0.080, quick: 0.134, slow: 0.136}
+    # the ceiling: 80 ms + 10 % of a 550 ms default = 135 ms
+    assert within_budget(seconds, 0.550, current) == [current, quick]
+
+
+def test_a_new_sgbm_setting_ships_only_through_the_default_s_gate():
+    def row(epe, bad2, error, seconds):
+        return {"motorcycle": {"epe": epe, "bad2": bad2}, "oakd": {"error": error},
+                "seconds": seconds}
+    current = row(1.259, 8.31, 5.510, 0.550)
+    assert passes_gate(current, row(1.250, 8.20, 5.510, 0.605))  # 10 % slower at most
+    assert not passes_gate(current, row(1.250, 8.20, 5.510, 0.606))
+    assert not passes_gate(current, row(1.259, 8.20, 5.400, 0.550))  # EPE not lower
+    assert not passes_gate(current, row(1.250, 8.31, 5.400, 0.550))  # bad-2 not lower
+    assert not passes_gate(current, row(1.250, 8.20, 5.511, 0.550))  # OAK-D error higher
 
 
 def edge_rows(a_step_s: float) -> list[dict]:

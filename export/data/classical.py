@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from stereo_cli.methods import FusedMethod, refiner_initialiser
+from stereo_cli.methods import REFINER_SGBM_SETTING, FusedMethod, refiner_initialiser
 from stereo_cli.methods.classical import classical_estimate
 from stereo_cli.session import StereoModel
 
@@ -26,7 +26,7 @@ def classical_tensors(left_chw: torch.Tensor, right_chw: torch.Tensor,
     left = left_chw.permute(1, 2, 0).numpy()
     right = right_chw.permute(1, 2, 0).numpy()
     if fused is None:
-        matches = classical_estimate(left, right)
+        matches = classical_estimate(left, right, setting=REFINER_SGBM_SETTING)
         initial = matches.filled()
     else:
         initial, matches = fused.fused(left, right)

@@ -26,8 +26,9 @@ from stereo_cli.confidence.features import (IMAGE_SIGNALS, gross_difference, ima
 from stereo_cli.confidence.model import ConfidenceModel, models_from_json
 from stereo_cli.consistency import left_right_checked
 from stereo_cli.errors import InputError, ModelError
-from stereo_cli.methods.classical import (ClassicalMatches, block_size_for, classical_estimate,
-                                          classical_matches, disparity_range, fitting_range)
+from stereo_cli.methods.classical import (SETTING, ClassicalMatches, SgbmSetting, block_size_for,
+                                          classical_estimate, classical_matches, disparity_range,
+                                          fitting_range)
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import (DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel,
@@ -43,8 +44,11 @@ DEFAULT_ITERATIONS_OF = {"iresnet": DEFAULT_ITERATIONS, "sgbm-fused": DEFAULT_IT
 # The passes of the edge step (stereo_cli.methods.edges) sgbm-fused runs over its fused map:
 # chosen by the rule in docs/methods.md ("How an edge step is to be chosen").
 EDGE_PASSES = 1
-# The shipped refiner was trained on sgbm-fused's map without the edge step (refiner_initialiser).
+# The shipped refiner was trained on sgbm-fused's map without the edge step, with SGBM in
+# this setting (refiner_initialiser); a new SETTING reaches sgbm-refined only with a refiner
+# retrained on it (docs/methods.md).
 REFINER_EDGE_PASSES = 0
+REFINER_SGBM_SETTING = SgbmSetting(5, "3-way", 8, 32, 10, 100)
 # SGBM runs no graph: its confidence model, fitted by export/confidence_fit.py, is a file.
 SGBM_CONFIDENCE_FILE = "confidence-sgbm.json"
 # The methods that run a graph, and the method whose graph it is.
@@ -58,20 +62,22 @@ class ClassicalMethod:
 
     runtime = "opencv"
 
-    def __init__(self):
+    def __init__(self, sgbm_setting: SgbmSetting = SETTING):
+        self.sgbm_setting = sgbm_setting
         self.confidence_models = None  # models/confidence-sgbm.json, read on first use
         self.searched: int | None = None  # the disparities the last pair searched
 
     def describe(self) -> str:
-        """'OpenCV SGBM (3-way)', with the range the last pair searched once one ran."""
+        """'OpenCV SGBM (3-way)' (its mode), with the range the last pair searched once one
+        ran."""
         if self.searched is None:
-            return "OpenCV SGBM (3-way)"
-        return f"OpenCV SGBM (3-way, searched 0-{self.searched - 1} px)"
+            return f"OpenCV SGBM ({self.sgbm_setting.mode})"
+        return f"OpenCV SGBM ({self.sgbm_setting.mode}, searched 0-{self.searched - 1} px)"
 
     def matches(self, left: np.ndarray, right: np.ndarray, max_disp: float | None
                 ) -> ClassicalMatches:
         """SGBM over the pair's range (classical_estimate), the range kept for describe()."""
-        classical = classical_estimate(left, right, max_disp)
+        classical = classical_estimate(left, right, max_disp, self.sgbm_setting)
         self.searched = classical.num_disparities
         return classical
 
@@ -82,7 +88,7 @@ class ClassicalMethod:
     def check_pair(self, left: np.ndarray, right: np.ndarray) -> None:
         """Raise InputError unless left and right are one size SGBM can take."""
         check_one_size(left, right)
-        block_size_for(*left.shape[:2])
+        block_size_for(*left.shape[:2], self.sgbm_setting)
 
     def predict(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
                 lr_check: bool = False, max_memory_bytes: int | None = None) -> np.ndarray:
@@ -112,11 +118,14 @@ class ClassicalMethod:
 
 class FusedMethod:
     """`--method sgbm-fused`: the network first, SGBM over the range its estimate gives,
-    then stereo_cli.methods.fusion, then `edge_passes` passes of stereo_cli.methods.edges."""
+    then stereo_cli.methods.fusion, then `edge_passes` passes of stereo_cli.methods.edges;
+    SGBM in `sgbm_setting`."""
 
-    def __init__(self, network: StereoModel, edge_passes: int = EDGE_PASSES):
+    def __init__(self, network: StereoModel, edge_passes: int = EDGE_PASSES,
+                 sgbm_setting: SgbmSetting = SETTING):
         self.network = network
         self.edge_passes = edge_passes
+        self.sgbm_setting = sgbm_setting
 
     @property
     def runtime(self) -> str:
@@ -143,7 +152,7 @@ class FusedMethod:
                    max_disp: float | None = None) -> tuple[np.ndarray, ClassicalMatches]:
         """As `fused`, given the network's estimate."""
         num_disparities = fitting_range(disparity_range(network_px, max_disp), left.shape[1])
-        classical = classical_matches(left, right, num_disparities)
+        classical = classical_matches(left, right, num_disparities, self.sgbm_setting)
         fused = fused_disparity(classical, network_px)
         for _ in range(self.edge_passes):
             fused = snapped_to_image_edges(left, fused)
@@ -180,8 +189,9 @@ class FusedMethod:
 
 def refiner_initialiser(network: StereoModel) -> FusedMethod:
     """sgbm-fused over `network` as the shipped refiner was trained on its map (without the
-    edge step): what the command, its training and export.adapt start a refiner from."""
-    return FusedMethod(network, REFINER_EDGE_PASSES)
+    edge step, SGBM in its setting): what the command, its training and export.adapt start a
+    refiner from."""
+    return FusedMethod(network, REFINER_EDGE_PASSES, REFINER_SGBM_SETTING)
 
 
 class RefinedMethod:
@@ -234,7 +244,7 @@ class RefinedMethod:
         if self.fused:
             initial, classical = self.fused.fused(left, right, max_disp, max_memory_bytes)
         else:
-            classical = classical_estimate(left, right, max_disp)
+            classical = classical_estimate(left, right, max_disp, REFINER_SGBM_SETTING)
             initial = classical.filled()
         return left, right, initial, classical.kept.astype(np.float32)
 

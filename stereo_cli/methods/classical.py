@@ -1,4 +1,4 @@
-"""Classical matches: OpenCV's semi-global block matching (SGBM, 3-way), left-right checked.
+"""Classical matches: OpenCV's semi-global block matching (SGBM), left-right checked.
 
 One function, `classical_matches`, serves both the command (`--method sgbm`, `sgbm-fused`,
 `sgbm-refined`) and training (the refiner's input), so that both see the very same estimate.
@@ -27,28 +27,54 @@ COARSE_SCALE = 0.25
 CONFIRMING_SCALE = 0.5
 MIN_CONFIRMED_SHARE = 0.1
 LR_TOLERANCE_PX = 1  # SGBM's disp12MaxDiff: the left-right check
-BLOCK_SIZE_PX = 5
 SMALL_IMAGE_BLOCK_SIZE_PX = 3  # below SMALL_IMAGE_PX on the short side
 SMALL_IMAGE_PX = 240
-# The speckle filter's window, px, for a 640x480 image; it scales with the image's area.
-SPECKLE_WINDOW_AT_VGA = 100
+MODES = {"3-way": cv2.STEREO_SGBM_MODE_SGBM_3WAY, "HH": cv2.STEREO_SGBM_MODE_HH,
+         "SGBM": cv2.STEREO_SGBM_MODE_SGBM}
+
+
+@dataclass(frozen=True)
+class SgbmSetting:
+    """SGBM's choices that hold for every pair: its mode (a key of MODES), its block (px),
+    P1 and P2 as factors of C b^2 (C the channels, b the block), the uniqueness ratio (%),
+    and the speckle filter's window (px, 0: no filter).  The product scales the window with
+    the image's area from its value at 640x480 and takes a 3 px block on small images
+    (sgbm_parameters)."""
+    block_px: int
+    mode: str
+    p1_factor: int
+    p2_factor: int
+    uniqueness_percent: int
+    speckle_window_px: int
+
+    def describe(self) -> str:
+        return (f"{self.mode}, block {self.block_px}, P1/P2 {self.p1_factor}/{self.p2_factor} "
+                f"C b^2, uniqueness {self.uniqueness_percent}, "
+                f"speckle {self.speckle_window_px or 'off'}")
+
+
+# The product's setting, for every method that runs SGBM (docs/methods.md says how it was
+# chosen; its window is the one at 640x480).
+SETTING = SgbmSetting(5, "3-way", 8, 32, 10, 100)
 
 
 @dataclass(frozen=True)
 class SgbmParameters:
-    """What StereoSGBM_create is given (P1, P2 from the block and the channels)."""
+    """What StereoSGBM_create is given: the pair's range, block, channels and speckle window,
+    the rest from `setting` (P1, P2 from the block and the channels)."""
     num_disparities: int
     block_size: int
     channels: int
     speckle_window: int
+    setting: SgbmSetting = SETTING
 
     @property
     def p1(self) -> int:
-        return 8 * self.channels * self.block_size ** 2
+        return self.setting.p1_factor * self.channels * self.block_size ** 2
 
     @property
     def p2(self) -> int:
-        return 32 * self.channels * self.block_size ** 2
+        return self.setting.p2_factor * self.channels * self.block_size ** 2
 
 
 @dataclass(frozen=True)
@@ -88,40 +114,45 @@ def up_to_step(disparity_px: float) -> int:
                int(np.ceil(disparity_px / DISPARITY_STEP_PX)) * DISPARITY_STEP_PX)
 
 
-def block_size_for(height: int, width: int) -> int:
-    """SGBM's block for an image of that size: 5 px (3 px on images under 240 px); InputError
-    for an image too small for it."""
-    block = SMALL_IMAGE_BLOCK_SIZE_PX if min(height, width) < SMALL_IMAGE_PX else BLOCK_SIZE_PX
+def block_size_for(height: int, width: int, setting: SgbmSetting = SETTING) -> int:
+    """SGBM's block for an image of that size: the setting's (at most 3 px on images under
+    240 px); InputError for an image too small for it."""
+    block = setting.block_px
+    if min(height, width) < SMALL_IMAGE_PX:
+        block = min(block, SMALL_IMAGE_BLOCK_SIZE_PX)
     if min(height, width) < 2 * block + 1:
         raise InputError(f"image is {width}x{height}: too small for SGBM's {block}x{block} "
                          "block")
     return block
 
 
-def sgbm_parameters(height: int, width: int, channels: int, num_disparities: int
-                    ) -> SgbmParameters:
-    """SGBM's parameters for an image of that size and channel count: a 5 px block (3 px on
-    images under 240 px), P1 = 8 C b^2, P2 = 32 C b^2, the speckle window scaled with the
+def sgbm_parameters(height: int, width: int, channels: int, num_disparities: int,
+                    setting: SgbmSetting = SETTING) -> SgbmParameters:
+    """SGBM's parameters for an image of that size and channel count: the setting's block
+    (at most 3 px on images under 240 px), P1 and P2, and its speckle window scaled with the
     image's area.  Raises InputError for a range or an image SGBM cannot take."""
     if num_disparities % DISPARITY_STEP_PX or num_disparities <= 0:
         raise InputError(f"SGBM searches a positive multiple of 16 disparities, not "
                          f"{num_disparities}")
-    block = block_size_for(height, width)
+    block = block_size_for(height, width, setting)
     if num_disparities >= width:
         raise InputError(f"a disparity range of {num_disparities} px does not fit an image "
                          f"{width} px wide: give a smaller --max-disp")
-    speckle = max(1, int(round(SPECKLE_WINDOW_AT_VGA * height * width / (640 * 480))))
-    return SgbmParameters(num_disparities, block, channels, speckle)
+    speckle = 0
+    if setting.speckle_window_px:
+        speckle = max(1, int(round(setting.speckle_window_px * height * width / (640 * 480))))
+    return SgbmParameters(num_disparities, block, channels, speckle, setting)
 
 
 def matcher_for(parameters: SgbmParameters):
-    """OpenCV's StereoSGBM, 3-way, left-right checked within 1 px."""
+    """OpenCV's StereoSGBM in the setting's mode, left-right checked within 1 px."""
     return cv2.StereoSGBM_create(
         minDisparity=0, numDisparities=parameters.num_disparities,
         blockSize=parameters.block_size, P1=parameters.p1, P2=parameters.p2,
-        disp12MaxDiff=LR_TOLERANCE_PX, uniquenessRatio=10,
-        speckleWindowSize=parameters.speckle_window, speckleRange=2,
-        mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY)
+        disp12MaxDiff=LR_TOLERANCE_PX, uniquenessRatio=parameters.setting.uniqueness_percent,
+        speckleWindowSize=parameters.speckle_window,
+        speckleRange=2 if parameters.speckle_window else 0,
+        mode=MODES[parameters.setting.mode])
 
 
 def to_sgbm_image(image: np.ndarray) -> np.ndarray:
@@ -148,10 +179,10 @@ def to_sgbm_pair(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.nd
     return left_u8, right_u8
 
 
-def classical_matches(left: np.ndarray, right: np.ndarray, num_disparities: int
-                      ) -> ClassicalMatches:
-    """SGBM on a rectified pair (see to_sgbm_image for the inputs) over disparities
-    0..num_disparities - 1."""
+def classical_matches(left: np.ndarray, right: np.ndarray, num_disparities: int,
+                      setting: SgbmSetting = SETTING) -> ClassicalMatches:
+    """SGBM in that setting on a rectified pair (see to_sgbm_image for the inputs) over
+    disparities 0..num_disparities - 1."""
     left_u8, right_u8 = to_sgbm_pair(left, right)
     if left_u8.shape != right_u8.shape:
         raise InputError(f"left is {left_u8.shape[1]}x{left_u8.shape[0]} but right is "
@@ -160,7 +191,7 @@ def classical_matches(left: np.ndarray, right: np.ndarray, num_disparities: int
     height, width = left_u8.shape[:2]
     channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
     return matches_with(left_u8, right_u8,
-                        sgbm_parameters(height, width, channels, num_disparities))
+                        sgbm_parameters(height, width, channels, num_disparities, setting))
 
 
 def matches_with(left_u8: np.ndarray, right_u8: np.ndarray, parameters: SgbmParameters
@@ -187,31 +218,32 @@ def fitting_range(num_disparities: int, width: int) -> int:
     return min(num_disparities, widest)
 
 
-def classical_estimate(left: np.ndarray, right: np.ndarray, max_disp: float | None = None
-                       ) -> ClassicalMatches:
-    """SGBM over the scene's range as its own coarse pass finds it (within max_disp and the
-    image's width): what `sgbm` and `sgbm-refined` start from, in the command and in
-    training alike."""
-    num_disparities = coarse_range(left, right, max_disp)
-    return classical_matches(left, right, fitting_range(num_disparities, np.shape(left)[1]))
+def classical_estimate(left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
+                       setting: SgbmSetting = SETTING) -> ClassicalMatches:
+    """SGBM in that setting over the scene's range as its own coarse pass finds it (within
+    max_disp and the image's width): what `sgbm` and `sgbm-refined` start from, in the
+    command and in training alike."""
+    num_disparities = coarse_range(left, right, max_disp, setting=setting)
+    return classical_matches(left, right, fitting_range(num_disparities, np.shape(left)[1]),
+                             setting)
 
 
 def coarse_range(left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
-                 widest_px: float = 160.0) -> int:
+                 widest_px: float = 160.0, setting: SgbmSetting = SETTING) -> int:
     """The range rule of `disparity_range` applied to SGBM's own estimate on the pair shrunk
     by COARSE_SCALE (searched up to max_disp, else widest_px), over the matches that a
     second pass at half that scale confirms (confirmed_matches): a scene range without a
     network, at a sixteenth of the pixels."""
     widest = max_disp or widest_px
-    coarse = shrunk_matches(left, right, COARSE_SCALE, widest)
+    coarse = shrunk_matches(left, right, COARSE_SCALE, widest, setting)
     if coarse is None:  # too small to shrink: search what fits
         return fitting_range(up_to_step(widest), np.shape(left)[1])
-    coarser = shrunk_matches(left, right, COARSE_SCALE * CONFIRMING_SCALE, widest)
+    coarser = shrunk_matches(left, right, COARSE_SCALE * CONFIRMING_SCALE, widest, setting)
     return disparity_range(confirmed_matches(coarse, coarser), max_disp)
 
 
-def shrunk_matches(left: np.ndarray, right: np.ndarray, scale: float, widest_px: float
-                   ) -> np.ndarray | None:
+def shrunk_matches(left: np.ndarray, right: np.ndarray, scale: float, widest_px: float,
+                   setting: SgbmSetting = SETTING) -> np.ndarray | None:
     """SGBM's kept matches (H', W') float32 in full-resolution px (NaN elsewhere) on the pair
     shrunk by `scale`, searched up to widest_px; None where the shrunk pair is too narrow."""
     height, width = np.asarray(left).shape[:2]
@@ -223,7 +255,8 @@ def shrunk_matches(left: np.ndarray, right: np.ndarray, scale: float, widest_px:
         return None
     small_left = cv2.resize(np.asarray(left, np.float32), size, interpolation=cv2.INTER_AREA)
     small_right = cv2.resize(np.asarray(right, np.float32), size, interpolation=cv2.INTER_AREA)
-    return classical_matches(small_left, small_right, widest_small).disparity_px / scale
+    return classical_matches(small_left, small_right, widest_small,
+                             setting).disparity_px / scale
 
 
 def confirmed_matches(coarse_px: np.ndarray, coarser_px: np.ndarray | None) -> np.ndarray:
