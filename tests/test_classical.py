@@ -1,13 +1,14 @@
 """stereo_cli.methods.classical: SGBM's parameters, its range rule, and its matches on a pair
 whose disparity is known."""
+import cv2
 import numpy as np
 import pytest
 
 from stereo_cli.errors import InputError
-from stereo_cli.methods.classical import (ClassicalMatches, background_filled,
-                                          classical_matches, coarse_range, disparity_range,
-                                          sgbm_parameters, to_sgbm_image, to_sgbm_pair,
-                                          up_to_step)
+from stereo_cli.methods.classical import (SETTING, ClassicalMatches, SgbmSetting,
+                                          background_filled, classical_matches, coarse_range,
+                                          disparity_range, matcher_for, sgbm_parameters,
+                                          to_sgbm_image, to_sgbm_pair, up_to_step)
 
 
 def shifted_pair(disparity_px: int, height=120, width=200, seed=0):
@@ -45,6 +46,42 @@ def test_parameters_follow_the_image_and_its_channels():
     small = sgbm_parameters(200, 320, 1, 64)
     assert (small.block_size, small.p1, small.speckle_window) == (3, 72, 21)  # 20.8
     assert sgbm_parameters(960, 1280, 1, 64).speckle_window == 400
+
+
+def test_the_product_s_setting_reaches_opencv():
+    matcher = matcher_for(sgbm_parameters(480, 640, 3, 96))
+    assert SETTING == SgbmSetting(5, "3-way", 8, 32, 10, 100)
+    assert (matcher.getMode(), matcher.getBlockSize(), matcher.getP1(), matcher.getP2(),
+            matcher.getUniquenessRatio(), matcher.getSpeckleWindowSize(),
+            matcher.getSpeckleRange(), matcher.getDisp12MaxDiff(),
+            matcher.getNumDisparities()) == (cv2.STEREO_SGBM_MODE_SGBM_3WAY, 5, 600, 2400,
+                                             10, 100, 2, 1, 96)
+
+
+def test_another_setting_follows_the_image_as_the_product_s_does():
+    setting = SgbmSetting(7, "HH", 4, 16, 15, 0)
+    vga = sgbm_parameters(480, 640, 1, 64, setting)
+    assert (vga.block_size, vga.p1, vga.p2, vga.speckle_window) == (7, 196, 784, 0)
+    matcher = matcher_for(vga)
+    assert (matcher.getMode(), matcher.getUniquenessRatio(), matcher.getSpeckleWindowSize(),
+            matcher.getSpeckleRange()) == (cv2.STEREO_SGBM_MODE_HH, 15, 0, 0)
+    small = sgbm_parameters(200, 320, 1, 64, setting)
+    assert (small.block_size, small.p1) == (3, 36)  # a 3 px block under 240 px: 4 x 9
+    windowed = sgbm_parameters(960, 1280, 1, 64, SgbmSetting(3, "SGBM", 8, 32, 5, 50))
+    assert (windowed.block_size, windowed.speckle_window) == (3, 200)  # 50 x 4
+    assert matcher_for(windowed).getMode() == cv2.STEREO_SGBM_MODE_SGBM
+
+
+def test_a_setting_without_the_speckle_filter_keeps_the_small_islands():
+    # a shifted texture with a 3x3 island of another disparity: the filter (window 100 px at
+    # 640x480, 52 px here) drops it; without the filter SGBM keeps it
+    left, right = shifted_pair(8, height=120, width=200)
+    island = left.copy()
+    island[60:63, 100:103] = right[60:63, 100 - 8 + 4:103 - 8 + 4]  # disparity 4 there
+    on = classical_matches(island, right, 16)
+    off = classical_matches(island, right, 16, SgbmSetting(5, "3-way", 8, 32, 10, 0))
+    assert off.kept.sum() > on.kept.sum()
+    assert (on.kept & ~off.kept).sum() == 0
 
 
 @pytest.mark.parametrize("size, num, message", [

@@ -7,10 +7,11 @@ from click.testing import CliRunner
 from stereo_cli.cli import main
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.io.files import read_disparity, read_image_rgb
-from stereo_cli.methods import (EDGE_PASSES, METHODS, ClassicalMethod, FusedMethod,
-                                ModelOptions, method_for)
+from stereo_cli.methods import (EDGE_PASSES, METHODS, REFINER_SGBM_SETTING, ClassicalMethod,
+                                FusedMethod, ModelOptions, method_for)
 from stereo_cli.methods.edges import snapped_to_image_edges
-from stereo_cli.methods.classical import classical_matches, disparity_range, fitting_range
+from stereo_cli.methods.classical import (SgbmSetting, classical_matches, disparity_range,
+                                          fitting_range)
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import StereoModel, bundled_model_path
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
@@ -50,6 +51,19 @@ def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk)
                                   snapped_to_image_edges(left, fused))
 
 
+def test_the_fused_method_runs_sgbm_in_the_setting_it_is_given(network, desk):
+    left, right = desk
+    other = SgbmSetting(3, "3-way", 4, 16, 5, 0)
+    fused = FusedMethod(network, edge_passes=0, sgbm_setting=other).predict(left, right)
+    network_px = network.predict(left, right)
+    classical = classical_matches(left, right, disparity_range(network_px), other)
+    np.testing.assert_array_equal(fused, fused_disparity(classical, network_px))
+    assert not np.array_equal(fused, FusedMethod(network, edge_passes=0).predict(left, right))
+    sgbm = ClassicalMethod(SgbmSetting(5, "HH", 8, 32, 10, 100))
+    sgbm.predict(left, right)
+    assert sgbm.describe().startswith("OpenCV SGBM (HH, searched 0-")
+
+
 def test_the_refiner_starts_from_the_fused_map_without_the_edge_step(network, desk):
     from stereo_cli.methods import RefinedMethod
     from stereo_cli.session import bundled_models_dir
@@ -58,7 +72,10 @@ def test_the_refiner_starts_from_the_fused_map_without_the_edge_step(network, de
                           runtime="onnxruntime", threads=1, method="sgbm-refined")
     left, right = desk
     initial = RefinedMethod(refiner, network).refiner_inputs(left, right, None, None)[2]
-    np.testing.assert_array_equal(initial, FusedMethod(network, edge_passes=0)
+    # SGBM as the refiner was trained with it, whatever the product's setting becomes
+    assert REFINER_SGBM_SETTING == SgbmSetting(5, "3-way", 8, 32, 10, 100)
+    np.testing.assert_array_equal(initial, FusedMethod(network, edge_passes=0,
+                                                       sgbm_setting=REFINER_SGBM_SETTING)
                                   .fused(left, right)[0])
 
 
