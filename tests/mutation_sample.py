@@ -261,24 +261,20 @@ EQUIVALENT: dict[str, str] = {
         "frozen only forbids assignment; nothing assigns",
     "export/adapt.py:798:36:(False)": "the gradients are zero before the next step either way",
     "export/adapt.py:833:70:(3)": "the report's JSON indentation: the same values",
-    "stereo_cli/methods/classical.py:129:38:(1)":
+    "stereo_cli/methods/classical.py:167:38:(1)":
         "equality is transitive: channels 0 = 1 = 2 either way",
+    "stereo_cli/methods/classical.py:107:33:(1.0)":
+        "a top under 1 px gives the 16 px floor either way (1 x 1.1 + 4 px)",
+    "stereo_cli/methods/classical.py:250:51:(2)":
+        "a side under 2 px is under the 7 px a block needs either way: no coarse pass",
     "stereo_cli/cameras/rig_files.py:63:80:(2)": "numpy reads any negative size as the unknown one",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
-    "stereo_cli/methods/__init__.py:88:41:(2)":
-        "the channels only scale P1 and P2: the size check raises alike",
-    "stereo_cli/methods/__init__.py:96:34:(True)": "SGBM's estimate does not read lr_check",
-    "stereo_cli/methods/__init__.py:102:48:(True)":
-        "SGBM's confidence model does not read lr_check",
-    "stereo_cli/methods/__init__.py:156:34:(True)": "every caller passes lr_check",
-    "stereo_cli/methods/__init__.py:171:48:(True)":
+    "stereo_cli/methods/__init__.py:99:34:(True)": "SGBM's estimate does not read lr_check",
+    "stereo_cli/methods/__init__.py:162:34:(True)": "every caller passes lr_check",
+    "stereo_cli/methods/__init__.py:267:48:(True)":
         "every caller passes lr_check (export.adapt's call without it is SGBM's)",
-    "stereo_cli/methods/__init__.py:226:33:(True)": "every caller passes lr_check",
-    "stereo_cli/methods/__init__.py:311:19:(5)": "the cache's size changes only memory and speed",
-    "stereo_cli/methods/__init__.py:363:53:(True)":
-        "the cache key sets lr_check to one constant: any constant makes the same keys",
-    "stereo_cli/methods/__init__.py:260:48:(True)":
-        "every caller passes lr_check (export.adapt's call without it is SGBM's)",
+    "stereo_cli/methods/__init__.py:284:33:(True)":
+        "every caller passes lr_check but export.adapt, whose method (SGBM) does not read it",
     "stereo_cli/methods/edges.py:69:38:(1.001)":
         "a count under MIN_SIDE_PIXELS is never decided on: the floor only avoids 1/0",
     "stereo_cli/methods/edges.py:109:28:(3)": "the pool's size changes only the speed",

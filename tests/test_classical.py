@@ -84,6 +84,13 @@ def test_a_setting_without_the_speckle_filter_keeps_the_small_islands():
     assert (on.kept & ~off.kept).sum() == 0
 
 
+def test_a_pair_a_quarter_of_whose_height_is_just_over_sgbm_s_block_takes_its_range_from_it():
+    # 32 rows: the coarse pass at 1/4 has 8 (over the 7 a 3 px block needs), the confirming
+    # pass at 1/8 too few; a 12 px shift gives 12 x 1.1 + 4 = 17.2 -> 32, not the widest 160
+    left, right = shifted_pair(12, height=32, width=400)
+    assert coarse_range(left, right) == 32
+
+
 @pytest.mark.parametrize("size, num, message", [
     ((480, 640), 40, "multiple of 16 disparities, not 40"),
     ((480, 640), 0, "multiple of 16 disparities, not 0"),

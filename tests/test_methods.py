@@ -79,6 +79,32 @@ def test_the_refiner_starts_from_the_fused_map_without_the_edge_step(network, de
                                   .fused(left, right)[0])
 
 
+def test_sgbm_runs_at_full_size_whatever_the_memory_cap():
+    assert ClassicalMethod().run_scale(4000, 6000, None, 10_000_000) == 1.0
+
+
+def test_a_refiner_of_the_fused_map_refuses_to_run_without_the_network():
+    from stereo_cli.methods import RefinedMethod
+
+    refiner = StereoModel(bundled_model_path(1, method="sgbm-refined"), runtime="onnxruntime",
+                          method="sgbm-refined")
+    with pytest.raises(ModelError, match="refines sgbm-fused's map, which needs the "
+                                         "network's graph$"):
+        RefinedMethod(refiner, None)
+
+
+def test_the_refined_signals_carry_sgbm_s_own_mask(desk):
+    from stereo_cli.confidence.features import sgbm_features
+
+    method = ModelOptions(method="sgbm-refined", runtime="onnxruntime", threads=1).load()
+    left, right = (cv2.resize(view, (320, 240), interpolation=cv2.INTER_AREA) for view in desk)
+    kept = method.refiner_inputs(left, right, None, None)[3] > 0
+    assert 0.3 < kept.mean() < 1  # SGBM leaves holes on the desk
+    _, signals = method.estimate(left, right)
+    for name, expected in sgbm_features(kept).items():
+        np.testing.assert_array_equal(signals[name], expected, err_msg=name)
+
+
 def test_the_fused_signals_with_the_left_right_check(network, desk):
     left, right = desk
     disparity, signals = FusedMethod(network).estimate(left, right, lr_check=True)
