@@ -82,6 +82,19 @@ def photometric_proxy(pairs, method, tolerance_px: float = 1.0) -> dict[str, flo
     return {"error": float(np.concatenate(errors).mean()), "consistent": 100 * consistent / total}
 
 
+def proxy_cells(oakd: dict | None, digits: int = 3) -> str:
+    """A table's two OAK-D cells, photometric error and consistent share ('- | -' without the
+    pairs)."""
+    return f"{oakd['error']:.{digits}f} | {oakd['consistent']:.1f}" if oakd else "- | -"
+
+
+def real_cells(row: dict) -> str:
+    """A candidate row's four real-pair cells: the motorcycle's EPE and bad-2, then the
+    OAK-D proxy's (proxy_cells)."""
+    moto = row["motorcycle"]
+    return f"{moto['epe']:.3f} | {moto['bad2']:.2f} | {proxy_cells(row['oakd'])}"
+
+
 BAD2_TIE_POINTS = 0.2  # docs/methods.md, rule 3
 CHANGE_TIME_BUDGET = 0.10  # of the default's own time: what one change may add (rule 2)
 
@@ -264,7 +277,7 @@ def markdown(rows: list[dict]) -> str:
              "|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         s, m, o = row["synthetic"], row["motorcycle"], row["oakd"]
-        real = f"{o['error']:.2f} | {o['consistent']:.1f}" if o else "- | -"
+        real = proxy_cells(o, digits=2)
         synthetic = f"{s['epe']:.2f} | {s['bad1']:.1f} | {s['bad3']:.1f}" if s else "- | - | -"
         lines.append(f"| {row['method']} | {synthetic} "
                      f"| {m['epe']:.2f} | {m['bad1']:.1f} | {m['bad2']:.1f} | {m['bad3']:.1f} "

@@ -15,8 +15,8 @@ import statistics
 import numpy as np
 
 from bench.accuracy import (CHANGE_TIME_BUDGET, fastest_near_best, motorcycle, oakd_pairs,
-                            photometric_proxy, scores)
-from bench.speed import sample_pair, time_it
+                            photometric_proxy, real_cells, scores)
+from bench.speed import sample_pair_rgb, time_it
 from stereo_cli.methods import FusedMethod
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.session import StereoModel
@@ -29,7 +29,7 @@ def candidate_rows(model: StereoModel, repeats: int) -> list[dict]:
     step's time on the fused map of the desk pair at 375x1242, the default's time on it."""
     left, right, truth = motorcycle()
     pairs = oakd_pairs()
-    desk_left, desk_right = (v[:, :, ::-1].astype(np.float32) for v in sample_pair(375, 1242))
+    desk_left, desk_right = sample_pair_rgb(375, 1242)
     plain = FusedMethod(model, edge_passes=0)
     default_s = statistics.median(time_it(lambda: plain.predict(desk_left, desk_right),
                                           repeats))
@@ -79,11 +79,8 @@ def main() -> None:
           "OAK-D LR-consistent % | step ms at 375x1242 | of the default's time |")
     print("|---|---|---|---|---|---|---|---|")
     for row in rows:
-        moto, oakd = row["motorcycle"], row["oakd"]
-        real = f"{oakd['error']:.3f} | {oakd['consistent']:.1f}" if oakd else "- | -"
-        print(f"| {row['name']} | {row['passes']} | {moto['epe']:.3f} | {moto['bad2']:.2f} | "
-              f"{real} | {1000 * row['step_s']:.1f} | "
-              f"{100 * row['step_s'] / row['default_s']:.1f} % |")
+        print(f"| {row['name']} | {row['passes']} | {real_cells(row)} | "
+              f"{1000 * row['step_s']:.1f} | {100 * row['step_s'] / row['default_s']:.1f} % |")
     print(f"\nthe default without a step: {1000 * rows[0]['default_s']:.0f} ms; "
           f"the rule's winner: {winner(rows)['name']}")
 

@@ -14,8 +14,9 @@ import statistics
 
 import numpy as np
 
-from bench.accuracy import fastest_near_best, motorcycle, oakd_pairs, photometric_proxy, scores
-from bench.speed import sample_pair, time_it
+from bench.accuracy import (fastest_near_best, motorcycle, oakd_pairs, photometric_proxy,
+                            real_cells, scores)
+from bench.speed import sample_pair_rgb, time_it
 from stereo_cli.methods import FusedMethod
 from stereo_cli.session import StereoModel
 
@@ -27,7 +28,7 @@ def candidate_rows(threads: int, repeats: int) -> list[dict]:
     the method's median time on the desk pair at 375x1242."""
     left, right, truth = motorcycle()
     pairs = oakd_pairs()
-    desk_left, desk_right = (v[:, :, ::-1].astype(np.float32) for v in sample_pair(375, 1242))
+    desk_left, desk_right = sample_pair_rgb(375, 1242)
     rows = []
     for iterations in REFINEMENTS:
         method = FusedMethod(StereoModel(None, iterations, threads, runtime="onnxruntime"))
@@ -64,10 +65,7 @@ def main() -> None:
           "s at 375x1242 |")
     print("|---|---|---|---|---|---|")
     for row in rows:
-        moto, oakd = row["motorcycle"], row["oakd"]
-        real = f"{oakd['error']:.3f} | {oakd['consistent']:.1f}" if oakd else "- | -"
-        print(f"| i{row['iterations']} | {moto['epe']:.3f} | {moto['bad2']:.2f} | {real} | "
-              f"{row['seconds']:.3f} |")
+        print(f"| i{row['iterations']} | {real_cells(row)} | {row['seconds']:.3f} |")
     print(f"\nthe rule's winner: i{winner(rows, args.current)['iterations']}")
 
 

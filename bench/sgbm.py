@@ -17,17 +17,14 @@ REFERENCE = SgbmSetting(5, "3-way", 8, 32, 10, 100)
 def sgbm_matcher(num_disparities: int = REFERENCE_DISPARITIES, block_size: int = 5,
                  channels: int = 3):
     """StereoSGBM with the issues' fixed parameters (3-way mode)."""
-    return matcher_for(SgbmParameters(num_disparities, block_size, channels, 100, REFERENCE))
+    return matcher_for(SgbmParameters(num_disparities, block_size, channels,
+                                      REFERENCE.speckle_window_px, REFERENCE))
 
 
 def reference_matches(left: np.ndarray, right: np.ndarray,
                       num_disparities: int = REFERENCE_DISPARITIES) -> ClassicalMatches:
     """The reference SGBM on a pair of (H, W, 3) RGB 0..255 (or (H, W) grey) images."""
-    # truncated, not rounded, as the issues' numbers were made
-    left_u8, right_u8 = (np.clip(v, 0, 255).astype(np.uint8) for v in (left, right))
-    channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
-    return matches_with(left_u8, right_u8,
-                        SgbmParameters(num_disparities, 5, channels, 100, REFERENCE))
+    return fixed_matches(REFERENCE, left, right, num_disparities)
 
 
 def sgbm_filled(left: np.ndarray, right: np.ndarray,
@@ -54,7 +51,8 @@ GRID_SPECKLE = (0, 100)  # window, px (0: no speckle filter)
 def fixed_matches(setting: SgbmSetting, left: np.ndarray, right: np.ndarray,
                   num_disparities: int = REFERENCE_DISPARITIES) -> ClassicalMatches:
     """SGBM in this setting, its block and speckle window as they are whatever the image,
-    on a pair of (H, W, 3) RGB 0..255 images, as the reference takes them."""
+    on a pair of (H, W, 3) RGB 0..255 images, as the reference takes them (truncated to
+    uint8, not rounded, as the issues' numbers were made)."""
     left_u8, right_u8 = (np.clip(v, 0, 255).astype(np.uint8) for v in (left, right))
     channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
     return matches_with(left_u8, right_u8, SgbmParameters(

@@ -22,20 +22,19 @@ import statistics
 import numpy as np
 
 from bench.accuracy import (CHANGE_TIME_BUDGET, method_function, motorcycle, oakd_pairs,
-                            photometric_proxy, scores)
+                            photometric_proxy, real_cells, scores)
 from bench.sgbm import SGBM_GRID, fixed_matches
-from bench.speed import sample_pair, time_it
+from bench.speed import sample_pair_rgb, time_it
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.evaluation.metrics import endpoint_metrics
 from stereo_cli.methods import ClassicalMethod, FusedMethod
 from stereo_cli.methods.classical import (LR_TOLERANCE_PX, SETTING, SgbmSetting,
-                                          classical_estimate, disparity_range, fitting_range)
+                                          coarse_range, disparity_range, fitting_range)
 from stereo_cli.session import StereoModel
 
 SCENE_HW = (256, 512)
 SCENE_DISPARITIES = 128
 CONSISTENT_SLACK_POINTS = 2.0
-CURRENT = SETTING  # the product's setting (stereo_cli.methods.classical)
 assert LR_TOLERANCE_PX == 1  # the grid's disp12MaxDiff
 
 
@@ -52,9 +51,8 @@ def synthetic_bad2(setting: SgbmSetting, scenes) -> float:
 def oakd_scores(setting: SgbmSetting, pairs) -> dict[str, float]:
     """The photometric proxy of the setting at the product's range rule."""
     def method(left, right):
-        searched = classical_estimate(left, right).num_disparities
-        return fixed_matches(setting, left, right,
-                             fitting_range(searched, left.shape[1])).filled()
+        searched = fitting_range(coarse_range(left, right), left.shape[1])
+        return fixed_matches(setting, left, right, searched).filled()
     return photometric_proxy(pairs, method)
 
 
@@ -65,7 +63,7 @@ TIMING_HW = (375, 1242)
 def desk_seconds(settings, threads: int) -> tuple[float, dict[SgbmSetting, float]]:
     """(the default's time, {setting: its SGBM's time}) on the desk pair at 375x1242, each
     SGBM at the range the default searches there: medians of TIMING_REPEATS, one run."""
-    left, right = (v[:, :, ::-1].astype(np.float32) for v in sample_pair(*TIMING_HW))
+    left, right = sample_pair_rgb(*TIMING_HW)
     default = FusedMethod(StereoModel(None, threads=threads, runtime="onnxruntime"))
     default_s = statistics.median(time_it(lambda: default.predict(left, right),
                                           TIMING_REPEATS))
@@ -77,14 +75,14 @@ def desk_seconds(settings, threads: int) -> tuple[float, dict[SgbmSetting, float
 
 
 def within_budget(seconds: dict[SgbmSetting, float], default_s: float,
-                  current: SgbmSetting = CURRENT) -> list[SgbmSetting]:
+                  current: SgbmSetting = SETTING) -> list[SgbmSetting]:
     """The settings whose time is at most the current setting's plus CHANGE_TIME_BUDGET of
     the default's (docs/methods.md, before rule 1)."""
     ceiling = seconds[current] + CHANGE_TIME_BUDGET * default_s
     return [setting for setting, s in seconds.items() if s <= ceiling]
 
 
-def chosen(rows: list[dict], current_setting: SgbmSetting = CURRENT) -> dict:
+def chosen(rows: list[dict], current_setting: SgbmSetting = SETTING) -> dict:
     """The rule's winner among rows {'setting', 'bad2', 'error', 'consistent'} (the
     settings that the time budget let through, in the second scoring)."""
     current = next(r for r in rows if r["setting"] == current_setting)
@@ -105,14 +103,14 @@ def gate_rows(candidate: SgbmSetting, threads: int) -> dict[str, list[dict]]:
     at 375x1242 (medians over GATE_ROUNDS interleaved rounds of TIMING_REPEATS)."""
     left, right, truth = motorcycle()
     pairs = oakd_pairs()
-    desk_left, desk_right = (v[:, :, ::-1].astype(np.float32) for v in sample_pair(*TIMING_HW))
+    desk_left, desk_right = sample_pair_rgb(*TIMING_HW)
     network = StereoModel(None, threads=threads, runtime="onnxruntime")
     methods = {"sgbm-fused": lambda s: FusedMethod(network, sgbm_setting=s),
-               "sgbm": lambda s: ClassicalMethod(s)}
+               "sgbm": ClassicalMethod}
     table = {}
     for name, make in methods.items():
         rows = []
-        for setting in (CURRENT, candidate):
+        for setting in (SETTING, candidate):
             run = method_function(make(setting))
             rows.append({"setting": setting, "motorcycle": scores(run(left, right), truth),
                          "oakd": photometric_proxy(pairs, run), "times": []})
@@ -143,9 +141,7 @@ def print_gate(table: dict[str, list[dict]]) -> None:
     print("|---|---|---|---|---|---|---|")
     for name, rows in table.items():
         for row in rows:
-            moto, oakd = row["motorcycle"], row["oakd"]
-            print(f"| {name} | {row['setting'].describe()} | {moto['epe']:.3f} | "
-                  f"{moto['bad2']:.2f} | {oakd['error']:.3f} | {oakd['consistent']:.1f} | "
+            print(f"| {name} | {row['setting'].describe()} | {real_cells(row)} | "
                   f"{row['seconds']:.3f} |")
     for name, (current, candidate) in table.items():
         verdict = "passes" if passes_gate(current, candidate) else "does not pass"
@@ -183,8 +179,8 @@ def main() -> None:
         default_s, seconds = desk_seconds(SGBM_GRID, args.threads)
         settings = within_budget(seconds, default_s)
         print(f"the default: {1000 * default_s:.0f} ms; the current SGBM "
-              f"{1000 * seconds[CURRENT]:.0f} ms; {len(settings)} of {len(SGBM_GRID)} settings "
-              f"within {1000 * (seconds[CURRENT] + CHANGE_TIME_BUDGET * default_s):.0f} ms",
+              f"{1000 * seconds[SETTING]:.0f} ms; {len(settings)} of {len(SGBM_GRID)} settings "
+              f"within {1000 * (seconds[SETTING] + CHANGE_TIME_BUDGET * default_s):.0f} ms",
               flush=True)
         for setting, s in seconds.items():
             print(f"  {setting.describe()}: {1000 * s:.0f} ms", flush=True)
@@ -196,7 +192,7 @@ def main() -> None:
               f"{rows[-1]['bad2']:.2f} %, OAK-D {rows[-1]['error']:.3f} / "
               f"{rows[-1]['consistent']:.1f} %", flush=True)
     winner = chosen(rows)
-    current = next(r for r in rows if r["setting"] == CURRENT)
+    current = next(r for r in rows if r["setting"] == SETTING)
     print("\n| setting | synthetic bad-2 % | OAK-D photo error | OAK-D consistent % | rank sum "
           "| SGBM ms at 375x1242 |")
     print("|---|---|---|---|---|---|")

@@ -40,6 +40,13 @@ def sample_pair(height: int, width: int):
             for i in images]
 
 
+def sample_pair_rgb(height: int, width: int):
+    """The sample pair as the methods take it: (H, W, 3) float32 RGB 0..255."""
+    import numpy as np
+
+    return tuple(v[:, :, ::-1].astype(np.float32) for v in sample_pair(height, width))
+
+
 def time_it(run, repeats: int, warmup: int = 2) -> list[float]:
     for _ in range(warmup):
         run()

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bench.accuracy import method_function, oakd_pairs, photometric_proxy, pooled
+from bench.accuracy import method_function, oakd_pairs, photometric_proxy, pooled, proxy_cells
 from export.data.sources import SyntheticValidation
 from export.onnx_export import export_graph, graph_metadata, graph_name, load_checkpoint
 from stereo_cli.methods import ClassicalMethod, FusedMethod, RefinedMethod, initial_network
@@ -38,8 +38,8 @@ def validation_pairs(recipe: dict, count: int) -> list:
 def row(name: str, run, synthetic, real) -> str:
     s = pooled(synthetic, run)
     o = photometric_proxy(real, run) if real else None
-    proxy = f"{o['error']:.3f} | {o['consistent']:.1f}" if o else "- | -"
-    return f"| {name} | {s['epe']:.3f} | {s['bad1']:.1f} | {s['bad3']:.1f} | {proxy} |"
+    return (f"| {name} | {s['epe']:.3f} | {s['bad1']:.1f} | {s['bad3']:.1f} | "
+            f"{proxy_cells(o)} |")
 
 
 def main() -> None:

@@ -12,7 +12,7 @@ import numpy as np
 from stereo_cli.confidence.features import lr_difference, network_features
 from stereo_cli.confidence.model import METADATA_KEY, models_from_json, variant
 from stereo_cli.consistency import consistent_disparity, left_right_checked, right_view_disparity
-from stereo_cli.errors import InputError, ModelError
+from stereo_cli.errors import InputError, ModelError, check_one_size
 from stereo_cli.memory import memory_budget, scale_to_fit
 from stereo_cli.runtimes import load_graph
 
@@ -244,13 +244,6 @@ def back_to_size(small: np.ndarray, size: tuple[int, int], in_px: bool) -> np.nd
     back = cv2.resize(small, (width, height),
                       interpolation=cv2.INTER_LINEAR)  # pragma: no mutate
     return back * np.float32(width / small.shape[1]) if in_px else back
-
-
-def check_one_size(left: np.ndarray, right: np.ndarray) -> None:
-    """Raise InputError unless the two views are one size."""
-    if left.shape != right.shape:
-        raise InputError(f"left is {left.shape[1]}x{left.shape[0]} but right is "
-                         f"{right.shape[1]}x{right.shape[0]}: a rectified pair has one size")
 
 
 def checked_estimate(disparity_px: np.ndarray, features: dict[str, np.ndarray], match,

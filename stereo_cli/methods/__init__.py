@@ -25,14 +25,14 @@ from stereo_cli.confidence.features import (IMAGE_SIGNALS, gross_difference, ima
                                             network_features, sgbm_features)
 from stereo_cli.confidence.model import ConfidenceModel, models_from_json
 from stereo_cli.consistency import left_right_checked
-from stereo_cli.errors import InputError, ModelError
+from stereo_cli.errors import InputError, ModelError, check_one_size
 from stereo_cli.methods.classical import (SETTING, ClassicalMatches, SgbmSetting, block_size_for,
                                           classical_estimate, classical_matches, disparity_range,
                                           fitting_range)
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.fusion import fused_disparity
 from stereo_cli.session import (DEFAULT_ITERATIONS, DEFAULT_PRECISION, StereoModel,
-                                bundled_models_dir, check_one_size, checked_estimate)
+                                bundled_models_dir, checked_estimate)
 
 METHODS = ("iresnet", "sgbm", "sgbm-fused", "sgbm-refined")
 # Chosen by the rule in docs/methods.md over bench/accuracy.py's real pairs.

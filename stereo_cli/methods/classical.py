@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from stereo_cli.errors import InputError
+from stereo_cli.errors import InputError, check_one_size
 from stereo_cli.evaluation.metrics import interpolate_background
 
 DISPARITY_STEP_PX = 16  # SGBM's numDisparities is a multiple of 16
@@ -184,10 +184,7 @@ def classical_matches(left: np.ndarray, right: np.ndarray, num_disparities: int,
     """SGBM in that setting on a rectified pair (see to_sgbm_image for the inputs) over
     disparities 0..num_disparities - 1."""
     left_u8, right_u8 = to_sgbm_pair(left, right)
-    if left_u8.shape != right_u8.shape:
-        raise InputError(f"left is {left_u8.shape[1]}x{left_u8.shape[0]} but right is "
-                         f"{right_u8.shape[1]}x{right_u8.shape[0]}: a rectified pair has "
-                         "one size")
+    check_one_size(left_u8, right_u8)
     height, width = left_u8.shape[:2]
     channels = 1 if left_u8.ndim == 2 else left_u8.shape[2]
     return matches_with(left_u8, right_u8,
