@@ -28,7 +28,7 @@ from bench.speed import sample_pair_rgb, time_it
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.evaluation.metrics import endpoint_metrics
 from stereo_cli.methods import ClassicalMethod, FusedMethod
-from stereo_cli.methods.classical import (LR_TOLERANCE_PX, SETTING, SgbmSetting,
+from stereo_cli.methods.classical import (LR_TOLERANCE_PX, MODES, SETTING, SgbmSetting,
                                           coarse_range, disparity_range, fitting_range)
 from stereo_cli.session import StereoModel
 
@@ -161,8 +161,13 @@ def main() -> None:
     args = parser.parse_args()
     import cv2
     cv2.setNumThreads(args.threads)
+    pairs = oakd_pairs()
+    if not pairs:
+        raise SystemExit("the OAK-D pairs (../shared/data/oakd) are not beside the checkout")
     if args.evaluate:
         mode, *numbers = args.evaluate
+        if mode not in MODES or not all(n.isdigit() for n in numbers):
+            parser.error(f"--evaluate takes a mode ({', '.join(MODES)}) and five whole numbers")
         block, p1, p2, uniqueness, speckle = map(int, numbers)
         print_gate(gate_rows(SgbmSetting(block, mode, p1, p2, uniqueness, speckle),
                              args.threads))
@@ -170,9 +175,6 @@ def main() -> None:
     config = SceneConfig(height=SCENE_HW[0], width=SCENE_HW[1],
                          max_disparity_px=SCENE_DISPARITIES, photometric=False)
     scenes = [validation_scene(i, config) for i in range(args.scenes)]
-    pairs = oakd_pairs()
-    if not pairs:
-        raise SystemExit("the OAK-D pairs (../shared/data/oakd) are not beside the checkout")
     settings = SGBM_GRID
     seconds = {}
     if not args.no_time_budget:
