@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from export.onnx_stamp import stamped, stamped_model
+
 ROOT = Path(__file__).resolve().parent.parent
 GRAPHS = ("iresnet-eighth-i1.onnx", "iresnet-eighth-i2.onnx", "iresnet-eighth-i3.onnx")
 # onnxruntime's profiled operator types (its fused kernels included) by the class they count in
@@ -135,7 +137,7 @@ def ort_matrix_product_rate(threads: int, size: int = 2048, runs: int = 5) -> fl
         [helper.make_node("MatMul", ["a", "b"], ["c"])], "peak",
         [helper.make_tensor_value_info(n, TensorProto.FLOAT, [size, size]) for n in "ab"],
         [helper.make_tensor_value_info("c", TensorProto.FLOAT, [size, size])])
-    session = small_session(helper.make_model(graph), threads)
+    session = small_session(stamped_model(graph), threads)
     rng = np.random.default_rng(0)
     feed = {n: rng.standard_normal((size, size), dtype=np.float32) for n in "ab"}
     seconds = best_time(lambda: session.run(None, feed), runs)
@@ -151,21 +153,18 @@ def ort_bandwidth(threads: int, values: int = 1 << 25, runs: int = 5) -> float:
         [helper.make_node("Add", ["a", "b"], ["c"])], "bandwidth",
         [helper.make_tensor_value_info(n, TensorProto.FLOAT, [values]) for n in "ab"],
         [helper.make_tensor_value_info("c", TensorProto.FLOAT, [values])])
-    session = small_session(helper.make_model(graph), threads)
+    session = small_session(stamped_model(graph), threads)
     feed = {n: np.ones(values, np.float32) for n in "ab"}
     seconds = best_time(lambda: session.run(None, feed), runs)
     return 3 * 4 * values / seconds
 
 
 def small_session(model, threads: int):
-    import onnx
     import onnxruntime as ort
 
     from stereo_cli.runtimes import session_options
 
-    model.opset_import[0].version = 17
-    model.ir_version = min(model.ir_version, 8)
-    onnx.checker.check_model(model)
+    stamped(model)
     return ort.InferenceSession(model.SerializeToString(), session_options(threads),
                                 providers=["CPUExecutionProvider"])
 

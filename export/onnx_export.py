@@ -24,9 +24,11 @@ import torch.nn.functional as F
 from export.deploy import inference_form
 from export.model import (SIZE_MULTIPLE, IResNet, SgbmRefiner, build_model, final_disparity,
                           refiner_size_multiple)
+from export.onnx_stamp import stamped
 from export.ops import downsample_disparity, warp_right_to_left
+from stereo_cli.network.graph_versions import GRAPH_OPSET
 
-OPSET = 17
+OPSET = GRAPH_OPSET
 INPUT_CONVENTION = ("left, right: (N, 3, H, W) float32 RGB 0..255, rectified, H, W >= 16; "
                     "disparity: (N, 1, H, W) float32, pixels of the input, >= 0")
 REFINER_INPUT_CONVENTION = INPUT_CONVENTION + (
@@ -184,6 +186,8 @@ def export_graph(model: nn.Module, iterations: int, path: str | Path, metadata: 
         entry = graph.metadata_props.add()
         entry.key, entry.value = key, value
     graph.producer_name = "stereo-disp"
+    if opset == GRAPH_OPSET:
+        stamped(graph)
     onnx.checker.check_model(graph)
     onnx.save(graph, str(path))
     temporary.unlink()

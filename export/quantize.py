@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from export.onnx_stamp import stamped
 from export.data.synthetic import CALIBRATION_SEED_OFFSET, SceneConfig, render_scene
 from stereo_cli.io.files import read_image_rgb
 from stereo_cli.runs.pairs import find_pairs
@@ -71,7 +72,7 @@ def quantize_graph(source: str | Path, target: str | Path,
     for prop in original.metadata_props:
         graph.metadata_props.add(key=prop.key, value=prop.value)
     graph.metadata_props.add(key="stereo_disp.precision", value="int8")
-    onnx.save(graph, str(target))
+    onnx.save(stamped(graph), str(target))
     temporary.unlink()
     return target
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from stereo_cli.errors import ModelError, one_line
+from stereo_cli.network.graph_versions import refusal
 from stereo_cli.openvino_cache import (CompiledModelCache, cache_folder, cache_key,
                                        compiled_with_cache, graph_digest, graph_files)
 
@@ -99,6 +100,13 @@ def first_line(error: Exception) -> str:
     return one_line(error)[:120]
 
 
+def load_failure(path: Path, error: Exception, engine: str, engine_version: str) -> str:
+    """The line for a graph `engine` could not load: the upgrade it needs where the graph is
+    newer than the engine, else what the engine said."""
+    return (refusal(path, engine, engine_version, str(error))
+            or f"{path}: not a loadable ONNX model ({first_line(error)})")
+
+
 class OnnxRuntimeGraph:
     """A graph in one onnxruntime CPU session, created once."""
 
@@ -111,7 +119,7 @@ class OnnxRuntimeGraph:
             self.session = ort.InferenceSession(str(path), session_options(threads),
                                                 providers=["CPUExecutionProvider"])
         except Exception as error:  # onnxruntime raises several types for a bad file
-            raise ModelError(f"{path}: not a loadable ONNX model ({first_line(error)})") from None
+            raise ModelError(load_failure(path, error, "onnxruntime", ort.__version__)) from None
         self.metadata = dict(self.session.get_modelmeta().custom_metadata_map)
         self.input_names = [i.name for i in self.session.get_inputs()]
         self.output_names = [o.name for o in self.session.get_outputs()]
@@ -133,6 +141,14 @@ def feeds(input_names: list[str], left: np.ndarray, right: np.ndarray, maps) -> 
 
 
 
+def declared_channels(shape) -> int | None:
+    """Dimension 1 of an OpenVINO partial shape where the graph fixes it; None for an input
+    of another rank (not one of our graphs: StereoModel's check of the inputs says so)."""
+    if shape.rank.is_dynamic or shape.rank.get_length() < 2 or shape[1].is_dynamic:
+        return None
+    return shape[1].get_length()
+
+
 class OpenVinoGraph:
     """A graph read once by OpenVINO and compiled for each input shape it meets (static
     shapes run faster than the graph left dynamic); the last OPENVINO_SHAPES_KEPT
@@ -147,7 +163,7 @@ class OpenVinoGraph:
         try:
             self.model = self.core.read_model(str(path))
         except Exception as error:  # OpenVINO raises its own types for a bad file
-            raise ModelError(f"{path}: not a loadable ONNX model ({first_line(error)})") from None
+            raise ModelError(load_failure(path, error, "openvino", ov.get_version())) from None
         info = self.model.get_rt_info()  # an ONNX graph's metadata_props are its 'framework'
         framework = info["framework"] if "framework" in info.keys() else {}
         self.metadata = {key: value.astype(str) for key, value in framework.items()}
@@ -155,7 +171,7 @@ class OpenVinoGraph:
         self.output_names = [port.get_any_name() for port in self.model.outputs]
         # each input's channels as the graph declares them (3 for the images, 1 for a
         # refiner's maps); batch, height and width are the graph's dynamic axes
-        self.input_channels = [port.get_partial_shape()[1].get_length()
+        self.input_channels = [declared_channels(port.get_partial_shape())
                                for port in self.model.inputs]
         self.config = {
             "INFERENCE_PRECISION_HINT": "f32",

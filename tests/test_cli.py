@@ -12,6 +12,7 @@ import pytest
 from click.testing import CliRunner
 from onnx import TensorProto, helper
 
+from export.onnx_stamp import stamped_model
 from stereo_cli import predict
 from stereo_cli.cli import PairByDefault, main
 from stereo_cli.colormap import colorize
@@ -98,7 +99,7 @@ def not_our_onnx(path):
     graph = helper.make_graph([helper.make_node("Identity", ["x"], ["y"])], "g",
                               [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1])],
                               [helper.make_tensor_value_info("y", TensorProto.FLOAT, [1])])
-    onnx.save(helper.make_model(graph), str(path))
+    onnx.save(stamped_model(graph), str(path))
     return path
 
 

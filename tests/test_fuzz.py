@@ -21,6 +21,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from onnx import TensorProto, helper
 
+from export.onnx_stamp import stamped_model
 from stereo_cli.runs.outputs import USER_ERRORS
 from stereo_cli.io.image_header import claimed_size
 from stereo_cli.io.files import decode_image, read_disparity, write_pfm
@@ -153,8 +154,7 @@ def onnx_seed() -> bytes:
     output = helper.make_tensor_value_info("disparity", TensorProto.FLOAT, [1, 3, None, None])
     graph = helper.make_graph([helper.make_node("Sub", ["left", "right"], ["disparity"])],
                               "fuzz", inputs, [output])
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
+    model = stamped_model(graph)
     helper.set_model_props(model, {"stereo_disp.format": "1", "stereo_disp.iterations": "2",
                                    "stereo_disp.preset": "eighth",
                                    "stereo_disp.max_disparity_px": "160"})

@@ -4,6 +4,7 @@ import pytest
 
 from bench.roofline import (bound_macs_per_s, conv_class, conv_macs, conv_transpose_macs,
                             counted_nodes, graph_row, matmul_macs, op_class)
+from export.onnx_stamp import stamped_model
 
 
 def test_conv_macs_are_outputs_times_the_kernel_volume():
@@ -56,8 +57,7 @@ def tiny_graph(path):
                         for n in ("left", "right")],
         [helper.make_tensor_value_info("t", TensorProto.FLOAT, None),
          helper.make_tensor_value_info("p", TensorProto.FLOAT, None)], weights)
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
+    model = stamped_model(graph)
     onnx.save(model, str(path))
     return path
 

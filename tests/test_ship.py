@@ -1,12 +1,12 @@
 """export/ship.py: a checkpoint shipped light (no optimiser state, thinned log) still runs as
 graphs and still resumes."""
-import torch
-
 import shutil
 
 import numpy as np
 import pytest
+import torch
 
+from export.onnx_stamp import stamped_model
 from export.ship import share_weights, ship, slim_checkpoint, thinned_rows
 from stereo_cli.errors import ModelError
 from stereo_cli.session import StereoModel
@@ -89,7 +89,7 @@ def test_weights_differing_in_one_graph_are_not_shared(tmp_path, differing):
         common = numpy_helper.from_array(np.full((64, 64), 1.0, np.float32), "c")
         nodes = [helper.make_node("Add", ["x", "w"], ["y"]),
                  helper.make_node("Add", ["y", "c"], ["z"])]
-        model = helper.make_model(helper.make_graph(
+        model = stamped_model(helper.make_graph(
             nodes, "g", [helper.make_tensor_value_info("x", TensorProto.FLOAT, [64, 64])],
             [helper.make_tensor_value_info("z", TensorProto.FLOAT, [64, 64])], [weight, common]))
         onnx.save(model, str(path))
