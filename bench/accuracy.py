@@ -35,11 +35,11 @@ from bench.variants import (REAL_CALIBRATION, graph_runtimes, served_method,
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.consistency import (disagreement, left_right_checked,
                                     reconstruction_error, right_view_disparity)
-from stereo_cli.evaluation.metrics import endpoint_metrics
+from stereo_cli.metrics import endpoint_metrics
 from stereo_cli.methods import (DEFAULT_ITERATIONS_OF, ClassicalMethod, FusedMethod,
                                 RefinedMethod, initial_network)
-from stereo_cli.runtimes import RUNTIMES
-from stereo_cli.session import StereoModel
+from stereo_cli.network.runtimes import RUNTIMES
+from stereo_cli.network.session import StereoModel
 
 VALIDATION_CROP = (192, 384)  # the training recipe's crop: the same scenes as its validation
 

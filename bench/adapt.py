@@ -27,7 +27,7 @@ from bench.variants import REAL_CALIBRATION
 from export.adapt import AdaptPair, predict_proxies, sgbm_labels
 from stereo_cli.methods import ClassicalMethod, FusedMethod
 from stereo_cli.runs.pairs import find_pairs
-from stereo_cli.session import StereoModel, bundled_model_path
+from stereo_cli.network.session import StereoModel, bundled_model_path
 
 ROOT = Path(__file__).resolve().parent.parent
 OAKD_ADAPTED = 8  # the first 8 OAK-D pairs by name are adapted on, the other 4 scored

@@ -29,7 +29,8 @@ from bench.accuracy import VALIDATION_CROP, motorcycle
 from stereo_cli.confidence.features import lr_difference
 from stereo_cli.confidence.sparsification import SHARES, sparsification, threshold_oracle
 from stereo_cli.consistency import right_view_disparity
-from stereo_cli.methods import ModelOptions, predict_with_confidence
+from stereo_cli.methods import predict_with_confidence
+from stereo_cli.methods.options import ModelOptions
 from stereo_cli.methods.classical import classical_estimate
 
 METHODS = ("iresnet", "sgbm-fused", "sgbm")

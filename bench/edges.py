@@ -19,7 +19,7 @@ from bench.accuracy import (CHANGE_TIME_BUDGET, fastest_near_best, motorcycle, o
 from bench.speed import sample_pair_rgb, time_it
 from stereo_cli.methods import FusedMethod
 from stereo_cli.methods.edges import snapped_to_image_edges
-from stereo_cli.session import StereoModel
+from stereo_cli.network.session import StereoModel
 
 CANDIDATES = {"none": 0, "A": 1, "B": 2}  # name: edge passes
 

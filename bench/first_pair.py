@@ -1,5 +1,5 @@
 """One pair, one process: what `stereo-disp L R` costs from start to exit in each engine,
-OpenVINO with its compiled-model cache cold (off) and warm (stereo_cli.openvino_cache).
+OpenVINO with its compiled-model cache cold (off) and warm (stereo_cli.network.openvino_cache).
 
     python -m bench.first_pair [--sizes 480x640 375x1242] [--rounds 3] [--method sgbm-fused]
 

@@ -18,7 +18,7 @@ from bench.accuracy import (fastest_near_best, motorcycle, oakd_pairs, photometr
                             real_cells, scores)
 from bench.speed import sample_pair_rgb, time_it
 from stereo_cli.methods import FusedMethod
-from stereo_cli.session import StereoModel
+from stereo_cli.network.session import StereoModel
 
 REFINEMENTS = (1, 2, 3)
 

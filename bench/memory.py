@@ -1,4 +1,4 @@
-"""Peak memory of one inference by input size and engine, and the fit stereo_cli/memory.py uses.
+"""Peak memory of one inference by input size and engine, and the fit stereo_cli/network/memory.py uses.
 
     python -m bench.memory [--sizes 480x640 1000x1500 1500x2250] [--iters 2]
 
@@ -17,7 +17,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 PROBE = """
 import resource, sys, numpy as np
-from stereo_cli.session import StereoModel
+from stereo_cli.network.session import StereoModel
 height, width, runtime, iterations = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], int(sys.argv[4])
 model = StereoModel(runtime=runtime, iterations=iterations)
 left = np.random.default_rng(0).uniform(0, 255, (height, width, 3)).astype(np.float32)

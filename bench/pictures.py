@@ -25,7 +25,7 @@ from bench.confidence import plot_maps
 from bench.sgbm import sgbm_filled
 from stereo_cli.colormap import Colouring, colorize, legend_bar, robust_range
 from stereo_cli.io.files import read_image_rgb, write_rgb_png
-from stereo_cli.methods import ModelOptions
+from stereo_cli.methods.options import ModelOptions
 
 ROOT = Path(__file__).resolve().parent.parent
 PICTURE_WIDTH_PX = 640

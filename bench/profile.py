@@ -39,7 +39,7 @@ def node_times(events: list[dict], skip_runs: int) -> dict[tuple[str, str], floa
 def openvino_node_times(model_path: str, feed: dict, runs: int) -> dict[tuple[str, str], float]:
     """(node name, 'type (kernel)') -> mean microseconds per run, from OpenVINO's per-node
     counters, the model compiled for the feed's shape as the CLI compiles it."""
-    from stereo_cli.runtimes import OpenVinoGraph
+    from stereo_cli.network.runtimes import OpenVinoGraph
 
     graph = OpenVinoGraph(Path(model_path))
     graph.config["PERF_COUNT"] = True
@@ -69,7 +69,7 @@ def onnxruntime_node_times(model_path: str, feed: dict, runs: int
     session with the CLI's settings."""
     import onnxruntime as ort
 
-    from stereo_cli.runtimes import session_options
+    from stereo_cli.network.runtimes import session_options
 
     with tempfile.TemporaryDirectory() as folder:
         options = session_options()
@@ -87,7 +87,7 @@ def main() -> None:
     import numpy as np
 
     from bench.speed import sample_pair
-    from stereo_cli.runtimes import physical_cores
+    from stereo_cli.network.runtimes import physical_cores
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("model", nargs="?", default=str(ROOT / "models" / "iresnet-eighth-i2.onnx"))

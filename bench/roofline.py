@@ -162,7 +162,7 @@ def ort_bandwidth(threads: int, values: int = 1 << 25, runs: int = 5) -> float:
 def small_session(model, threads: int):
     import onnxruntime as ort
 
-    from stereo_cli.runtimes import session_options
+    from stereo_cli.network.runtimes import session_options
 
     stamped(model)
     return ort.InferenceSession(model.SerializeToString(), session_options(threads),
@@ -184,7 +184,7 @@ def graph_row(model_path: str, feed: dict, threads: int, runs: int) -> dict:
     import onnxruntime as ort
 
     from bench.profile import onnxruntime_node_times
-    from stereo_cli.runtimes import session_options
+    from stereo_cli.network.runtimes import session_options
 
     nodes = counted_nodes(model_path, feed)
     session = ort.InferenceSession(model_path, session_options(threads),
@@ -240,7 +240,7 @@ def markdown(rows: list[dict], peak: float, bandwidth: float) -> list[str]:
 
 def main() -> None:
     from bench.speed import sample_pair
-    from stereo_cli.runtimes import physical_cores
+    from stereo_cli.network.runtimes import physical_cores
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--models", nargs="*", default=[str(ROOT / "models" / g) for g in GRAPHS])

@@ -69,7 +69,7 @@ def grid_scores(left: np.ndarray, right: np.ndarray, truth: np.ndarray,
                 grid=SGBM_GRID) -> list[tuple[SgbmSetting, dict[str, float], np.ndarray]]:
     """(setting, its scores (endpoint_metrics at 1, 2, 3 px), its filled estimate) for every
     setting of the grid on one pair with ground truth."""
-    from stereo_cli.evaluation.metrics import endpoint_metrics
+    from stereo_cli.metrics import endpoint_metrics
 
     rows = []
     for setting in grid:

@@ -26,11 +26,11 @@ from bench.accuracy import (CHANGE_TIME_BUDGET, method_function, motorcycle, oak
 from bench.sgbm import SGBM_GRID, fixed_matches
 from bench.speed import sample_pair_rgb, time_it
 from export.data.synthetic import SceneConfig, validation_scene
-from stereo_cli.evaluation.metrics import endpoint_metrics
+from stereo_cli.metrics import endpoint_metrics
 from stereo_cli.methods import ClassicalMethod, FusedMethod
 from stereo_cli.methods.classical import (LR_TOLERANCE_PX, MODES, SETTING, SgbmSetting,
                                           coarse_range, disparity_range, fitting_range)
-from stereo_cli.session import StereoModel
+from stereo_cli.network.session import StereoModel
 
 SCENE_HW = (256, 512)
 SCENE_DISPARITIES = 128

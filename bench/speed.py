@@ -25,7 +25,7 @@ from multiprocessing import get_context
 from pathlib import Path
 
 from stereo_cli.methods import METHODS
-from stereo_cli.runtimes import RUNTIMES
+from stereo_cli.network.runtimes import RUNTIMES
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -66,7 +66,8 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
     left, right = sample_pair(height, width)
     sgbm_share = confidence_cost = None
     if kind == "method":
-        from stereo_cli.methods import ModelOptions, predict_with_confidence
+        from stereo_cli.methods import predict_with_confidence
+        from stereo_cli.methods.options import ModelOptions
         from stereo_cli.methods.classical import (classical_matches, coarse_range,
                                                   disparity_range, fitting_range)
 
@@ -83,7 +84,7 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
             sgbm_share = statistics.median(alone) / statistics.median(times)
         name = f"--method {target} ({method.describe()})"
     elif kind == "onnx":
-        from stereo_cli.session import StereoModel
+        from stereo_cli.network.session import StereoModel
 
         model = StereoModel(target, threads=threads, runtime=runtime)
         lf, rf = left[:, :, ::-1].astype(np.float32), right[:, :, ::-1].astype(np.float32)

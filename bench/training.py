@@ -43,7 +43,7 @@ def timed_run(data: list[str], extra: list[str], steps: int, preset: str, thread
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--rendered", required=True, help="a folder of export.data.rendered")
+    parser.add_argument("--rendered", required=True, help="a folder made by export.data.render")
     parser.add_argument("--corpus", default=None,
                         help="the corpus, for an on-the-fly row of its world")
     parser.add_argument("--steps", type=int, default=60)

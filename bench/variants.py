@@ -35,7 +35,7 @@ def int8_graphs(graphs: list[str], folder: str | Path) -> list[str]:
 
 def installed_runtimes() -> list[str]:
     """onnxruntime, and OpenVINO where it is installed."""
-    from stereo_cli.runtimes import openvino_installed
+    from stereo_cli.network.runtimes import openvino_installed
 
     return ["onnxruntime"] + (["openvino"] if openvino_installed() else [])
 

@@ -19,8 +19,9 @@ import torch
 from bench.accuracy import method_function, oakd_pairs, photometric_proxy, pooled, proxy_cells
 from export.data.sources import SyntheticValidation
 from export.onnx_export import export_graph, graph_metadata, graph_name, load_checkpoint
-from stereo_cli.methods import ClassicalMethod, FusedMethod, RefinedMethod, initial_network
-from stereo_cli.session import StereoModel
+from stereo_cli.methods import ClassicalMethod, FusedMethod, RefinedMethod
+from stereo_cli.methods.sgbm_refined import initial_network
+from stereo_cli.network.session import StereoModel
 
 CROP = (256, 512)
 

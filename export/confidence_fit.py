@@ -182,7 +182,7 @@ def held_confidence_text(path: Path) -> str | None:
 def shipped_confidence_models(graph_file: str) -> str | None:
     """The `stereo_disp.confidence` metadata of the shipped graph of that name (JSON, each
     model's `fitted_on` saying that it was fitted for the shipped graph), or None."""
-    from stereo_cli.session import bundled_models_dir
+    from stereo_cli.network.session import bundled_models_dir
 
     found = held_confidence_text(bundled_models_dir() / graph_file)
     if not found:
@@ -243,7 +243,7 @@ def parse_arguments(argv: list[str] | None) -> argparse.Namespace:
 def main(argv: list[str] | None = None) -> int:
     from stereo_cli.methods import (ClassicalMethod, FusedMethod, RefinedMethod,
                                     SGBM_CONFIDENCE_FILE)
-    from stereo_cli.session import StereoModel
+    from stereo_cli.network.session import StereoModel
 
     args = parse_arguments(argv)
     fit = fit_scenes(range(args.scenes), tuple(args.crop))

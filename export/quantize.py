@@ -18,7 +18,7 @@ from export.onnx_stamp import stamped
 from export.data.synthetic import CALIBRATION_SEED_OFFSET, SceneConfig, render_scene
 from stereo_cli.io.files import read_image_rgb
 from stereo_cli.runs.pairs import find_pairs
-from stereo_cli.session import to_nchw
+from stereo_cli.network.session import to_nchw
 
 
 def calibration_feeds(count_synthetic: int = 16, real_dirs: tuple[str, ...] = (),

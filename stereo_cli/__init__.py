@@ -26,8 +26,9 @@ from stereo_cli.cameras.calibration import (Calibration, disparity_to_depth, poi
 from stereo_cli.colormap import colorize
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import read_image_rgb, to_rgb_float
-from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions, cached_method
-from stereo_cli.session import DEFAULT_PRECISION, StereoModel
+from stereo_cli.methods import DEFAULT_METHOD, METHODS
+from stereo_cli.methods.options import ModelOptions, cached_method
+from stereo_cli.network.session import DEFAULT_PRECISION, StereoModel
 
 __all__ = ["predict", "METHODS", "StereoModel", "Calibration", "read_calibration",
            "disparity_to_depth", "point_cloud", "colorize"]

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 
 from stereo_cli.errors import InputError
-from stereo_cli.evaluation.metrics import D1_ERROR_PX, D1_RELATIVE
+from stereo_cli.metrics import D1_ERROR_PX, D1_RELATIVE
 
 COLORMAPS = ("turbo", "kitti", "magma", "gray")
 DEFAULT_COLORMAP = "turbo"

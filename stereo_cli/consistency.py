@@ -10,7 +10,7 @@ from typing import Callable
 
 import numpy as np
 
-from stereo_cli.evaluation.metrics import interpolate_background
+from stereo_cli.metrics import interpolate_background
 
 Matcher = Callable[[np.ndarray, np.ndarray], np.ndarray]
 

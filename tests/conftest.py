@@ -24,7 +24,7 @@ def offset_model(preset: str = "eighth", seed: int = 0):
 
 @pytest.fixture(scope="session", autouse=True)
 def openvino_cache_of_the_suite(tmp_path_factory):
-    """OpenVINO's compiled models (stereo_cli.openvino_cache) kept in a folder of the suite's
+    """OpenVINO's compiled models (stereo_cli.network.openvino_cache) kept in a folder of the suite's
     own, for the commands it runs in subprocesses too: never in the user's ~/.cache."""
     import os
 

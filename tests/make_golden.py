@@ -16,8 +16,9 @@ import json
 from pathlib import Path
 
 from stereo_cli.io.files import read_image_rgb, write_kitti_png
-from stereo_cli.methods import METHODS, ModelOptions
-from stereo_cli.session import StereoModel, bundled_model_path
+from stereo_cli.methods import METHODS
+from stereo_cli.methods.options import ModelOptions
+from stereo_cli.network.session import StereoModel, bundled_model_path
 
 ROOT = Path(__file__).resolve().parent.parent
 GOLDEN = ROOT / "tests" / "golden"

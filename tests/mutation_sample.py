@@ -41,16 +41,27 @@ MODULES = {
     "export/data/classical.py": "tests/test_refiner.py",
     "export/deploy.py": "tests/test_deploy.py",
     "export/onnx_export.py": "tests/test_onnx_export.py tests/test_refiner.py",
-    "export/adapt.py": "tests/test_adapt.py",
+    "export/adapt/command.py": "tests/test_adapt.py",
+    "export/adapt/labels.py": "tests/test_adapt.py",
+    "export/adapt/network.py": "tests/test_adapt.py",
+    "export/adapt/outputs.py": "tests/test_adapt.py",
+    "export/adapt/recipe.py": "tests/test_adapt.py",
+    "export/adapt/report.py": "tests/test_adapt.py",
+    "export/adapt/rounds.py": "tests/test_adapt.py",
     "export/confidence_fit.py": "tests/test_confidence_fit.py tests/test_confidence.py",
     "export/ship.py": "tests/test_ship.py",
     "stereo_cli/methods/classical.py": "tests/test_classical.py tests/test_methods.py",
     "stereo_cli/methods/fusion.py": "tests/test_fusion.py tests/test_methods.py",
     "stereo_cli/methods/edges.py": "tests/test_edges.py tests/test_methods.py",
     "stereo_cli/methods/__init__.py": "tests/test_methods.py tests/test_confidence_cli.py",
+    "stereo_cli/methods/sgbm.py": "tests/test_methods.py tests/test_confidence_cli.py",
+    "stereo_cli/methods/sgbm_fused.py": "tests/test_methods.py tests/test_confidence_cli.py",
+    "stereo_cli/methods/sgbm_refined.py": "tests/test_methods.py tests/test_confidence_cli.py",
+    "stereo_cli/methods/signals.py": "tests/test_methods.py tests/test_confidence_cli.py",
+    "stereo_cli/methods/options.py": "tests/test_methods.py tests/test_confidence_cli.py",
     "stereo_cli/cameras/boards.py": "tests/test_rig_calibration.py",
     "stereo_cli/cameras/rig_calibration.py": "tests/test_rig_calibration.py",
-    "stereo_cli/cameras/calibration_inputs.py": "tests/test_calibrate_command.py",
+    "stereo_cli/runs/calibration_inputs.py": "tests/test_calibrate_command.py",
     "stereo_cli/cameras/rig_files.py": "tests/test_rig_calibration.py "
                                        "tests/test_calibrate_command.py",
     "stereo_cli/cameras/rectify.py": "tests/test_rectify.py tests/test_rig.py",
@@ -257,10 +268,10 @@ EQUIVALENT: dict[str, str] = {
         "reshaped to the board's grid at once: the same values in the same order",
     "stereo_cli/cameras/rig_calibration.py:105:18:(False)":
         "frozen only forbids assignment; nothing assigns",
-    "stereo_cli/cameras/calibration_inputs.py:21:18:(False)":
+    "stereo_cli/runs/calibration_inputs.py:21:18:(False)":
         "frozen only forbids assignment; nothing assigns",
-    "export/adapt.py:798:36:(False)": "the gradients are zero before the next step either way",
-    "export/adapt.py:833:70:(3)": "the report's JSON indentation: the same values",
+    "export/adapt/rounds.py:213:36:(False)": "the gradients are zero before the next step either way",
+    "export/adapt/command.py:198:70:(3)": "the report's JSON indentation: the same values",
     "stereo_cli/methods/classical.py:167:38:(1)":
         "equality is transitive: channels 0 = 1 = 2 either way",
     "stereo_cli/methods/classical.py:107:33:(1.0)":
@@ -269,11 +280,11 @@ EQUIVALENT: dict[str, str] = {
         "a side under 2 px is under the 7 px a block needs either way: no coarse pass",
     "stereo_cli/cameras/rig_files.py:63:80:(2)": "numpy reads any negative size as the unknown one",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
-    "stereo_cli/methods/__init__.py:99:34:(True)": "SGBM's estimate does not read lr_check",
-    "stereo_cli/methods/__init__.py:162:34:(True)": "every caller passes lr_check",
-    "stereo_cli/methods/__init__.py:267:48:(True)":
+    "stereo_cli/methods/sgbm.py:58:34:(True)": "SGBM's estimate does not read lr_check",
+    "stereo_cli/methods/sgbm_fused.py:70:34:(True)": "every caller passes lr_check",
+    "stereo_cli/methods/sgbm_refined.py:86:48:(True)":
         "every caller passes lr_check (export.adapt's call without it is SGBM's)",
-    "stereo_cli/methods/__init__.py:284:33:(True)":
+    "stereo_cli/methods/signals.py:24:33:(True)":
         "every caller passes lr_check but export.adapt, whose method (SGBM) does not read it",
     "stereo_cli/methods/edges.py:69:38:(1.001)":
         "a count under MIN_SIDE_PIXELS is never decided on: the floor only avoids 1/0",

@@ -13,7 +13,7 @@ import onnx
 import pytest
 import torch
 
-import export.adapt
+import export.adapt.rounds
 from export.adapt import (AdaptPair, AdaptRecipe, adaptation_loss, begin_second_round, main,
                           own_consistent_anchor, pair_proxies, random_crop, read_pairs,
                           input_pairs, save, scheduled_lr, sgbm_labels)
@@ -101,7 +101,7 @@ def test_the_second_round_checks_the_left_estimate_against_the_right_views(monke
     def estimate(model, pair, iterations, mirrored=False):
         asked.append((pair.key, iterations, mirrored))
         return np.array([[2, 2, 2, 9, 9, 9]] if mirrored else [[2] * 6], np.float32)
-    monkeypatch.setattr(export.adapt, "estimate", estimate)
+    monkeypatch.setattr(export.adapt.rounds, "estimate", estimate)
     pair = AdaptPair("a", np.zeros((1, 6, 3), np.float32), np.zeros((1, 6, 3), np.float32),
                      anchor=np.full((1, 6), 7.0, np.float32))
     begin_second_round(None, [pair], AdaptRecipe(iterations=3, anchor="network"))

@@ -11,7 +11,7 @@ from stereo_cli.runs.batch import (BatchOutputs, read_pair, remove_leftovers, ru
 from stereo_cli.runs.outputs import Calibrations
 from stereo_cli.runs.manifest import Record, read_records
 from stereo_cli.runs.pairs import Pair
-from stereo_cli.methods import ModelOptions
+from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.shards import shard_of
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 from tests.test_cli import run

@@ -163,7 +163,7 @@ def test_mismatched_inputs_are_refused(tmp_path, views):
 
 
 def test_opencv_sample_names_pair_only_numbered_views_with_a_partner(tmp_path):
-    from stereo_cli.cameras.calibration_inputs import sample_named_pairs
+    from stereo_cli.runs.calibration_inputs import sample_named_pairs
 
     for name in ("left01.jpg", "right01.jpg", "left02.jpg", "left.png", "right.png"):
         cv2.imwrite(str(tmp_path / name), np.zeros((4, 4), np.uint8))

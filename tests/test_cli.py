@@ -18,7 +18,7 @@ from stereo_cli.cli import PairByDefault, main
 from stereo_cli.colormap import colorize
 from stereo_cli.io.files import read_disparity, read_pfm
 from stereo_cli.runs.manifest import read_records
-from stereo_cli.methods import ModelOptions, cached_method
+from stereo_cli.methods.options import ModelOptions, cached_method
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
 
@@ -191,7 +191,7 @@ def test_the_command_never_imports_torch(tmp_path):
 
 
 def test_ctrl_c_in_a_batch_leaves_no_partial_file(tmp_path, monkeypatch):
-    from stereo_cli import session
+    from stereo_cli.network import session
 
     make_batch_folder(tmp_path / "in")
     calls = []

@@ -201,7 +201,7 @@ def test_census_by_hand():
 
 def test_the_shipped_confidence_models_follow_the_signals_directions():
     from stereo_cli.confidence.features import DIRECTIONS
-    from stereo_cli.session import StereoModel, bundled_model_path
+    from stereo_cli.network.session import StereoModel, bundled_model_path
 
     graph = StereoModel(bundled_model_path(2), runtime="onnxruntime", threads=1)
     for variant_name in ("iresnet", "sgbm-fused", "sgbm-fused+lr"):

@@ -15,7 +15,7 @@ from stereo_cli.confidence.model import METADATA_KEY
 from stereo_cli.confidence.sparsification import sparsification
 from stereo_cli.io.files import read_confidence, read_disparity, read_pfm, write_confidence
 from stereo_cli.methods import METHODS
-from stereo_cli.session import bundled_models_dir
+from stereo_cli.network.session import bundled_models_dir
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
 
 SYNTHETIC_LEFT = REPO / "examples" / "synthetic_left.png"

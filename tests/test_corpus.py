@@ -10,7 +10,8 @@ from export.data import corpus as corpus_module
 from export.data.corpus import (CorpusError, fit_within, has_alpha_silhouette,
                                 largest_per_folder, package_images, store)
 from export.data.corpus_scenes import bleed_colour, ground_plane, render_corpus_scene
-from export.data.rendered import RenderedSource, read_scene, render_set, rendered_indices
+from export.data.render import render_set
+from export.data.rendered import RenderedSource, read_scene, rendered_indices
 from export.data.synthetic import SceneConfig
 from tests.test_synthetic import warp_right_by
 

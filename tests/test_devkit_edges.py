@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from stereo_cli.evaluation import metrics
+from stereo_cli import metrics
 from stereo_cli.cli import main
 from stereo_cli.io.files import encode_kitti_png, write_kitti_png
 

@@ -12,7 +12,7 @@ from stereo_cli.runs.outputs import Calibrations
 from stereo_cli.runs.distributed import RECORD_FIELDS, PairWorker, check_ray, quiet_ray
 from stereo_cli.errors import InputError
 from stereo_cli.runs.pairs import Pair
-from stereo_cli.methods import ModelOptions
+from stereo_cli.methods.options import ModelOptions
 from tests.test_batch import make_scene, outputs_of
 
 OPTIONS = ModelOptions(threads=1, runtime="onnxruntime")

@@ -9,7 +9,7 @@ from stereo_cli.cli import main
 from stereo_cli.colormap import error_image
 from stereo_cli.commands.eval_command import table
 from stereo_cli.io.files import read_kitti_png, write_kitti_png, write_pfm
-from stereo_cli.evaluation.metrics import filled_estimate
+from stereo_cli.metrics import filled_estimate
 
 
 def invoke(args):

@@ -26,7 +26,7 @@ from stereo_cli.runs.outputs import USER_ERRORS
 from stereo_cli.io.image_header import claimed_size
 from stereo_cli.io.files import decode_image, read_disparity, write_pfm
 from stereo_cli.evaluation.kitti import check_entries, read_submission
-from stereo_cli.session import StereoModel
+from stereo_cli.network.session import StereoModel
 
 FUZZ_EXAMPLES = int(os.environ.get("STEREO_FUZZ_EXAMPLES", "150"))
 FUZZ = settings(max_examples=FUZZ_EXAMPLES, deadline=None, derandomize=FUZZ_EXAMPLES <= 150,

@@ -297,7 +297,7 @@ def test_a_submission_run_shows_its_progress_on_stderr_only(tmp_path):
 def test_a_prediction_of_the_wrong_size_stops_the_submission(tmp_path, monkeypatch):
     """The size check is the last guard against a padding or cropping bug: a map that is not
     its test image's size is refused and no zip is written."""
-    from stereo_cli.methods import ModelOptions
+    from stereo_cli.methods.options import ModelOptions
 
     testing = fake_testing_tree(tmp_path / "testing", "2012")
     monkeypatch.setattr(ModelOptions, "predict", lambda self, model, left, right:

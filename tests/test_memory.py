@@ -1,6 +1,6 @@
 """The memory model and the downscale it asks for."""
 
-from stereo_cli.memory import (BASE_BYTES, INPUT_BYTES_PER_PIXEL, RUN_BYTES_PER_PIXEL,
+from stereo_cli.network.memory import (BASE_BYTES, INPUT_BYTES_PER_PIXEL, RUN_BYTES_PER_PIXEL,
                                estimated_bytes, memory_budget, scale_to_fit)
 
 
@@ -24,9 +24,9 @@ def test_a_pair_that_fits_runs_at_full_scale_and_one_that_does_not_shrinks_to_fi
 
 def test_budget_is_the_option_else_capped_by_what_is_free(monkeypatch):
     assert memory_budget(3 * 2 ** 30) == 3 * 2 ** 30
-    monkeypatch.setattr("stereo_cli.memory.available_bytes", lambda: 2 * 2 ** 30)
+    monkeypatch.setattr("stereo_cli.network.memory.available_bytes", lambda: 2 * 2 ** 30)
     assert memory_budget() == int(0.75 * 2 * 2 ** 30)
-    monkeypatch.setattr("stereo_cli.memory.available_bytes", lambda: 64 * 2 ** 30)
+    monkeypatch.setattr("stereo_cli.network.memory.available_bytes", lambda: 64 * 2 ** 30)
     assert memory_budget() == 4 * 2 ** 30
 
 

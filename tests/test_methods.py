@@ -7,13 +7,13 @@ from click.testing import CliRunner
 from stereo_cli.cli import main
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.io.files import read_disparity, read_image_rgb
-from stereo_cli.methods import (EDGE_PASSES, METHODS, REFINER_SGBM_SETTING, ClassicalMethod,
-                                FusedMethod, ModelOptions, method_for)
+from stereo_cli.methods import EDGE_PASSES, METHODS, REFINER_SGBM_SETTING, ClassicalMethod, FusedMethod, method_for
+from stereo_cli.methods.options import ModelOptions
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.classical import (SgbmSetting, classical_matches, disparity_range,
                                           fitting_range)
 from stereo_cli.methods.fusion import fused_disparity
-from stereo_cli.session import StereoModel, bundled_model_path
+from stereo_cli.network.session import StereoModel, bundled_model_path
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
 
@@ -66,7 +66,7 @@ def test_the_fused_method_runs_sgbm_in_the_setting_it_is_given(network, desk):
 
 def test_the_refiner_starts_from_the_fused_map_without_the_edge_step(network, desk):
     from stereo_cli.methods import RefinedMethod
-    from stereo_cli.session import bundled_models_dir
+    from stereo_cli.network.session import bundled_models_dir
 
     refiner = StereoModel(str(bundled_models_dir() / "fused-refiner-eighth-i1.onnx"),
                           runtime="onnxruntime", threads=1, method="sgbm-refined")
@@ -225,3 +225,21 @@ def test_batch_and_kitti_take_every_method_without_a_graph(tmp_path):
     assert result.exit_code == 0, result.output
     assert run(["kitti", "--check", tmp_path / "sub.zip", "--benchmark", "2012",
                 testing]).exit_code == 0
+
+
+def test_every_method_offers_the_interface_the_front_door_names():
+    """Each method class (and the network's StereoModel, which is `iresnet`) has every
+    method of stereo_cli.methods.Method, taking its parameters in its order."""
+    import inspect
+
+    from stereo_cli.methods import ClassicalMethod, FusedMethod, Method, RefinedMethod
+    from stereo_cli.network.session import StereoModel
+
+    wanted = {name: list(inspect.signature(getattr(Method, name)).parameters)
+              for name in ("describe", "check_pair", "run_scale", "predict", "estimate",
+                           "confidence_model")}
+    for cls in (ClassicalMethod, FusedMethod, RefinedMethod, StereoModel):
+        for name, parameters in wanted.items():
+            offered = list(inspect.signature(getattr(cls, name)).parameters)
+            assert offered[:len(parameters)] == parameters, (cls.__name__, name, offered)
+        assert hasattr(cls, "runtime"), cls.__name__

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from stereo_cli.evaluation import metrics
+from stereo_cli import metrics
 
 nan = np.nan
 

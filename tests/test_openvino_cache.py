@@ -1,4 +1,4 @@
-"""stereo_cli.openvino_cache: OpenVINO's compiled models kept on disk; keyed by what the
+"""stereo_cli.network.openvino_cache: OpenVINO's compiled models kept on disk; keyed by what the
 compile depends on, and never the reason a run fails."""
 import os
 import subprocess
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stereo_cli.openvino_cache import (BLOB_SUFFIX, CompiledModelCache, cache_folder,
+from stereo_cli.network.openvino_cache import (BLOB_SUFFIX, CompiledModelCache, cache_folder,
                                        cache_key, graph_digest)
 
 
@@ -51,7 +51,7 @@ def feed():
 
 
 def run_openvino(graph, monkeypatch, folder):
-    from stereo_cli.session import StereoModel
+    from stereo_cli.network.session import StereoModel
 
     monkeypatch.setenv("STEREO_DISP_CACHE_DIR", str(folder))
     monkeypatch.delenv("STEREO_DISP_CACHE", raising=False)
@@ -62,7 +62,7 @@ def test_a_cached_graph_gives_the_disparities_of_a_fresh_compile(exported_graphs
                                                                  monkeypatch):
     pytest.importorskip("openvino")
     monkeypatch.setenv("STEREO_DISP_CACHE", "off")
-    from stereo_cli.session import StereoModel
+    from stereo_cli.network.session import StereoModel
 
     fresh = StereoModel(str(exported_graphs[1]), runtime="openvino").predict(*feed())
     first = run_openvino(exported_graphs[1], monkeypatch, tmp_path / "cache")
@@ -97,7 +97,7 @@ def test_an_unusable_folder_only_loses_the_cache(exported_graphs, tmp_path, monk
 def test_two_processes_compiling_one_size_at_once_both_run(exported_graphs, tmp_path):
     pytest.importorskip("openvino")
     script = ("import sys, numpy as np\n"
-              "from stereo_cli.session import StereoModel\n"
+              "from stereo_cli.network.session import StereoModel\n"
               "rng = np.random.default_rng(0)\n"
               "left = (rng.random((64, 128, 3)) * 255).astype(np.float32)\n"
               "d = StereoModel(sys.argv[1], runtime='openvino').predict(left, "

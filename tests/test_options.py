@@ -9,19 +9,28 @@ import pytest
 from click.testing import CliRunner
 
 from stereo_cli.cameras.calibration import CalibrationError
-from stereo_cli.commands.common import calibration_options, model_options
+from stereo_cli.commands.common import camera_options, model_options, output_options
+from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import Calibrations
 from stereo_cli.commands.predict_command import predict_command
-from stereo_cli.methods import ModelOptions
+from stereo_cli.methods.options import ModelOptions
 
 
 @click.command()
-@calibration_options
+@output_options(quiet_help="Print nothing.")
+@camera_options
 @model_options
-def echo_options(model_options, explicit_calibration, **calibration):
-    """Prints what the decorators hand a command."""
+def echo_options(model_options, camera, outputs):
+    """Prints what the decorators hand a command: one object per group."""
+    assert isinstance(camera, CameraOptions) and isinstance(outputs, OutputOptions)
     click.echo(json.dumps({"model": dataclasses.asdict(model_options),
-                           "explicit": explicit_calibration, "calibration": calibration}))
+                           "explicit": camera.explicit_calibration,
+                           "calibration": {"calib_path": camera.calib_path,
+                                           "max_depth_m": outputs.max_depth_m},
+                           "camera": [camera.frame_layout, camera.rectify_path,
+                                      camera.rectify_alpha],
+                           "outputs": [outputs.colouring.colormap, outputs.rectified_dir,
+                                       outputs.quiet]}))
 
 
 def parse(*args):
@@ -54,6 +63,34 @@ def test_every_option_reaches_its_field(tmp_path):
                                      "max_depth_m": 5.0}
     assert parsed["explicit"] == {"focal_px": 700.5, "baseline_m": 0.12, "doffs_px": 3.5,
                                   "cx_px": 320.0, "cy_px": 240.5}
+
+
+def test_the_camera_and_output_groups_take_their_options(tmp_path):
+    parsed = parse("--sbs", "--rectify", tmp_path / "rig.yml", "--rectify-alpha", "0.5",
+                   "--colormap", "kitti", "--write-rectified", tmp_path / "views", "-q")
+    assert parsed["camera"] == ["sbs", str(tmp_path / "rig.yml"), 0.5]
+    assert parsed["outputs"] == ["kitti", str(tmp_path / "views"), True]
+    assert parse("--top-bottom")["camera"] == ["top-bottom", None, 0.0]
+    assert parse()["camera"] == [None, None, 0.0]
+    assert parse()["outputs"] == ["turbo", None, False]
+    both = CliRunner().invoke(echo_options, ["--sbs", "--top-bottom"])
+    assert both.exit_code == 2 and "--sbs and --top-bottom: give one" in both.output
+
+
+def test_each_command_gets_one_object_per_group():
+    """predict, batch and video take (request, camera, outputs, model_options): a new output
+    option is one field of OutputOptions, not one more parameter of each command."""
+    import inspect
+
+    from stereo_cli.commands.batch_command import batch_command, batch_folder
+    from stereo_cli.commands.video_command import run_video, video_command
+    from stereo_cli.commands.predict_command import predict_pair
+
+    for work in (predict_pair, batch_folder, run_video):
+        assert len(inspect.signature(work).parameters) == 4, work.__name__
+    for command in (predict_command, batch_command, video_command):
+        names = {p.name for p in command.params}
+        assert {"colormap", "max_depth_m", "quiet", "calib_path", "sbs", "method"} <= names
 
 
 @pytest.mark.parametrize("args, accepted", [

@@ -3,7 +3,7 @@ import numpy as np
 import onnx
 
 from export.quantize import calibration_feeds, quantize_graph
-from stereo_cli.session import StereoModel
+from stereo_cli.network.session import StereoModel
 
 
 def test_int8_graph_quantises_convolutions_only_and_stays_close(exported_graphs, tmp_path):

@@ -15,9 +15,10 @@ from export.train import train, widen_first_layer
 from stereo_cli.cli import main
 from stereo_cli.errors import ModelError
 from stereo_cli.io.files import read_image_rgb
-from stereo_cli.methods import ModelOptions, RefinedMethod
+from stereo_cli.methods import RefinedMethod
+from stereo_cli.methods.options import ModelOptions
 from stereo_cli.methods.classical import classical_estimate
-from stereo_cli.session import StereoModel, bundled_model_path
+from stereo_cli.network.session import StereoModel, bundled_model_path
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
 

@@ -315,7 +315,7 @@ def test_symlink_loops_in_a_batch_folder_are_not_followed(tmp_path):
 def test_a_pair_deleted_mid_run_is_reported_and_the_rerun_finishes(tmp_path, monkeypatch):
     from click.testing import CliRunner
 
-    from stereo_cli import session
+    from stereo_cli.network import session
     from stereo_cli.cli import main
 
     make_pairs(tmp_path / "in", ["a", "b", "c", "d"])

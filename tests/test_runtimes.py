@@ -4,12 +4,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stereo_cli import runtimes
+from stereo_cli.network import runtimes
 from stereo_cli.errors import ModelError
 from stereo_cli.io.files import read_image_rgb
-from stereo_cli.runtimes import (OnnxRuntimeGraph, cores_of, first_line, load_graph,
+from stereo_cli.network.runtimes import (OnnxRuntimeGraph, cores_of, first_line, load_graph,
                                  physical_cores, resolve_runtime)
-from stereo_cli.session import StereoModel, to_nchw
+from stereo_cli.network.session import StereoModel, to_nchw
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
 
@@ -99,7 +99,7 @@ def test_onnxruntime_sessions_get_our_settings():
 
 def test_openvino_compiles_in_float32_with_the_threads_asked_for():
     ov = pytest.importorskip("openvino")
-    from stereo_cli.session import bundled_model_path
+    from stereo_cli.network.session import bundled_model_path
 
     graph = runtimes.OpenVinoGraph(bundled_model_path(1), threads=1)
     assert graph.input_names == ["left", "right"] and graph.metadata["stereo_disp.format"] == "1"
@@ -111,7 +111,7 @@ def test_openvino_compiles_in_float32_with_the_threads_asked_for():
 
 
 def test_onnxruntime_graph_reads_the_metadata_and_inputs():
-    from stereo_cli.session import bundled_model_path
+    from stereo_cli.network.session import bundled_model_path
 
     graph = OnnxRuntimeGraph(bundled_model_path(1), threads=1)
     assert graph.input_names == ["left", "right"]
@@ -175,7 +175,7 @@ def test_engine_errors_become_their_first_line_cut_to_120_characters():
 
 @pytest.mark.parametrize("runtime", ["onnxruntime", "openvino", "auto"])
 def test_load_graph_hands_the_threads_to_the_engine(runtime):
-    from stereo_cli.session import bundled_model_path
+    from stereo_cli.network.session import bundled_model_path
 
     if runtime != "onnxruntime":
         pytest.importorskip("openvino")

@@ -9,8 +9,8 @@ import pytest
 
 from stereo_cli.io.files import read_image_rgb
 from stereo_cli.errors import ModelError
-from stereo_cli.methods import ModelOptions
-from stereo_cli.session import (InputError, StereoModel, bundled_model_path,
+from stereo_cli.methods.options import ModelOptions
+from stereo_cli.network.session import (InputError, StereoModel, bundled_model_path,
                                 bundled_models_dir, to_nchw)
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
@@ -71,7 +71,7 @@ def test_a_shipped_graph_says_what_it_is(shipped_i1):
 
 
 def test_models_that_are_not_there_are_named(tmp_path, monkeypatch):
-    from stereo_cli import session
+    from stereo_cli.network import session
 
     monkeypatch.setattr(session, "bundled_models_dir", lambda: tmp_path)
     with pytest.raises(ModelError) as caught:
@@ -166,7 +166,7 @@ def test_to_nchw_by_hand():
 
 
 def test_the_python_api_reuses_one_model_per_configuration():
-    from stereo_cli.methods import cached_method
+    from stereo_cli.methods.options import cached_method
 
     def loaded(iterations):
         return cached_method(ModelOptions(iterations=iterations, threads=1, method="iresnet",
@@ -177,7 +177,7 @@ def test_the_python_api_reuses_one_model_per_configuration():
 
 
 def test_a_pair_may_shrink_to_exactly_the_smallest_size(shipped_i1, monkeypatch):
-    from stereo_cli import session
+    from stereo_cli.network import session
 
     monkeypatch.setattr(session, "scale_to_fit", lambda height, width, budget: 0.5)
     assert shipped_i1.run_scale(32, 400) == 0.5  # 32 px high at 0.5: 16, the smallest

@@ -9,9 +9,9 @@ import torch
 from export.onnx_stamp import stamped_model
 from export.ship import share_weights, ship, slim_checkpoint, thinned_rows
 from stereo_cli.errors import ModelError
-from stereo_cli.session import StereoModel
+from stereo_cli.network.session import StereoModel
 from export.train import train
-from stereo_cli.methods import ModelOptions
+from stereo_cli.methods.options import ModelOptions
 from stereo_cli.io.files import read_image_rgb
 from tests.conftest import REPO, SAMPLE_LEFT, SAMPLE_RIGHT
 

@@ -239,7 +239,7 @@ def test_the_colour_range_wins_over_max_disp_and_holds_for_every_frame():
     from stereo_cli.cameras import Camera
     from stereo_cli.colormap import Colouring, colorize
     from stereo_cli.commands.video_command import FrameRun
-    from stereo_cli.methods import ModelOptions
+    from stereo_cli.methods.options import ModelOptions
     from stereo_cli.runs.outputs import Calibrations
 
     def frame_run(options, colouring):

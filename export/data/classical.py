@@ -16,7 +16,7 @@ from torch.utils.data import Dataset
 
 from stereo_cli.methods import REFINER_SGBM_SETTING, FusedMethod, refiner_initialiser
 from stereo_cli.methods.classical import classical_estimate
-from stereo_cli.session import StereoModel
+from stereo_cli.network.session import StereoModel
 
 
 def classical_tensors(left_chw: torch.Tensor, right_chw: torch.Tensor,

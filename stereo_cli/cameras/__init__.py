@@ -1,7 +1,7 @@
 """Cameras as they come, turned into the rectified pair a method runs on: one frame holding
 both views (`frames`), a raw pair and its calibration (`rig`, `rectify`), a video (`video`);
-a rig calibrated from views of a board (`boards`, `calibration_inputs`, `rig_calibration`,
-`rig_files`: `stereo-disp calibrate`); and what a rectified pair's calibration gives: depth
+a rig calibrated from views of a board (`boards`, `rig_calibration`,
+`rig_files`: `stereo-disp calibrate`, whose views runs/calibration_inputs.py gathers); and what a rectified pair's calibration gives: depth
 and point clouds (`calibration`)."""
 from __future__ import annotations
 

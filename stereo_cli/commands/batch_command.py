@@ -3,7 +3,7 @@ of them (`--shard K/N`), or all of them on a Ray cluster (`--ray`)."""
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -11,15 +11,32 @@ import click
 
 from stereo_cli.runs.batch import (BatchOutputs, estimate_pair, pairs_to_run, read_pair,
                                    skipped_record, write_pair)
-from stereo_cli.cameras import camera_for
-from stereo_cli.commands.common import (camera_and_model_options, colour_options, friendly_errors,
-                                        progress_bar)
-from stereo_cli.runs.outputs import Calibrations
+from stereo_cli.commands.common import friendly_errors, pair_run_options, progress_bar, request
+from stereo_cli.methods.options import ModelOptions
+from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import DISPARITY_FORMATS
 from stereo_cli.runs.manifest import Record, append_record, manifest_path
 from stereo_cli.runs.pairs import find_frames, find_pairs
 from stereo_cli.runs.shards import SHARD_HELP, parse_shard
+
+
+@dataclass(frozen=True)
+class BatchRequest:
+    """The batch command's own arguments: the folders, what each pair writes besides the
+    disparity, and how the pairs are shared out (a shard, failed pairs again, Ray)."""
+    input_dir: str
+    output_dir: str
+    fmt: str
+    no_colour: bool
+    overwrite: bool
+    write_depth: bool
+    write_points: bool
+    write_confidence: bool
+    shard_text: str | None
+    retry_failed: bool
+    ray_address: str | None
+    ray_workers: int
 
 
 @click.command("batch")
@@ -49,11 +66,11 @@ from stereo_cli.runs.shards import SHARD_HELP, parse_shard
                    "whose workers must see INPUT and OUT_DIR at the same paths.")
 @click.option("--ray-workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Model replicas (one per worker process) with --ray.")
-@colour_options
-@camera_and_model_options()
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar; only failures and summary.")
+@pair_run_options(quiet_help="No progress bar; only failures and summary.")
 @friendly_errors
-def batch_command(**options):
+@request(BatchRequest)
+def batch_command(request: BatchRequest, camera: CameraOptions, outputs: OutputOptions,
+                  model_options: ModelOptions):
     """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
     Middlebury scenes (im0/im1), *_left.*/*_right.* files, left/ and right/ folders; with
     --sbs or --top-bottom, every image under INPUT is a frame holding both views.
@@ -62,33 +79,31 @@ def batch_command(**options):
     a bad pair is reported and skipped, and the exit code is 1 if any failed.  Each pair's
     outcome is appended to OUT_DIR/manifest.jsonl (manifest-K-of-N.jsonl for a shard).
     """
-    batch_folder(**options)
+    batch_folder(request, camera, outputs, model_options)
 
 
-def batch_folder(input_dir, output_dir, fmt, no_colour, colouring, overwrite, write_depth,
-                 write_points, write_confidence, shard_text, retry_failed, ray_address,
-                 ray_workers, calib_path, explicit_calibration, max_depth_m, camera_options,
-                 rectified_dir, model_options, quiet) -> None:
+def batch_folder(request: BatchRequest, camera_options: CameraOptions,
+                 output_options: OutputOptions, model_options: ModelOptions) -> None:
     """The batch command's work: find the pairs, skip those done, run the rest (here or on
     Ray), append each outcome to the manifest, print the summary; exit 1 if any failed."""
-    camera = camera_for(**camera_options)
-    if rectified_dir and not camera.rectifier:
+    input_dir, ray_address, ray_workers = request.input_dir, request.ray_address, \
+        request.ray_workers
+    camera = camera_options.camera()
+    if output_options.rectified_dir and not camera.rectifier:
         raise InputError("--write-rectified writes what --rectify makes: give --rectify CALIB")
-    calibrations = Calibrations(calib_path, explicit_calibration,
-                                needed=write_depth or write_points, camera=camera)
-    shard = parse_shard(shard_text) if shard_text else None
-    outputs = BatchOutputs(Path(output_dir), fmt, not no_colour, write_depth, write_points,
-                           max_depth_m, Path(rectified_dir) if rectified_dir else None,
-                           write_confidence, colouring)
-    if write_confidence:
+    calibrations = camera_options.calibrations(
+        camera, needed=request.write_depth or request.write_points)
+    shard = parse_shard(request.shard_text) if request.shard_text else None
+    outputs = batch_outputs(request, output_options)
+    if request.write_confidence:
         model_options = replace(model_options, confidence=True)
-    if retry_failed and not any(outputs.folder.glob("manifest*.jsonl")):
-        raise InputError(f"{output_dir}: no manifest*.jsonl to take failed pairs from")
+    if request.retry_failed and not any(outputs.folder.glob("manifest*.jsonl")):
+        raise InputError(f"{request.output_dir}: no manifest*.jsonl to take failed pairs from")
     pairs = find_frames(input_dir) if camera.frame_layout else find_pairs(input_dir)
     if not pairs:
         what = "images" if camera.frame_layout else "stereo pairs"
         raise click.ClickException(f"{input_dir}: no {what} found")
-    todo, done = pairs_to_run(pairs, outputs, shard, overwrite, retry_failed)
+    todo, done = pairs_to_run(pairs, outputs, shard, request.overwrite, request.retry_failed)
     if ray_address and todo:
         from stereo_cli.runs.distributed import check_ray, run_on_ray
         check_ray(ray_address)
@@ -98,7 +113,7 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, colouring, overwrite, wr
     for pair in done:
         append_record(manifest, skipped_record(pair, outputs))
     started = time.perf_counter()
-    with progress_bar("pairs", quiet, length=len(todo), show_pos=True) as bar:
+    with progress_bar("pairs", output_options.quiet, length=len(todo), show_pos=True) as bar:
         if ray_address and todo:
             records = run_on_ray(todo, model_options, outputs, calibrations, camera,
                                  ray_address, ray_workers)
@@ -125,6 +140,14 @@ def batch_folder(input_dir, output_dir, fmt, no_colour, colouring, overwrite, wr
                f"{len(failures)} failed{rate}{engine}")
     if failures:
         raise SystemExit(1)
+
+
+def batch_outputs(request: BatchRequest, outputs: OutputOptions) -> BatchOutputs:
+    """What each pair writes, from the command's own flags and the shared output options."""
+    rectified = Path(outputs.rectified_dir) if outputs.rectified_dir else None
+    return BatchOutputs(Path(request.output_dir), request.fmt, not request.no_colour,
+                        request.write_depth, request.write_points, outputs.max_depth_m,
+                        rectified, request.write_confidence, outputs.colouring)
 
 
 def run_in_process(todo, model, options, outputs, calibrations, camera):

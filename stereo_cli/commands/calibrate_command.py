@@ -8,7 +8,7 @@ import click
 import cv2
 
 from stereo_cli.cameras.boards import Board, parse_size
-from stereo_cli.cameras.calibration_inputs import calibration_input
+from stereo_cli.runs.calibration_inputs import calibration_input
 from stereo_cli.cameras.rig_calibration import calibrate
 from stereo_cli.cameras.rig_files import (check_storage_suffix, preview_image, ros_texts,
                                           storage_text)

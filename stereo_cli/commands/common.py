@@ -1,7 +1,9 @@
-"""What the commands share: model options, loading, and turning errors into one line."""
+"""What the commands share: the option groups built from click's options (model, camera,
+outputs, each command's own request), and turning errors into one line."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import signal
 import sys
@@ -13,10 +15,12 @@ import click
 from stereo_cli.colormap import (COLORMAPS, DEFAULT_COLORMAP, ROBUST_PERCENTILE, Colouring,
                                  check_color_range)
 from stereo_cli.errors import one_line
-from stereo_cli.methods import DEFAULT_METHOD, METHODS, ModelOptions
+from stereo_cli.methods import DEFAULT_METHOD, METHODS
+from stereo_cli.methods.options import ModelOptions
+from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import USER_ERRORS
-from stereo_cli.runtimes import RUNTIMES
-from stereo_cli.session import DEFAULT_PRECISION, PRECISIONS, InputError
+from stereo_cli.network.runtimes import RUNTIMES
+from stereo_cli.network.session import DEFAULT_PRECISION, PRECISIONS, InputError
 
 MODEL_OPTION_NAMES = ("method", "iterations", "model_path", "precision", "runtime", "threads",
                       "max_disp", "lr_check", "max_memory_gb", "min_confidence")
@@ -93,10 +97,9 @@ def checked_color_range(ctx, param, value):
         raise click.BadParameter(str(error).removeprefix("--color-range ")) from None
 
 
-def colour_options(command):
-    """--colormap, --color-range and --legend, given to the command as one `colouring`
-    (colormap.Colouring)."""
-    options = [
+def colour_option_list() -> list:
+    """--colormap, --color-range and --legend as click options."""
+    return [
         click.option("--colormap", type=click.Choice(COLORMAPS), default=DEFAULT_COLORMAP,
                      show_default=True,
                      help="The colour image's map: turbo or magma (perceptual), gray, or "
@@ -110,7 +113,12 @@ def colour_options(command):
                      help="Add a colour bar with disparity ticks under the colour image "
                           "(and the depth at them, in metres, with a calibration)."),
     ]
-    return with_options_as_one(command, options, COLOUR_OPTION_NAMES, "colouring",
+
+
+def colour_options(command):
+    """--colormap, --color-range and --legend, given to the command as one `colouring`
+    (colormap.Colouring): for a command that writes colour images but no geometry (kitti)."""
+    return with_options_as_one(command, colour_option_list(), COLOUR_OPTION_NAMES, "colouring",
                                lambda given: Colouring(**given))
 
 
@@ -215,13 +223,29 @@ def check_colour_path(path: Path) -> Path:
     return path
 
 
-EXPLICIT_CALIBRATION_NAMES = ("focal_px", "baseline_m", "doffs_px", "cx_px", "cy_px")
+def frame_layout(sbs: bool, top_bottom: bool) -> str | None:
+    """'sbs', 'top-bottom' or None of the two flags; a usage error (one line, exit 2) for
+    both."""
+    if sbs and top_bottom:
+        raise click.UsageError("--sbs and --top-bottom: give one (how each frame holds the "
+                               "two views)")
+    return "sbs" if sbs else "top-bottom" if top_bottom else None
 
 
-def calibration_options(command):
-    """--calib, --focal, --baseline, --doffs, --cx, --cy and --max-depth; the command gets
-    calib_path, max_depth_m and the other five as one dict, `explicit_calibration`
-    (the keyword arguments of explicit_or_none)."""
+CAMERA_OPTION_NAMES = ("sbs", "top_bottom", "rectify_path", "rectify_alpha", "calib_path",
+                       "focal_px", "baseline_m", "doffs_px", "cx_px", "cy_px")
+
+
+def camera_options_from(given: dict) -> CameraOptions:
+    """The inputs-and-camera options' values, as click parses them, as one CameraOptions."""
+    given = dict(given)
+    layout = frame_layout(given.pop("sbs"), given.pop("top_bottom"))
+    return CameraOptions(frame_layout=layout, **given)
+
+
+def camera_options(command):
+    """--calib, --focal, --baseline, --doffs, --cx, --cy, --sbs, --top-bottom, --rectify and
+    --rectify-alpha, given to the command as one `camera` (runs.options.CameraOptions)."""
     options = [
         click.option("--calib", "calib_path",
                      # a plain string parses the same: click.Path() only names it PATH in --help
@@ -239,35 +263,6 @@ def calibration_options(command):
                      help="Principal point x, px (default: image centre)."),
         click.option("--cy", "cy_px", type=float,
                      help="Principal point y, px (default: image centre)."),
-        click.option("--max-depth", "max_depth_m", type=click.FloatRange(min=0, min_open=True),
-                     help="Leave points farther than this (metres) out of the point cloud."),
-    ]
-    return with_options_as_one(command, options, EXPLICIT_CALIBRATION_NAMES,
-                               "explicit_calibration")
-
-
-CAMERA_OPTION_NAMES = ("sbs", "top_bottom", "rectify_path", "rectify_alpha")
-
-
-def frame_layout(sbs: bool, top_bottom: bool) -> str | None:
-    """'sbs', 'top-bottom' or None of the two flags; a usage error (one line, exit 2) for
-    both."""
-    if sbs and top_bottom:
-        raise click.UsageError("--sbs and --top-bottom: give one (how each frame holds the "
-                               "two views)")
-    return "sbs" if sbs else "top-bottom" if top_bottom else None
-
-
-def camera_options_from(given: dict) -> dict:
-    """The camera options' values as cameras.camera_for's keyword arguments."""
-    return {"frame_layout": frame_layout(given["sbs"], given["top_bottom"]),
-            "rectify_path": given["rectify_path"], "rectify_alpha": given["rectify_alpha"]}
-
-
-def camera_options(command):
-    """--sbs, --top-bottom, --rectify and --rectify-alpha, given to the command as one dict
-    `camera_options` (the keyword arguments of cameras.camera_for)."""
-    options = [
         click.option("--sbs", is_flag=True,
                      help="Each input is one frame holding both views side by side (left "
                           "half | right half), as ZED and most USB stereo cameras give them."),
@@ -285,27 +280,52 @@ def camera_options(command):
                      help="cv2.stereoRectify's alpha (OpenCV rigs): 0 keeps only valid "
                           "pixels (zoomed in), 1 keeps every raw pixel (black borders)."),
     ]
-    return with_options_as_one(command, options, CAMERA_OPTION_NAMES, "camera_options",
+    return with_options_as_one(command, options, CAMERA_OPTION_NAMES, "camera",
                                camera_options_from)
 
 
-def write_rectified_option(command):
-    """--write-rectified DIR, given to the command as `rectified_dir`."""
-    return click.option(
-        "--write-rectified", "rectified_dir", type=click.Path(file_okay=False),
-        help="With --rectify: also write the rectified views, DIR/NAME_left.png and "
-             "NAME_right.png (the layout `batch` reads).")(command)
+def output_options(quiet_help: str, write_rectified: bool = True):
+    """--colormap, --color-range, --legend, --max-depth, --write-rectified (unless
+    `write_rectified` is False) and -q (`quiet_help` says what it leaves out), given to the
+    command as one `outputs` (runs.options.OutputOptions)."""
+    options = [*colour_option_list(),
+               click.option("--max-depth", "max_depth_m",
+                            type=click.FloatRange(min=0, min_open=True),
+                            help="Leave points farther than this (metres) out of the point "
+                                 "cloud.")]
+    if write_rectified:
+        options.append(click.option(
+            "--write-rectified", "rectified_dir", type=click.Path(file_okay=False),
+            help="With --rectify: also write the rectified views, DIR/NAME_left.png and "
+                 "NAME_right.png (the layout `batch` reads)."))
+    options.append(click.option("-q", "--quiet", is_flag=True, help=quiet_help))
+    names = (*COLOUR_OPTION_NAMES, "max_depth_m", "quiet") + \
+        (("rectified_dir",) if write_rectified else ())
 
+    def make(given: dict) -> OutputOptions:
+        colouring = Colouring(**{name: given.pop(name) for name in COLOUR_OPTION_NAMES})
+        return OutputOptions(colouring=colouring, **given)
 
-def camera_and_model_options(write_rectified: bool = True):
-    """The options of the commands that run a camera's pairs (predict, batch, video), in
-    their --help order: calibration_options, camera_options, write_rectified_option (unless
-    `write_rectified` is False) and model_options."""
     def decorate(command):
-        command = model_options(command)
-        if write_rectified:
-            command = write_rectified_option(command)
-        return calibration_options(camera_options(command))
+        return with_options_as_one(command, options, names, "outputs", make)
+    return decorate
+
+
+def pair_run_options(quiet_help: str, write_rectified: bool = True):
+    """The option groups of the commands that run a camera's pairs (predict, batch, video),
+    in their --help order: output_options, camera_options, model_options."""
+    def decorate(command):
+        return output_options(quiet_help, write_rectified)(camera_options(model_options(command)))
+    return decorate
+
+
+def request(cls):
+    """A decorator: the command's own parameters, named as the fields of the dataclass
+    `cls`, reach it as one `request`, cls(**them)."""
+    names = tuple(field.name for field in dataclasses.fields(cls))
+
+    def decorate(command):
+        return with_options_as_one(command, [], names, "request", lambda given: cls(**given))
     return decorate
 
 

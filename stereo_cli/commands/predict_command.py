@@ -2,18 +2,18 @@
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import click
 
-from stereo_cli.cameras import camera_for
 from stereo_cli.cameras.calibration import CalibrationError
-from stereo_cli.commands.common import (camera_and_model_options, check_colour_path, colour_options,
-                                        colour_path_for, confidence_path_option, format_for,
-                                        friendly_errors)
-from stereo_cli.runs.outputs import (Calibrations, depth_labels, write_geometry,
-                                     write_rectified_views)
+from stereo_cli.commands.common import (check_colour_path, colour_path_for,
+                                        confidence_path_option, format_for, friendly_errors,
+                                        pair_run_options, request)
+from stereo_cli.methods.options import ModelOptions
+from stereo_cli.runs.options import CameraOptions, OutputOptions
+from stereo_cli.runs.outputs import depth_labels, write_geometry, write_rectified_views
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import (DEPTH_SUFFIXES, DISPARITY_FORMATS, check_confidence_path,
                            read_image_rgb, write_confidence, write_disparity, write_rgb_png)
@@ -24,6 +24,20 @@ def check_folder_of(path) -> None:
     folder = Path(path).parent if path else None
     if folder is not None and not folder.is_dir():
         raise InputError(f"{path}: output folder {folder} does not exist")
+
+
+@dataclass(frozen=True)
+class PredictRequest:
+    """The pair command's own arguments: the pair, and the files it writes."""
+    left: str
+    right: str | None
+    output: str | None
+    fmt: str | None
+    colour_path: str | None
+    no_colour: bool
+    depth_path: str | None
+    points_path: str | None
+    confidence_path: str | None
 
 
 @click.command("predict")
@@ -44,11 +58,11 @@ def check_folder_of(path) -> None:
               help="Coloured point cloud, binary PLY, metres in the left camera's frame "
                    "(needs a calibration).")
 @confidence_path_option
-@colour_options
-@camera_and_model_options()
-@click.option("-q", "--quiet", is_flag=True, help="Print nothing on success.")
+@pair_run_options(quiet_help="Print nothing on success.")
 @friendly_errors
-def predict_command(**options):
+@request(PredictRequest)
+def predict_command(request: PredictRequest, camera: CameraOptions, outputs: OutputOptions,
+                    model_options: ModelOptions):
     """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA),
     of one frame holding both views (LEFT alone, with --sbs or --top-bottom), or of a raw
     pair with its calibration (--rectify).
@@ -56,34 +70,35 @@ def predict_command(**options):
     Writes the disparity (KITTI 16-bit PNG by default) and a colour image (turbo by default,
     from 0 to the 99th percentile of the valid disparities; invalid pixels black).
     """
-    predict_pair(**options)
+    predict_pair(request, camera, outputs, model_options)
 
 
-def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, points_path,
-                 confidence_path, colouring, calib_path, explicit_calibration, max_depth_m,
-                 camera_options, rectified_dir, model_options, quiet) -> None:
+def predict_pair(request: PredictRequest, camera_options: CameraOptions,
+                 outputs: OutputOptions, model_options: ModelOptions) -> None:
     """The predict command's work: check every output path, run the pair, write all the
     files or none, print one line."""
+    left, right, output, fmt = request.left, request.right, request.output, request.fmt
+    depth_path, points_path = request.depth_path, request.points_path
+    confidence_path, rectified_dir = request.confidence_path, outputs.rectified_dir
     left_path = Path(left)
     output = Path(output) if output else Path(f"{left_path.stem}_disp.{fmt or 'png'}")
     fmt = format_for(output, fmt)
-    colour = None if no_colour else \
-        check_colour_path(Path(colour_path) if colour_path else colour_path_for(output))
+    colour = None if request.no_colour else check_colour_path(
+        Path(request.colour_path) if request.colour_path else colour_path_for(output))
     if confidence_path:
         confidence_path = check_confidence_path(confidence_path)
         model_options = replace(model_options, confidence=True)
-    if not right and not camera_options["frame_layout"]:
+    if not right and not camera_options.frame_layout:
         raise click.UsageError("Missing argument 'RIGHT' (or --sbs / --top-bottom for one "
                                "frame holding both views).", click.get_current_context())
-    camera = camera_for(**camera_options)
+    camera = camera_options.camera()
     if rectified_dir and not camera.rectifier:
         raise InputError("--write-rectified writes what --rectify makes: give --rectify CALIB")
     left_image, right_image = camera.views(read_image_rgb(left),
                                            read_image_rgb(right) if right else None,
                                            name=str(left))
     height, width = left_image.shape[:2]
-    calibrations = Calibrations(calib_path, explicit_calibration,
-                                needed=bool(depth_path or points_path), camera=camera)
+    calibrations = camera_options.calibrations(camera, needed=bool(depth_path or points_path))
     calibration = calibrations.for_pair(left_path.stem, width, height)
     if depth_path and Path(depth_path).suffix.lower() not in DEPTH_SUFFIXES:
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
@@ -98,15 +113,15 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
         write_disparity(output, disparity, fmt)
         written.append(str(output))
         if colour:
-            write_rgb_png(colour, colouring.image(disparity, depth_labels(calibration,
-                                                                          depth_path)))
+            write_rgb_png(colour, outputs.colouring.image(
+                disparity, depth_labels(calibration, depth_path)))
             written.append(str(colour))
         if confidence_path:
             write_confidence(confidence_path, confidence)
             written.append(str(confidence_path))
         if calibration:
             written += write_geometry(disparity, left_image, calibration, depth_path,
-                                      points_path, max_depth_m, confidence)
+                                      points_path, outputs.max_depth_m, confidence)
         if rectified_dir:
             written += write_rectified_views(Path(rectified_dir), output.stem, left_image,
                                              right_image)
@@ -114,7 +129,7 @@ def predict_pair(left, right, output, fmt, colour_path, no_colour, depth_path, p
         for path in written:
             Path(path).unlink(missing_ok=True)
         raise
-    if not quiet:
+    if not outputs.quiet:
         scale = model_options.run_scale(model, height, width)
         scaled = f"  run at {scale:.2f}x (--max-disp, --max-memory)" if scale < 1 else ""
         click.echo(f"{left_path.name} {width}x{height}  {model.describe()}  "

@@ -4,22 +4,39 @@ from __future__ import annotations
 
 import signal
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import click
 import numpy as np
 
-from stereo_cli.cameras import Camera, camera_for
+from stereo_cli.cameras import Camera
 from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
 from stereo_cli.colormap import Colouring, robust_range
-from stereo_cli.commands.common import (Terminated, camera_and_model_options, colour_options,
-                                        friendly_errors, progress_bar, signals_deferred)
+from stereo_cli.commands.common import (Terminated, friendly_errors, pair_run_options,
+                                        progress_bar, request, signals_deferred)
+from stereo_cli.methods.options import ModelOptions
+from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import Calibrations, depth_labels
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import read_kitti_png, write_depth, write_disparity
+
+
+@dataclass(frozen=True)
+class VideoRequest:
+    """The video command's own arguments: the video (or two), the output video, the frames
+    to run and the per-frame files."""
+    input_path: str
+    right_path: str | None
+    output: str
+    frames_dir: str | None
+    every: int
+    start: int
+    end: int | None
+    overwrite: bool
+    write_depth_too: bool
 
 
 @click.command("video")
@@ -41,11 +58,11 @@ from stereo_cli.io.files import read_kitti_png, write_depth, write_disparity
               help="Also write DIR/NNNNNN_depth.png (16-bit Z*256, 0 = invalid) per frame; "
                    "needs --frames and a calibration (--calib, --focal/--baseline or "
                    "--rectify).")
-@colour_options
-@camera_and_model_options(write_rectified=False)
-@click.option("-q", "--quiet", is_flag=True, help="No progress bar; only the summary.")
+@pair_run_options(quiet_help="No progress bar; only the summary.", write_rectified=False)
 @friendly_errors
-def video_command(**options):
+@request(VideoRequest)
+def video_command(request: VideoRequest, camera: CameraOptions, outputs: OutputOptions,
+                  model_options: ModelOptions):
     """Disparity of a stereo video: one video whose frames hold both views (--sbs,
     --top-bottom), or two synchronised videos INPUT (left) and RIGHT_INPUT.
 
@@ -53,15 +70,18 @@ def video_command(**options):
     --max-disp, else 0 to the first frame's 99th percentile.  Ctrl-C keeps the frames done so far: a
     playable video of them, and every --frames PNG whole (run again to go on).
     """
-    run_video(**options)
+    run_video(request, camera, outputs, model_options)
 
 
-def run_video(input_path, right_path, output, frames_dir, every, start, end, overwrite,
-              write_depth_too, colouring, calib_path, explicit_calibration, max_depth_m,
-              camera_options, model_options, quiet) -> None:
+def run_video(request: VideoRequest, camera_options: CameraOptions, outputs: OutputOptions,
+              model_options: ModelOptions) -> None:
     """The video command's work: check the inputs and outputs, then run the frames in order,
     the next one read while one runs; print one summary line."""
-    layout = camera_options["frame_layout"]
+    input_path, right_path, frames_dir = request.input_path, request.right_path, \
+        request.frames_dir
+    start, end, every, write_depth_too = request.start, request.end, request.every, \
+        request.write_depth_too
+    layout = camera_options.frame_layout
     if right_path and layout:
         raise InputError(f"two videos are the two views: --{layout} is for one video whose "
                          "frames hold both")
@@ -71,11 +91,10 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
                                click.get_current_context())
     if write_depth_too and not frames_dir:
         raise InputError("--depth writes DIR/NNNNNN_depth.png per frame: give --frames DIR")
-    output = Path(output)
+    output = Path(request.output)
     check_video_output(output)
-    camera = camera_for(**camera_options)
-    calibrations = Calibrations(calib_path, explicit_calibration, needed=write_depth_too,
-                                camera=camera)
+    camera = camera_options.camera()
+    calibrations = camera_options.calibrations(camera, needed=write_depth_too)
     video = StereoVideo(input_path, right_path)
     try:
         frames = range(start, min(end or video.info.frame_count, video.info.frame_count), every)
@@ -89,11 +108,11 @@ def run_video(input_path, right_path, output, frames_dir, every, start, end, ove
         if folder:
             folder.mkdir(parents=True, exist_ok=True)
         sink = VideoOutput(output, video.info.fps / every)
-        run = FrameRun(camera, calibrations, model_options, model, folder, overwrite,
-                       write_depth_too, max_depth_m, str(input_path), colouring)
+        run = FrameRun(camera, calibrations, model_options, model, folder, request.overwrite,
+                       write_depth_too, outputs.max_depth_m, str(input_path), outputs.colouring)
         started = time.perf_counter()
         try:
-            run_frames(video.frames(start, end, every), run, sink, len(frames), quiet)
+            run_frames(video.frames(start, end, every), run, sink, len(frames), outputs.quiet)
         except KeyboardInterrupt as stop:
             kept = sink.finish()
             where = f"; {output} holds them" if kept else ""

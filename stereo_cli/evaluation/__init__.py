@@ -1,2 +1,3 @@
-"""Scoring disparities as the devkits do (`metrics`, `evaluate`: the `eval` command's work)
-and KITTI submissions (`kitti`, with the benchmarks' folder layouts in `kitti_layout`)."""
+"""Scoring disparities as the devkits do (`evaluate`: the `eval` command's work, over the
+devkits' exact functions in stereo_cli/metrics.py) and KITTI submissions (`kitti`, with the
+benchmarks' folder layouts in `kitti_layout`)."""

@@ -5,7 +5,7 @@ from pathlib import Path, PurePosixPath
 
 import numpy as np
 
-from stereo_cli.evaluation import metrics
+from stereo_cli import metrics
 from stereo_cli.colormap import error_image
 from stereo_cli.io.files import (decode_image, kitti_codes_to_disparity, read_disparity,
                            read_file_bytes, write_rgb_png)

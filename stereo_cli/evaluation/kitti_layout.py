@@ -1,5 +1,5 @@
 """The KITTI stereo benchmarks' folder layouts, in one place (their metrics' thresholds are
-in stereo_cli/evaluation/metrics.py).
+in stereo_cli/metrics.py).
 
 KITTI 2015 and KITTI 2012 as their devkits and the submission server define them: the views
 of each frame, the ground-truth folders of the training set, the submission's layout.

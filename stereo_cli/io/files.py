@@ -1,13 +1,13 @@
-"""Reading images and writing disparity files: the KITTI 16-bit PNG, PFM and NPY codecs.
+"""Reading images and writing disparity files: the KITTI 16-bit PNG, PFM and NPY codecs,
+depth and confidence maps.
 
-Every writer goes through `atomic_write`, so an interrupted run never leaves half a file.
+Every writer goes through `atomic_write` (stereo_cli/io/atomic.py), so an interrupted run
+never leaves half a file.
 """
 from __future__ import annotations
 
 import os
-import re
 import sys
-import tempfile
 import threading
 from contextlib import contextmanager
 from pathlib import Path
@@ -17,6 +17,9 @@ import cv2
 import numpy as np
 
 from stereo_cli.errors import InputError, one_line
+# atomic writes live in their own module; their names are kept here for the readers' callers
+from stereo_cli.io.atomic import (atomic_write, current_umask, leftover_temporaries,  # noqa: F401
+                                  temporary_prefix, write_bytes)
 from stereo_cli.io.image_header import claimed_size
 
 KITTI_SCALE = 256.0  # a KITTI disparity PNG stores d * 256; 0 = invalid
@@ -27,7 +30,7 @@ class ImageError(ValueError):
 
 
 # The most pixels an input image may claim: a 50-megapixel pair is read (and run downscaled,
-# stereo_cli/memory.py); a header claiming more is refused before anything is decoded.
+# stereo_cli/network/memory.py); a header claiming more is refused before anything is decoded.
 MAX_IMAGE_PIXELS = 100_000_000
 
 
@@ -111,62 +114,6 @@ def to_rgb_float(image: np.ndarray, bgr: bool = False) -> np.ndarray:
         return np.repeat(image, 3, axis=2)
     image = image[:, :, :3]
     return image[:, :, ::-1].copy() if bgr else image
-
-
-def current_umask() -> int:
-    """The process's umask (read by setting it and putting it back)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-@contextmanager
-def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path next to `path`; rename it into place only if the block succeeds."""
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise OSError(f"{folder}: output folder does not exist")
-    try:
-        handle, temporary = tempfile.mkstemp(prefix=temporary_prefix(path),
-                                             suffix=temporary_suffix(path), dir=folder)
-    except OSError as error:  # read-only, full, not ours: named by the file the user asked for
-        raise OSError(error.errno, error.strerror, str(path)) from None
-    os.close(handle)
-    os.chmod(temporary, 0o666 & ~current_umask())  # mkstemp's 0600 would survive the rename
-    try:
-        yield Path(temporary)
-        os.replace(temporary, path)
-    except OSError as error:  # e.g. the disk filled up while writing
-        raise OSError(error.errno, error.strerror, str(path)) from None
-    finally:
-        if os.path.exists(temporary):
-            os.remove(temporary)
-
-
-def temporary_prefix(path: Path) -> str:
-    return f".{path.stem}."
-
-
-def temporary_suffix(path: Path) -> str:
-    return path.suffix or ".tmp"
-
-
-# What tempfile.mkstemp puts between the prefix and the suffix: 8 of a-z, 0-9 and "_".
-MKSTEMP_RANDOM = "[a-z0-9_]{8}"
-
-
-def leftover_temporaries(path: str | os.PathLike) -> list[Path]:
-    """Temporary files of `path` that a killed writer left (a process killed by SIGKILL
-    runs no cleanup): atomic_write's '.STEM.XXXXXXXX.SUFFIX' beside it, and nothing else
-    (a user's own '.STEM.notes' is not ours)."""
-    path = Path(path)
-    if not path.parent.is_dir():
-        return []
-    name = re.compile(re.escape(temporary_prefix(path)) + MKSTEMP_RANDOM
-                      + re.escape(temporary_suffix(path)))
-    return sorted(p for p in path.parent.glob(temporary_prefix(path) + "*")
-                  if name.fullmatch(p.name) and p.is_file())
 
 
 def encode_kitti_png(disparity_px: np.ndarray) -> np.ndarray:
@@ -351,12 +298,6 @@ def read_confidence(path: str | os.PathLike) -> np.ndarray:
     if data.ndim != 2:
         raise ImageError(f"{path}: expected a single-channel confidence map")
     return np.where(np.isfinite(data), data, 0.0).astype(np.float32)
-
-
-def write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write bytes to `path`, atomically."""
-    with atomic_write(path) as temporary:
-        Path(temporary).write_bytes(data)
 
 
 def write_disparity(path: str | os.PathLike, disparity_px: np.ndarray, fmt: str) -> None:

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from stereo_cli.errors import InputError, check_one_size
-from stereo_cli.evaluation.metrics import interpolate_background
+from stereo_cli.metrics import interpolate_background
 
 DISPARITY_STEP_PX = 16  # SGBM's numDisparities is a multiple of 16
 # The range rule: the estimate's 99.5th percentile x 1.1 + 4 px, up to a multiple of 16.

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from stereo_cli.methods.classical import ClassicalMatches
-from stereo_cli.evaluation.metrics import interpolate_background
+from stereo_cli.metrics import interpolate_background
 
 
 def behind_background(network_px: np.ndarray, matches_px: np.ndarray) -> np.ndarray:

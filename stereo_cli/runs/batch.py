@@ -16,7 +16,7 @@ from stereo_cli.io.files import (leftover_temporaries, read_image_rgb, write_con
                            write_disparity, write_rgb_png)
 from stereo_cli.runs.manifest import Record, failed_pairs
 from stereo_cli.runs.pairs import Pair
-from stereo_cli.methods import ModelOptions
+from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.shards import Shard
 
 

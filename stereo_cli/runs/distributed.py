@@ -22,7 +22,7 @@ from stereo_cli.runs.outputs import Calibrations
 from stereo_cli.errors import InputError
 from stereo_cli.runs.manifest import Record
 from stereo_cli.runs.pairs import Pair
-from stereo_cli.methods import ModelOptions
+from stereo_cli.methods.options import ModelOptions
 
 RECORD_FIELDS = ("pair", "output", "status", "seconds", "error")
 

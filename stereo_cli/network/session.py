@@ -1,4 +1,4 @@
-"""The ONNX model: find it, load it once in a CPU runtime (stereo_cli.runtimes), run it on a
+"""The ONNX model: find it, load it once in a CPU runtime (stereo_cli.network.runtimes), run it on a
 pair.  A graph serves one method (its metadata says which): `iresnet` (inputs left, right) or
 `sgbm-refined` (left, right and SGBM's estimate: initial, kept)."""
 from __future__ import annotations
@@ -13,8 +13,8 @@ from stereo_cli.confidence.features import lr_difference, network_features
 from stereo_cli.confidence.model import METADATA_KEY, models_from_json, variant
 from stereo_cli.consistency import consistent_disparity, left_right_checked, right_view_disparity
 from stereo_cli.errors import InputError, ModelError, check_one_size
-from stereo_cli.memory import memory_budget, scale_to_fit
-from stereo_cli.runtimes import load_graph
+from stereo_cli.network.memory import memory_budget, scale_to_fit
+from stereo_cli.network.runtimes import load_graph
 
 DEFAULT_ITERATIONS = 2
 # The metadata every graph of export/onnx_export.py carries.
@@ -36,8 +36,9 @@ DEFAULT_PRECISION = "fp32"
 def bundled_models_dir() -> Path:
     """The folder of shipped graphs: stereo_cli/models in an installed wheel, else the
     repository's models/ (a source checkout or an editable install)."""
-    installed = Path(__file__).resolve().parent / "models"
-    return installed if installed.is_dir() else Path(__file__).resolve().parent.parent / "models"
+    package = Path(__file__).resolve().parents[1]  # stereo_cli/
+    installed = package / "models"
+    return installed if installed.is_dir() else package.parent / "models"
 
 
 def bundled_model_path(iterations: int = DEFAULT_ITERATIONS,
@@ -56,7 +57,7 @@ def bundled_model_path(iterations: int = DEFAULT_ITERATIONS,
 class StereoModel:
     """A stereo-disp graph loaded once in onnxruntime or OpenVINO; create once, call many
     times.  `runtime` 'auto' takes OpenVINO where it is installed, unless `pairs` says that
-    too few pairs will be run to repay its compilation (stereo_cli.runtimes)."""
+    too few pairs will be run to repay its compilation (stereo_cli.network.runtimes)."""
 
     def __init__(self, path: str | os.PathLike | None = None,
                  iterations: int = DEFAULT_ITERATIONS, threads: int | None = None,
@@ -167,7 +168,7 @@ class StereoModel:
                   max_memory_bytes: int | None = None) -> float:
         """The scale a (height, width) pair runs at: below 1 when max_disp is beyond the
         network's range (so that it fits), or when the pair's estimated peak memory is beyond
-        the budget (`stereo_cli.memory`: --max-memory, else 4 GiB or 3/4 of what is free)."""
+        the budget (`stereo_cli.network.memory`: --max-memory, else 4 GiB or 3/4 of what is free)."""
         scale = 1.0
         if max_disp and max_disp > self.max_disparity_px:
             scale = self.max_disparity_px / float(max_disp)

@@ -18,7 +18,7 @@ import numpy as np
 
 from stereo_cli.errors import ModelError, one_line
 from stereo_cli.network.graph_versions import refusal
-from stereo_cli.openvino_cache import (CompiledModelCache, cache_folder, cache_key,
+from stereo_cli.network.openvino_cache import (CompiledModelCache, cache_folder, cache_key,
                                        compiled_with_cache, graph_digest, graph_files)
 
 RUNTIMES = ("auto", "onnxruntime", "openvino")
@@ -194,7 +194,7 @@ class OpenVinoGraph:
     def request_for(self, shape: tuple[int, ...]):
         """The infer request of the model compiled for inputs of `shape`, made on first use
         (imported from the compiled-model cache where a blob of it is kept:
-        stereo_cli.openvino_cache)."""
+        stereo_cli.network.openvino_cache)."""
         if shape in self.requests:
             self.requests.move_to_end(shape)
             return self.requests[shape]

@@ -1,0 +1,57 @@
+"""The option groups of the commands that run pairs (predict, batch, video, and the commands
+still to come), each a dataclass that the click layer (stereo_cli/commands/common.py) builds
+once: the inputs and camera (`CameraOptions`), what every such command writes alike
+(`OutputOptions`), and the model (`stereo_cli.methods.options.ModelOptions`).  A new option
+is one field of one group and one click option beside its group's others."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from stereo_cli.cameras import Camera, camera_for
+from stereo_cli.colormap import Colouring
+from stereo_cli.runs.outputs import Calibrations
+
+
+@dataclass(frozen=True)
+class CameraOptions:
+    """How the inputs hold their views and what gives them geometry: --sbs / --top-bottom
+    (frame_layout), --rectify and --rectify-alpha (a raw rig), and --calib or --focal,
+    --baseline, --doffs, --cx, --cy (the calibration that depth and points need)."""
+    frame_layout: str | None = None  # 'sbs', 'top-bottom', or None: two files per pair
+    rectify_path: str | None = None
+    rectify_alpha: float = 0.0
+    calib_path: str | None = None
+    focal_px: float | None = None
+    baseline_m: float | None = None
+    doffs_px: float = 0.0
+    cx_px: float | None = None
+    cy_px: float | None = None
+
+    @property
+    def explicit_calibration(self) -> dict:
+        """--focal, --baseline, --doffs, --cx and --cy as runs.outputs.explicit_or_none's
+        keyword arguments."""
+        return {"focal_px": self.focal_px, "baseline_m": self.baseline_m,
+                "doffs_px": self.doffs_px, "cx_px": self.cx_px, "cy_px": self.cy_px}
+
+    def camera(self) -> Camera:
+        """The Camera that makes each input a rectified pair (its rig read now)."""
+        return camera_for(self.frame_layout, self.rectify_path, self.rectify_alpha)
+
+    def calibrations(self, camera: Camera, needed: bool) -> Calibrations:
+        """Each pair's calibration; CalibrationError now when `needed` (depth or points are
+        asked for) and none is given, or the options contradict each other."""
+        return Calibrations(self.calib_path, self.explicit_calibration, needed=needed,
+                            camera=camera)
+
+
+@dataclass(frozen=True)
+class OutputOptions:
+    """What every command that runs pairs writes alike: the colour images' map, range and
+    legend (--colormap, --color-range, --legend), the point cloud's farthest depth
+    (--max-depth), the rectified views' folder (--write-rectified), and whether it prints
+    anything but failures and its summary (-q)."""
+    colouring: Colouring = Colouring()
+    max_depth_m: float | None = None
+    rectified_dir: str | None = None
+    quiet: bool = False
