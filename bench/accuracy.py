@@ -36,8 +36,8 @@ from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.consistency import (disagreement, left_right_checked,
                                     reconstruction_error, right_view_disparity)
 from stereo_cli.metrics import endpoint_metrics
-from stereo_cli.methods import (DEFAULT_ITERATIONS_OF, ClassicalMethod, FusedMethod,
-                                RefinedMethod, initial_network)
+from stereo_cli.methods import DEFAULT_ITERATIONS_OF, ClassicalMethod, FusedMethod, RefinedMethod
+from stereo_cli.methods.sgbm_refined import initial_network
 from stereo_cli.network.runtimes import RUNTIMES
 from stereo_cli.network.session import StereoModel
 

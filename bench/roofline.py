@@ -160,11 +160,12 @@ def ort_bandwidth(threads: int, values: int = 1 << 25, runs: int = 5) -> float:
 
 
 def small_session(model, threads: int):
+    import onnx
     import onnxruntime as ort
 
     from stereo_cli.network.runtimes import session_options
 
-    stamped(model)
+    onnx.checker.check_model(stamped(model))
     return ort.InferenceSession(model.SerializeToString(), session_options(threads),
                                 providers=["CPUExecutionProvider"])
 

@@ -241,8 +241,8 @@ def parse_arguments(argv: list[str] | None) -> argparse.Namespace:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from stereo_cli.methods import (ClassicalMethod, FusedMethod, RefinedMethod,
-                                    SGBM_CONFIDENCE_FILE)
+    from stereo_cli.methods import ClassicalMethod, FusedMethod, RefinedMethod
+    from stereo_cli.methods.sgbm import SGBM_CONFIDENCE_FILE
     from stereo_cli.network.session import StereoModel
 
     args = parse_arguments(argv)

@@ -10,7 +10,8 @@ from stereo_cli.network.graph_versions import GRAPH_IR_VERSION, GRAPH_OPSET
 
 def stamped(model):
     """`model` (an onnx ModelProto) with its default domain at GRAPH_OPSET and its IR version
-    at GRAPH_IR_VERSION, checked by onnx's checker; returned for chaining."""
+    at GRAPH_IR_VERSION; returned for chaining.  (Unchecked: a hand-made graph may leave its
+    outputs' shapes open, which onnx's checker refuses and the engines take.)"""
     import onnx
 
     for entry in model.opset_import:
@@ -19,7 +20,6 @@ def stamped(model):
     if not any(entry.domain in ("", "ai.onnx") for entry in model.opset_import):
         model.opset_import.append(onnx.helper.make_opsetid("", GRAPH_OPSET))
     model.ir_version = GRAPH_IR_VERSION
-    onnx.checker.check_model(model)
     return model
 
 

@@ -29,7 +29,7 @@ MODEL_OPTION_NAMES = ("method", "iterations", "model_path", "precision", "runtim
 def model_options(command):
     """--method, --iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check,
     --max-memory and --min-confidence, given to the command as one `model_options`
-    (methods.ModelOptions)."""
+    (methods.options.ModelOptions)."""
     options = [
         click.option("--method", type=click.Choice(METHODS), default=DEFAULT_METHOD,
                      show_default=True,
