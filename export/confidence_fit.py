@@ -267,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         if graph_path.suffix == ".onnx":
             write_confidence_metadata(graph_path, models)
         else:
-            from stereo_cli.io.files import write_bytes
+            from stereo_cli.io.atomic import write_bytes
             write_bytes(graph_path, json.dumps({k: json.loads(m.to_json())
                                                 for k, m in models.items()}, indent=1).encode())
 

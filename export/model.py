@@ -17,7 +17,7 @@ import torch
 import torch.nn as nn
 
 from export.ops import correlation_1d, correlation_tile, downsample_disparity, warp_right_to_left
-from export.presets import PRESETS, Preset  # noqa: F401 (the presets are the model's: importers use either)
+from export.presets import PRESETS, Preset
 
 # Per-channel mean of the input after /255 (RGB), as DispNet-family models subtract it.
 INPUT_MEAN_RGB = (0.411, 0.432, 0.450)

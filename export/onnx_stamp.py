@@ -27,4 +27,4 @@ def stamped_model(graph):
     """A ModelProto of the GraphProto `graph`, stamped with our versions."""
     from onnx import helper
 
-    return stamped(helper.make_model(graph, opset_imports=[helper.make_opsetid("", GRAPH_OPSET)]))
+    return stamped(helper.make_model(graph))

@@ -27,8 +27,7 @@ from export.data.classical import WithClassicalEstimate
 from export.data.sources import MixedStereo, SyntheticValidation, parse_source
 from export.losses import iresnet_loss, refiner_loss, self_supervised_loss
 from export.model import PRESETS, IResNet, SgbmRefiner, build_model, start_unchanged
-from export.recipe import (PAPER_RECIPE, RESUME_OVERRIDES, Recipe,  # noqa: F401
-                           parse_args, recipe_from_args, resolve_recipe)
+from export.recipe import Recipe, parse_args, resolve_recipe
 from stereo_cli.metrics import endpoint_metrics
 
 class StreamSampler(Sampler):

@@ -7,10 +7,13 @@ import cv2
 import numpy as np
 import pytest
 
-from stereo_cli.io.files import (ImageError, atomic_write, decode_kitti_png, encode_depth_png,
-                           encode_kitti_png, leftover_temporaries, read_disparity, read_image_rgb,
-                           read_kitti_png, read_pfm, write_depth, write_disparity, write_kitti_png,
-                           to_rgb_float, write_npy, write_pfm)
+from stereo_cli.io.files import (ImageError, decode_kitti_png, encode_depth_png, encode_kitti_png,
+                                read_disparity, read_image_rgb,
+                                read_kitti_png, read_pfm,
+                                write_depth, write_disparity,
+                                write_kitti_png, to_rgb_float,
+                                write_npy, write_pfm)
+from stereo_cli.io.atomic import atomic_write, leftover_temporaries
 
 
 def test_kitti_codec_follows_the_devkit():
@@ -97,7 +100,7 @@ def test_atomic_write_leaves_nothing_when_interrupted(tmp_path):
 
 def killed_in_the_middle_of_writing(target):
     """What a writer killed by SIGKILL leaves: atomic_write's temporary, never renamed."""
-    script = ("import os, sys\nfrom stereo_cli.io.files import atomic_write\n"
+    script = ("import os, sys\nfrom stereo_cli.io.atomic import atomic_write\n"
               "with atomic_write(sys.argv[1]) as temporary:\n"
               "    temporary.write_bytes(b'half')\n    os._exit(0)\n")
     subprocess.run([sys.executable, "-c", script, str(target)], check=True)

@@ -160,3 +160,15 @@ def test_progress_bars_go_to_stderr_with_their_eta_and_not_at_all_when_quiet():
     assert (bar.label, bar.show_eta, bar.show_pos, bar.hidden) == ("pairs", True, True, False)
     assert bar.file is sys.stderr and bar.length == 3
     assert progress_bar("frames", True, iterable=[1, 2]).hidden is True
+
+
+def test_writing_rectified_views_needs_a_rig(tmp_path):
+    """One check for every command: --write-rectified without --rectify is one clear line."""
+    from stereo_cli.errors import InputError
+
+    with pytest.raises(InputError, match="--write-rectified writes what --rectify makes"):
+        CameraOptions(frame_layout="sbs").camera(str(tmp_path / "views"))
+    assert CameraOptions(frame_layout="sbs").camera().frame_layout == "sbs"
+    result = CliRunner().invoke(predict_command, ["a.png", "b.png", "--write-rectified",
+                                                  str(tmp_path / "views")])
+    assert result.exit_code == 1 and "give --rectify CALIB" in result.output, result.output

@@ -149,7 +149,7 @@ def test_a_bf16_run_learns_in_float32_losses_and_keeps_the_flag_when_resumed(tmp
 
 
 def test_the_paper_preset_defaults_to_the_papers_recipe_and_flags_replace_it():
-    from export.train import PAPER_RECIPE, parse_args, recipe_from_args
+    from export.recipe import PAPER_RECIPE, parse_args, recipe_from_args
 
     recipe = recipe_from_args(parse_args(["--preset", "paper"]))
     assert (recipe.lr, recipe.milestones, recipe.steps) == (1e-4, [20000, 35000, 50000], 65000)

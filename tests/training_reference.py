@@ -50,7 +50,7 @@ def data_stream() -> dict:
     """{source: [{'left', 'right', 'disparity_px': fingerprint}, ...]}: the first DATA_SCENES
     items export.train draws from each rendered source (augmentation included), at CROP_HW."""
     from export.data.sources import MixedStereo, parse_source
-    from export.train import Recipe
+    from export.recipe import Recipe
 
     seed = Recipe().seed
     out = {}
@@ -70,7 +70,8 @@ def training_steps() -> dict:
 
     from export.data.sources import MixedStereo, parse_source
     from export.model import IResNet
-    from export.train import Recipe, make_optimizer, training_loss
+    from export.recipe import Recipe
+    from export.train import make_optimizer, training_loss
 
     recipe = Recipe(preset="eighth", data=["synthetic"], crop=CROP_HW, batch=BATCH,
                     curriculum_steps=1)

@@ -17,7 +17,7 @@ from export.adapt.recipe import (ANCHORS, CHECKPOINT_NAME, DEFAULT_FROM, LR_SCHE
 from export.adapt.report import fused_proxies, proxies, report_table, starting_fused_proxies
 from export.adapt.rounds import AdaptRun, train, training_state
 from stereo_cli.errors import InputError, one_line
-from stereo_cli.io.files import write_bytes
+from stereo_cli.io.atomic import write_bytes
 from stereo_cli.methods.fusion import behind_background
 
 DESCRIPTION = ("Adapt a model to your camera: fine-tune it on your own rectified pairs, "

@@ -9,7 +9,7 @@ from pathlib import Path
 
 from export.adapt.recipe import AdaptRecipe
 from stereo_cli.confidence.model import METADATA_KEY
-from stereo_cli.io.files import atomic_write
+from stereo_cli.io.atomic import atomic_write
 
 
 def graph_metadata_of(model, iterations: int, checkpoint: dict, adaptation: dict) -> dict:

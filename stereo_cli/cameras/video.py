@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 
 from stereo_cli.errors import InputError
-from stereo_cli.io.files import (current_umask, decoder_messages_silenced, temporary_prefix,
-                                 to_rgb_float)
+from stereo_cli.io.files import decoder_messages_silenced, to_rgb_float
+from stereo_cli.io.atomic import current_umask, temporary_prefix
 
 # The codecs of opencv-python-headless's FFmpeg build, by the output's suffix.
 VIDEO_CODECS = {".mp4": "mp4v", ".avi": "MJPG"}

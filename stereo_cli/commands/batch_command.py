@@ -11,7 +11,8 @@ import click
 
 from stereo_cli.runs.batch import (BatchOutputs, estimate_pair, pairs_to_run, read_pair,
                                    skipped_record, write_pair)
-from stereo_cli.commands.common import friendly_errors, pair_run_options, progress_bar, request
+from stereo_cli.commands.common import (friendly_errors, pair_run_options, progress_bar,
+                                        request_group)
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.errors import InputError
@@ -68,7 +69,7 @@ class BatchRequest:
               help="Model replicas (one per worker process) with --ray.")
 @pair_run_options(quiet_help="No progress bar; only failures and summary.")
 @friendly_errors
-@request(BatchRequest)
+@request_group(BatchRequest)
 def batch_command(request: BatchRequest, camera: CameraOptions, outputs: OutputOptions,
                   model_options: ModelOptions):
     """Every pair under INPUT: KITTI (image_2/image_3, colored_0/colored_1, image_0/image_1),
@@ -88,9 +89,7 @@ def batch_folder(request: BatchRequest, camera_options: CameraOptions,
     Ray), append each outcome to the manifest, print the summary; exit 1 if any failed."""
     input_dir, ray_address, ray_workers = request.input_dir, request.ray_address, \
         request.ray_workers
-    camera = camera_options.camera()
-    if output_options.rectified_dir and not camera.rectifier:
-        raise InputError("--write-rectified writes what --rectify makes: give --rectify CALIB")
+    camera = camera_options.camera(output_options.rectified_dir)
     calibrations = camera_options.calibrations(
         camera, needed=request.write_depth or request.write_points)
     shard = parse_shard(request.shard_text) if request.shard_text else None

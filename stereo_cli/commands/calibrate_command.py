@@ -14,7 +14,8 @@ from stereo_cli.cameras.rig_files import (check_storage_suffix, preview_image, r
                                           storage_text)
 from stereo_cli.commands.common import friendly_errors, frame_layout, progress_bar
 from stereo_cli.errors import InputError
-from stereo_cli.io.files import encode_png, write_bytes
+from stereo_cli.io.files import encode_png
+from stereo_cli.io.atomic import write_bytes
 
 PREVIEW_NAME = "rectified_preview.png"
 

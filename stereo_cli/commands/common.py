@@ -319,7 +319,7 @@ def pair_run_options(quiet_help: str, write_rectified: bool = True):
     return decorate
 
 
-def request(cls):
+def request_group(cls):
     """A decorator: the command's own parameters, named as the fields of the dataclass
     `cls`, reach it as one `request`, cls(**them)."""
     names = tuple(field.name for field in dataclasses.fields(cls))

@@ -10,7 +10,7 @@ import click
 from stereo_cli.cameras.calibration import CalibrationError
 from stereo_cli.commands.common import (check_colour_path, colour_path_for,
                                         confidence_path_option, format_for, friendly_errors,
-                                        pair_run_options, request)
+                                        pair_run_options, request_group)
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import depth_labels, write_geometry, write_rectified_views
@@ -60,7 +60,7 @@ class PredictRequest:
 @confidence_path_option
 @pair_run_options(quiet_help="Print nothing on success.")
 @friendly_errors
-@request(PredictRequest)
+@request_group(PredictRequest)
 def predict_command(request: PredictRequest, camera: CameraOptions, outputs: OutputOptions,
                     model_options: ModelOptions):
     """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA),
@@ -91,9 +91,7 @@ def predict_pair(request: PredictRequest, camera_options: CameraOptions,
     if not right and not camera_options.frame_layout:
         raise click.UsageError("Missing argument 'RIGHT' (or --sbs / --top-bottom for one "
                                "frame holding both views).", click.get_current_context())
-    camera = camera_options.camera()
-    if rectified_dir and not camera.rectifier:
-        raise InputError("--write-rectified writes what --rectify makes: give --rectify CALIB")
+    camera = camera_options.camera(rectified_dir)
     left_image, right_image = camera.views(read_image_rgb(left),
                                            read_image_rgb(right) if right else None,
                                            name=str(left))

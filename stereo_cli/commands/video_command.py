@@ -16,7 +16,7 @@ from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
 from stereo_cli.colormap import Colouring, robust_range
 from stereo_cli.commands.common import (Terminated, friendly_errors, pair_run_options,
-                                        progress_bar, request, signals_deferred)
+                                        progress_bar, request_group, signals_deferred)
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import Calibrations, depth_labels
@@ -60,7 +60,7 @@ class VideoRequest:
                    "--rectify).")
 @pair_run_options(quiet_help="No progress bar; only the summary.", write_rectified=False)
 @friendly_errors
-@request(VideoRequest)
+@request_group(VideoRequest)
 def video_command(request: VideoRequest, camera: CameraOptions, outputs: OutputOptions,
                   model_options: ModelOptions):
     """Disparity of a stereo video: one video whose frames hold both views (--sbs,

@@ -8,8 +8,9 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from stereo_cli.errors import one_line
-from stereo_cli.io.files import (ImageError, atomic_write, decode_image, encode_kitti_png,
-                           encode_png, read_file_bytes)
+from stereo_cli.io.files import (ImageError, decode_image, encode_kitti_png, encode_png,
+                                read_file_bytes)
+from stereo_cli.io.atomic import atomic_write
 from stereo_cli.evaluation.kitti_layout import KITTI
 
 BENCHMARKS = tuple(KITTI)

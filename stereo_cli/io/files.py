@@ -17,9 +17,7 @@ import cv2
 import numpy as np
 
 from stereo_cli.errors import InputError, one_line
-# atomic writes live in their own module; their names are kept here for the readers' callers
-from stereo_cli.io.atomic import (atomic_write, current_umask, leftover_temporaries,  # noqa: F401
-                                  temporary_prefix, write_bytes)
+from stereo_cli.io.atomic import atomic_write, write_bytes
 from stereo_cli.io.image_header import claimed_size
 
 KITTI_SCALE = 256.0  # a KITTI disparity PNG stores d * 256; 0 = invalid

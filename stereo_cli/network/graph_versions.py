@@ -23,8 +23,10 @@ GRAPH_IR_VERSION = 8
 IR_VERSION_FIELD = 1
 OPSET_IMPORT_FIELD = 8
 DOMAIN_FIELD, VERSION_FIELD = 1, 2
-# protobuf wire types: varint, fixed 64-bit, length-delimited, fixed 32-bit
+# protobuf wire types: varint, fixed 64-bit, length-delimited, fixed 32-bit (bytes of each
+# fixed one)
 VARINT, FIXED64, LENGTH_DELIMITED, FIXED32 = 0, 1, 2, 5
+FIXED_SIZES = {FIXED64: 8, FIXED32: 4}
 # what an engine says when a graph's versions are beyond it
 VERSION_COMPLAINT = re.compile(r"opset|ir version", re.IGNORECASE)
 
@@ -67,28 +69,21 @@ def fields(stream: BinaryIO, end: int, wanted: set[int]):
     the rest is seeked over, so a graph's weights are never read."""
     while stream.tell() < end and (tag := read_varint(stream)) is not None:
         number, wire_type = tag >> 3, tag & 7
-        if number == 0:
-            raise NotAGraph("field number 0")
-        if wire_type == VARINT:
-            value = read_varint(stream)
-        elif wire_type == LENGTH_DELIMITED:
-            value = read_varint(stream)
-        elif wire_type in (FIXED64, FIXED32):
-            value = 8 if wire_type == FIXED64 else 4
-        else:
-            raise NotAGraph(f"wire type {wire_type}")
+        if number == 0 or wire_type not in (VARINT, FIXED64, LENGTH_DELIMITED, FIXED32):
+            raise NotAGraph(f"field {number} of wire type {wire_type}")
+        value = FIXED_SIZES.get(wire_type) or read_varint(stream)
         if value is None:
             raise NotAGraph("a field cut short")
-        if wire_type != VARINT:
-            if stream.tell() + value > end:
-                raise NotAGraph("a field cut short")
-            if number in wanted and wire_type == LENGTH_DELIMITED:
-                value = stream.read(value)
-            else:
-                stream.seek(value, 1)
-                continue
-        if number in wanted:
-            yield number, value
+        if wire_type == VARINT:
+            if number in wanted:
+                yield number, value
+            continue
+        if stream.tell() + value > end:
+            raise NotAGraph("a field cut short")
+        if number in wanted and wire_type == LENGTH_DELIMITED:
+            yield number, stream.read(value)
+        else:
+            stream.seek(value, 1)
 
 
 def versions_of(stream: BinaryIO) -> GraphVersions:

@@ -19,7 +19,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from stereo_cli.io.files import current_umask
+from stereo_cli.io.atomic import current_umask
 
 CACHE_DIR_VARIABLE = "STEREO_DISP_CACHE_DIR"
 CACHE_SWITCH_VARIABLE = "STEREO_DISP_CACHE"  # 'off' (or 0, no, false): no cache

@@ -140,7 +140,6 @@ def feeds(input_names: list[str], left: np.ndarray, right: np.ndarray, maps) -> 
     return {"left": left, "right": right, **dict(zip(others, maps))}
 
 
-
 def declared_channels(shape) -> int | None:
     """Dimension 1 of an OpenVINO partial shape where the graph fixes it; None for an input
     of another rank (not one of our graphs: StereoModel's check of the inputs says so)."""

@@ -12,8 +12,8 @@ from stereo_cli.colormap import Colouring
 from stereo_cli.runs.outputs import (Calibrations, depth_labels, USER_ERRORS, write_geometry,
                                      write_rectified_views)
 from stereo_cli.errors import one_line
-from stereo_cli.io.files import (leftover_temporaries, read_image_rgb, write_confidence,
-                           write_disparity, write_rgb_png)
+from stereo_cli.io.files import read_image_rgb, write_confidence, write_disparity, write_rgb_png
+from stereo_cli.io.atomic import leftover_temporaries
 from stereo_cli.runs.manifest import Record, failed_pairs
 from stereo_cli.runs.pairs import Pair
 from stereo_cli.methods.options import ModelOptions

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 from stereo_cli.cameras import Camera, camera_for
 from stereo_cli.colormap import Colouring
+from stereo_cli.errors import InputError
 from stereo_cli.runs.outputs import Calibrations
 
 
@@ -34,9 +35,14 @@ class CameraOptions:
         return {"focal_px": self.focal_px, "baseline_m": self.baseline_m,
                 "doffs_px": self.doffs_px, "cx_px": self.cx_px, "cy_px": self.cy_px}
 
-    def camera(self) -> Camera:
-        """The Camera that makes each input a rectified pair (its rig read now)."""
-        return camera_for(self.frame_layout, self.rectify_path, self.rectify_alpha)
+    def camera(self, rectified_dir: str | None = None) -> Camera:
+        """The Camera that makes each input a rectified pair (its rig read now); InputError
+        when the rectified views are to be written (`rectified_dir`) and there is no rig."""
+        camera = camera_for(self.frame_layout, self.rectify_path, self.rectify_alpha)
+        if rectified_dir and not camera.rectifier:
+            raise InputError("--write-rectified writes what --rectify makes: give --rectify "
+                             "CALIB")
+        return camera
 
     def calibrations(self, camera: Camera, needed: bool) -> Calibrations:
         """Each pair's calibration; CalibrationError now when `needed` (depth or points are

@@ -15,7 +15,8 @@ from stereo_cli.cameras.calibration import (Calibration, CalibrationError, cloud
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.evaluation.evaluate import EvaluationError
 from stereo_cli.evaluation.kitti import SubmissionError
-from stereo_cli.io.files import ImageError, write_bytes, write_depth, write_rgb_png
+from stereo_cli.io.files import ImageError, write_depth, write_rgb_png
+from stereo_cli.io.atomic import write_bytes
 
 # Exceptions a user can cause; each becomes one line and exit code 1, never a traceback.
 # Our own types and OSError only: any other exception is a bug and shows its traceback.
