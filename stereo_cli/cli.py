@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import click
 
+from stereo_cli.commands.bag_command import bag_command
 from stereo_cli.commands.batch_command import batch_command
 from stereo_cli.commands.calibrate_command import calibrate_command
 from stereo_cli.commands.eval_command import eval_command
@@ -67,3 +68,4 @@ main.add_command(kitti_command)
 main.add_command(eval_command)
 main.add_command(video_command)
 main.add_command(calibrate_command)
+main.add_command(bag_command)

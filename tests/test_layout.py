@@ -13,7 +13,7 @@ LAYERS = [
     {"errors", "metrics"},
     {"colormap", "consistency", "io"},
     {"confidence", "cameras"},
-    {"network"},
+    {"network", "ros"},
     {"methods", "evaluation"},
     {"runs"},
     {"commands", "__init__"},

@@ -284,11 +284,13 @@ def camera_options(command):
                                camera_options_from)
 
 
-def output_options(quiet_help: str, write_rectified: bool = True):
-    """--colormap, --color-range, --legend, --max-depth, --write-rectified (unless
-    `write_rectified` is False) and -q (`quiet_help` says what it leaves out), given to the
-    command as one `outputs` (runs.options.OutputOptions)."""
-    options = [*colour_option_list(),
+def output_options(quiet_help: str, write_rectified: bool = True, colour: bool = True):
+    """--colormap, --color-range, --legend (unless `colour` is False: a command that writes
+    no colour image), --max-depth, --write-rectified (unless `write_rectified` is False) and
+    -q (`quiet_help` says what it leaves out), given to the command as one `outputs`
+    (runs.options.OutputOptions)."""
+    colour_names = COLOUR_OPTION_NAMES if colour else ()
+    options = [*(colour_option_list() if colour else []),
                click.option("--max-depth", "max_depth_m",
                             type=click.FloatRange(min=0, min_open=True),
                             help="Leave points farther than this (metres) out of the point "
@@ -299,11 +301,11 @@ def output_options(quiet_help: str, write_rectified: bool = True):
             help="With --rectify: also write the rectified views, DIR/NAME_left.png and "
                  "NAME_right.png (the layout `batch` reads)."))
     options.append(click.option("-q", "--quiet", is_flag=True, help=quiet_help))
-    names = (*COLOUR_OPTION_NAMES, "max_depth_m", "quiet") + \
+    names = (*colour_names, "max_depth_m", "quiet") + \
         (("rectified_dir",) if write_rectified else ())
 
     def make(given: dict) -> OutputOptions:
-        colouring = Colouring(**{name: given.pop(name) for name in COLOUR_OPTION_NAMES})
+        colouring = Colouring(**{name: given.pop(name) for name in colour_names})
         return OutputOptions(colouring=colouring, **given)
 
     def decorate(command):

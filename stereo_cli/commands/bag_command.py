@@ -1,0 +1,246 @@
+"""`stereo-disp bag INPUT -o OUTPUT`: every stereo pair of a ROS 1 or ROS 2 bag to a bag of
+DisparityImage, PointCloud2 and the rest (stereo_cli/ros), as stereo_image_proc would publish
+them, without a ROS install."""
+from __future__ import annotations
+
+import itertools
+import signal
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import click
+
+from stereo_cli.commands.common import (Terminated, camera_options, friendly_errors,
+                                        model_options, output_options, progress_bar,
+                                        request_group, signals_deferred)
+from stereo_cli.errors import InputError
+from stereo_cli.io.files import write_disparity
+from stereo_cli.methods.options import ModelOptions
+from stereo_cli.runs.options import CameraOptions, OutputOptions
+from stereo_cli.runs.outputs import explicit_or_none
+
+SGBM_STEP_PX = 1 / 16  # OpenCV SGBM's disparities are 1/16 px apart
+NETWORK_STEP_PX = 1 / 256  # the network's are continuous: KITTI PNG's step
+
+
+@dataclass(frozen=True)
+class BagRequest:
+    """The bag command's own arguments: the bags, the topics and how their images pair, what
+    each pair writes besides its disparity, and which pairs run."""
+    input_path: str
+    output: str
+    left: str | None
+    right: str | None
+    left_info: str | None
+    right_info: str | None
+    slop_s: float
+    storage: str | None
+    write_depth_too: bool
+    confidence: bool
+    copy_input: bool
+    frames_dir: str | None
+    every: int
+    start_s: float
+    end_s: float | None
+    overwrite: bool
+
+
+@click.command("bag")
+@click.argument("input_path", metavar="INPUT", type=click.Path())
+@click.option("-o", "--output", type=click.Path(), required=True,
+              help="The output bag: NAME.bag is ROS 1, anything else a ROS 2 bag folder.")
+@click.option("--left", help="The left image topic (default: the one pair of image topics "
+                             "named alike but for left/right).")
+@click.option("--right", help="The right image topic.")
+@click.option("--left-info", help="The left CameraInfo topic (default: camera_info beside "
+                                  "the image topic, as image_transport finds it).")
+@click.option("--right-info", help="The right CameraInfo topic.")
+@click.option("--slop", "slop_s", type=click.FloatRange(min=0), default=0.0,
+              show_default=True,
+              help="Pair left and right images whose stamps are up to this many seconds "
+                   "apart (each with its nearest); 0 pairs equal stamps only.")
+@click.option("--storage", type=click.Choice(["sqlite3", "mcap"]),
+              help="A ROS 2 output's storage (default: the input's; sqlite3 for a ROS 1 "
+                   "input).")
+@click.option("--depth", "write_depth_too", is_flag=True,
+              help="Also write <ns>/depth/image (32FC1, metres) and its camera_info.")
+@click.option("--confidence", is_flag=True,
+              help="Also write <ns>/confidence/image (32FC1, 0..1, higher = more reliable).")
+@click.option("--copy-input", is_flag=True,
+              help="Copy the input's messages (from the first pair to the last) too.")
+@click.option("--frames", "frames_dir", type=click.Path(file_okay=False),
+              help="Also write each pair's disparity as DIR/STAMP.png (KITTI 16-bit; STAMP: "
+                   "the left image's header stamp in nanoseconds).")
+@click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Run every Nth pair.")
+@click.option("--start", "start_s", type=click.FloatRange(min=0), default=0.0,
+              show_default=True, help="First pair to run, seconds from the bag's start.")
+@click.option("--end", "end_s", type=click.FloatRange(min=0),
+              help="Run the pairs before this, seconds from the bag's start.")
+@click.option("--overwrite", is_flag=True, help="Replace OUTPUT where it exists.")
+@output_options(quiet_help="No progress bar; only the summary.", write_rectified=False,
+                colour=False)
+@camera_options
+@model_options
+@friendly_errors
+@request_group(BagRequest)
+def bag_command(request: BagRequest, camera: CameraOptions, outputs: OutputOptions,
+                model_options: ModelOptions):
+    """Disparity of every stereo pair of a ROS 1 (.bag) or ROS 2 (folder, .db3, .mcap) bag,
+    written as a bag: per pair, stamped as its left image, <ns>/disparity
+    (stereo_msgs/DisparityImage), <ns>/points2 (sensor_msgs/PointCloud2, with a
+    calibration) and the rectified left view, where <ns> is the image topics' namespace.
+
+    Raw topics are rectified with their CameraInfo (K, D, R, P), as --rectify rectifies
+    with ROS camera_info files; image_rect topics are used as they are.  Ctrl-C keeps a valid
+    bag of the pairs done so far.  Needs the ROS extra: pip install 'stereo-disp[ros]'.
+    """
+    run_bag(request, camera, outputs, model_options)
+
+
+def check_request(request: BagRequest, camera: CameraOptions) -> None:
+    """InputError for options that do not go with a bag, before it is opened."""
+    if camera.frame_layout:
+        raise InputError(f"--{camera.frame_layout}: a bag's views are two topics (--left, "
+                         "--right)")
+    if request.end_s is not None and request.end_s <= request.start_s:
+        raise InputError(f"--end {request.end_s:g} is not after --start {request.start_s:g}")
+
+
+def run_bag(request: BagRequest, camera_options: CameraOptions, outputs: OutputOptions,
+            model_options: ModelOptions) -> None:
+    """The bag command's work: check the options, the output and the first pair, then run
+    the pairs in bag order into the output bag; print one summary line."""
+    from stereo_cli.ros import BagStereo, BagWriter
+    from stereo_cli.ros.bags import check_output, input_storage
+    from stereo_cli.ros.topics import output_namespace
+
+    check_request(request, camera_options)
+    output, source_path = Path(request.output), Path(request.input_path)
+    check_output(output, request.overwrite, request.storage)
+    camera_options.calibrations(camera_options.camera(), needed=False)  # contradictions
+    if request.confidence:
+        model_options = replace(model_options, confidence=True)
+    with BagStereo(source_path, request.left, request.right, request.left_info,
+                   request.right_info, request.slop_s, camera_options.rectify_path,
+                   camera_options.rectify_alpha, request.start_s, request.end_s,
+                   request.every) as source:
+        pairs = iter(source)
+        first = with_calibration(next(pairs), camera_options)
+        if request.write_depth_too and first.calibration is None:
+            raise InputError("--depth needs a calibration: a CameraInfo, --rectify, --calib "
+                             "or --focal/--baseline")
+        model = model_options.load(pairs=len(source.pairs))
+        model.check_pair(first.left, first.right)
+        topics = result_topics(model_options, outputs, request,
+                               output_namespace(source.choice.left, source.choice.right))
+        folder = Path(request.frames_dir) if request.frames_dir else None
+        if folder:
+            folder.mkdir(parents=True, exist_ok=True)
+        storage = request.storage or input_storage(source_path) or "sqlite3"
+        writer = BagWriter(output, storage, request.overwrite)
+        run = BagRun(model, model_options, writer, topics, folder, camera_options)
+        started = time.perf_counter()
+        try:
+            copied = source.copy_into(writer) if request.copy_input else 0
+            run_pairs(first, pairs, run, len(source.pairs), outputs.quiet)
+        except KeyboardInterrupt as stop:
+            writer.finish()
+            click.echo(f"interrupted after {run.done} of {len(source.pairs)} pairs; {output} "
+                       "holds them", err=True)
+            signal_number = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
+            raise SystemExit(128 + signal_number) from None
+        except BaseException:
+            writer.abandon()
+            raise
+        writer.finish()
+        seconds = time.perf_counter() - started
+        click.echo(summary(source, run, seconds, copied, model.describe(), output))
+
+
+def with_calibration(pair, camera_options: CameraOptions):
+    """The pair with --calib's or --focal/--baseline's calibration where one is given (it
+    overrides the CameraInfo's)."""
+    width, height = pair.left.shape[1], pair.left.shape[0]
+    if camera_options.calib_path:
+        calibration = camera_options.calibrations(camera_options.camera(), False).for_pair(
+            "bag", width, height)
+    else:
+        calibration = explicit_or_none(width=width, height=height,
+                                       **camera_options.explicit_calibration)
+    return replace(pair, calibration=calibration) if calibration else pair
+
+
+def searched_max_px(model, options: ModelOptions, height: int, width: int) -> float:
+    """The largest disparity a pair's run can give: --max-disp, else the network's range at
+    the scale the pair runs at, else what SGBM searched."""
+    if options.max_disp:
+        return float(options.max_disp)
+    for graph in (getattr(model, "network", None), getattr(model, "refiner", None), model):
+        if hasattr(graph, "max_disparity_px"):
+            return graph.max_disparity_px / options.run_scale(model, height, width)
+    return float(model.searched - 1)
+
+
+def result_topics(options: ModelOptions, outputs: OutputOptions, request: BagRequest,
+                  namespace: str):
+    """What each pair writes, and under which namespace."""
+    from stereo_cli.ros.results import ResultTopics
+
+    step = SGBM_STEP_PX if options.method == "sgbm" else NETWORK_STEP_PX
+    return ResultTopics(namespace, step, outputs.max_depth_m, request.write_depth_too,
+                        request.confidence)
+
+
+class BagRun:
+    """Each pair to its disparity and its messages in the output bag (and --frames PNG)."""
+
+    def __init__(self, model, options: ModelOptions, writer, topics, folder: Path | None,
+                 camera_options: CameraOptions):
+        self.model, self.options, self.writer, self.topics = model, options, writer, topics
+        self.folder, self.camera_options = folder, camera_options
+        self.done = self.messages = 0
+
+    def run(self, pair) -> None:
+        from stereo_cli.ros.results import write_results
+
+        pair = with_calibration(pair, self.camera_options)
+        disparity, confidence = self.options.estimate(self.model, pair.left, pair.right)
+        searched = searched_max_px(self.model, self.options, *disparity.shape)
+        with signals_deferred():  # a pair's messages and its count stay one
+            self.messages += write_results(self.writer, self.topics, pair, disparity,
+                                           searched, confidence)
+            if self.folder:
+                write_disparity(self.folder / f"{pair.stamp_ns}.png", disparity, "png")
+            self.done += 1
+
+
+def run_pairs(first, pairs, run: BagRun, count: int, quiet: bool) -> None:
+    """The first pair, then the rest, in bag order (the bag is read in this thread: its
+    sqlite3 storage stays in the thread that opened it); a progress bar with pairs per
+    second and the time left."""
+    started = time.perf_counter()
+
+    def rate(_):
+        seconds = time.perf_counter() - started
+        return f"{run.done / seconds:.2f} pairs/s" if run.done and seconds > 0 else ""
+
+    with progress_bar("pairs", quiet, length=count, show_pos=True,
+                      item_show_func=rate) as bar:
+        for pair in itertools.chain([first], pairs):
+            run.run(pair)
+            bar.update(1, run.done)
+
+
+def summary(source, run: BagRun, seconds: float, copied: int, described: str,
+            output: Path) -> str:
+    rate = f", {run.done / seconds:.2f} pairs/s" if run.done and seconds > 0 else ""
+    how = "rectified by --rectify" if source.camera.rectifier and \
+        not source.camera.rectifier.rig.source.startswith("ROS") else \
+        "rectified by their CameraInfo" if source.camera.rectifier else "used as recorded"
+    copied_text = f", {copied} input messages copied" if copied else ""
+    return (f"{source.path.name}: {run.done} pairs of {source.choice.left} + "
+            f"{source.choice.right} ({how}; {source.unpaired} images unpaired){rate}"
+            f"{copied_text}  [{described}]  -> {output} ({run.messages} messages)")
+
