@@ -119,6 +119,8 @@ def encoded_pixels(bgr: np.ndarray, encoding: str) -> np.ndarray:
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
     if encoding == "mono16":
         return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.uint16) * 257
+    if encoding == "32FC1":
+        return cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY).astype(np.float32)
     if encoding.startswith("bayer_"):
         return mosaic(bgr[:, :, ::-1], encoding[6:10])
     raise ValueError(encoding)

@@ -143,7 +143,7 @@ def run_bag(request: BagRequest, camera_options: CameraOptions, outputs: OutputO
         run = BagRun(model, model_options, writer, topics, folder, camera_options)
         started = time.perf_counter()
         try:
-            copied = source.copy_into(writer) if request.copy_input else 0
+            copied = source.copy_into(writer) if request.copy_input else (0, 0)
             run_pairs(first, pairs, run, len(source.pairs), outputs.quiet)
         except KeyboardInterrupt as stop:
             writer.finish()
@@ -233,13 +233,15 @@ def run_pairs(first, pairs, run: BagRun, count: int, quiet: bool) -> None:
             bar.update(1, run.done)
 
 
-def summary(source, run: BagRun, seconds: float, copied: int, described: str,
+def summary(source, run: BagRun, seconds: float, copied: tuple, described: str,
             output: Path) -> str:
     rate = f", {run.done / seconds:.2f} pairs/s" if run.done and seconds > 0 else ""
     how = "rectified by --rectify" if source.camera.rectifier and \
         not source.camera.rectifier.rig.source.startswith("ROS") else \
         "rectified by their CameraInfo" if source.camera.rectifier else "used as recorded"
-    copied_text = f", {copied} input messages copied" if copied else ""
+    copied_text = f", {copied[0]} input messages copied" if copied[0] else ""
+    if copied[1]:
+        copied_text += f" ({copied[1]} of ROS 1 types that ROS 2 does not know left out)"
     return (f"{source.path.name}: {run.done} pairs of {source.choice.left} + "
             f"{source.choice.right} ({how}; {source.unpaired} images unpaired){rate}"
             f"{copied_text}  [{described}]  -> {output} ({run.messages} messages)")

@@ -245,24 +245,37 @@ class BagStereo:
         return BagPair(*views, stamp_ns=pair[3], time_ns=pair[2], frame_id=frame_id,
                        calibration=self.calibration(views[0].shape[1], views[0].shape[0]))
 
-    def copy_into(self, writer) -> int:
+    def copy_into(self, writer) -> tuple[int, int]:
         """Every message of the bag, from the first pair's bag time to the last's, into
-        `writer` (a bags.BagWriter) under its own topic and definition; returns how many."""
+        `writer` (a bags.BagWriter) under its own topic and definition, converted where the
+        generations differ; returns (how many were copied, how many of a ROS 1 type that
+        ROS 2 does not know were left out)."""
         first, last = self.pairs[0][2], self.pairs[-1][2]
-        same_generation, store = writer.ros1 != self.ros2, self.reader.typestore
-        count = 0
+        copied = unknown = 0
         for connection, time_ns, raw in read_messages(self.reader, self.path,
                                                       self.reader.connections, first, last + 1):
-            msgtype, data = connection.msgtype, raw
-            if not same_generation:
-                data = store.cdr_to_ros1(raw, msgtype) if writer.ros1 else \
-                    store.ros1_to_cdr(raw, msgtype)
-            msgdef, digest = store.generate_msgdef(msgtype, ros_version=1 if writer.ros1 else 2)
-            if not writer.ros1:
-                digest = store.hash_rihs01(msgtype)
-            writer.write_raw(connection.topic, msgtype, time_ns, data, msgdef, digest)
-            count += 1
-        return count
+            msgtype, store = connection.msgtype, self.reader.typestore
+            if writer.ros1 == (not self.ros2):  # one generation: the bytes as they are
+                data = raw
+            elif writer.ros1:
+                data = store.cdr_to_ros1(raw, msgtype)
+            elif msgtype in writer.typestore.types:  # ROS 1 bytes into ROS 2's layout
+                store = writer.typestore
+                data = store.ros1_to_cdr(raw, msgtype)
+            else:
+                unknown += 1
+                continue
+            writer.write_raw(connection.topic, msgtype, time_ns, data,
+                             *definition(store, msgtype, writer.ros1))
+            copied += 1
+        return copied, unknown
+
+
+def definition(store, msgtype: str, ros1: bool) -> tuple[str, str]:
+    """(message definition, digest: ROS 1's md5 or ROS 2's RIHS01) of `msgtype` in `store`."""
+    if ros1:
+        return store.generate_msgdef(msgtype, ros_version=1)
+    return store.generate_msgdef(msgtype, ros_version=2)[0], store.hash_rihs01(msgtype)
 
 
 def read_pairs(path, **options):
