@@ -207,14 +207,14 @@ def test_ctrl_c_leaves_a_valid_bag_of_the_pairs_done(tmp_path, monkeypatch):
     from stereo_cli.commands import bag_command
 
     source = write_bag(tmp_path / "in.bag", BagScene(sample_views(3, SIZE)))
-    real_run = bag_command.BagRun.run
+    real_write = bag_command.BagRun.write
 
-    def interrupted_on_the_second(self, pair):
+    def interrupted_on_the_second(self, *result):
         if self.done == 1:
             raise KeyboardInterrupt
-        real_run(self, pair)
+        real_write(self, *result)
 
-    monkeypatch.setattr(bag_command.BagRun, "run", interrupted_on_the_second)
+    monkeypatch.setattr(bag_command.BagRun, "write", interrupted_on_the_second)
     result = run(["bag", source, "-o", tmp_path / "out.bag", *FAST, "-q"])
     assert result.exit_code == 130
     assert "interrupted after 1 of 3 pairs" in result.output
@@ -347,3 +347,77 @@ def test_the_mcap_librarys_own_ros2_decoder_reads_the_mcap_output(tmp_path):
     calibration = read_pairs(source).__next__().calibration
     assert np.allclose(np.frombuffer(bytes(depth.data), "<f4").reshape(SIZE[1], SIZE[0]),
                        disparity_to_depth(expected[0], calibration), equal_nan=True)
+
+
+def test_rectify_calib_and_focal_override_the_camera_info(tmp_path):
+    cameras = raw_cameras(SIZE)
+    scene = BagScene(sample_views(1, SIZE), image="image_raw")  # no CameraInfo recorded
+    source = write_bag(tmp_path / "raw.bag", scene)
+    rig = tmp_path / "rig"
+    rig.mkdir()
+    for side, camera in zip(("left", "right"), cameras):
+        (rig / f"{side}.yaml").write_text(ros_camera_info_text(
+            side, camera.intrinsics, camera.distortion, camera.rotation, camera.projection,
+            SIZE))
+    result = run(["bag", source, "-o", tmp_path / "out.bag", *FAST, "--rectify", rig, "-q"])
+    assert result.exit_code == 0 and "rectified by --rectify" in result.output, result.output
+    expected = pair_command_disparity(tmp_path, *scene.views[0], *FAST, "--rectify", rig)
+    (_, message), = output_messages(tmp_path / "out.bag", "/stereo/disparity")
+    assert np.array_equal(disparity_of(message), np.where(np.isfinite(expected), expected, -1))
+    assert len(output_messages(tmp_path / "out.bag", "/stereo/points2")) == 1
+    rectified = write_bag(tmp_path / "rect.bag", BagScene(sample_views(1, SIZE)))
+    result = run(["bag", rectified, "-o", tmp_path / "focal.bag", *FAST, "--focal", "400",
+                  "--baseline", "0.2", "-q"])
+    assert result.exit_code == 0, result.output
+    (_, message), = output_messages(tmp_path / "focal.bag", "/stereo/disparity")
+    assert (message.f, message.T) == pytest.approx((400.0, 0.2))
+
+
+def test_camera_info_topics_named_or_missing_on_one_side(tmp_path):
+    scene = BagScene(sample_views(1, SIZE), cameras=rectified_cameras(SIZE))
+    source = write_bag(tmp_path / "in", scene)
+    result = run(["bag", source, "-o", tmp_path / "named", *FAST, "-q", "--left-info",
+                  "/stereo/left/camera_info", "--right-info", "/stereo/right/camera_info"])
+    assert result.exit_code == 0, result.output
+    # the left camera's for both: no baseline
+    bad(tmp_path, [source, "--right-info", "/stereo/left/camera_info"],
+        "baseline must be positive, got 0")
+    bad(tmp_path, [source, "--right-info", "/nope"],
+        "--right-info /nope: the bag has no such CameraInfo topic")
+    bad(tmp_path, [source, "--left-info", "/stereo/left/image_rect"],
+        "--left-info /stereo/left/image_rect: the bag has no such CameraInfo topic")
+
+
+def test_options_that_do_not_go_with_a_bag_get_one_line(tmp_path):
+    source = write_bag(tmp_path / "in.bag", BagScene(sample_views(1, SIZE)))
+    bad(tmp_path, [source, "--sbs"], "--sbs: a bag's views are two topics")
+    bad(tmp_path, [source, "--start", "2", "--end", "1"], "--end 1 is not after --start 2")
+    bad(tmp_path, [source, "--start", "5"], "no pair from 5 s to the end")
+    bad(tmp_path, [source, "--depth"], "--depth needs a calibration")
+    result = run(["bag", source, "-o", tmp_path / "x.bag", "--storage", "mcap", *FAST])
+    assert result.exit_code == 1 and "a .bag output is ROS 1" in result.output
+    other = write_bag(tmp_path / "other.bag", BagScene(sample_views(1, SIZE),
+                                                       namespace="/other"))
+    merged = merge_bags(tmp_path / "both.bag", [source, other])
+    bad(tmp_path, [merged], "several stereo pairs of image topics: give --left and --right "
+        "(/other/left/image_rect + /other/right/image_rect; /stereo/left/image_rect + "
+        "/stereo/right/image_rect)")
+
+
+def merge_bags(path, sources):
+    """One ROS 1 bag of every message of `sources`."""
+    from rosbags.rosbag1 import Writer
+
+    writer = Writer(path)
+    writer.open()
+    for source in sources:
+        with AnyReader([source]) as reader:
+            made = {}
+            for connection, time, raw in reader.messages():
+                if connection.topic not in made:
+                    made[connection.topic] = writer.add_connection(
+                        connection.topic, connection.msgtype, msgdef=connection.msgdef.data,
+                        md5sum=connection.digest)
+                writer.write(made[connection.topic], time, raw)
+    writer.close()
+    return path

@@ -240,12 +240,20 @@ def cloud_pixels(disparity_px: np.ndarray, calibration: Calibration,
                  max_depth_m: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(rows, columns, depth in metres) of the pixels a point cloud holds, row by row: those
     with disparity > 0, a finite depth, and depth <= max_depth_m where given."""
+    depth = cloud_depth(disparity_px, calibration, max_depth_m)
+    rows, columns = np.nonzero(np.isfinite(depth))
+    return rows, columns, depth[rows, columns]
+
+
+def cloud_depth(disparity_px: np.ndarray, calibration: Calibration,
+                max_depth_m: float | None = None) -> np.ndarray:
+    """(H, W) float32 depth in metres of the pixels a point cloud holds (disparity > 0, a
+    finite depth, and depth <= max_depth_m where given), NaN at the others."""
     depth = disparity_to_depth(disparity_px, calibration)
     keep = np.isfinite(depth) & (np.nan_to_num(np.asarray(disparity_px)) > 0)
     if max_depth_m is not None:
         keep &= depth <= max_depth_m
-    rows, columns = np.nonzero(keep)
-    return rows, columns, depth[rows, columns]
+    return np.where(keep, depth, np.float32(np.nan))
 
 
 # One vertex of the point clouds we write: x y z float32 (m), red green blue uint8, and

@@ -3,9 +3,9 @@ DisparityImage, PointCloud2 and the rest (stereo_cli/ros), as stereo_image_proc 
 them, without a ROS install."""
 from __future__ import annotations
 
-import itertools
 import signal
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -194,7 +194,8 @@ def result_topics(options: ModelOptions, outputs: OutputOptions, request: BagReq
 
 
 class BagRun:
-    """Each pair to its disparity and its messages in the output bag (and --frames PNG)."""
+    """Each pair to its disparity (estimate, in the matching thread) and its messages in the
+    output bag and --frames PNG (write, in the thread that reads the bag)."""
 
     def __init__(self, model, options: ModelOptions, writer, topics, folder: Path | None,
                  camera_options: CameraOptions):
@@ -202,43 +203,53 @@ class BagRun:
         self.folder, self.camera_options = folder, camera_options
         self.done = self.messages = 0
 
-    def run(self, pair) -> None:
-        from stereo_cli.ros.results import write_results
-
+    def estimate(self, pair) -> tuple:
+        """(the pair with its calibration, its disparity, its confidence or None, the largest
+        disparity it could have)."""
         pair = with_calibration(pair, self.camera_options)
         disparity, confidence = self.options.estimate(self.model, pair.left, pair.right)
-        searched = searched_max_px(self.model, self.options, *disparity.shape)
+        return pair, disparity, confidence, searched_max_px(self.model, self.options,
+                                                            *disparity.shape)
+
+    def write(self, pair, disparity, confidence, searched_px: float) -> None:
+        from stereo_cli.ros.results import write_results
+
         with signals_deferred():  # a pair's messages and its count stay one
             self.messages += write_results(self.writer, self.topics, pair, disparity,
-                                           searched, confidence)
+                                           searched_px, confidence)
             if self.folder:
                 write_disparity(self.folder / f"{pair.stamp_ns}.png", disparity, "png")
             self.done += 1
 
 
 def run_pairs(first, pairs, run: BagRun, count: int, quiet: bool) -> None:
-    """The first pair, then the rest, in bag order (the bag is read in this thread: its
-    sqlite3 storage stays in the thread that opened it); a progress bar with pairs per
-    second and the time left."""
+    """The pairs in bag order, each matched in a worker thread while this thread writes the
+    one before and reads the one after (the bag stays in this thread: its sqlite3 storage
+    must); a progress bar with pairs per second and the time left."""
     started = time.perf_counter()
 
     def rate(_):
         seconds = time.perf_counter() - started
         return f"{run.done / seconds:.2f} pairs/s" if run.done and seconds > 0 else ""
 
-    with progress_bar("pairs", quiet, length=count, show_pos=True,
-                      item_show_func=rate) as bar:
-        for pair in itertools.chain([first], pairs):
-            run.run(pair)
+    with ThreadPoolExecutor(max_workers=1) as matcher, \
+            progress_bar("pairs", quiet, length=count, show_pos=True,
+                         item_show_func=rate) as bar:
+        pair, pending = first, matcher.submit(run.estimate, first)
+        while pair is not None:
+            following = next(pairs, None)  # read while this pair is matched
+            result = pending.result()
+            if following is not None:
+                pending = matcher.submit(run.estimate, following)
+            run.write(*result)  # while the next pair is matched
             bar.update(1, run.done)
+            pair = following
 
 
 def summary(source, run: BagRun, seconds: float, copied: tuple, described: str,
             output: Path) -> str:
     rate = f", {run.done / seconds:.2f} pairs/s" if run.done and seconds > 0 else ""
-    how = "rectified by --rectify" if source.camera.rectifier and \
-        not source.camera.rectifier.rig.source.startswith("ROS") else \
-        "rectified by their CameraInfo" if source.camera.rectifier else "used as recorded"
+    how = f"rectified by {source.rectified_by}" if source.rectified_by else "used as recorded"
     copied_text = f", {copied[0]} input messages copied" if copied[0] else ""
     if copied[1]:
         copied_text += f" ({copied[1]} of ROS 1 types that ROS 2 does not know left out)"

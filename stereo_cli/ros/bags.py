@@ -115,7 +115,8 @@ class BagWriter:
     folder in `storage`.  It is written in a temporary folder beside `output` and moved there
     by finish(); abandon() leaves nothing."""
 
-    def __init__(self, output: Path, storage: str = "sqlite3", overwrite: bool = False):
+    def __init__(self, output, storage: str = "sqlite3", overwrite: bool = False):
+        output = Path(output)
         self.output, self.overwrite = output, overwrite
         self.ros1 = output.suffix == ".bag"
         self.typesys = rosbags_module("rosbags.typesys")

@@ -83,9 +83,17 @@ def float_image_fields(values: np.ndarray) -> dict:
             "step": 4 * width, "data": values.view(np.uint8).reshape(-1)}
 
 
+def view_pixels(view: np.ndarray) -> np.ndarray:
+    """A view (H, W, 3) float32 RGB 0..255 as uint8 pixels (rounded); uint8 as it is."""
+    if view.dtype == np.uint8:
+        return view
+    return np.clip(np.rint(view), 0, 255).astype(np.uint8)
+
+
 def rgb_image_fields(view: np.ndarray) -> dict:
-    """The fields of an rgb8 `sensor_msgs/Image` of a view (H, W, 3) float32 RGB 0..255."""
-    pixels = np.clip(np.rint(view), 0, 255).astype(np.uint8)
+    """The fields of an rgb8 `sensor_msgs/Image` of a view (H, W, 3) RGB: float32 0..255,
+    or its uint8 view_pixels."""
+    pixels = view_pixels(view)
     height, width = pixels.shape[:2]
     return {"height": height, "width": width, "encoding": "rgb8", "is_bigendian": 0,
             "step": 3 * width, "data": np.ascontiguousarray(pixels).reshape(-1)}

@@ -7,9 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from stereo_cli.cameras.calibration import Calibration, cloud_pixels, point_cloud
+from stereo_cli.cameras.calibration import Calibration, cloud_depth
 from stereo_cli.ros.camera_info import rectified_camera_info_fields
-from stereo_cli.ros.images import float_image_fields, rgb_image_fields
+from stereo_cli.ros.images import float_image_fields, rgb_image_fields, view_pixels
 from stereo_cli.ros.pairing import NANOSECONDS
 
 MIN_DISPARITY_PX = 0.0  # every method searches from 0
@@ -40,24 +40,25 @@ def valid_window(disparity_px: np.ndarray) -> tuple[int, int, int, int]:
 
 
 def packed_rgb(view: np.ndarray) -> np.ndarray:
-    """(H, W) uint32 0x00RRGGBB of a view (H, W, 3) float32 RGB 0..255, as PCL packs rgb."""
-    rgb = np.clip(np.rint(view), 0, 255).astype(np.uint32)
+    """(H, W) uint32 0x00RRGGBB of a view (H, W, 3) RGB (float32 0..255, or uint8), as PCL
+    packs rgb."""
+    rgb = view_pixels(view).astype(np.uint32)
     return (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
 
 
 def organised_cloud(disparity_px: np.ndarray, left_rgb: np.ndarray, calibration: Calibration,
                     max_depth_m: float | None = None) -> np.ndarray:
-    """(H, W) POINT records: the point of each pixel that the PLY cloud holds (the same
-    points, from cameras.calibration.point_cloud), x y z NaN at the others; rgb everywhere."""
+    """(H, W) POINT records: the point of each pixel that the PLY cloud holds (computed as
+    cameras.calibration.point_cloud computes it, for every pixel at once), x y z NaN at the
+    others; rgb everywhere."""
     height, width = disparity_px.shape
-    cloud = np.zeros((height, width), POINT)
-    for axis in "xyz":
-        cloud[axis] = np.nan
+    z = cloud_depth(disparity_px, calibration, max_depth_m)
+    rows, columns = np.arange(height)[:, None], np.arange(width)[None, :]
+    cloud = np.empty((height, width), POINT)
+    cloud["x"] = (columns - calibration.cx_px) * z / calibration.focal_px
+    cloud["y"] = (rows - calibration.cy_px) * z / calibration.focal_px
+    cloud["z"] = z
     cloud["rgb"] = packed_rgb(left_rgb)
-    rows, columns, _ = cloud_pixels(disparity_px, calibration, max_depth_m)
-    points, _ = point_cloud(disparity_px, left_rgb, calibration, max_depth_m)
-    for index, axis in enumerate("xyz"):
-        cloud[axis][rows, columns] = points[:, index]
     return cloud
 
 

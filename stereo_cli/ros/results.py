@@ -9,6 +9,7 @@ import numpy as np
 
 from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.ros.bags import BagWriter
+from stereo_cli.ros.images import view_pixels
 from stereo_cli.ros.messages import MessageMaker, organised_cloud
 from stereo_cli.ros.stereo import BagPair
 
@@ -48,14 +49,15 @@ def write_results(writer: BagWriter, topics: ResultTopics, pair: BagPair,
     header = maker.header(pair.stamp_ns, pair.frame_id)
     calibration = pair.calibration
     height, width = disparity_px.shape
+    left_pixels = view_pixels(pair.left)  # rounded once, for the view and the cloud
     messages = [("disparity", maker.disparity(header, disparity_px, calibration,
                                               max_disparity_px, topics.delta_d_px)),
-                ("left/image_rect_color", maker.rgb_image(header, pair.left))]
+                ("left/image_rect_color", maker.rgb_image(header, left_pixels))]
     if calibration is not None:
         info = maker.camera_info(header, calibration, width, height)
         messages += [("left/camera_info", info),
                      ("points2", maker.cloud(header, organised_cloud(
-                         disparity_px, pair.left, calibration, topics.max_depth_m)))]
+                         disparity_px, left_pixels, calibration, topics.max_depth_m)))]
         if topics.depth:
             messages += [("depth/image", maker.float_image(
                 header, disparity_to_depth(disparity_px, calibration))),

@@ -140,6 +140,7 @@ class BagStereo:
         """The Camera that makes each pair rectified: --rectify's, else the CameraInfo's
         (K D R P) where they are raw and the topic is not image_rect*, else none."""
         choice, infos = self.choice, (self.left_info, self.right_info)
+        self.rectified_by = "--rectify" if rectify_path else None
         if rectify_path:
             return camera_for(None, rectify_path, rectify_alpha)
         if (infos[0] is None) != (infos[1] is None):
@@ -155,6 +156,7 @@ class BagStereo:
                                  "CALIB, or use rectified (image_rect) topics")
             return Camera()
         if not rectified_name and (infos[0].is_raw or infos[1].is_raw):
+            self.rectified_by = "their CameraInfo"
             return Camera(None, Rectifier(rig_of(*infos)))
         return Camera()
 
