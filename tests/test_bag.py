@@ -55,6 +55,16 @@ def pair_command_disparity(tmp_path, left_bgr, right_bgr, *options, suffix=".png
     return np.load(folder / "d.npy")
 
 
+def ros_rig_folder(folder, cameras):
+    """ROS camera_info left.yaml + right.yaml of the cameras, as --rectify reads them."""
+    folder.mkdir()
+    for side, camera in zip(("left", "right"), cameras):
+        (folder / f"{side}.yaml").write_text(ros_camera_info_text(
+            side, camera.intrinsics, camera.distortion, camera.rotation, camera.projection,
+            SIZE))
+    return folder
+
+
 def leftovers(folder):
     return sorted(p.name for p in folder.iterdir() if p.name.startswith("."))
 
@@ -120,12 +130,7 @@ def test_raw_topics_are_rectified_as_rectify_rectifies_their_camera_info_files(t
     result = run(["bag", source, "-o", tmp_path / "out.bag", *FAST])
     assert result.exit_code == 0, result.output
     assert "rectified by their CameraInfo" in result.output
-    rig = tmp_path / "rig"
-    rig.mkdir()
-    for side, camera in zip(("left", "right"), cameras):
-        (rig / f"{side}.yaml").write_text(ros_camera_info_text(
-            side, camera.intrinsics, camera.distortion, camera.rotation, camera.projection,
-            SIZE))
+    rig = ros_rig_folder(tmp_path / "rig", cameras)
     expected = pair_command_disparity(tmp_path, *scene.views[0], *FAST, "--rectify", rig)
     (_, message), = output_messages(tmp_path / "out.bag", "/stereo/disparity")
     assert np.array_equal(disparity_of(message), np.where(np.isfinite(expected), expected, -1))
@@ -353,12 +358,7 @@ def test_rectify_calib_and_focal_override_the_camera_info(tmp_path):
     cameras = raw_cameras(SIZE)
     scene = BagScene(sample_views(1, SIZE), image="image_raw")  # no CameraInfo recorded
     source = write_bag(tmp_path / "raw.bag", scene)
-    rig = tmp_path / "rig"
-    rig.mkdir()
-    for side, camera in zip(("left", "right"), cameras):
-        (rig / f"{side}.yaml").write_text(ros_camera_info_text(
-            side, camera.intrinsics, camera.distortion, camera.rotation, camera.projection,
-            SIZE))
+    rig = ros_rig_folder(tmp_path / "rig", cameras)
     result = run(["bag", source, "-o", tmp_path / "out.bag", *FAST, "--rectify", rig, "-q"])
     assert result.exit_code == 0 and "rectified by --rectify" in result.output, result.output
     expected = pair_command_disparity(tmp_path, *scene.views[0], *FAST, "--rectify", rig)

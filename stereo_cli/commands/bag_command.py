@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from stereo_cli.commands.common import (Terminated, camera_options, friendly_errors,
-                                        model_options, output_options, progress_bar,
+                                        model_options, output_options, counting_bar,
                                         request_group, signals_deferred)
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import write_disparity
@@ -226,15 +226,8 @@ def run_pairs(first, pairs, run: BagRun, count: int, quiet: bool) -> None:
     """The pairs in bag order, each matched in a worker thread while this thread writes the
     one before and reads the one after (the bag stays in this thread: its sqlite3 storage
     must); a progress bar with pairs per second and the time left."""
-    started = time.perf_counter()
-
-    def rate(_):
-        seconds = time.perf_counter() - started
-        return f"{run.done / seconds:.2f} pairs/s" if run.done and seconds > 0 else ""
-
     with ThreadPoolExecutor(max_workers=1) as matcher, \
-            progress_bar("pairs", quiet, length=count, show_pos=True,
-                         item_show_func=rate) as bar:
+            counting_bar("pairs", quiet, count, lambda: run.done, "pairs") as bar:
         pair, pending = first, matcher.submit(run.estimate, first)
         while pair is not None:
             following = next(pairs, None)  # read while this pair is matched

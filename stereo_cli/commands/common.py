@@ -8,6 +8,7 @@ import functools
 import signal
 import sys
 import threading
+import time
 from pathlib import Path
 
 import click
@@ -195,6 +196,18 @@ def progress_bar(label: str, quiet: bool, **options):
     command's results; none with -q.  `options`: the items or `length=`, and click's other
     settings."""
     return click.progressbar(label=label, hidden=quiet, file=sys.stderr, **options)
+
+
+def counting_bar(label: str, quiet: bool, count: int, done, unit: str):
+    """progress_bar over `count` items, beside it `done()` (the items finished) per second
+    since it began: '2.4 pairs/s'."""
+    started = time.perf_counter()
+
+    def rate(_):
+        seconds, finished = time.perf_counter() - started, done()
+        return f"{finished / seconds:.1f} {unit}/s" if finished and seconds > 0 else ""
+
+    return progress_bar(label, quiet, length=count, show_pos=True, item_show_func=rate)
 
 
 def colour_path_for(output: Path) -> Path:

@@ -16,7 +16,7 @@ from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
 from stereo_cli.colormap import Colouring, robust_range
 from stereo_cli.commands.common import (Terminated, friendly_errors, pair_run_options,
-                                        progress_bar, request_group, signals_deferred)
+                                        counting_bar, request_group, signals_deferred)
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import Calibrations, depth_labels
@@ -195,16 +195,9 @@ class FrameRun:
 def run_frames(frames, run: FrameRun, sink: VideoOutput, count: int, quiet: bool) -> None:
     """Every frame of `frames` through `run` into `sink`, the next frame decoded while one
     runs; a progress bar with frames per second."""
-    started = time.perf_counter()
-
-    def rate(_):
-        seconds = time.perf_counter() - started
-        return f"{run.done / seconds:.1f} frames/s" if run.done and seconds > 0 else ""
-
     # one frame is decoded ahead at a time: a larger pool would read frames out of order
     with ThreadPoolExecutor(max_workers=1) as reader, \
-            progress_bar("frames", quiet, length=count, show_pos=True,
-                         item_show_func=rate) as bar:
+            counting_bar("frames", quiet, count, lambda: run.done, "frames") as bar:
         pending = reader.submit(next, frames, None)
         while True:
             item = pending.result()
