@@ -390,7 +390,7 @@ def test_camera_info_topics_named_or_missing_on_one_side(tmp_path):
 
 def test_options_that_do_not_go_with_a_bag_get_one_line(tmp_path):
     source = write_bag(tmp_path / "in.bag", BagScene(sample_views(1, SIZE)))
-    bad(tmp_path, [source, "--sbs"], "--sbs: a bag's views are two topics")
+    bad(tmp_path, [source, "--sbs"], "No such option '--sbs'")
     bad(tmp_path, [source, "--start", "2", "--end", "1"], "--end 1 is not after --start 2")
     bad(tmp_path, [source, "--start", "5"], "no pair from 5 s to the end")
     bad(tmp_path, [source, "--depth"], "--depth needs a calibration")

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import click
 
-from stereo_cli.commands.common import (Terminated, camera_options, friendly_errors,
-                                        model_options, output_options, counting_bar,
-                                        request_group, signals_deferred)
+from stereo_cli.commands.common import (Terminated, counting_bar, friendly_errors,
+                                        model_options, output_options, request_group,
+                                        signals_deferred, two_view_camera_options)
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import write_disparity
 from stereo_cli.methods.options import ModelOptions
@@ -81,7 +81,7 @@ class BagRequest:
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT where it exists.")
 @output_options(quiet_help="No progress bar; only the summary.", write_rectified=False,
                 colour=False)
-@camera_options
+@two_view_camera_options
 @model_options
 @friendly_errors
 @request_group(BagRequest)
@@ -99,11 +99,8 @@ def bag_command(request: BagRequest, camera: CameraOptions, outputs: OutputOptio
     run_bag(request, camera, outputs, model_options)
 
 
-def check_request(request: BagRequest, camera: CameraOptions) -> None:
-    """InputError for options that do not go with a bag, before it is opened."""
-    if camera.frame_layout:
-        raise InputError(f"--{camera.frame_layout}: a bag's views are two topics (--left, "
-                         "--right)")
+def check_request(request: BagRequest) -> None:
+    """InputError for options that contradict each other, before the bag is opened."""
     if request.end_s is not None and request.end_s <= request.start_s:
         raise InputError(f"--end {request.end_s:g} is not after --start {request.start_s:g}")
 
@@ -116,7 +113,7 @@ def run_bag(request: BagRequest, camera_options: CameraOptions, outputs: OutputO
     from stereo_cli.ros.bags import check_output, input_storage
     from stereo_cli.ros.topics import output_namespace
 
-    check_request(request, camera_options)
+    check_request(request)
     output, source_path = Path(request.output), Path(request.input_path)
     check_output(output, request.overwrite, request.storage)
     camera_options.calibrations(camera_options.camera(), needed=False)  # contradictions

@@ -252,14 +252,39 @@ CAMERA_OPTION_NAMES = ("sbs", "top_bottom", "rectify_path", "rectify_alpha", "ca
 def camera_options_from(given: dict) -> CameraOptions:
     """The inputs-and-camera options' values, as click parses them, as one CameraOptions."""
     given = dict(given)
-    layout = frame_layout(given.pop("sbs"), given.pop("top_bottom"))
+    layout = frame_layout(given.pop("sbs", False), given.pop("top_bottom", False))
     return CameraOptions(frame_layout=layout, **given)
+
+
+FRAME_LAYOUT_NAMES = ("sbs", "top_bottom")
 
 
 def camera_options(command):
     """--calib, --focal, --baseline, --doffs, --cx, --cy, --sbs, --top-bottom, --rectify and
     --rectify-alpha, given to the command as one `camera` (runs.options.CameraOptions)."""
-    options = [
+    return with_options_as_one(command, camera_option_list(), CAMERA_OPTION_NAMES, "camera",
+                               camera_options_from)
+
+
+def two_view_camera_options(command):
+    """camera_options without --sbs and --top-bottom, for a command whose two views always
+    come apart (bag: two topics)."""
+    names = tuple(name for name in CAMERA_OPTION_NAMES if name not in FRAME_LAYOUT_NAMES)
+    return with_options_as_one(command, camera_option_list(frame_layouts=False), names,
+                               "camera", camera_options_from)
+
+
+def camera_option_list(frame_layouts: bool = True) -> list:
+    """The camera options as click options (--sbs and --top-bottom only with
+    `frame_layouts`)."""
+    layout_options = [
+        click.option("--sbs", is_flag=True,
+                     help="Each input is one frame holding both views side by side (left "
+                          "half | right half), as ZED and most USB stereo cameras give them."),
+        click.option("--top-bottom", is_flag=True,
+                     help="Each input is one frame holding the left view above the right."),
+    ] if frame_layouts else []
+    return [
         click.option("--calib", "calib_path",
                      # a plain string parses the same: click.Path() only names it PATH in --help
                      type=click.Path(),  # pragma: no mutate
@@ -276,11 +301,7 @@ def camera_options(command):
                      help="Principal point x, px (default: image centre)."),
         click.option("--cy", "cy_px", type=float,
                      help="Principal point y, px (default: image centre)."),
-        click.option("--sbs", is_flag=True,
-                     help="Each input is one frame holding both views side by side (left "
-                          "half | right half), as ZED and most USB stereo cameras give them."),
-        click.option("--top-bottom", is_flag=True,
-                     help="Each input is one frame holding the left view above the right."),
+        *layout_options,
         click.option("--rectify", "rectify_path",
                      type=click.Path(),  # pragma: no mutate (a string parses the same)
                      help="Undistort and rectify raw views first, by their calibration: "
@@ -293,8 +314,8 @@ def camera_options(command):
                      help="cv2.stereoRectify's alpha (OpenCV rigs): 0 keeps only valid "
                           "pixels (zoomed in), 1 keeps every raw pixel (black borders)."),
     ]
-    return with_options_as_one(command, options, CAMERA_OPTION_NAMES, "camera",
-                               camera_options_from)
+
+
 
 
 def output_options(quiet_help: str, write_rectified: bool = True, colour: bool = True):
