@@ -18,7 +18,7 @@ from stereo_cli.errors import InputError
 from stereo_cli.io.files import write_disparity
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
-from stereo_cli.runs.outputs import explicit_or_none
+from stereo_cli.runs.outputs import Calibrations
 
 SGBM_STEP_PX = 1 / 16  # OpenCV SGBM's disparities are 1/16 px apart
 NETWORK_STEP_PX = 1 / 256  # the network's are continuous: KITTI PNG's step
@@ -116,15 +116,16 @@ def run_bag(request: BagRequest, camera_options: CameraOptions, outputs: OutputO
     check_request(request)
     output, source_path = Path(request.output), Path(request.input_path)
     check_output(output, request.overwrite, request.storage)
-    camera_options.calibrations(camera_options.camera(), needed=False)  # contradictions
+    # read once: checks that the options agree, and gives --calib's or --focal's calibration
+    calibrations = camera_options.calibrations(camera_options.camera(), needed=False)
     if request.confidence:
         model_options = replace(model_options, confidence=True)
     with BagStereo(source_path, request.left, request.right, request.left_info,
                    request.right_info, request.slop_s, camera_options.rectify_path,
                    camera_options.rectify_alpha, request.start_s, request.end_s,
                    request.every) as source:
-        pairs = iter(source)
-        first = with_calibration(next(pairs), camera_options)
+        pairs = (with_calibration(pair, calibrations) for pair in source)
+        first = next(pairs)
         if request.write_depth_too and first.calibration is None:
             raise InputError("--depth needs a calibration: a CameraInfo, --rectify, --calib "
                              "or --focal/--baseline")
@@ -137,7 +138,7 @@ def run_bag(request: BagRequest, camera_options: CameraOptions, outputs: OutputO
             folder.mkdir(parents=True, exist_ok=True)
         storage = request.storage or input_storage(source_path) or "sqlite3"
         writer = BagWriter(output, storage, request.overwrite)
-        run = BagRun(model, model_options, writer, topics, folder, camera_options)
+        run = BagRun(model, model_options, writer, topics, folder)
         started = time.perf_counter()
         try:
             copied = source.copy_into(writer) if request.copy_input else (0, 0)
@@ -156,16 +157,12 @@ def run_bag(request: BagRequest, camera_options: CameraOptions, outputs: OutputO
         click.echo(summary(source, run, seconds, copied, model.describe(), output))
 
 
-def with_calibration(pair, camera_options: CameraOptions):
+def with_calibration(pair, calibrations: Calibrations):
     """The pair with --calib's or --focal/--baseline's calibration where one is given (it
-    overrides the CameraInfo's)."""
-    width, height = pair.left.shape[1], pair.left.shape[0]
-    if camera_options.calib_path:
-        calibration = camera_options.calibrations(camera_options.camera(), False).for_pair(
-            "bag", width, height)
-    else:
-        calibration = explicit_or_none(width=width, height=height,
-                                       **camera_options.explicit_calibration)
+    overrides the CameraInfo's; --rectify's is the pair's already)."""
+    if calibrations.camera is not None:
+        return pair
+    calibration = calibrations.for_pair("bag", pair.left.shape[1], pair.left.shape[0])
     return replace(pair, calibration=calibration) if calibration else pair
 
 
@@ -194,16 +191,14 @@ class BagRun:
     """Each pair to its disparity (estimate, in the matching thread) and its messages in the
     output bag and --frames PNG (write, in the thread that reads the bag)."""
 
-    def __init__(self, model, options: ModelOptions, writer, topics, folder: Path | None,
-                 camera_options: CameraOptions):
+    def __init__(self, model, options: ModelOptions, writer, topics, folder: Path | None):
         self.model, self.options, self.writer, self.topics = model, options, writer, topics
-        self.folder, self.camera_options = folder, camera_options
+        self.folder = folder
         self.done = self.messages = 0
 
     def estimate(self, pair) -> tuple:
-        """(the pair with its calibration, its disparity, its confidence or None, the largest
-        disparity it could have)."""
-        pair = with_calibration(pair, self.camera_options)
+        """(the pair, its disparity, its confidence or None, the largest disparity it could
+        have)."""
         disparity, confidence = self.options.estimate(self.model, pair.left, pair.right)
         return pair, disparity, confidence, searched_max_px(self.model, self.options,
                                                             *disparity.shape)

@@ -316,8 +316,6 @@ def camera_option_list(frame_layouts: bool = True) -> list:
     ]
 
 
-
-
 def output_options(quiet_help: str, write_rectified: bool = True, colour: bool = True):
     """--colormap, --color-range, --legend (unless `colour` is False: a command that writes
     no colour image), --max-depth, --write-rectified (unless `write_rectified` is False) and

@@ -153,12 +153,8 @@ class BagWriter:
                     topic, msgtype, msgdef=msgdef, rihs01=digest)
         return self.connections[topic]
 
-    def message_type(self, msgtype: str):
-        """The output type store's class of `msgtype` (sensor_msgs/msg/Image, ...)."""
-        return self.typestore.types[msgtype]
-
     def write(self, topic: str, time_ns: int, message) -> None:
-        """One of our messages (made from message_type's classes) on `topic`."""
+        """One of our messages (made from the output type store's classes) on `topic`."""
         msgtype = message.__msgtype__
         connection = self.connection(topic, msgtype)
         data = self.typestore.serialize_ros1(message, msgtype) if self.ros1 else \

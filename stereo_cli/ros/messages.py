@@ -24,14 +24,20 @@ def ros_disparity(disparity_px: np.ndarray, calibration: Calibration | None) -> 
     marks them."""
     doffs = calibration.doffs_px if calibration else 0.0
     shifted = np.asarray(disparity_px, np.float32) + np.float32(doffs)
-    valid = np.isfinite(shifted) & (np.nan_to_num(np.asarray(disparity_px), nan=-1) >= 0)
-    return np.where(valid, shifted, np.float32(MIN_DISPARITY_PX - 1)).astype(np.float32)
+    return np.where(valid_disparities(disparity_px), shifted,
+                    np.float32(MIN_DISPARITY_PX - 1)).astype(np.float32)
+
+
+def valid_disparities(disparity_px: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the disparities a DisparityImage holds as valid (finite, 0 or more)."""
+    disparity_px = np.asarray(disparity_px)
+    return np.isfinite(disparity_px) & (np.nan_to_num(disparity_px, nan=-1) >= 0)
 
 
 def valid_window(disparity_px: np.ndarray) -> tuple[int, int, int, int]:
     """(x_offset, y_offset, width, height) of the box holding every valid disparity (finite,
     0 or more); all 0 where none is."""
-    valid = np.isfinite(disparity_px) & (np.nan_to_num(disparity_px, nan=-1) >= 0)
+    valid = valid_disparities(disparity_px)
     rows, columns = np.nonzero(valid.any(axis=1))[0], np.nonzero(valid.any(axis=0))[0]
     if not rows.size:
         return 0, 0, 0, 0

@@ -3,6 +3,7 @@ image topics found or named, their CameraInfo found beside them, the images pair
 stamp, decoded, and rectified as `--rectify` rectifies a raw pair."""
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,6 +89,7 @@ class BagStereo:
             self.choice = self.choose(left, right, left_info, right_info)
             self.left_info, self.right_info = (self.camera_info(self.choice.left_info),
                                                self.camera_info(self.choice.right_info))
+            self.rectify_path = rectify_path
             self.camera = self.camera_for(rectify_path, rectify_alpha)
             paired, self.counts = self.pair_stamps(slop_s)
             self.paired_count = len(paired)  # before --start, --end and --every
@@ -140,7 +142,6 @@ class BagStereo:
         """The Camera that makes each pair rectified: --rectify's, else the CameraInfo's
         (K D R P) where they are raw and the topic is not image_rect*, else none."""
         choice, infos = self.choice, (self.left_info, self.right_info)
-        self.rectified_by = "--rectify" if rectify_path else None
         if rectify_path:
             return camera_for(None, rectify_path, rectify_alpha)
         if (infos[0] is None) != (infos[1] is None):
@@ -156,7 +157,6 @@ class BagStereo:
                                  "CALIB, or use rectified (image_rect) topics")
             return Camera()
         if not rectified_name and (infos[0].is_raw or infos[1].is_raw):
-            self.rectified_by = "their CameraInfo"
             return Camera(None, Rectifier(rig_of(*infos)))
         return Camera()
 
@@ -170,12 +170,14 @@ class BagStereo:
 
     def pair_stamps(self, slop_s: float) -> tuple[list, dict]:
         """([(left index, right index, left bag time ns, left stamp ns)] of the paired
-        images (indices in each topic's bag order), {topic: images on it})."""
+        images (indices in each topic's bag order), {topic: images on it}); each image's bag
+        time is kept in `times` ({topic: [ns, in bag order]})."""
         stamps = {self.choice.left: [], self.choice.right: []}
         for connection, time_ns, raw in read_messages(
                 self.reader, self.path, self.connections(*stamps)):
             stamps[connection.topic].append((header_stamp_ns(raw, self.ros2), time_ns))
         left, right = stamps[self.choice.left], stamps[self.choice.right]
+        self.times = {topic: [time for _, time in found] for topic, found in stamps.items()}
         pairs = paired_indices([s for s, _ in left], [s for s, _ in right],
                                seconds_to_ns(slop_s))
         if not pairs:
@@ -196,6 +198,13 @@ class BagStereo:
         return kept
 
     @property
+    def rectified_by(self) -> str | None:
+        """What rectifies the pairs: '--rectify', 'their CameraInfo', or None (none)."""
+        if not self.camera.rectifier:
+            return None
+        return "--rectify" if self.rectify_path else "their CameraInfo"
+
+    @property
     def unpaired(self) -> int:
         """The images of the two topics left without a partner."""
         return sum(self.counts.values()) - 2 * self.paired_count
@@ -213,26 +222,32 @@ class BagStereo:
         left_topic, right_topic = self.choice.left, self.choice.right
         wanted = {(left_topic, i): k for k, (i, _, _, _) in enumerate(self.pairs)}
         wanted |= {(right_topic, j): k for k, (_, j, _, _) in enumerate(self.pairs)}
-        seen = {left_topic: 0, right_topic: 0}
+        # read from the first chosen image on, each topic's count of images starting there
+        start_ns = min(min(self.times[left_topic][i], self.times[right_topic][j])
+                       for i, j, _, _ in self.pairs)
+        seen = {topic: bisect.bisect_left(self.times[topic], start_ns)
+                for topic in (left_topic, right_topic)}
         halves: dict[int, dict] = {}
         remaining = len(self.pairs)
         for connection, _, raw in read_messages(self.reader, self.path,
-                                                self.connections(left_topic, right_topic)):
+                                                self.connections(left_topic, right_topic),
+                                                start_ns):
             index = seen[connection.topic]
             seen[connection.topic] += 1
             pair = wanted.get((connection.topic, index))
             if pair is None:
                 continue
-            halves.setdefault(pair, {})[connection.topic] = raw
+            halves.setdefault(pair, {})[connection.topic] = connection, raw
             if len(halves[pair]) == 2:
                 yield self.rectified(self.pairs[pair], halves.pop(pair))
                 remaining -= 1
                 if not remaining:
                     return
 
-    def rectified(self, pair: tuple, raws: dict) -> BagPair:
-        """A pair's two messages decoded, checked and rectified."""
-        (left, frame_id), (right, _) = (self.view(self.connections(topic)[0], raws[topic])
+    def rectified(self, pair: tuple, messages: dict) -> BagPair:
+        """A pair's two messages ({topic: (connection, raw bytes)}) decoded, checked and
+        rectified."""
+        (left, frame_id), (right, _) = (self.view(*messages[topic])
                                         for topic in (self.choice.left, self.choice.right))
         if left.shape != right.shape:
             raise InputError(f"{self.choice.left} and {self.choice.right} differ in size: "
