@@ -6,6 +6,7 @@ with OpenCV's SGBM).
     network_px = predict("left.png", "right.png", method="iresnet")
     raw_px = predict("raw_l.png", "raw_r.png", rectify="stereo.yml")  # rectified left frame
     sbs_px = predict("zed_frame.png", layout="sbs")       # one frame holding both views
+    photo_px = predict("photo.mpo", rectify="auto")       # a 3D photo, rectified from itself
     disparity_px, confidence = predict("left.png", "right.png", confidence=True)  # 0..1
     calib = read_calibration("calib.txt")                 # KITTI, Middlebury, OpenCV, OAK-D
     depth_m = disparity_to_depth(disparity_px, calib)     # metres, NaN = invalid
@@ -16,11 +17,12 @@ from __future__ import annotations
 
 import functools
 import os
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from stereo_cli.cameras import Camera, camera_for
+from stereo_cli.cameras import AUTO, Camera, camera_for
 from stereo_cli.cameras.calibration import (Calibration, disparity_to_depth, point_cloud,
                                             read_calibration)
 from stereo_cli.colormap import colorize
@@ -40,14 +42,16 @@ def predict(left, right=None, iterations: int | None = None, model: str | None =
             runtime: str = "auto", max_memory_gb: float | None = None,
             method: str = DEFAULT_METHOD, rectify=None, rectify_alpha: float = 0.0,
             layout: str | None = None, confidence: bool = False,
-            min_confidence: float | None = None):
+            min_confidence: float | None = None, views: tuple[int, int] | None = None):
     """Disparity (H, W) float32 px of a rectified pair by `method` (one of METHODS:
     'sgbm-fused', 'iresnet', 'sgbm', 'sgbm-refined'; stereo_cli.methods).
 
     left, right: paths, or arrays (H, W) / (H, W, 3|4) RGB(A) uint8, uint16 or float 0..255;
-    with layout 'sbs' or 'top-bottom', `left` alone is one frame holding both views.
+    with layout 'sbs' or 'top-bottom', `left` alone is one frame holding both views; a 3D
+    photo (.mpo, .jps) is `left` alone (`views`: an MPO's two frames, default (0, 1)).
     rectify: a raw rig's calibration (stereo_cli.cameras.rig), to rectify the views first
-    (cv2.stereoRectify's alpha: rectify_alpha); the result is in the rectified left view.
+    (cv2.stereoRectify's alpha: rectify_alpha), or 'auto': the rectification estimated from
+    this pair (stereo_cli.cameras.auto_rectify); the result is in the rectified left view.
     A pair estimated to need more than max_memory_gb (default: 4 GB, or 3/4 of what is
     free) runs downscaled, its result scaled back.
     The runtime ('auto': OpenVINO where installed, else onnxruntime) loads the graphs once
@@ -66,10 +70,14 @@ def predict(left, right=None, iterations: int | None = None, model: str | None =
                            runtime, max_disp, lr_check,
                            int(max_memory_gb * 2 ** 30) if max_memory_gb else None, method,
                            confidence, min_confidence)
-    camera = cached_camera(layout, rectify_key(rectify), rectify_alpha)
-    name = str(left) if isinstance(left, (str, os.PathLike)) else "left"
-    left_view, right_view = camera.views(load(left), None if right is None else load(right),
-                                         name=name)
+    camera = camera_for(layout, AUTO, photo_views=views) if str(rectify) == AUTO else \
+        replace(cached_camera(layout, rectify_key(rectify), rectify_alpha), photo_views=views)
+    if isinstance(left, (str, os.PathLike)) and (right is None or
+                                                 isinstance(right, (str, os.PathLike))):
+        left_view, right_view = camera.read(left, right)
+    else:
+        left_view, right_view = camera.views(load(left), None if right is None else
+                                             load(right), name="left")
     loaded = cached_method(options.for_loading())
     options.check_confidence(loaded)
     disparity, confidence_map = options.estimate(loaded, left_view, right_view)

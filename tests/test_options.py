@@ -9,7 +9,8 @@ import pytest
 from click.testing import CliRunner
 
 from stereo_cli.cameras.calibration import CalibrationError
-from stereo_cli.commands.common import camera_options, model_options, output_options
+from stereo_cli.commands.camera_group import camera_options
+from stereo_cli.commands.common import model_options, output_options
 from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import Calibrations
 from stereo_cli.commands.predict_command import predict_command

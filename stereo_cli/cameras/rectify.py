@@ -71,7 +71,9 @@ class RectifyingMaps:
 
 
 class Rectifier:
-    """Rectifies the raw pairs of one rig; its maps are made once per frame size."""
+    """Rectifies the raw pairs of one rig; its maps are made once per frame size.  Its
+    rectified projection gives depth its geometry (`gives_calibration`)."""
+    gives_calibration = True
 
     def __init__(self, rig: RawRig, alpha: float = 0.0):
         self.rig, self.alpha = rig, alpha

@@ -11,9 +11,12 @@ from pathlib import Path
 
 import click
 
+from stereo_cli.cameras import AUTO
+
+from stereo_cli.commands.camera_group import two_view_camera_options
 from stereo_cli.commands.common import (Terminated, counting_bar, friendly_errors,
-                                        model_options, output_options, request_group,
-                                        signals_deferred, two_view_camera_options)
+                                        model_options, output_options, signals_deferred)
+from stereo_cli.commands.grouping import request_group
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import write_disparity
 from stereo_cli.methods.options import ModelOptions
@@ -114,6 +117,9 @@ def run_bag(request: BagRequest, camera_options: CameraOptions, outputs: OutputO
     from stereo_cli.ros.topics import output_namespace
 
     check_request(request)
+    if camera_options.rectify_path == AUTO:
+        raise InputError("--rectify auto is for pairs without a calibration; a bag's cameras "
+                         "bring theirs (CameraInfo), or give --rectify CALIB")
     output, source_path = Path(request.output), Path(request.input_path)
     check_output(output, request.overwrite, request.storage)
     # read once: checks that the options agree, and gives --calib's or --focal's calibration

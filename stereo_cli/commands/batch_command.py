@@ -9,10 +9,13 @@ from pathlib import Path
 
 import click
 
-from stereo_cli.runs.batch import (BatchOutputs, estimate_pair, pairs_to_run, read_pair,
-                                   skipped_record, write_pair)
-from stereo_cli.commands.common import (friendly_errors, pair_run_options, progress_bar,
-                                        request_group)
+from stereo_cli.cameras import AutoRectifier
+from stereo_cli.cameras.auto_rectify import MAX_POOLED_PAIRS
+from stereo_cli.runs.batch import (BatchOutputs, estimate_pair, pairs_to_run, pooled_views,
+                                   read_pair, skipped_record, write_pair)
+from stereo_cli.runs.outputs import rectification_summary, write_saved_rectification
+from stereo_cli.commands.common import friendly_errors, pair_run_options, progress_bar
+from stereo_cli.commands.grouping import request_group
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.errors import InputError
@@ -103,6 +106,9 @@ def batch_folder(request: BatchRequest, camera_options: CameraOptions,
         what = "images" if camera.frame_layout else "stereo pairs"
         raise click.ClickException(f"{input_dir}: no {what} found")
     todo, done = pairs_to_run(pairs, outputs, shard, request.overwrite, request.retry_failed)
+    if todo and isinstance(camera.rectifier, AutoRectifier) and \
+            camera.rectifier.rectification is None:
+        estimate_one_rectification(pairs, camera, camera_options.save_rectification_path)
     if ray_address and todo:
         from stereo_cli.runs.distributed import check_ray, run_on_ray
         check_ray(ray_address)
@@ -139,6 +145,19 @@ def batch_folder(request: BatchRequest, camera_options: CameraOptions,
                f"{len(failures)} failed{rate}{engine}")
     if failures:
         raise SystemExit(1)
+
+
+def estimate_one_rectification(pairs, camera, saved_path: str | None) -> None:
+    """--rectify auto on a folder: one rectification from the pooled matches of its first
+    MAX_POOLED_PAIRS pairs (of all of them, so that every shard estimates the same), saved
+    where --save-rectification says, and its summary printed (part of the run's summary,
+    so also with -q)."""
+    views = pooled_views(pairs, camera, MAX_POOLED_PAIRS)
+    if not views:
+        raise InputError("--rectify auto: none of the pairs could be read to estimate it from")
+    camera.rectifier.prepare(views)
+    write_saved_rectification(saved_path, camera)
+    click.echo(rectification_summary(camera))
 
 
 def batch_outputs(request: BatchRequest, outputs: OutputOptions) -> BatchOutputs:

@@ -12,7 +12,8 @@ from stereo_cli.runs.calibration_inputs import calibration_input
 from stereo_cli.cameras.rig_calibration import calibrate
 from stereo_cli.cameras.rig_files import (check_storage_suffix, preview_image, ros_texts,
                                           storage_text)
-from stereo_cli.commands.common import friendly_errors, frame_layout, progress_bar
+from stereo_cli.commands.camera_group import frame_layout
+from stereo_cli.commands.common import friendly_errors, progress_bar
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import encode_png
 from stereo_cli.io.atomic import write_bytes

@@ -3,7 +3,6 @@ outputs, each command's own request), and turning errors into one line."""
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import functools
 import signal
 import sys
@@ -13,12 +12,14 @@ from pathlib import Path
 
 import click
 
+from stereo_cli.commands.camera_group import camera_options
+from stereo_cli.commands.grouping import with_options_as_one
 from stereo_cli.colormap import (COLORMAPS, DEFAULT_COLORMAP, ROBUST_PERCENTILE, Colouring,
                                  check_color_range)
 from stereo_cli.errors import one_line
 from stereo_cli.methods import DEFAULT_METHOD, METHODS
 from stereo_cli.methods.options import ModelOptions
-from stereo_cli.runs.options import CameraOptions, OutputOptions
+from stereo_cli.runs.options import OutputOptions
 from stereo_cli.runs.outputs import USER_ERRORS
 from stereo_cli.network.runtimes import RUNTIMES
 from stereo_cli.network.session import DEFAULT_PRECISION, PRECISIONS, InputError
@@ -70,19 +71,6 @@ def model_options(command):
     ]
     return with_options_as_one(command, options, MODEL_OPTION_NAMES, "model_options",
                                model_options_from)
-
-
-def with_options_as_one(command, options, names, argument, make=dict):
-    """`command` with the click `options`, whose values named `names` reach it as one
-    keyword `argument`, `make` of the dict of them."""
-    @functools.wraps(command)
-    def gathering(**kwargs):  # click hands a command its parameters by name
-        kwargs[argument] = make({name: kwargs.pop(name) for name in names})
-        return command(**kwargs)
-
-    for option in reversed(options):
-        gathering = option(gathering)
-    return gathering
 
 
 COLOUR_OPTION_NAMES = ("colormap", "color_range", "legend")
@@ -236,86 +224,6 @@ def check_colour_path(path: Path) -> Path:
     return path
 
 
-def frame_layout(sbs: bool, top_bottom: bool) -> str | None:
-    """'sbs', 'top-bottom' or None of the two flags; a usage error (one line, exit 2) for
-    both."""
-    if sbs and top_bottom:
-        raise click.UsageError("--sbs and --top-bottom: give one (how each frame holds the "
-                               "two views)")
-    return "sbs" if sbs else "top-bottom" if top_bottom else None
-
-
-CAMERA_OPTION_NAMES = ("sbs", "top_bottom", "rectify_path", "rectify_alpha", "calib_path",
-                       "focal_px", "baseline_m", "doffs_px", "cx_px", "cy_px")
-
-
-def camera_options_from(given: dict) -> CameraOptions:
-    """The inputs-and-camera options' values, as click parses them, as one CameraOptions."""
-    given = dict(given)
-    layout = frame_layout(given.pop("sbs", False), given.pop("top_bottom", False))
-    return CameraOptions(frame_layout=layout, **given)
-
-
-FRAME_LAYOUT_NAMES = ("sbs", "top_bottom")
-
-
-def camera_options(command):
-    """--calib, --focal, --baseline, --doffs, --cx, --cy, --sbs, --top-bottom, --rectify and
-    --rectify-alpha, given to the command as one `camera` (runs.options.CameraOptions)."""
-    return with_options_as_one(command, camera_option_list(), CAMERA_OPTION_NAMES, "camera",
-                               camera_options_from)
-
-
-def two_view_camera_options(command):
-    """camera_options without --sbs and --top-bottom, for a command whose two views always
-    come apart (bag: two topics)."""
-    names = tuple(name for name in CAMERA_OPTION_NAMES if name not in FRAME_LAYOUT_NAMES)
-    return with_options_as_one(command, camera_option_list(frame_layouts=False), names,
-                               "camera", camera_options_from)
-
-
-def camera_option_list(frame_layouts: bool = True) -> list:
-    """The camera options as click options (--sbs and --top-bottom only with
-    `frame_layouts`)."""
-    layout_options = [
-        click.option("--sbs", is_flag=True,
-                     help="Each input is one frame holding both views side by side (left "
-                          "half | right half), as ZED and most USB stereo cameras give them."),
-        click.option("--top-bottom", is_flag=True,
-                     help="Each input is one frame holding the left view above the right."),
-    ] if frame_layouts else []
-    return [
-        click.option("--calib", "calib_path",
-                     # a plain string parses the same: click.Path() only names it PATH in --help
-                     type=click.Path(),  # pragma: no mutate
-                     help="Calibration of the pair: KITTI calib (P2/P3 or P_rect_02/03), "
-                          "Middlebury calib.txt, OpenCV FileStorage with Q or P1/P2, or the "
-                          "OAK-D JSON; told apart by content."),
-        click.option("--focal", "focal_px", type=float,
-                     help="Focal length, px (instead of --calib; with --baseline)."),
-        click.option("--baseline", "baseline_m", type=float,
-                     help="Baseline, metres (instead of --calib; with --focal)."),
-        click.option("--doffs", "doffs_px", default=0.0, show_default=True,  # float, as 0.0 is
-                     help="cx_right - cx_left, px (with --focal/--baseline)."),
-        click.option("--cx", "cx_px", type=float,
-                     help="Principal point x, px (default: image centre)."),
-        click.option("--cy", "cy_px", type=float,
-                     help="Principal point y, px (default: image centre)."),
-        *layout_options,
-        click.option("--rectify", "rectify_path",
-                     type=click.Path(),  # pragma: no mutate (a string parses the same)
-                     help="Undistort and rectify raw views first, by their calibration: "
-                          "OpenCV FileStorage with K1 D1 K2 D2 R T (stereoCalibrate's), a "
-                          "folder of ROS camera_info left.yaml + right.yaml, or KITTI raw "
-                          "calib_cam_to_cam.txt.  Outputs are in the rectified left camera's "
-                          "frame, and --depth/--points use its projection."),
-        click.option("--rectify-alpha", type=click.FloatRange(0, 1), default=0.0,
-                     show_default=True,
-                     help="cv2.stereoRectify's alpha (OpenCV rigs): 0 keeps only valid "
-                          "pixels (zoomed in), 1 keeps every raw pixel (black borders)."),
-    ]
-
-
 def output_options(quiet_help: str, write_rectified: bool = True, colour: bool = True):
     """--colormap, --color-range, --legend (unless `colour` is False: a command that writes
     no colour image), --max-depth, --write-rectified (unless `write_rectified` is False) and
@@ -345,21 +253,13 @@ def output_options(quiet_help: str, write_rectified: bool = True, colour: bool =
     return decorate
 
 
-def pair_run_options(quiet_help: str, write_rectified: bool = True):
+def pair_run_options(quiet_help: str, write_rectified: bool = True, photos: bool = True):
     """The option groups of the commands that run a camera's pairs (predict, batch, video),
-    in their --help order: output_options, camera_options, model_options."""
+    in their --help order: output_options, camera_options (with --views and
+    --save-rectification where `photos`), model_options."""
     def decorate(command):
-        return output_options(quiet_help, write_rectified)(camera_options(model_options(command)))
-    return decorate
-
-
-def request_group(cls):
-    """A decorator: the command's own parameters, named as the fields of the dataclass
-    `cls`, reach it as one `request`, cls(**them)."""
-    names = tuple(field.name for field in dataclasses.fields(cls))
-
-    def decorate(command):
-        return with_options_as_one(command, [], names, "request", lambda given: cls(**given))
+        return output_options(quiet_help, write_rectified)(
+            camera_options(model_options(command), photos=photos))
     return decorate
 
 

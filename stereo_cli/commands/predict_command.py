@@ -10,13 +10,16 @@ import click
 from stereo_cli.cameras.calibration import CalibrationError
 from stereo_cli.commands.common import (check_colour_path, colour_path_for,
                                         confidence_path_option, format_for, friendly_errors,
-                                        pair_run_options, request_group)
+                                        pair_run_options)
+from stereo_cli.commands.grouping import request_group
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
-from stereo_cli.runs.outputs import depth_labels, write_geometry, write_rectified_views
+from stereo_cli.cameras.stereo_photos import is_stereo_photo
+from stereo_cli.runs.outputs import (depth_labels, rectification_summary, write_geometry,
+                                     write_rectified_views, write_saved_rectification)
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import (DEPTH_SUFFIXES, DISPARITY_FORMATS, check_confidence_path,
-                           read_image_rgb, write_confidence, write_disparity, write_rgb_png)
+                           write_confidence, write_disparity, write_rgb_png)
 
 
 def check_folder_of(path) -> None:
@@ -64,8 +67,9 @@ class PredictRequest:
 def predict_command(request: PredictRequest, camera: CameraOptions, outputs: OutputOptions,
                     model_options: ModelOptions):
     """Disparity of one rectified pair LEFT RIGHT (PNG or JPEG; 8/16-bit; grey, RGB, RGBA),
-    of one frame holding both views (LEFT alone, with --sbs or --top-bottom), or of a raw
-    pair with its calibration (--rectify).
+    of one frame holding both views (LEFT alone, with --sbs or --top-bottom), of a 3D photo
+    (LEFT alone: .mpo, .jps), or of a raw pair with its calibration (--rectify CALIB) or
+    without one (--rectify auto).
 
     Writes the disparity (KITTI 16-bit PNG by default) and a colour image (turbo by default,
     from 0 to the 99th percentile of the valid disparities; invalid pixels black).
@@ -88,13 +92,13 @@ def predict_pair(request: PredictRequest, camera_options: CameraOptions,
     if confidence_path:
         confidence_path = check_confidence_path(confidence_path)
         model_options = replace(model_options, confidence=True)
-    if not right and not camera_options.frame_layout:
+    if not right and not camera_options.frame_layout and not is_stereo_photo(left):
         raise click.UsageError("Missing argument 'RIGHT' (or --sbs / --top-bottom for one "
                                "frame holding both views).", click.get_current_context())
     camera = camera_options.camera(rectified_dir)
-    left_image, right_image = camera.views(read_image_rgb(left),
-                                           read_image_rgb(right) if right else None,
-                                           name=str(left))
+    saved_path = camera_options.save_rectification_path
+    check_folder_of(saved_path)
+    left_image, right_image = camera.read(left, right)
     height, width = left_image.shape[:2]
     calibrations = camera_options.calibrations(camera, needed=bool(depth_path or points_path))
     calibration = calibrations.for_pair(left_path.stem, width, height)
@@ -123,6 +127,7 @@ def predict_pair(request: PredictRequest, camera_options: CameraOptions,
         if rectified_dir:
             written += write_rectified_views(Path(rectified_dir), output.stem, left_image,
                                              right_image)
+        written += write_saved_rectification(saved_path, camera)
     except BaseException:
         for path in written:
             Path(path).unlink(missing_ok=True)
@@ -132,3 +137,6 @@ def predict_pair(request: PredictRequest, camera_options: CameraOptions,
         scaled = f"  run at {scale:.2f}x (--max-disp, --max-memory)" if scale < 1 else ""
         click.echo(f"{left_path.name} {width}x{height}  {model.describe()}  "
                    f"{seconds:.2f} s{scaled}  -> {', '.join(written)}")
+        summary = rectification_summary(camera)
+        if summary:
+            click.echo(summary)

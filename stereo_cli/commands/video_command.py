@@ -16,7 +16,8 @@ from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
 from stereo_cli.colormap import Colouring, robust_range
 from stereo_cli.commands.common import (Terminated, friendly_errors, pair_run_options,
-                                        counting_bar, request_group, signals_deferred)
+                                        counting_bar, signals_deferred)
+from stereo_cli.commands.grouping import request_group
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import Calibrations, depth_labels
@@ -58,7 +59,8 @@ class VideoRequest:
               help="Also write DIR/NNNNNN_depth.png (16-bit Z*256, 0 = invalid) per frame; "
                    "needs --frames and a calibration (--calib, --focal/--baseline or "
                    "--rectify).")
-@pair_run_options(quiet_help="No progress bar; only the summary.", write_rectified=False)
+@pair_run_options(quiet_help="No progress bar; only the summary.", write_rectified=False,
+                  photos=False)
 @friendly_errors
 @request_group(VideoRequest)
 def video_command(request: VideoRequest, camera: CameraOptions, outputs: OutputOptions,

@@ -4,7 +4,7 @@ its outputs and manifest record."""
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from stereo_cli.cameras import Camera
@@ -12,7 +12,7 @@ from stereo_cli.colormap import Colouring
 from stereo_cli.runs.outputs import (Calibrations, depth_labels, USER_ERRORS, write_geometry,
                                      write_rectified_views)
 from stereo_cli.errors import one_line
-from stereo_cli.io.files import read_image_rgb, write_confidence, write_disparity, write_rgb_png
+from stereo_cli.io.files import write_confidence, write_disparity, write_rgb_png
 from stereo_cli.io.atomic import leftover_temporaries
 from stereo_cli.runs.manifest import Record, failed_pairs
 from stereo_cli.runs.pairs import Pair
@@ -73,14 +73,27 @@ def pairs_to_run(pairs: list[Pair], outputs: BatchOutputs, shard: Shard | None,
 
 
 def read_pair(pair: Pair, camera: Camera = Camera()):
-    """(left, right) arrays as `camera` makes them of the pair's files (a frame split, a raw
-    pair rectified), or the exception that reading raised (reported, not fatal)."""
+    """(left, right) arrays as `camera` makes them of the pair's files (a frame split, a 3D
+    photo read, a raw pair rectified), or the exception that reading raised (reported, not
+    fatal)."""
     try:
-        if camera.frame_layout:
-            return camera.views(read_image_rgb(pair.left), name=str(pair.left))
-        return camera.views(read_image_rgb(pair.left), read_image_rgb(pair.right))
+        return camera.read(pair.left, pair.right)
     except USER_ERRORS as error:
         return error
+
+
+def pooled_views(pairs: list[Pair], camera: Camera, count: int) -> list:
+    """The unrectified views of the first `count` pairs that read (for --rectify auto's one
+    estimate of a folder); the pairs that do not read are left to fail when they run."""
+    unrectified = replace(camera, rectifier=None)
+    views = []
+    for pair in pairs:
+        if len(views) == count:
+            break
+        images = read_pair(pair, unrectified)
+        if not isinstance(images, Exception):
+            views.append(images)
+    return views
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from stereo_cli.cameras import Camera, camera_for
+from stereo_cli.cameras import AUTO, Camera, camera_for
 from stereo_cli.colormap import Colouring
 from stereo_cli.errors import InputError
 from stereo_cli.runs.outputs import Calibrations
@@ -16,8 +16,9 @@ from stereo_cli.runs.outputs import Calibrations
 @dataclass(frozen=True)
 class CameraOptions:
     """How the inputs hold their views and what gives them geometry: --sbs / --top-bottom
-    (frame_layout), --rectify and --rectify-alpha (a raw rig), and --calib or --focal,
-    --baseline, --doffs, --cx, --cy (the calibration that depth and points need)."""
+    (frame_layout), --views (an MPO's frames), --rectify and --rectify-alpha (a raw rig, or
+    auto), --save-rectification (where --rectify auto's estimate goes), and --calib or
+    --focal, --baseline, --doffs, --cx, --cy (the calibration that depth and points need)."""
     frame_layout: str | None = None  # 'sbs', 'top-bottom', or None: two files per pair
     rectify_path: str | None = None
     rectify_alpha: float = 0.0
@@ -27,6 +28,8 @@ class CameraOptions:
     doffs_px: float = 0.0
     cx_px: float | None = None
     cy_px: float | None = None
+    photo_views: tuple[int, int] | None = None
+    save_rectification_path: str | None = None
 
     @property
     def explicit_calibration(self) -> dict:
@@ -37,11 +40,16 @@ class CameraOptions:
 
     def camera(self, rectified_dir: str | None = None) -> Camera:
         """The Camera that makes each input a rectified pair (its rig read now); InputError
-        when the rectified views are to be written (`rectified_dir`) and there is no rig."""
-        camera = camera_for(self.frame_layout, self.rectify_path, self.rectify_alpha)
+        when the rectified views are to be written (`rectified_dir`) and there is no rig,
+        or --save-rectification comes without --rectify auto."""
+        if self.save_rectification_path and self.rectify_path != AUTO:
+            raise InputError("--save-rectification saves what --rectify auto estimates: give "
+                             "--rectify auto")
+        camera = camera_for(self.frame_layout, self.rectify_path, self.rectify_alpha,
+                            self.photo_views)
         if rectified_dir and not camera.rectifier:
             raise InputError("--write-rectified writes what --rectify makes: give --rectify "
-                             "CALIB")
+                             "CALIB or --rectify auto")
         return camera
 
     def calibrations(self, camera: Camera, needed: bool) -> Calibrations:

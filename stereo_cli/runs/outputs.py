@@ -4,11 +4,13 @@ views, a legend's depth labels; and the exceptions a user can cause, which a run
 one line and goes on from (USER_ERRORS)."""
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from stereo_cli.cameras import Camera
+from stereo_cli.cameras.auto_rectify import saved_text
 from stereo_cli.cameras.calibration import (Calibration, CalibrationError, cloud_pixels,
                                             disparity_to_depth, explicit_calibration,
                                             ply_bytes, point_cloud, read_calibration)
@@ -40,14 +42,17 @@ def explicit_or_none(focal_px=None, baseline_m=None, doffs_px=0.0, cx_px=None, c
 class Calibrations:
     """The calibration of each pair of a command: one file for all, a KITTI `calib/` folder
     matched by frame name (000123_10 -> calib/000123.txt), --focal/--baseline, or the
-    rectified projection of --rectify's rig (`camera`).  Bad options or a bad single file
-    stop the command before any pair runs."""
+    rectified projection of --rectify's rig (`camera`).  After --rectify auto, the file's or
+    --focal's doffs takes back the converged shift the rectified views hold.  Bad options or
+    a bad single file stop the command before any pair runs."""
 
     def __init__(self, calib_path: str | None, explicit: dict, needed: bool = False,
                  camera: Camera | None = None):
         self.path = Path(calib_path) if calib_path else None
         self.explicit = explicit
-        self.camera = camera if camera and camera.rectifier else None
+        rectifier = camera.rectifier if camera else None
+        self.camera = camera if rectifier and rectifier.gives_calibration else None
+        self.shifting = rectifier if rectifier and not rectifier.gives_calibration else None
         self.read: dict[Path, Calibration] = {}
         given = explicit_or_none(**explicit)  # checks f and B given together, > 0
         if given and self.path:
@@ -56,8 +61,10 @@ class Calibrations:
             raise CalibrationError("--rectify's calibration gives depth and points their "
                                    "geometry: leave out --calib and --focal/--baseline")
         if needed and not self.path and not given and not self.camera:
-            raise CalibrationError("--depth and --points need --calib FILE, --focal/--baseline "
-                                   "or --rectify CALIB")
+            raise CalibrationError(
+                "--rectify auto gives no geometry: --depth and --points need --focal and "
+                "--baseline (or --calib FILE)" if self.shifting else
+                "--depth and --points need --calib FILE, --focal/--baseline or --rectify CALIB")
         if self.path and not self.path.is_dir():
             self.file(self.path)  # a bad file stops the command before any pair runs
 
@@ -71,6 +78,14 @@ class Calibrations:
         when the command was given none."""
         if self.camera:
             return self.camera.calibration(width, height)
+        calibration = self.given_for_pair(key, width, height)
+        if calibration is not None and self.shifting and self.shifting.offset_px:
+            return replace(calibration,
+                           doffs_px=calibration.doffs_px - self.shifting.offset_px)
+        return calibration
+
+    def given_for_pair(self, key: str, width: int, height: int) -> Calibration | None:
+        """The calibration --calib or --focal/--baseline give the pair named `key`."""
         if self.path is None:
             return explicit_or_none(width=width, height=height, **self.explicit)
         if self.path.is_dir():
@@ -122,3 +137,20 @@ def write_rectified_views(folder: Path, name: str, left: np.ndarray, right: np.n
         write_rgb_png(path, np.clip(np.rint(image), 0, 255).astype(np.uint8))
         written.append(str(path))
     return written
+
+
+def write_saved_rectification(path, camera: Camera) -> list[str]:
+    """The rectification --rectify auto estimated (`camera`'s), written to `path` as the
+    file --rectify FILE reads back; the paths written (none before an estimate)."""
+    rectifier = camera.rectifier
+    if not path or rectifier is None or getattr(rectifier, "rectification", None) is None:
+        return []
+    write_bytes(path, saved_text(rectifier.rectification).encode("utf-8"))
+    return [str(path)]
+
+
+def rectification_summary(camera: Camera) -> str | None:
+    """--rectify auto's summary line (camera's estimate), or None where it made none."""
+    rectification = getattr(camera.rectifier, "rectification", None)
+    report = rectification.report if rectification is not None else None
+    return report.summary() if report is not None else None

@@ -1,7 +1,8 @@
 """Finding left/right pairs in a folder tree, in every layout users bring.
 
 Layouts: KITTI 2015 (image_2/image_3), KITTI 2012 (colored_0/colored_1, image_0/image_1),
-Middlebury scenes (im0/im1), `*_left.*`/`*_right.*` files, and `left/`/`right/` folders.
+Middlebury scenes (im0/im1), `*_left.*`/`*_right.*` files, `left/`/`right/` folders, and
+3D photos (`*.mpo`, `*.jps`: one file holding the pair, named as its left and right).
 Each pair gets a `key`: the relative output path without extension, unique within the run.
 Folders of frames that hold both views (side by side, top and bottom): `find_frames`.
 """
@@ -10,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
+from stereo_cli.cameras.stereo_photos import is_stereo_photo
 from stereo_cli.evaluation.kitti_layout import KITTI
 
 IMAGE_SUFFIXES = {".png", ".jpg", ".jpeg", ".ppm", ".pgm", ".bmp", ".tif", ".tiff"}
@@ -67,6 +69,8 @@ def pairs_in_folder(root: Path, folder: Path) -> list[tuple[Path, Path, PurePosi
         right = matching_file(folder, stem + "_right")
         if right:
             found.append((left, right, relative / stem))
+    for photo in sorted(p for p in folder.iterdir() if p.is_file() and is_stereo_photo(p)):
+        found.append((photo, photo, relative / photo.stem))
     return found
 
 
