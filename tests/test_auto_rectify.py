@@ -185,6 +185,8 @@ def test_views_pick_the_frames_of_a_longer_mpo(scene, tmp_path):
                 "sgbm"]).exit_code == 0
     assert np.array_equal(read_disparity(tmp_path / "d.pfm"),
                           read_disparity(tmp_path / "e.pfm"), equal_nan=True)
+    assert np.array_equal(predict(tmp_path / "three.mpo", views=(0, 2), method="sgbm"),
+                          read_disparity(tmp_path / "e.pfm"), equal_nan=True)
 
 
 def test_a_jps_holds_the_right_view_in_its_left_half(scene, tmp_path):
