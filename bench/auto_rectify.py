@@ -13,7 +13,10 @@
 3. Disparity: scikit-image's motorcycle (evaluation only, never tuned on), its right view
    turned, shifted down and scaled about its centre, then run with rectify="auto"; EPE and
    bad-2 (%) over the valid ground truth against the unperturbed pair's, after the constant
-   offset (the median difference) is taken out, in the left view's grid.
+   offset (the median difference) is taken out, in the left view's grid.  Beside it, the
+   same turned view put back by the exact inverse of what turned it (bicubic, as auto
+   resamples): what the perturbation's own resampling and lost borders cost, which no
+   rectification can win back.
 """
 from __future__ import annotations
 
@@ -81,16 +84,21 @@ def disparity_rows() -> list[str]:
     left, right = left.astype(np.float32), right.astype(np.float32)
     height, width = truth.shape
     epe, bad = offset_free_scores(predict(left, right), truth)
-    rows = ["| right view (turn deg, down px, scale) | EPE px | bad-2 % |", "|---|---|---|",
-            f"| as recorded | {epe:.3f} | {bad:.2f} |"]
+    rows = ["| right view (turn deg, down px, scale) | EPE px | bad-2 % | exact inverse: EPE, "
+            "bad-2 |", "|---|---|---|---|", f"| as recorded | {epe:.3f} | {bad:.2f} | |"]
     for degrees, down, scale in PERTURBATIONS:
         matrix = cv2.getRotationMatrix2D(((width - 1) / 2, (height - 1) / 2), -degrees, scale)
         matrix[1, 2] += down
         moved = cv2.warpAffine(right, matrix, (width, height), flags=cv2.INTER_LINEAR)
         epe_moved, bad_moved = offset_free_scores(predict(left, moved, rectify="auto"), truth)
+        inverse = np.linalg.inv(np.vstack([matrix, [0, 0, 1]]))
+        back = np.clip(cv2.warpPerspective(moved, inverse, (width, height),
+                                           flags=cv2.INTER_CUBIC), 0, 255)
+        epe_back, bad_back = offset_free_scores(predict(left, back), truth)
         rows.append(f"| {degrees:+.1f}, {down:.1f}, {scale:.3f}, rectify='auto' | "
                     f"{epe_moved:.3f} ({epe_moved / epe - 1:+.1%}) | {bad_moved:.2f} "
-                    f"({bad_moved / bad - 1:+.1%}) |")
+                    f"({bad_moved / bad - 1:+.1%}) | {epe_back:.3f} ({epe_back / epe - 1:+.1%}),"
+                    f" {bad_back:.2f} ({bad_back / bad - 1:+.1%}) |")
     return rows
 
 

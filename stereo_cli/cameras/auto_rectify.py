@@ -97,12 +97,15 @@ class HomographyRectification:
 
 
 def warped(image: np.ndarray, homography: np.ndarray) -> np.ndarray:
-    """`image` resampled (bilinear) through `homography`; itself where that is the identity."""
+    """`image` resampled (bicubic, kept within 0..255) through `homography`; itself where
+    that is the identity.  Bicubic, not bilinear: a view turned by a fraction of a degree is
+    resampled everywhere, and bilinear blurs it (docs/experiments.md)."""
     if np.allclose(homography / homography[2, 2], np.eye(3), atol=1e-12):
         return image
     height, width = image.shape[:2]
-    return cv2.warpPerspective(image, homography, (width, height), flags=cv2.INTER_LINEAR,
-                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    resampled = cv2.warpPerspective(image, homography, (width, height), flags=cv2.INTER_CUBIC,
+                                    borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return np.clip(resampled, 0, 255, out=resampled)
 
 
 def check_same_size(left: np.ndarray, right: np.ndarray) -> None:
