@@ -54,10 +54,10 @@ class Camera:
             return self.views(*read_stereo_photo(left_path, self.photo_views), name=name)
         if self.photo_views is not None:
             raise InputError(f"--views picks the frames of an MPO 3D photo; {name} is not one")
-        if self.frame_layout and one_file:
-            return self.views(read_image_rgb(left_path), name=name)
+        right_file = None if right_path is None or (self.frame_layout and one_file) \
+            else right_path
         return self.views(read_image_rgb(left_path),
-                          read_image_rgb(right_path) if right_path else None, name=name)
+                          read_image_rgb(right_file) if right_file else None, name=name)
 
     def views(self, left: np.ndarray, right: np.ndarray | None = None, name: str = "frame"
               ) -> tuple[np.ndarray, np.ndarray]:
@@ -89,7 +89,7 @@ def camera_for(frame_layout: str | None = None, rectify_path=None,
     that --save-rectification wrote), --rectify-alpha and --views; CalibrationError for a
     calibration that cannot be read."""
     rectifier = None
-    if rectify_path is not None and str(rectify_path) == AUTO:
+    if str(rectify_path) == AUTO:
         rectifier = AutoRectifier()
     elif rectify_path:
         saved = read_saved(rectify_path)

@@ -27,8 +27,8 @@ import numpy as np
 
 from stereo_cli.cameras.calibration import CalibrationError
 from stereo_cli.cameras.file_storage import opened_storage, storage_image_size, storage_matrix
-from stereo_cli.cameras.uncalibrated import (assumed_focal_px, disparity_stats, fit_model,
-                                             homographies, largest_row_error_px,
+from stereo_cli.cameras.uncalibrated import (PARAMETERS, assumed_focal_px, disparity_stats,
+                                             fit_model, homographies, largest_row_error_px,
                                              offset_for_converged, row_model, shifted_left,
                                              transformed)
 
@@ -152,9 +152,11 @@ def matched_points(left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def consistent_matches(left_points: np.ndarray, right_points: np.ndarray
-                       ) -> tuple[np.ndarray, np.ndarray]:
-    """The matches that one rigid scene and a small misalignment explain; CalibrationError
-    when too few are left, or when one plane (a homography) explains them."""
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(left points, right points, row model): the matches that one rigid scene and a small
+    misalignment explain, and the linear fit of their vertical disparity
+    (`uncalibrated.row_model`'s); CalibrationError when too few are left, or when one plane
+    (a homography) explains them."""
     few = ("--rectify auto: only {} matches agree on the geometry (at least "
            f"{MIN_MATCHES} are needed); the views may show too little texture, or too little "
            "of the same scene: give a calibration (--rectify CALIB)")
@@ -177,10 +179,10 @@ def consistent_matches(left_points: np.ndarray, right_points: np.ndarray
                 f"--rectify auto: one plane explains {share:.0%} of the matches, so they "
                 "cannot tell a turned camera from a slanted surface; use a pair with depth "
                 "in it, or give a calibration (--rectify CALIB)")
-    _, on_rows = row_model(left_points, right_points)
+    coefficients, on_rows = row_model(left_points, right_points)
     if on_rows.sum() < MIN_MATCHES:
         raise CalibrationError(few.format(int(on_rows.sum())))
-    return left_points[on_rows], right_points[on_rows]
+    return left_points[on_rows], right_points[on_rows], coefficients
 
 
 def estimate_rectification(views: list[tuple[np.ndarray, np.ndarray]]
@@ -197,20 +199,22 @@ def estimate_rectification(views: list[tuple[np.ndarray, np.ndarray]]
         left_points, right_points = matched_points(left, right)
         pooled_left.append(left_points)
         pooled_right.append(right_points)
-    left_points, right_points = consistent_matches(np.concatenate(pooled_left),
-                                                   np.concatenate(pooled_right))
-    coefficients, _ = row_model(left_points, right_points)
+    left_points, right_points, coefficients = consistent_matches(np.concatenate(pooled_left),
+                                                                 np.concatenate(pooled_right))
     before = np.abs(left_points[:, 1] - right_points[:, 1])
     already = largest_row_error_px(coefficients, size) <= ROWS_AGREE_PX
-    parameters = np.zeros(7) if already else fit_model(left_points, right_points, size)
-    left_h, right_h = (np.eye(3), np.eye(3)) if already else \
-        homographies(parameters, size, assumed_focal_px(size))
+    if already:
+        parameters, left_h, right_h = np.zeros(len(PARAMETERS)), np.eye(3), np.eye(3)
+    else:
+        parameters = fit_model(left_points, right_points, size)
+        left_h, right_h = homographies(parameters, size, assumed_focal_px(size))
     disparities, after = disparity_stats(left_h, right_h, left_points, right_points)
     offset = offset_for_converged(disparities)
     report = RowReport(len(left_points), len(views),
                        (float(np.median(before)), float(np.percentile(before, 95))),
                        (float(np.median(after)), float(np.percentile(after, 95))),
-                       -float(np.degrees(parameters[4])), float(np.exp(parameters[5])),
+                       -float(np.degrees(parameters[PARAMETERS.index("right_roll_rad")])),
+                       float(np.exp(parameters[PARAMETERS.index("right_log_scale")])),
                        offset, already)
     return HomographyRectification(left_h, shifted_left(right_h, offset), offset, size, report)
 

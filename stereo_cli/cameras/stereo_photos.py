@@ -11,6 +11,7 @@ depth or gain map), which are not a second view.
 """
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
@@ -52,9 +53,9 @@ def read_mpo(path: str | os.PathLike, views: tuple[int, int] | None = None
     from PIL import Image, UnidentifiedImageError
 
     path = Path(path)
-    read_file_bytes(path)  # the path's own errors (missing, a folder) in our words
+    data = read_file_bytes(path)  # read once; the path's own errors in our words
     try:
-        with Image.open(path) as photo:
+        with Image.open(io.BytesIO(data.tobytes())) as photo:
             width, height = photo.size
             if width * height > MAX_IMAGE_PIXELS:
                 raise ImageError(f"{path}: each view claims {width}x{height} pixels, more "
@@ -71,9 +72,9 @@ def read_mpo(path: str | os.PathLike, views: tuple[int, int] | None = None
             for index in (left_index, right_index):
                 photo.seek(index)
                 frames.append(np.asarray(photo.convert("RGB")))
+    except (ImageError, InputError):
+        raise  # ours, above: already one line
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError, EOFError) as error:
-        if isinstance(error, ImageError):
-            raise
         raise ImageError(f"{path}: not a readable MPO 3D photo ({error})") from None
     if frames[0].shape != frames[1].shape:
         raise ImageError(f"{path}: its views differ in size ({frames[0].shape[1]}x"
