@@ -1,6 +1,8 @@
-"""Shared fixtures: a small randomly initialised model and its exported graphs."""
+"""Shared fixtures: a small randomly initialised model and its exported graphs; a tmpfs of
+the tests' own (mount_point)."""
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -47,3 +49,23 @@ def exported_graphs(small_model, tmp_path_factory):
     info = {"recipe": {"preset": "eighth", "data": ["synthetic"]}, "step": 0}
     return {it: export_graph(small_model, it, folder / f"iresnet-eighth-i{it}.onnx",
                              graph_metadata(small_model, it, info)) for it in (1, 2, 3)}
+
+
+@pytest.fixture
+def mount_point(tmp_path):
+    """A small tmpfs of our own (root only); yields a function that mounts it."""
+    point = tmp_path / "mnt"
+    point.mkdir()
+    mounted = []
+
+    def mount(options):
+        flag = "remount," if mounted else ""
+        done = subprocess.run(["mount", "-t", "tmpfs", "-o", flag + options, "tmpfs", point],
+                              capture_output=True, text=True)
+        if done.returncode:
+            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+        mounted.append(options)
+        return point
+    yield mount
+    if mounted:
+        subprocess.run(["umount", point], check=False)

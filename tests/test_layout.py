@@ -13,7 +13,7 @@ LAYERS = [
     {"errors", "metrics"},
     {"colormap", "consistency", "io"},
     {"confidence", "cameras"},
-    {"network", "ros"},
+    {"network", "ros", "viewer"},
     {"methods", "evaluation"},
     {"runs"},
     {"commands", "__init__"},

@@ -381,26 +381,6 @@ def damaged_zip():
 
 # --- every output path ------------------------------------------------------------------
 
-@pytest.fixture
-def mount_point(tmp_path):
-    """A small tmpfs of our own (root only); yields a function that mounts it."""
-    point = tmp_path / "mnt"
-    point.mkdir()
-    mounted = []
-
-    def mount(options):
-        flag = "remount," if mounted else ""
-        done = subprocess.run(["mount", "-t", "tmpfs", "-o", flag + options, "tmpfs", point],
-                              capture_output=True, text=True)
-        if done.returncode:
-            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
-        mounted.append(options)
-        return point
-    yield mount
-    if mounted:
-        subprocess.run(["umount", point], check=False)
-
-
 def test_read_only_output_folder(mount_point, tmp_path):
     folder = mount_point("ro,size=1m")
     result = command(SAMPLE_LEFT, SAMPLE_RIGHT, "-o", folder / "d.png")

@@ -225,11 +225,13 @@ def disparity_to_depth(disparity_px: np.ndarray, calibration: Calibration) -> np
 
 
 def point_cloud(disparity_px: np.ndarray, left_rgb: np.ndarray, calibration: Calibration,
-                max_depth_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+                max_depth_m: float | None = None, stride: int = 1
+                ) -> tuple[np.ndarray, np.ndarray]:
     """(points (N, 3) float32 metres in the left rectified camera's frame: x right, y down,
     z forward; colours (N, 3) uint8 RGB of the left image) of the pixels with disparity > 0,
-    a finite depth, and depth <= max_depth_m where given (`cloud_pixels`, in its order)."""
-    rows, columns, z = cloud_pixels(disparity_px, calibration, max_depth_m)
+    a finite depth, and depth <= max_depth_m where given (`cloud_pixels`, in its order; with
+    `stride`, only its grid's pixels)."""
+    rows, columns, z = cloud_pixels(disparity_px, calibration, max_depth_m, stride)
     x = (columns - calibration.cx_px) * z / calibration.focal_px
     y = (rows - calibration.cy_px) * z / calibration.focal_px
     colours = np.clip(np.rint(np.asarray(left_rgb)[rows, columns]), 0, 255).astype(np.uint8)
@@ -237,11 +239,15 @@ def point_cloud(disparity_px: np.ndarray, left_rgb: np.ndarray, calibration: Cal
 
 
 def cloud_pixels(disparity_px: np.ndarray, calibration: Calibration,
-                 max_depth_m: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 max_depth_m: float | None = None, stride: int = 1
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(rows, columns, depth in metres) of the pixels a point cloud holds, row by row: those
-    with disparity > 0, a finite depth, and depth <= max_depth_m where given."""
+    with disparity > 0, a finite depth, and depth <= max_depth_m where given; with `stride`
+    N, only those whose row and column are multiples of N (1 / N^2 of the points)."""
     depth = cloud_depth(disparity_px, calibration, max_depth_m)
-    rows, columns = np.nonzero(np.isfinite(depth))
+    on_grid = np.zeros(depth.shape, bool)
+    on_grid[::stride, ::stride] = True
+    rows, columns = np.nonzero(np.isfinite(depth) & on_grid)
     return rows, columns, depth[rows, columns]
 
 

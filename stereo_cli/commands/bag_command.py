@@ -12,6 +12,7 @@ from pathlib import Path
 import click
 
 from stereo_cli.cameras import AUTO
+from stereo_cli.colormap import Colouring
 
 from stereo_cli.commands.camera_group import two_view_camera_options
 from stereo_cli.commands.common import (Terminated, counting_bar, friendly_errors,
@@ -22,6 +23,8 @@ from stereo_cli.io.files import write_disparity
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import Calibrations
+from stereo_cli.viewer.layout import PairView, disparity_colours
+from stereo_cli.viewer.recording import check_target, recording_for
 
 SGBM_STEP_PX = 1 / 16  # OpenCV SGBM's disparities are 1/16 px apart
 NETWORK_STEP_PX = 1 / 256  # the network's are continuous: KITTI PNG's step
@@ -82,8 +85,7 @@ class BagRequest:
 @click.option("--end", "end_s", type=click.FloatRange(min=0),
               help="Run the pairs before this, seconds from the bag's start.")
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT where it exists.")
-@output_options(quiet_help="No progress bar; only the summary.", write_rectified=False,
-                colour=False)
+@output_options(quiet_help="No progress bar; only the summary.", write_rectified=False)
 @two_view_camera_options
 @model_options
 @friendly_errors
@@ -122,6 +124,7 @@ def run_bag(request: BagRequest, camera_options: CameraOptions, outputs: OutputO
                          "bring theirs (CameraInfo), or give --rectify CALIB")
     output, source_path = Path(request.output), Path(request.input_path)
     check_output(output, request.overwrite, request.storage)
+    check_target(outputs.recording)
     # read once: checks that the options agree, and gives --calib's or --focal's calibration
     calibrations = camera_options.calibrations(camera_options.camera(), needed=False)
     if request.confidence:
@@ -143,24 +146,36 @@ def run_bag(request: BagRequest, camera_options: CameraOptions, outputs: OutputO
         if folder:
             folder.mkdir(parents=True, exist_ok=True)
         storage = request.storage or input_storage(source_path) or "sqlite3"
-        writer = BagWriter(output, storage, request.overwrite)
-        run = BagRun(model, model_options, writer, topics, folder)
-        started = time.perf_counter()
-        try:
-            copied = source.copy_into(writer) if request.copy_input else (0, 0)
-            run_pairs(first, pairs, run, len(source.pairs), outputs.quiet)
-        except KeyboardInterrupt as stop:
-            writer.finish()
-            click.echo(f"interrupted after {run.done} of {len(source.pairs)} pairs; {output} "
-                       "holds them", err=True)
-            signal_number = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
-            raise SystemExit(128 + signal_number) from None
-        except BaseException:
-            writer.abandon()
-            raise
-        writer.finish()
+        with recording_for(outputs.recording, outputs.max_depth_m) as recording:
+            writer = BagWriter(output, storage, request.overwrite)
+            run = BagRun(model, model_options, writer, topics, folder)
+            run.recording, run.colouring = recording, outputs.colouring
+            started = time.perf_counter()
+            copied = run_all_pairs(source, first, pairs, run, request, outputs.quiet)
         seconds = time.perf_counter() - started
-        click.echo(summary(source, run, seconds, copied, model.describe(), output))
+        recorded = f", {outputs.recording.name}" if outputs.recording else ""
+        click.echo(summary(source, run, seconds, copied, model.describe(), output) + recorded)
+
+
+def run_all_pairs(source, first, pairs, run: BagRun, request: BagRequest, quiet: bool):
+    """The input copied (--copy-input) and every pair run into the output bag, finished
+    whole; interrupted (Ctrl-C, SIGTERM), a valid bag of the pairs done so far kept, one line
+    said, and the exit 130 / 143.  Returns (messages copied, ROS 1 types left out)."""
+    writer = run.writer
+    try:
+        copied = source.copy_into(writer) if request.copy_input else (0, 0)
+        run_pairs(first, pairs, run, len(source.pairs), quiet)
+    except KeyboardInterrupt as stop:
+        writer.finish()
+        click.echo(f"interrupted after {run.done} of {len(source.pairs)} pairs; "
+                   f"{request.output} holds them", err=True)
+        signal_number = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
+        raise SystemExit(128 + signal_number) from None
+    except BaseException:
+        writer.abandon()
+        raise
+    writer.finish()
+    return copied
 
 
 def with_calibration(pair, calibrations: Calibrations):
@@ -201,22 +216,31 @@ class BagRun:
         self.model, self.options, self.writer, self.topics = model, options, writer, topics
         self.folder = folder
         self.done = self.messages = 0
+        # where each pair is recorded (--rerun), in which colours
+        self.recording, self.colouring = None, Colouring()
 
     def estimate(self, pair) -> tuple:
         """(the pair, its disparity, its confidence or None, the largest disparity it could
-        have)."""
+        have, the seconds the method took)."""
+        started = time.perf_counter()
         disparity, confidence = self.options.estimate(self.model, pair.left, pair.right)
+        seconds = time.perf_counter() - started
         return pair, disparity, confidence, searched_max_px(self.model, self.options,
-                                                            *disparity.shape)
+                                                            *disparity.shape), seconds
 
-    def write(self, pair, disparity, confidence, searched_px: float) -> None:
+    def write(self, pair, disparity, confidence, searched_px: float, seconds: float) -> None:
         from stereo_cli.ros.results import write_results
 
-        with signals_deferred():  # a pair's messages and its count stay one
+        with signals_deferred():  # a pair's messages, its step and its count stay one
             self.messages += write_results(self.writer, self.topics, pair, disparity,
                                            searched_px, confidence)
             if self.folder:
                 write_disparity(self.folder / f"{pair.stamp_ns}.png", disparity, "png")
+            if self.recording:
+                self.recording.log(self.done, PairView(
+                    str(pair.stamp_ns), pair.left, disparity,
+                    disparity_colours(self.colouring, disparity), self.model.describe(),
+                    seconds, pair.calibration, confidence), stamp_ns=pair.stamp_ns)
             self.done += 1
 
 

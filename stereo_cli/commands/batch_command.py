@@ -11,8 +11,8 @@ import click
 
 from stereo_cli.cameras import AutoRectifier
 from stereo_cli.cameras.auto_rectify import MAX_POOLED_PAIRS
-from stereo_cli.runs.batch import (BatchOutputs, estimate_pair, pairs_to_run, pooled_views,
-                                   read_pair, skipped_record, write_pair)
+from stereo_cli.runs.batch import (BatchOutputs, BatchRecording, estimate_pair, pairs_to_run,
+                                   pooled_views, read_pair, skipped_record, write_pair)
 from stereo_cli.runs.outputs import rectification_summary, write_saved_rectification
 from stereo_cli.commands.common import friendly_errors, pair_run_options, progress_bar
 from stereo_cli.commands.grouping import request_group
@@ -23,6 +23,7 @@ from stereo_cli.io.files import DISPARITY_FORMATS
 from stereo_cli.runs.manifest import Record, append_record, manifest_path
 from stereo_cli.runs.pairs import find_frames, find_pairs
 from stereo_cli.runs.shards import SHARD_HELP, parse_shard
+from stereo_cli.viewer.recording import check_target, recording_for
 
 
 @dataclass(frozen=True)
@@ -96,6 +97,8 @@ def batch_folder(request: BatchRequest, camera_options: CameraOptions,
     calibrations = camera_options.calibrations(
         camera, needed=request.write_depth or request.write_points)
     shard = parse_shard(request.shard_text) if request.shard_text else None
+    target = output_options.recording.for_shard(shard) if output_options.recording else None
+    check_target(target)
     outputs = batch_outputs(request, output_options)
     if request.write_confidence:
         model_options = replace(model_options, confidence=True)
@@ -109,6 +112,9 @@ def batch_folder(request: BatchRequest, camera_options: CameraOptions,
     if todo and isinstance(camera.rectifier, AutoRectifier) and \
             camera.rectifier.rectification is None:
         estimate_one_rectification(pairs, camera, camera_options.save_rectification_path)
+    if ray_address and output_options.recording:
+        raise InputError("--rerun records in this process: leave out --ray (--shard K/N "
+                         "records each shard to a file of its own)")
     if ray_address and todo:
         from stereo_cli.runs.distributed import check_ray, run_on_ray
         check_ray(ray_address)
@@ -118,14 +124,19 @@ def batch_folder(request: BatchRequest, camera_options: CameraOptions,
     for pair in done:
         append_record(manifest, skipped_record(pair, outputs))
     started = time.perf_counter()
-    with progress_bar("pairs", output_options.quiet, length=len(todo), show_pos=True) as bar:
+    with recording_for(target, outputs.max_depth_m) as recording, \
+            progress_bar("pairs", output_options.quiet, length=len(todo), show_pos=True) as bar:
         if ray_address and todo:
             records = run_on_ray(todo, model_options, outputs, calibrations, camera,
                                  ray_address, ray_workers)
             model = None
         else:
             model = model_options.load(pairs=len(todo)) if todo else None
-            records = run_in_process(todo, model, model_options, outputs, calibrations, camera)
+            recorder = BatchRecording(recording, {pair.key: index for index, pair in
+                                                  enumerate(pairs)}, model.describe(),
+                                      outputs.colouring) if recording and model else None
+            records = run_in_process(todo, model, model_options, outputs, calibrations, camera,
+                                     recorder)
         failures: list[Record] = []
         for record in records:
             append_record(manifest, record)
@@ -168,7 +179,7 @@ def batch_outputs(request: BatchRequest, outputs: OutputOptions) -> BatchOutputs
                         rectified, request.write_confidence, outputs.colouring)
 
 
-def run_in_process(todo, model, options, outputs, calibrations, camera):
+def run_in_process(todo, model, options, outputs, calibrations, camera, recording=None):
     """Records of the pairs run one after another in this process, in order: the next pair
     read (and made a rectified pair by `camera`) while one runs, and each pair's files
     written while the next one runs.  Interrupted (Ctrl-C, SIGTERM), the pair being written
@@ -187,7 +198,7 @@ def run_in_process(todo, model, options, outputs, calibrations, camera):
                 if written is not None:
                     record, written = written.result(), None
                     yield record
-                written = writer.submit(write_pair, pair, images, estimate, outputs)
+                written = writer.submit(write_pair, pair, images, estimate, outputs, recording)
         except BaseException as stop:
             if written is not None and not isinstance(stop, GeneratorExit):
                 yield written.result()  # its files are written: the manifest says so

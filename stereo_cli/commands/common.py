@@ -23,6 +23,8 @@ from stereo_cli.runs.options import OutputOptions
 from stereo_cli.runs.outputs import USER_ERRORS
 from stereo_cli.network.runtimes import RUNTIMES
 from stereo_cli.network.session import DEFAULT_PRECISION, PRECISIONS, InputError
+from stereo_cli.viewer.layout import DEFAULT_CLOUD_STRIDE
+from stereo_cli.viewer.recording import DEFAULT_CONNECT_URL, RecordingTarget
 
 MODEL_OPTION_NAMES = ("method", "iterations", "model_path", "precision", "runtime", "threads",
                       "max_disp", "lr_check", "max_memory_gb", "min_confidence")
@@ -240,17 +242,52 @@ def output_options(quiet_help: str, write_rectified: bool = True, colour: bool =
             "--write-rectified", "rectified_dir", type=click.Path(file_okay=False),
             help="With --rectify: also write the rectified views, DIR/NAME_left.png and "
                  "NAME_right.png (the layout `batch` reads)."))
-    options.append(click.option("-q", "--quiet", is_flag=True, help=quiet_help))
-    names = (*colour_names, "max_depth_m", "quiet") + \
+    options += [*recording_option_list(),
+                click.option("-q", "--quiet", is_flag=True, help=quiet_help)]
+    names = (*colour_names, "max_depth_m", "quiet", *RECORDING_OPTION_NAMES) + \
         (("rectified_dir",) if write_rectified else ())
 
     def make(given: dict) -> OutputOptions:
         colouring = Colouring(**{name: given.pop(name) for name in colour_names})
-        return OutputOptions(colouring=colouring, **given)
+        recording = recording_target(*(given.pop(name) for name in RECORDING_OPTION_NAMES))
+        return OutputOptions(colouring=colouring, recording=recording, **given)
 
     def decorate(command):
         return with_options_as_one(command, options, names, "outputs", make)
     return decorate
+
+
+RECORDING_OPTION_NAMES = ("rerun_path", "rerun_connect", "rerun_stride")
+
+
+def recording_option_list() -> list:
+    """--rerun, --rerun-connect and --rerun-stride as click options."""
+    return [
+        click.option("--rerun", "rerun_path", type=click.Path(dir_okay=False),
+                     help="Also record the run for the Rerun viewer (pip install "
+                          "'stereo-disp[viewer]'): OUT.rrd, one step per pair or frame, "
+                          "opened with `rerun OUT.rrd`."),
+        click.option("--rerun-connect", metavar="[URL]", is_flag=False,
+                     flag_value=DEFAULT_CONNECT_URL,
+                     help="Stream the recording to a running Rerun viewer instead (default "
+                          f"{DEFAULT_CONNECT_URL}); `rerun --serve-web` serves one to a "
+                          "browser."),
+        click.option("--rerun-stride", type=click.IntRange(min=1),
+                     default=DEFAULT_CLOUD_STRIDE, show_default=True,
+                     help="The recorded point cloud keeps every Nth row and column (1: all "
+                          "of the PLY's points)."),
+    ]
+
+
+def recording_target(path: str | None, connect_url: str | None,
+                     stride: int) -> RecordingTarget | None:
+    """The recording --rerun or --rerun-connect asks for (None: neither)."""
+    if path and connect_url:
+        raise click.UsageError("--rerun writes a file, --rerun-connect streams to a viewer: "
+                               "give one of them")
+    if not path and not connect_url:
+        return None
+    return RecordingTarget(path, connect_url, stride)
 
 
 def pair_run_options(quiet_help: str, write_rectified: bool = True, photos: bool = True):

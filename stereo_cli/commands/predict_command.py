@@ -18,6 +18,8 @@ from stereo_cli.cameras.stereo_photos import is_stereo_photo
 from stereo_cli.runs.outputs import (depth_labels, rectification_summary, write_geometry,
                                      write_rectified_views, write_saved_rectification)
 from stereo_cli.errors import InputError
+from stereo_cli.viewer.layout import PairView, disparity_colours
+from stereo_cli.viewer.recording import recording_for
 from stereo_cli.io.files import (DEPTH_SUFFIXES, DISPARITY_FORMATS, check_confidence_path,
                            write_confidence, write_disparity, write_rgb_png)
 
@@ -106,32 +108,28 @@ def predict_pair(request: PredictRequest, camera_options: CameraOptions,
         raise CalibrationError(f"{depth_path}: depth goes to .png, .pfm or .npy")
     for path in (output, colour, depth_path, points_path, confidence_path):
         check_folder_of(path)
-    model = model_options.load(pairs=1)
-    started = time.perf_counter()
-    disparity, confidence = model_options.estimate(model, left_image, right_image)
-    seconds = time.perf_counter() - started
     written: list[str] = []
     try:  # all the files, or none of them
-        write_disparity(output, disparity, fmt)
-        written.append(str(output))
-        if colour:
-            write_rgb_png(colour, outputs.colouring.image(
-                disparity, depth_labels(calibration, depth_path)))
-            written.append(str(colour))
-        if confidence_path:
-            write_confidence(confidence_path, confidence)
-            written.append(str(confidence_path))
-        if calibration:
-            written += write_geometry(disparity, left_image, calibration, depth_path,
-                                      points_path, outputs.max_depth_m, confidence)
-        if rectified_dir:
-            written += write_rectified_views(Path(rectified_dir), output.stem, left_image,
-                                             right_image)
-        written += write_saved_rectification(saved_path, camera)
+        with recording_for(outputs.recording, outputs.max_depth_m,
+                           keep_on_interrupt=False) as recording:
+            model = model_options.load(pairs=1)
+            started = time.perf_counter()
+            disparity, confidence = model_options.estimate(model, left_image, right_image)
+            seconds = time.perf_counter() - started
+            write_pair_files(written, request, outputs, output, fmt, colour, confidence_path,
+                             calibration, left_image, right_image, disparity, confidence)
+            written += write_saved_rectification(saved_path, camera)
+            if recording:
+                recording.log(0, PairView(left_path.stem, left_image, disparity,
+                                          disparity_colours(outputs.colouring, disparity),
+                                          model.describe(), seconds, calibration,
+                                          confidence))
     except BaseException:
         for path in written:
             Path(path).unlink(missing_ok=True)
         raise
+    if recording:
+        written.append(outputs.recording.name)
     if not outputs.quiet:
         scale = model_options.run_scale(model, height, width)
         scaled = f"  run at {scale:.2f}x (--max-disp, --max-memory)" if scale < 1 else ""
@@ -140,3 +138,25 @@ def predict_pair(request: PredictRequest, camera_options: CameraOptions,
         summary = rectification_summary(camera)
         if summary:
             click.echo(summary)
+
+
+def write_pair_files(written: list[str], request: PredictRequest, outputs: OutputOptions,
+                     output: Path, fmt: str, colour: Path | None, confidence_path, calibration,
+                     left_image, right_image, disparity, confidence) -> None:
+    """Every file of the pair's besides the saved rectification, each path appended to
+    `written` once it is whole (for the caller to remove them all when one fails)."""
+    write_disparity(output, disparity, fmt)
+    written.append(str(output))
+    if colour:
+        write_rgb_png(colour, outputs.colouring.image(
+            disparity, depth_labels(calibration, request.depth_path)))
+        written.append(str(colour))
+    if confidence_path:
+        write_confidence(confidence_path, confidence)
+        written.append(str(confidence_path))
+    if calibration:
+        written += write_geometry(disparity, left_image, calibration, request.depth_path,
+                                  request.points_path, outputs.max_depth_m, confidence)
+    if outputs.rectified_dir:
+        written += write_rectified_views(Path(outputs.rectified_dir), output.stem, left_image,
+                                         right_image)

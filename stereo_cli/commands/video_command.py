@@ -23,6 +23,8 @@ from stereo_cli.runs.options import CameraOptions, OutputOptions
 from stereo_cli.runs.outputs import Calibrations, depth_labels
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import read_kitti_png, write_depth, write_disparity
+from stereo_cli.viewer.layout import PairView, disparity_colours
+from stereo_cli.viewer.recording import check_target, recording_for
 
 
 @dataclass(frozen=True)
@@ -95,6 +97,7 @@ def run_video(request: VideoRequest, camera_options: CameraOptions, outputs: Out
         raise InputError("--depth writes DIR/NNNNNN_depth.png per frame: give --frames DIR")
     output = Path(request.output)
     check_video_output(output)
+    check_target(outputs.recording)
     camera = camera_options.camera()
     calibrations = camera_options.calibrations(camera, needed=write_depth_too)
     video = StereoVideo(input_path, right_path)
@@ -103,37 +106,52 @@ def run_video(request: VideoRequest, camera_options: CameraOptions, outputs: Out
         if not frames:
             raise InputError(f"{input_path}: no frame from {start} to {end or 'the end'} (the "
                              f"video has {video.info.frame_count})")
-        views = check_views(camera, calibrations, video.info, str(input_path), write_depth_too)
+        views = check_views(camera, calibrations, video.info, str(input_path),
+                            write_depth_too or outputs.recording is not None)
         model = model_options.load(pairs=len(frames))
         model.check_pair(*views)  # a frame size the method takes, before anything is written
         folder = Path(frames_dir) if frames_dir else None
         if folder:
             folder.mkdir(parents=True, exist_ok=True)
-        sink = VideoOutput(output, video.info.fps / every)
-        run = FrameRun(camera, calibrations, model_options, model, folder, request.overwrite,
-                       write_depth_too, outputs.max_depth_m, str(input_path), outputs.colouring)
-        started = time.perf_counter()
-        try:
-            run_frames(video.frames(start, end, every), run, sink, len(frames), outputs.quiet)
-        except KeyboardInterrupt as stop:
-            kept = sink.finish()
-            where = f"; {output} holds them" if kept else ""
-            click.echo(f"interrupted after {sink.frames_written} of {len(frames)} frames, "
-                       f"each written whole{where}", err=True)
-            signal_number = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
-            raise SystemExit(128 + signal_number) from None
-        except BaseException:
-            sink.abandon()
-            raise
-        sink.finish()
+        with recording_for(outputs.recording, outputs.max_depth_m) as recording:
+            sink = VideoOutput(output, video.info.fps / every)
+            run = FrameRun(camera, calibrations, model_options, model, folder,
+                           request.overwrite, write_depth_too, outputs.max_depth_m,
+                           str(input_path), outputs.colouring)
+            run.recording, run.method = recording, model.describe()
+            started = time.perf_counter()
+            run_all_frames(video.frames(start, end, every), run, sink, len(frames), outputs,
+                           output)
     finally:
         video.close()
     seconds = time.perf_counter() - started
     ran = run.done - run.read_back
     rate = f", {ran / seconds:.2f} frames/s" if ran and seconds > 0 else ""
     read_back = f" ({run.read_back} read back from {folder})" if run.read_back else ""
+    recorded = f", {outputs.recording.name}" if outputs.recording else ""
     click.echo(f"{Path(input_path).name}: {run.done} frames{read_back}{rate}  "
-               f"[{model.describe()}]  -> {output}" + (f", {folder}/" if folder else ""))
+               f"[{model.describe()}]  -> {output}" + (f", {folder}/" if folder else "")
+               + recorded)
+
+
+def run_all_frames(frames, run: FrameRun, sink: VideoOutput, count: int,
+                   outputs: OutputOptions, output: Path) -> None:
+    """run_frames into `sink`, finished whole; interrupted (Ctrl-C, SIGTERM), the video of
+    the frames done so far kept playable, one line said, and the exit 130 / 143."""
+    try:
+        run_frames(frames, run, sink, count, outputs.quiet)
+    except KeyboardInterrupt as stop:
+        kept = sink.finish()
+        where = f"; {output} holds them" if kept else ""
+        recorded = f" (and {outputs.recording.name} their steps)" if run.recording else ""
+        click.echo(f"interrupted after {sink.frames_written} of {count} frames, each written "
+                   f"whole{where}{recorded}", err=True)
+        signal_number = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
+        raise SystemExit(128 + signal_number) from None
+    except BaseException:
+        sink.abandon()
+        raise
+    sink.finish()
 
 
 def check_views(camera: Camera, calibrations: Calibrations, info, name: str,
@@ -164,16 +182,22 @@ class FrameRun:
         self.colouring = replace(colouring, color_range=scale)
         self.depth_of = None  # the legend's depth labels, made on the first frame
         self.done = self.read_back = 0
+        self.recording, self.method = None, ""  # where each frame is recorded (--rerun)
 
-    def disparity(self, index: int, left: np.ndarray, right: np.ndarray | None) -> np.ndarray:
-        """The frame's disparity (H, W) float32 px, written to --frames DIR (depth first,
-        the disparity last: a frame counts as done once its PNG exists)."""
+    def disparity(self, index: int, left: np.ndarray, right: np.ndarray | None) -> tuple:
+        """(the frame's disparity (H, W) float32 px, its rectified left view, the seconds
+        the method took), the disparity written to --frames DIR (depth first, the disparity
+        last: a frame counts as done once its PNG exists)."""
         path = self.folder / f"{index:06d}.png" if self.folder else None
+        name = f"{self.name} frame {index}"
         if path and path.exists() and not self.overwrite:
             self.read_back += 1
-            return read_kitti_png(path)
-        left, right = self.camera.views(left, right, name=f"{self.name} frame {index}")
+            left = self.camera.views(left, right, name=name)[0] if self.recording else left
+            return read_kitti_png(path), left, 0.0
+        left, right = self.camera.views(left, right, name=name)
+        started = time.perf_counter()
         disparity = self.options.estimate(self.model, left, right)[0]  # --min-confidence
+        seconds = time.perf_counter() - started
         if path:
             if self.depth:
                 calibration = self.calibrations.for_pair(path.stem, left.shape[1],
@@ -181,7 +205,18 @@ class FrameRun:
                 write_depth(self.folder / f"{index:06d}_depth.png",
                             disparity_to_depth(disparity, calibration))
             write_disparity(path, disparity, "png")
-        return disparity
+        return disparity, left, seconds
+
+    def record(self, index: int, left: np.ndarray, disparity: np.ndarray,
+               seconds: float) -> None:
+        """The frame as one step of the recording (where the run records)."""
+        if self.recording is None:
+            return
+        calibration = self.calibrations.for_pair("video", disparity.shape[1],
+                                                 disparity.shape[0])
+        self.recording.log(index, PairView(
+            f"frame {index}", left, disparity,
+            disparity_colours(self.colouring, disparity), self.method, seconds, calibration))
 
     def colour(self, disparity: np.ndarray) -> np.ndarray:
         """The colour frame (H, W, 3) uint8 RGB on one scale for every frame: --color-range,
@@ -206,8 +241,10 @@ def run_frames(frames, run: FrameRun, sink: VideoOutput, count: int, quiet: bool
             if item is None:
                 break
             pending = reader.submit(next, frames, None)
-            colour = run.colour(run.disparity(*item))
-            with signals_deferred():  # the video's frames and their count stay one
+            disparity, left, seconds = run.disparity(*item)
+            colour = run.colour(disparity)
+            with signals_deferred():  # the video's frames, their count and steps stay one
                 sink.write(colour)
+                run.record(item[0], left, disparity, seconds)
             run.done += 1
             bar.update(1, run.done)

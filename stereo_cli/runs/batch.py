@@ -18,6 +18,8 @@ from stereo_cli.runs.manifest import Record, failed_pairs
 from stereo_cli.runs.pairs import Pair
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.shards import Shard
+from stereo_cli.viewer.layout import PairView, disparity_colours
+from stereo_cli.viewer.recording import Recording
 
 
 @dataclass(frozen=True)
@@ -99,12 +101,34 @@ def pooled_views(pairs: list[Pair], camera: Camera, count: int) -> list:
 @dataclass(frozen=True)
 class PairEstimate:
     """A pair's estimate, to be written: its disparity, confidence and calibration, or the
-    error a user can cause that stopped it; `started` (perf_counter) is when it began."""
+    error a user can cause that stopped it; `started` (perf_counter) is when it began, and
+    `seconds` how long the method took."""
     started: float
     disparity: object = None
     confidence: object = None
     calibration: object = None
     error: Exception | None = None
+    seconds: float = 0.0
+
+
+@dataclass(frozen=True)
+class BatchRecording:
+    """Where a batch run records its pairs for the viewer (--rerun): the recording, each
+    pair's step (its index among all the pairs found, so that shards do not overlap), the
+    method as the run describes it, and the colour images' colouring."""
+    recording: Recording
+    steps: dict[str, int]
+    method: str
+    colouring: Colouring = Colouring()
+
+    def log(self, pair: Pair, images, estimate: PairEstimate) -> None:
+        disparity = estimate.disparity
+        self.recording.log(self.steps[pair.key], PairView(
+            pair.key, images[0], disparity, disparity_colours(self.colouring, disparity),
+            self.method, estimate.seconds, estimate.calibration, estimate.confidence))
+
+    def log_failure(self, pair: Pair, message: str) -> None:
+        self.recording.log_failure(self.steps[pair.key], pair.key, message)
 
 
 def estimate_pair(pair: Pair, images, model, options: ModelOptions,
@@ -120,11 +144,14 @@ def estimate_pair(pair: Pair, images, model, options: ModelOptions,
         disparity, confidence = options.estimate(model, *images)
     except USER_ERRORS as error:
         return PairEstimate(started, error=error)
-    return PairEstimate(started, disparity, confidence, calibration)
+    return PairEstimate(started, disparity, confidence, calibration,
+                        seconds=time.perf_counter() - started)
 
 
-def write_pair(pair: Pair, images, estimate: PairEstimate, outputs: BatchOutputs) -> Record:
-    """Write one pair's outputs, each file atomically, the disparity last; its record."""
+def write_pair(pair: Pair, images, estimate: PairEstimate, outputs: BatchOutputs,
+               recording: BatchRecording | None = None) -> Record:
+    """Write one pair's outputs, each file atomically, the disparity last (and record it,
+    or its failure, where the run records); its record."""
     target = outputs.disparity_path(pair.key)
     relative = target.relative_to(outputs.folder).as_posix()
     disparity, confidence, calibration = \
@@ -150,8 +177,12 @@ def write_pair(pair: Pair, images, estimate: PairEstimate, outputs: BatchOutputs
         # last: a pair counts as done (and is skipped by a rerun) once its disparity exists
         write_disparity(target, disparity, outputs.fmt)
     except USER_ERRORS as error:
+        if recording:
+            recording.log_failure(pair, one_line(error))
         return Record(pair.key, relative, "failed", time.perf_counter() - estimate.started,
                       one_line(error))
+    if recording:
+        recording.log(pair, images, estimate)
     return Record(pair.key, relative, "written", time.perf_counter() - estimate.started)
 
 

@@ -11,6 +11,7 @@ from stereo_cli.cameras import AUTO, Camera, camera_for
 from stereo_cli.colormap import Colouring
 from stereo_cli.errors import InputError
 from stereo_cli.runs.outputs import Calibrations
+from stereo_cli.viewer.recording import RecordingTarget
 
 
 @dataclass(frozen=True)
@@ -63,9 +64,11 @@ class CameraOptions:
 class OutputOptions:
     """What every command that runs pairs writes alike: the colour images' map, range and
     legend (--colormap, --color-range, --legend), the point cloud's farthest depth
-    (--max-depth), the rectified views' folder (--write-rectified), and whether it prints
+    (--max-depth), the rectified views' folder (--write-rectified), the Rerun recording
+    (--rerun, --rerun-connect, --rerun-stride; None without one), and whether it prints
     anything but failures and its summary (-q)."""
     colouring: Colouring = Colouring()
     max_depth_m: float | None = None
     rectified_dir: str | None = None
     quiet: bool = False
+    recording: RecordingTarget | None = None

@@ -1,0 +1,241 @@
+"""One run's recording for the Rerun viewer: to OUT.rrd, written under a temporary name
+beside it and renamed when the run ends (a run that fails leaves no file; Ctrl-C leaves a
+valid one holding the steps done), or streamed to a running viewer (--rerun-connect).
+rerun-sdk is imported here only, when a run asks for a recording."""
+from __future__ import annotations
+
+import os
+import socket
+import tempfile
+import threading
+from contextlib import contextmanager
+from dataclasses import dataclass, replace
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import numpy as np
+
+from stereo_cli.errors import InputError
+from stereo_cli.io.atomic import current_umask, temporary_prefix, temporary_suffix
+from stereo_cli.viewer import layout
+from stereo_cli.viewer.layout import PairView
+
+VIEWER_EXTRA = "pip install 'stereo-disp[viewer]'"
+APPLICATION_ID = "stereo-disp"
+# `rerun` and `rerun --serve-web` listen here; --rerun-connect alone streams to it
+DEFAULT_CONNECT_URL = "rerun+http://127.0.0.1:9876/proxy"
+CONNECT_CHECK_S = 2.0  # how long a viewer's port may take to answer before the run starts
+FLUSH_TIMEOUT_S = 60.0  # how long the end of a run waits for a viewer to take what is left
+
+
+@dataclass(frozen=True)
+class RecordingTarget:
+    """Where a run's recording goes (--rerun PATH, or --rerun-connect URL) and the point
+    cloud's stride (--rerun-stride)."""
+    path: str | None = None
+    connect_url: str | None = None
+    cloud_stride: int = layout.DEFAULT_CLOUD_STRIDE
+
+    @property
+    def name(self) -> str:
+        """The file, or the viewer's address, as a summary line names it."""
+        return self.path or self.connect_url
+
+    def for_shard(self, shard) -> RecordingTarget:
+        """A shard's own file: OUT-K-of-N.rrd beside OUT.rrd (a stream is shared)."""
+        if shard is None or not self.path:
+            return self
+        path = Path(self.path)
+        return replace(self, path=str(path.with_name(
+            f"{path.stem}-{shard.index}-of-{shard.count}{path.suffix}")))
+
+
+def import_rerun():
+    """The rerun module, or InputError saying how to install it."""
+    try:
+        import rerun
+    except ImportError:
+        raise InputError(f"--rerun and --rerun-connect need rerun-sdk: {VIEWER_EXTRA}") \
+            from None
+    return rerun
+
+
+def check_path(path: str) -> Path:
+    """--rerun's path: a .rrd file in a folder that exists (InputError otherwise)."""
+    path = Path(path)
+    if path.suffix.lower() != ".rrd":
+        raise InputError(f"{path}: a Rerun recording ends in .rrd")
+    if path.is_dir():
+        raise InputError(f"{path}: is a folder")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(f"{path}: output folder {folder} does not exist")
+    return path
+
+
+def check_reachable(url: str) -> None:
+    """OSError in one line unless something listens at the viewer URL's host and port."""
+    parts = urlsplit(url)
+    if not parts.scheme.startswith("rerun") or not parts.hostname:
+        raise InputError(f"--rerun-connect {url}: a viewer's address looks like "
+                         f"{DEFAULT_CONNECT_URL}")
+    try:
+        socket.create_connection((parts.hostname, parts.port or 9876), CONNECT_CHECK_S).close()
+    except OSError:
+        raise OSError(f"--rerun-connect: no Rerun viewer at {url} (start one with `rerun`, "
+                      "or `rerun --serve-web` on a machine without a display)") from None
+
+
+def check_target(target: RecordingTarget | None) -> None:
+    """What opening the recording would refuse, refused now (before anything is written):
+    no rerun-sdk, a bad path, no viewer listening."""
+    if target is None:
+        return
+    import_rerun()
+    if target.path:
+        check_path(target.path)
+    else:
+        check_reachable(target.connect_url)
+
+
+def blueprint(rr):
+    """The viewer's first layout: the 3D scene beside the left view, disparity, depth and
+    confidence, and the seconds per pair."""
+    rrb = rr.blueprint
+    return rrb.Blueprint(rrb.Horizontal(
+        rrb.Spatial3DView(origin=layout.WORLD, name="3D"),
+        rrb.Vertical(
+            rrb.Grid(rrb.Spatial2DView(origin=layout.LEFT_VIEW, name="left view"),
+                     rrb.Spatial2DView(origin=layout.DISPARITY, name="disparity"),
+                     rrb.Spatial2DView(origin=layout.DEPTH, name="depth"),
+                     rrb.Spatial2DView(origin=layout.CONFIDENCE, name="confidence")),
+            rrb.TimeSeriesView(origin=layout.SECONDS, name="seconds per pair"),
+            row_shares=[3, 1]),
+        column_shares=[3, 2]), collapse_panels=True)
+
+
+class Recording:
+    """A run's recording, open: `log` one step per pair, then `finish` (or `abandon`).
+    Opening checks the target (a writable folder, a listening viewer) before any pair runs.
+    Steps may be logged from any thread, each one whole."""
+
+    def __init__(self, target: RecordingTarget, max_depth_m: float | None = None):
+        rr = import_rerun()
+        self.rr, self.target, self.max_depth_m = rr, target, max_depth_m
+        self.path = check_path(target.path) if target.path else None
+        self.temporary: Path | None = None
+        if not self.path:
+            check_reachable(target.connect_url)
+        self.stream = rr.RecordingStream(APPLICATION_ID)
+        if self.path:
+            self.temporary = temporary_beside(self.path)
+            self.stream.save(self.temporary, default_blueprint=blueprint(rr))
+        else:
+            self.stream.connect_grpc(target.connect_url, default_blueprint=blueprint(rr))
+        self.stream.log(layout.WORLD, rr.ViewCoordinates.RDF, static=True)
+        self.lock = threading.Lock()
+        self.steps = 0
+
+    def log(self, index: int, view: PairView, stamp_ns: int | None = None) -> None:
+        """One step: the pair's views and results at `index` of the frame timeline (and its
+        stamp, nanoseconds, on the stamp timeline)."""
+        rr, stream = self.rr, self.stream
+        with self.lock:
+            self.set_time(index, stamp_ns)
+            stream.log(layout.LEFT_VIEW, rr.Image(layout.left_view_bytes(view.left_rgb)))
+            stream.log(layout.DISPARITY, rr.Image(view.colour_rgb))
+            if view.calibration is not None:
+                height, width = view.disparity_px.shape
+                stream.log(layout.CAMERA, rr.Pinhole(
+                    image_from_camera=layout.pinhole_matrix(view.calibration),
+                    resolution=[width, height]))
+                stream.log(layout.DEPTH, rr.DepthImage(
+                    layout.viewer_depth(view.disparity_px, view.calibration), meter=1.0))
+                points, colours = layout.viewer_cloud(view, self.max_depth_m,
+                                                      self.target.cloud_stride)
+                stream.log(layout.POINTS, rr.Points3D(points, colors=colours))
+            if view.confidence is not None:
+                stream.log(layout.CONFIDENCE, rr.Image(layout.confidence_grey(view.confidence),
+                                                       color_model="L"))
+            stream.log(layout.SECONDS, rr.Scalars(view.seconds))
+            stream.log(layout.LOG, rr.TextLog(layout.log_line(view)))
+            self.steps += 1
+
+    def log_failure(self, index: int, name: str, message: str) -> None:
+        """A pair that failed, as an error line at its step."""
+        with self.lock:
+            self.set_time(index, None)
+            self.stream.log(layout.LOG, self.rr.TextLog(f"{name}: failed: {message}",
+                                                        level="ERROR"))
+
+    def set_time(self, index: int, stamp_ns: int | None) -> None:
+        self.stream.set_time(layout.FRAME_TIMELINE, sequence=index)
+        if stamp_ns is not None:
+            self.stream.set_time(layout.STAMP_TIMELINE,
+                                 timestamp=np.datetime64(int(stamp_ns), "ns"))
+
+    def finish(self) -> None:
+        """Everything logged, flushed: the file renamed into place (OSError in one line if
+        it could not be written whole), or the stream handed to the viewer."""
+        where = str(self.path) if self.path else f"--rerun-connect {self.target.connect_url}"
+        try:
+            self.stream.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            self.stream.disconnect()
+        except RuntimeError as error:  # the viewer went away, or the disk filled up
+            self.abandon()
+            raise OSError(f"{where}: {error}") from None
+        if self.temporary is None:
+            return
+        if not self.rr.bindings.check_for_rrd_footer(str(self.temporary)):
+            self.abandon()
+            raise OSError(f"{where}: the recording could not be written whole (is the disk "
+                          "full?)")
+        os.replace(self.temporary, self.path)
+        self.temporary = None
+
+    def abandon(self) -> None:
+        """Stop recording and remove the unfinished file."""
+        try:
+            self.stream.disconnect()
+        finally:
+            if self.temporary is not None:
+                self.temporary.unlink(missing_ok=True)
+                self.temporary = None
+
+
+def temporary_beside(path: Path) -> Path:
+    """A new empty file beside `path`, named as io.atomic names its temporaries (so a killed
+    run's leftover is found as theirs are) and given the user's umask."""
+    folder = path.parent if str(path.parent) else Path(".")
+    try:
+        handle, name = tempfile.mkstemp(prefix=temporary_prefix(path),
+                                        suffix=temporary_suffix(path), dir=folder)
+    except OSError as error:  # read-only, full, not ours: named by the file asked for
+        raise OSError(error.errno, error.strerror, str(path)) from None
+    os.close(handle)
+    os.chmod(name, 0o666 & ~current_umask())
+    return Path(name)
+
+
+@contextmanager
+def recording_for(target: RecordingTarget | None, max_depth_m: float | None = None,
+                  keep_on_interrupt: bool = True):
+    """A Recording for the block (None without a target): finished when the block ends,
+    also by an exit or (where `keep_on_interrupt`) Ctrl-C, keeping the steps done so far;
+    abandoned on any other error."""
+    if target is None:
+        yield None
+        return
+    recording = Recording(target, max_depth_m)
+    try:
+        yield recording
+    except (KeyboardInterrupt, SystemExit) as stop:
+        if isinstance(stop, KeyboardInterrupt) and not keep_on_interrupt:
+            recording.abandon()
+        else:
+            recording.finish()
+        raise
+    except BaseException:
+        recording.abandon()
+        raise
+    recording.finish()
