@@ -7,7 +7,9 @@ sample desk pair panning, and its frames (as OpenCV decodes them) as PNG files i
 
 Each command row is the installed command timed from start to exit (model loading and
 writing included): `video` writes the colour video and a KITTI PNG per frame (--frames),
-`batch` a KITTI PNG and a colour PNG per frame; `video --method sgbm` is the classical method
+`batch` a KITTI PNG and a colour PNG per frame; `video --rerun` also records every frame for
+the Rerun viewer (the left view, disparity, depth and point cloud at the default stride;
+needs the viewer extra); `video --method sgbm` is the classical method
 through the same command.  The SGBM row is cv2.StereoSGBM (3-way, 128 disparities) on the
 decoded frames in this process, nothing read or written: the ceiling a classical matcher
 sets.  The rounds alternate the rows, and each gives its best round.
@@ -74,6 +76,11 @@ def size_rows(exe: str, frames: int, width: int, height: int, rounds: int, metho
             f"video --method {method} (colour video + --frames PNGs)":
                 lambda k: [exe, "video", str(video), "--sbs", "-o", str(work / f"v{k}.mp4"),
                            "--frames", str(work / f"vf{k}"), "-q", "--method", method],
+            f"video --method {method} --rerun (the same, recorded with depth and cloud)":
+                lambda k: [exe, "video", str(video), "--sbs", "-o", str(work / f"r{k}.mp4"),
+                           "--frames", str(work / f"rf{k}"), "-q", "--method", method,
+                           "--focal", "500", "--baseline", "0.1", "--rerun",
+                           str(work / f"r{k}.rrd")],
             f"batch --sbs --method {method} (PNG + colour PNG)":
                 lambda k: [exe, "batch", str(pngs), "--sbs", "-o", str(work / f"b{k}"), "-q",
                            "--method", method],

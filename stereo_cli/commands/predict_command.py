@@ -19,7 +19,7 @@ from stereo_cli.runs.outputs import (depth_labels, rectification_summary, write_
                                      write_rectified_views, write_saved_rectification)
 from stereo_cli.errors import InputError
 from stereo_cli.viewer.layout import PairView, disparity_colours
-from stereo_cli.viewer.recording import recording_for
+from stereo_cli.viewer.recording import check_target, recording_for
 from stereo_cli.io.files import (DEPTH_SUFFIXES, DISPARITY_FORMATS, check_confidence_path,
                            write_confidence, write_disparity, write_rgb_png)
 
@@ -97,6 +97,7 @@ def predict_pair(request: PredictRequest, camera_options: CameraOptions,
     if not right and not camera_options.frame_layout and not is_stereo_photo(left):
         raise click.UsageError("Missing argument 'RIGHT' (or --sbs / --top-bottom for one "
                                "frame holding both views).", click.get_current_context())
+    check_target(outputs.recording)
     camera = camera_options.camera(rectified_dir)
     saved_path = camera_options.save_rectification_path
     check_folder_of(saved_path)

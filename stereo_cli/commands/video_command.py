@@ -207,16 +207,18 @@ class FrameRun:
             write_disparity(path, disparity, "png")
         return disparity, left, seconds
 
-    def record(self, index: int, left: np.ndarray, disparity: np.ndarray,
-               seconds: float) -> None:
-        """The frame as one step of the recording (where the run records)."""
+    def record(self, index: int, left: np.ndarray, disparity: np.ndarray, seconds: float,
+               colour: np.ndarray) -> None:
+        """The frame as one step of the recording (where the run records); `colour`: its
+        colour frame, the viewer's colours too unless it carries a legend."""
         if self.recording is None:
             return
         calibration = self.calibrations.for_pair("video", disparity.shape[1],
                                                  disparity.shape[0])
-        self.recording.log(index, PairView(
-            f"frame {index}", left, disparity,
-            disparity_colours(self.colouring, disparity), self.method, seconds, calibration))
+        if self.colouring.legend:
+            colour = disparity_colours(self.colouring, disparity)
+        self.recording.log(index, PairView(f"frame {index}", left, disparity, colour,
+                                           self.method, seconds, calibration))
 
     def colour(self, disparity: np.ndarray) -> np.ndarray:
         """The colour frame (H, W, 3) uint8 RGB on one scale for every frame: --color-range,
@@ -245,6 +247,6 @@ def run_frames(frames, run: FrameRun, sink: VideoOutput, count: int, quiet: bool
             colour = run.colour(disparity)
             with signals_deferred():  # the video's frames, their count and steps stay one
                 sink.write(colour)
-                run.record(item[0], left, disparity, seconds)
+                run.record(item[0], left, disparity, seconds, colour)
             run.done += 1
             bar.update(1, run.done)

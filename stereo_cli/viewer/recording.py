@@ -4,6 +4,7 @@ valid one holding the steps done), or streamed to a running viewer (--rerun-conn
 rerun-sdk is imported here only, when a run asks for a recording."""
 from __future__ import annotations
 
+import importlib.util
 import os
 import socket
 import tempfile
@@ -50,13 +51,38 @@ class RecordingTarget:
             f"{path.stem}-{shard.index}-of-{shard.count}{path.suffix}")))
 
 
+MISSING_EXTRA = f"--rerun and --rerun-connect need rerun-sdk: {VIEWER_EXTRA}"
+# rerun-sdk and its blueprint classes take over a second to import on two cores: a run that
+# records starts importing them in this thread while its model loads (start_import)
+importing: list[threading.Thread] = []
+
+
+def start_import() -> None:
+    """Import rerun-sdk in the background, once; InputError now where it is not installed."""
+    if importlib.util.find_spec("rerun") is None:
+        raise InputError(MISSING_EXTRA)
+    if not importing:
+        importing.append(threading.Thread(target=import_quietly, daemon=True))
+        importing[0].start()
+
+
+def import_quietly() -> None:
+    try:
+        import rerun.blueprint  # noqa: F401 (imported for its import's time)
+    except ImportError:
+        pass  # import_rerun reports it
+
+
 def import_rerun():
-    """The rerun module, or InputError saying how to install it."""
+    """The rerun module (once start_import's import is done), or InputError saying how to
+    install it."""
+    for thread in importing:
+        thread.join()
     try:
         import rerun
+        import rerun.blueprint  # noqa: F401 (blueprint() uses it)
     except ImportError:
-        raise InputError(f"--rerun and --rerun-connect need rerun-sdk: {VIEWER_EXTRA}") \
-            from None
+        raise InputError(MISSING_EXTRA) from None
     return rerun
 
 
@@ -88,10 +114,10 @@ def check_reachable(url: str) -> None:
 
 def check_target(target: RecordingTarget | None) -> None:
     """What opening the recording would refuse, refused now (before anything is written):
-    no rerun-sdk, a bad path, no viewer listening."""
+    no rerun-sdk, a bad path, no viewer listening; and rerun-sdk's import begun."""
     if target is None:
         return
-    import_rerun()
+    start_import()
     if target.path:
         check_path(target.path)
     else:
