@@ -20,7 +20,6 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 
 from stereo_cli.cameras import AUTO, Camera, camera_for
 from stereo_cli.cameras.calibration import (Calibration, disparity_to_depth, point_cloud,

@@ -3,7 +3,6 @@ DisparityImage, PointCloud2 and the rest (stereo_cli/ros), as stereo_image_proc 
 them, without a ROS install."""
 from __future__ import annotations
 
-import signal
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
@@ -15,7 +14,7 @@ from stereo_cli.cameras import AUTO
 from stereo_cli.colormap import Colouring
 
 from stereo_cli.commands.camera_group import two_view_camera_options
-from stereo_cli.commands.common import (Terminated, counting_bar, friendly_errors,
+from stereo_cli.commands.common import (counting_bar, finished_or_kept, friendly_errors,
                                         model_options, output_options, signals_deferred)
 from stereo_cli.commands.grouping import request_group
 from stereo_cli.errors import InputError
@@ -99,7 +98,8 @@ def bag_command(request: BagRequest, camera: CameraOptions, outputs: OutputOptio
 
     Raw topics are rectified with their CameraInfo (K, D, R, P), as --rectify rectifies
     with ROS camera_info files; image_rect topics are used as they are.  Ctrl-C keeps a valid
-    bag of the pairs done so far.  Needs the ROS extra: pip install 'stereo-disp[ros]'.
+    bag of the pairs done so far.  --rerun records the pairs for the Rerun viewer too, in
+    --colormap's colours.  Needs the ROS extra: pip install 'stereo-disp[ros]'.
     """
     run_bag(request, camera, outputs, model_options)
 
@@ -161,20 +161,14 @@ def run_all_pairs(source, first, pairs, run: BagRun, request: BagRequest, quiet:
     """The input copied (--copy-input) and every pair run into the output bag, finished
     whole; interrupted (Ctrl-C, SIGTERM), a valid bag of the pairs done so far kept, one line
     said, and the exit 130 / 143.  Returns (messages copied, ROS 1 types left out)."""
-    writer = run.writer
-    try:
-        copied = source.copy_into(writer) if request.copy_input else (0, 0)
+    def interrupted_line(_) -> str:
+        recorded = " (and the recording their steps)" if run.recording else ""
+        return (f"interrupted after {run.done} of {len(source.pairs)} pairs; {request.output} "
+                f"holds them{recorded}")
+    copied = (0, 0)
+    with finished_or_kept(run.writer, interrupted_line):
+        copied = source.copy_into(run.writer) if request.copy_input else copied
         run_pairs(first, pairs, run, len(source.pairs), quiet)
-    except KeyboardInterrupt as stop:
-        writer.finish()
-        click.echo(f"interrupted after {run.done} of {len(source.pairs)} pairs; "
-                   f"{request.output} holds them", err=True)
-        signal_number = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
-        raise SystemExit(128 + signal_number) from None
-    except BaseException:
-        writer.abandon()
-        raise
-    writer.finish()
     return copied
 
 

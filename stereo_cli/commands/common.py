@@ -181,6 +181,24 @@ def call_reporting_errors(command, **options):
             signal.signal(signal.SIGTERM, previous)
 
 
+@contextlib.contextmanager
+def finished_or_kept(sink, interrupted_line):
+    """The block writes into `sink` (a video or a bag: finish(), abandon()): finished whole
+    when the block ends; on Ctrl-C or SIGTERM finished as far as it got, the line
+    `interrupted_line(what sink.finish() returned)` said on stderr and exit 130 / 143;
+    abandoned on any other error."""
+    try:
+        yield
+    except KeyboardInterrupt as stop:
+        click.echo(interrupted_line(sink.finish()), err=True)
+        signal_number = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
+        raise SystemExit(128 + signal_number) from None
+    except BaseException:
+        sink.abandon()
+        raise
+    sink.finish()
+
+
 def progress_bar(label: str, quiet: bool, **options):
     """click's progress bar (with its ETA, click's default) on stderr, as stdout keeps the
     command's results; none with -q.  `options`: the items or `length=`, and click's other
@@ -228,9 +246,9 @@ def check_colour_path(path: Path) -> Path:
 
 def output_options(quiet_help: str, write_rectified: bool = True, colour: bool = True):
     """--colormap, --color-range, --legend (unless `colour` is False: a command that writes
-    no colour image), --max-depth, --write-rectified (unless `write_rectified` is False) and
-    -q (`quiet_help` says what it leaves out), given to the command as one `outputs`
-    (runs.options.OutputOptions)."""
+    no colour image), --max-depth, --write-rectified (unless `write_rectified` is False),
+    --rerun, --rerun-connect, --rerun-stride and -q (`quiet_help` says what it leaves out),
+    given to the command as one `outputs` (runs.options.OutputOptions)."""
     colour_names = COLOUR_OPTION_NAMES if colour else ()
     options = [*(colour_option_list() if colour else []),
                click.option("--max-depth", "max_depth_m",

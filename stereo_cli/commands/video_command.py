@@ -2,7 +2,6 @@
 stereo video, as a colour video and, with --frames DIR, a KITTI 16-bit PNG per frame."""
 from __future__ import annotations
 
-import signal
 import time
 from dataclasses import dataclass, replace
 from concurrent.futures import ThreadPoolExecutor
@@ -15,8 +14,8 @@ from stereo_cli.cameras import Camera
 from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.cameras.video import StereoVideo, VideoOutput, check_video_output
 from stereo_cli.colormap import Colouring, robust_range
-from stereo_cli.commands.common import (Terminated, friendly_errors, pair_run_options,
-                                        counting_bar, signals_deferred)
+from stereo_cli.commands.common import (counting_bar, finished_or_kept, friendly_errors,
+                                        pair_run_options, signals_deferred)
 from stereo_cli.commands.grouping import request_group
 from stereo_cli.methods.options import ModelOptions
 from stereo_cli.runs.options import CameraOptions, OutputOptions
@@ -138,27 +137,21 @@ def run_all_frames(frames, run: FrameRun, sink: VideoOutput, count: int,
                    outputs: OutputOptions, output: Path) -> None:
     """run_frames into `sink`, finished whole; interrupted (Ctrl-C, SIGTERM), the video of
     the frames done so far kept playable, one line said, and the exit 130 / 143."""
-    try:
-        run_frames(frames, run, sink, count, outputs.quiet)
-    except KeyboardInterrupt as stop:
-        kept = sink.finish()
+    def interrupted_line(kept: bool) -> str:
         where = f"; {output} holds them" if kept else ""
         recorded = f" (and {outputs.recording.name} their steps)" if run.recording else ""
-        click.echo(f"interrupted after {sink.frames_written} of {count} frames, each written "
-                   f"whole{where}{recorded}", err=True)
-        signal_number = signal.SIGTERM if isinstance(stop, Terminated) else signal.SIGINT
-        raise SystemExit(128 + signal_number) from None
-    except BaseException:
-        sink.abandon()
-        raise
-    sink.finish()
+        return (f"interrupted after {sink.frames_written} of {count} frames, each written "
+                f"whole{where}{recorded}")
+    with finished_or_kept(sink, interrupted_line):
+        run_frames(frames, run, sink, count, outputs.quiet)
 
 
 def check_views(camera: Camera, calibrations: Calibrations, info, name: str,
                 depth: bool) -> tuple[np.ndarray, np.ndarray]:
     """Before the model is loaded and anything is written: the frames split into two views,
-    the rig's calibration for their size, and a calibration for depth.  Returns a blank pair
-    of the views' size."""
+    the rig's calibration for their size, and the calibration for their size where depth
+    (`depth`: --depth, or a recording's) takes it.  Returns a blank pair of the views'
+    size."""
     frame = np.zeros((info.height, info.width, 3), np.float32)
     left, right = camera.views(frame, None if camera.frame_layout else frame, name=name)
     if depth:
