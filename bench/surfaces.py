@@ -1,9 +1,11 @@
 """The surface step's first A/B (issue 46): planes fitted region by region to `sgbm-fused`'s
 map, the regions cut from a grid by the left view's own edges (OpenCV core only).
 
-    python -m bench.surfaces [--scenes 32] [--cells 8 16 24] [--repeats 5]
+    python -m bench.surfaces [--scenes 32] [--cells 8 16 24:far 24:untrusted] [--repeats 5]
+                             [--labels NPZ]
 
-Each candidate: the grid's cell size (px).  In each cell, the connected pieces of the
+Each candidate: the grid's cell size (px) and the switch rule (planes_taken: all, far,
+untrusted).  In each cell, the connected pieces of the
 left view that no Canny edge crosses are the regions; each region gets a plane d = a x + b y +
 c, fitted by least squares to its pixels that SGBM's left-right check kept, then once again
 to those within 1 px of the first fit; where the plane holds at least half of the region's
@@ -82,9 +84,21 @@ def region_planes(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndar
 
 
 def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                    cell_px: int) -> np.ndarray:
-    """The fused map with each region that a plane holds replaced by the plane."""
-    labels = edge_regions(left_rgb, cell_px)
+                    cell_px: int, rule: str = "all") -> np.ndarray:
+    """The fused map with each region that a plane holds replaced by the plane (its pixels
+    as `rule` says, planes_taken)."""
+    return planes_taken(edge_regions(left_rgb, cell_px), fused_px, kept, rule)
+
+
+SWITCH_RULES = ("all", "far", "untrusted")
+
+
+def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
+                 rule: str = "all") -> np.ndarray:
+    """surfaces_fitted's fit and switch over given regions (labels, 0: none).  Which pixels
+    of a region the plane holds take it: `all` of them; the `far` ones (no more than 1 px
+    nearer than the fused map: a fattened foreground goes back, the background is not pulled
+    forward); the `untrusted` ones (those SGBM's check did not keep)."""
     planes, fitted = region_planes(labels, fused_px, kept)
     height, width = labels.shape
     y, x = np.mgrid[0:height, 0:width].astype(np.float32)
@@ -96,25 +110,65 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
         np.maximum(np.bincount(labels.ravel(), None, count), 1)
     takes = (fitted >= MIN_FIT_PIXELS) & (share >= HOLDS_SHARE)
     takes[0] = False
-    return np.where(takes[labels], plane_d, fused_px).astype(np.float32)
+    switch = takes[labels]
+    if rule == "far":
+        switch &= plane_d <= fused_px + INLIER_PX
+    elif rule == "untrusted":
+        switch &= ~kept
+    return np.where(switch, plane_d, fused_px).astype(np.float32)
+
+
+def image_key(left_rgb: np.ndarray) -> str:
+    import hashlib
+    return hashlib.sha1(np.clip(left_rgb, 0, 255).astype(np.uint8).tobytes()).hexdigest()
 
 
 class SurfaceMethod:
-    """sgbm-fused, then surfaces_fitted with `cell_px` (None: the default as it is)."""
+    """sgbm-fused, then surfaces_fitted with `cell_px` (None: the default as it is), or over
+    the stored superpixels `labels` ({image_key: labels}) of a `--labels` candidate."""
 
-    def __init__(self, network: StereoModel, cell_px: int | None):
-        self.fused_method, self.cell_px = FusedMethod(network), cell_px
+    def __init__(self, network: StereoModel, cell_px: int | None, labels: dict | None = None,
+                 rule: str = "all"):
+        self.fused_method, self.cell_px, self.labels = FusedMethod(network), cell_px, labels
+        self.rule = rule
 
     def predict(self, left, right):
         left, right = left.astype(np.float32), right.astype(np.float32)
         fused, classical = self.fused_method.fused(left, right)
+        if self.labels is not None:
+            return planes_taken(self.labels[image_key(left)], fused, classical.kept,
+                                self.rule)
         if self.cell_px is None:
             return fused
-        return surfaces_fitted(left, fused, classical.kept, self.cell_px)
+        return surfaces_fitted(left, fused, classical.kept, self.cell_px, self.rule)
+
+
+def scored_images(scene_count: int) -> dict[str, np.ndarray]:
+    """Every left view a candidate's regions are made of, by name: the synthetic scenes, the
+    motorcycle, the OAK-D pairs' left views and mirrored right views (the photometric proxy
+    runs both), and the desk pair at 375x1242 (the timing)."""
+    config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
+    images = {f"syn{i}": validation_scene(i, config).left for i in range(scene_count)}
+    images["moto"] = motorcycle()[0]
+    for index, (left, right) in enumerate(oakd_pairs()):
+        images[f"oakd{index}L"], images[f"oakd{index}R"] = left, right[:, ::-1]
+    images["desk"] = sample_pair_rgb(375, 1242)[0]
+    return {name: np.ascontiguousarray(np.clip(image, 0, 255).astype(np.uint8))
+            for name, image in images.items()}
+
+
+def stored_label_sets(labels_path, images: dict) -> dict[str, dict]:
+    """{variant: {image_key: labels}} of bench.superpixel_labels' file."""
+    sets: dict[str, dict] = {}
+    with np.load(labels_path) as stored:
+        for entry in stored.files:
+            variant, name = entry.split("/")
+            sets.setdefault(variant, {})[image_key(images[name])] = stored[entry]
+    return sets
 
 
 def candidate_rows(model: StereoModel, cells: list[int], scene_count: int,
-                   repeats: int) -> list[dict]:
+                   repeats: int, label_sets: dict | None = None) -> list[dict]:
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
     synthetic = [(s.left, s.right, s.disparity_px)
                  for s in (validation_scene(i, config) for i in range(scene_count))]
@@ -126,17 +180,32 @@ def candidate_rows(model: StereoModel, cells: list[int], scene_count: int,
                                           repeats))
     fused, classical = plain.fused(desk_left, desk_right)
     rows = []
-    for cell in [None, *cells]:
-        method = SurfaceMethod(model, cell)
-        step_s = statistics.median(time_it(
-            lambda: surfaces_fitted(desk_left, fused, classical.kept, cell), repeats)) \
-            if cell else 0.0
-        rows.append({"cell": cell, "synthetic": pooled(synthetic, method.predict),
+    candidates = [(None, "all", None), *((*cell_rule(cell), None) for cell in cells),
+                  *((name, "all", labels) for name, labels in (label_sets or {}).items())]
+    for cell, rule, labels in candidates:
+        method = SurfaceMethod(model, cell if labels is None else None, labels, rule)
+        if labels is not None:  # the fit alone: the superpixels' time is the helper's
+            desk_labels = labels[image_key(desk_left)]
+            step_s = statistics.median(time_it(
+                lambda: planes_taken(desk_labels, fused, classical.kept), repeats))
+        else:
+            step_s = statistics.median(time_it(
+                lambda: surfaces_fitted(desk_left, fused, classical.kept, cell, rule),
+                repeats)) if cell else 0.0
+        rows.append({"cell": cell, "rule": rule, "synthetic": pooled(synthetic, method.predict),
                      "oakd": photometric_proxy(pairs, method.predict) if pairs else None,
                      "motorcycle": scores(method.predict(moto_left, moto_right), moto_truth),
                      "default_s": default_s, "step_s": step_s})
         print(row_line(rows[-1]), flush=True)
     return rows
+
+
+def cell_rule(text: str) -> tuple[int, str]:
+    """--cells' "N" or "N:RULE" (a rule of SWITCH_RULES) as (N, rule)."""
+    cell, _, rule = text.partition(":")
+    if (rule or "all") not in SWITCH_RULES:
+        raise SystemExit(f"{text}: the rules are {', '.join(SWITCH_RULES)}")
+    return int(cell), rule or "all"
 
 
 def winner(rows: list[dict]) -> dict:
@@ -155,7 +224,10 @@ def winner(rows: list[dict]) -> dict:
 def row_line(row: dict) -> str:
     s, m, o = row["synthetic"], row["motorcycle"], row["oakd"]
     proxy = f"{o['error']:.3f} | {o['consistent']:.1f}" if o else "- | -"
-    name = f"cells {row['cell']} px" if row["cell"] else "sgbm-fused as it is"
+    cell = row["cell"]
+    name = "sgbm-fused as it is" if cell is None else \
+        (f"cells {cell} px, {row['rule']}" if isinstance(cell, int)
+         else f"{cell} (opencv-contrib)")
     return (f"| {name} | {s['epe']:.3f} | {s['bad1']:.2f} | {proxy} | {m['epe']:.3f} | "
             f"{m['bad2']:.2f} | {row['step_s'] * 1000:.0f} ms of {row['default_s']:.2f} s |")
 
@@ -163,18 +235,28 @@ def row_line(row: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenes", type=int, default=32)
-    parser.add_argument("--cells", type=int, nargs="+", default=[8, 16, 24])
+    parser.add_argument("--cells", nargs="+", default=["8", "16", "24"],
+                        help="cell sizes, px, each with its switch rule: N or N:RULE")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--dump-images", metavar="NPZ",
+                        help="write the scored left views for bench.superpixel_labels; exit")
+    parser.add_argument("--labels", metavar="NPZ",
+                        help="bench.superpixel_labels' output: its variants as candidates")
     args = parser.parse_args()
+    images = scored_images(args.scenes) if args.dump_images or args.labels else {}
+    if args.dump_images:
+        np.savez(args.dump_images, **images)
+        return
     cv2.setNumThreads(args.threads)
     model = StereoModel(None, threads=args.threads, runtime="onnxruntime")
     print("| candidate | synthetic EPE | bad-1 | OAK-D error | consistent % | motorcycle EPE "
           "(reported only) | bad-2 | step time at 375x1242 |")
     print("|---|---|---|---|---|---|---|---|")
-    rows = candidate_rows(model, args.cells, args.scenes, args.repeats)
+    label_sets = stored_label_sets(args.labels, images) if args.labels else None
+    rows = candidate_rows(model, args.cells, args.scenes, args.repeats, label_sets)
     best = winner(rows)
-    chosen = f"cells of {best['cell']} px" if best["cell"] else "none (the default as it is)"
+    chosen = row_line(best).split(" | ")[0].lstrip("| ")
     print(f"\nthe rule's winner: {chosen}")
 
 
