@@ -30,13 +30,13 @@ def candidate_rows(model: StereoModel, repeats: int) -> list[dict]:
     left, right, truth = motorcycle()
     pairs = oakd_pairs()
     desk_left, desk_right = sample_pair_rgb(375, 1242)
-    plain = FusedMethod(model, edge_passes=0)
+    plain = FusedMethod(model, edge_passes=0, surface_cell_px=None)  # as scored (issue 33)
     default_s = statistics.median(time_it(lambda: plain.predict(desk_left, desk_right),
                                           repeats))
     fused = plain.predict(desk_left, desk_right)
     rows = []
     for name, passes in CANDIDATES.items():
-        method = FusedMethod(model, edge_passes=passes)
+        method = FusedMethod(model, edge_passes=passes, surface_cell_px=None)
 
         def run(a, b):
             return method.predict(a.astype(np.float32), b.astype(np.float32))

@@ -32,55 +32,30 @@ from bench.accuracy import (VALIDATION_CROP, motorcycle, oakd_pairs, photometric
 from bench.speed import sample_pair_rgb, time_it
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
+from stereo_cli.methods.surfaces import (INLIER_PX, edge_regions, plane_disparity, plane_fits,
+                                         regions_held, surfaces_taken)
 from stereo_cli.network.session import StereoModel
 
-MIN_FIT_PIXELS = 12
-INLIER_PX = 1.0
-HOLDS_SHARE = 0.5
 BAD1_GAIN_POINTS = 0.2
 PROXY_SLACK = 0.01
 TIME_BUDGET = 0.10
+SWITCH_RULES = ("all", "far", "untrusted")
 
 
-def edge_regions(left_rgb: np.ndarray, cell_px: int) -> np.ndarray:
-    """(H, W) int32 labels: 0 on the left view's Canny edges and the grid's lines, else the
-    index of the connected piece of a cell the pixel lies in."""
-    grey = cv2.cvtColor(np.clip(left_rgb, 0, 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
-    free = cv2.Canny(cv2.GaussianBlur(grey, (3, 3), 0), 40, 120) == 0
-    free[::cell_px, :] = False
-    free[:, ::cell_px] = False
-    _, labels = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
-    return labels.astype(np.int32)
-
-
-def region_planes(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray,
-                  rounds: int = 2) -> tuple[np.ndarray, np.ndarray]:
-    """(planes (R, 3): a, b, c of d = a x + b y + c per label, fit pixel counts (R,)) by least
-    squares over the trusted pixels, refitted on those within INLIER_PX."""
-    count = int(labels.max()) + 1
-    height, width = labels.shape
-    y, x = np.mgrid[0:height, 0:width].astype(np.float32)
-    use = trusted & (labels > 0) & np.isfinite(disparity_px)
-    planes = np.zeros((count, 3))
-    fitted = np.zeros(count)
-    for _ in range(rounds):
-        label, xs, ys, ds = labels[use], x[use], y[use], disparity_px[use]
-        sums = {name: np.bincount(label, weights, count) for name, weights in
-                (("1", np.ones_like(xs)), ("x", xs), ("y", ys), ("xx", xs * xs),
-                 ("xy", xs * ys), ("yy", ys * ys), ("d", ds), ("xd", xs * ds),
-                 ("yd", ys * ds))}
-        normal = np.stack([np.stack([sums["xx"], sums["xy"], sums["x"]], -1),
-                           np.stack([sums["xy"], sums["yy"], sums["y"]], -1),
-                           np.stack([sums["x"], sums["y"], sums["1"]], -1)], -2)
-        right = np.stack([sums["xd"], sums["yd"], sums["d"]], -1)
-        solvable = (sums["1"] >= MIN_FIT_PIXELS) & (np.abs(np.linalg.det(normal)) > 1e-6)
-        planes[:] = 0
-        planes[solvable] = np.linalg.solve(normal[solvable], right[solvable][..., None])[..., 0]
-        fitted = np.where(solvable, sums["1"], 0)
-        plane = planes.astype(np.float32)[labels]
-        plane_d = plane[..., 0] * x + plane[..., 1] * y + plane[..., 2]
-        use = use & (np.abs(plane_d - disparity_px) <= INLIER_PX)
-    return planes, fitted
+def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
+                 rule: str = "all") -> np.ndarray:
+    """stereo_cli.methods.surfaces' fit and switch over given regions (labels, 0: none).
+    Which pixels of a region its plane holds take the plane: `all` of them (the step as it
+    ships, surfaces_taken); the `far` ones (no more than 1 px nearer than the fused map: a
+    fattened foreground goes back, the background is not pulled forward); the `untrusted`
+    ones (those SGBM's check did not keep)."""
+    if rule == "all":
+        return surfaces_taken(labels, fused_px, kept)
+    planes, fitted = plane_fits(labels, fused_px, kept)
+    plane_d = plane_disparity(labels, planes)
+    switch = regions_held(labels, planes, fitted, fused_px)[labels]
+    switch &= (plane_d <= fused_px + INLIER_PX) if rule == "far" else ~kept
+    return np.where(switch, plane_d, fused_px).astype(np.float32)
 
 
 def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
@@ -88,34 +63,6 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     """The fused map with each region that a plane holds replaced by the plane (its pixels
     as `rule` says, planes_taken)."""
     return planes_taken(edge_regions(left_rgb, cell_px), fused_px, kept, rule)
-
-
-SWITCH_RULES = ("all", "far", "untrusted")
-
-
-def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                 rule: str = "all") -> np.ndarray:
-    """surfaces_fitted's fit and switch over given regions (labels, 0: none).  Which pixels
-    of a region the plane holds take it: `all` of them; the `far` ones (no more than 1 px
-    nearer than the fused map: a fattened foreground goes back, the background is not pulled
-    forward); the `untrusted` ones (those SGBM's check did not keep)."""
-    planes, fitted = region_planes(labels, fused_px, kept)
-    height, width = labels.shape
-    y, x = np.mgrid[0:height, 0:width].astype(np.float32)
-    plane = planes.astype(np.float32)[labels]
-    plane_d = plane[..., 0] * x + plane[..., 1] * y + plane[..., 2]
-    holds = np.abs(plane_d - fused_px) <= INLIER_PX
-    count = len(planes)
-    share = np.bincount(labels.ravel(), holds.ravel(), count) / \
-        np.maximum(np.bincount(labels.ravel(), None, count), 1)
-    takes = (fitted >= MIN_FIT_PIXELS) & (share >= HOLDS_SHARE)
-    takes[0] = False
-    switch = takes[labels]
-    if rule == "far":
-        switch &= plane_d <= fused_px + INLIER_PX
-    elif rule == "untrusted":
-        switch &= ~kept
-    return np.where(switch, plane_d, fused_px).astype(np.float32)
 
 
 def image_key(left_rgb: np.ndarray) -> str:
@@ -129,7 +76,8 @@ class SurfaceMethod:
 
     def __init__(self, network: StereoModel, cell_px: int | None, labels: dict | None = None,
                  rule: str = "all"):
-        self.fused_method, self.cell_px, self.labels = FusedMethod(network), cell_px, labels
+        self.fused_method = FusedMethod(network, surface_cell_px=None)
+        self.cell_px, self.labels = cell_px, labels
         self.rule = rule
 
     def predict(self, left, right):
@@ -175,7 +123,7 @@ def candidate_rows(model: StereoModel, cells: list[int], scene_count: int,
     moto_left, moto_right, moto_truth = motorcycle()
     pairs = oakd_pairs()
     desk_left, desk_right = sample_pair_rgb(375, 1242)
-    plain = FusedMethod(model)
+    plain = FusedMethod(model, surface_cell_px=None)
     default_s = statistics.median(time_it(lambda: plain.fused(desk_left, desk_right),
                                           repeats))
     fused, classical = plain.fused(desk_left, desk_right)

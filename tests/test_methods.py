@@ -13,6 +13,8 @@ from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.classical import (SgbmSetting, classical_matches, disparity_range,
                                           fitting_range)
 from stereo_cli.methods.fusion import fused_disparity
+from stereo_cli.methods.sgbm_fused import SURFACE_CELL_PX
+from stereo_cli.methods.surfaces import surfaces_fitted
 from stereo_cli.network.session import StereoModel, bundled_model_path
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
@@ -37,7 +39,7 @@ def test_fitting_range_by_hand():
 
 def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk):
     left, right = desk
-    fused = FusedMethod(network, edge_passes=0).predict(left, right)
+    fused = FusedMethod(network, edge_passes=0, surface_cell_px=None).predict(left, right)
     network_px = network.predict(left, right)
     classical = classical_matches(left, right, disparity_range(network_px))
     np.testing.assert_array_equal(fused, fused_disparity(classical, network_px))
@@ -45,20 +47,26 @@ def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk)
     kept = classical.kept
     assert 0.5 < kept.mean() < 1  # SGBM keeps most of the desk, not all
     np.testing.assert_array_equal(fused[kept], classical.disparity_px[kept])
-    # the default then moves the map's depth edges onto the image's (EDGE_PASSES passes)
-    assert EDGE_PASSES == 1
+    # the default then moves the map's depth edges onto the image's (EDGE_PASSES passes),
+    # then fits its regions' surfaces (SURFACE_CELL_PX)
+    assert EDGE_PASSES == 1 and SURFACE_CELL_PX == 24
+    snapped = snapped_to_image_edges(left, fused)
+    np.testing.assert_array_equal(FusedMethod(network, surface_cell_px=None).predict(
+        left, right), snapped)
     np.testing.assert_array_equal(FusedMethod(network).predict(left, right),
-                                  snapped_to_image_edges(left, fused))
+                                  surfaces_fitted(left, snapped, kept, 24))
 
 
 def test_the_fused_method_runs_sgbm_in_the_setting_it_is_given(network, desk):
     left, right = desk
     other = SgbmSetting(3, "3-way", 4, 16, 5, 0)
-    fused = FusedMethod(network, edge_passes=0, sgbm_setting=other).predict(left, right)
+    fused = FusedMethod(network, edge_passes=0, sgbm_setting=other,
+                        surface_cell_px=None).predict(left, right)
     network_px = network.predict(left, right)
     classical = classical_matches(left, right, disparity_range(network_px), other)
     np.testing.assert_array_equal(fused, fused_disparity(classical, network_px))
-    assert not np.array_equal(fused, FusedMethod(network, edge_passes=0).predict(left, right))
+    assert not np.array_equal(fused, FusedMethod(network, edge_passes=0, surface_cell_px=None)
+                              .predict(left, right))
     sgbm = ClassicalMethod(SgbmSetting(5, "HH", 8, 32, 10, 100))
     sgbm.predict(left, right)
     assert sgbm.describe().startswith("OpenCV SGBM (HH, searched 0-")
@@ -75,7 +83,8 @@ def test_the_refiner_starts_from_the_fused_map_without_the_edge_step(network, de
     # SGBM as the refiner was trained with it, whatever the product's setting becomes
     assert REFINER_SGBM_SETTING == SgbmSetting(5, "3-way", 8, 32, 10, 100)
     np.testing.assert_array_equal(initial, FusedMethod(network, edge_passes=0,
-                                                       sgbm_setting=REFINER_SGBM_SETTING)
+                                                       sgbm_setting=REFINER_SGBM_SETTING,
+                                                       surface_cell_px=None)
                                   .fused(left, right)[0])
 
 

@@ -125,7 +125,8 @@ def test_each_initialiser_gives_the_estimate_the_command_starts_the_refiner_from
         matches = classical_estimate(left, right)
         expected = matches.filled()
     else:  # the fused map the shipped refiner was trained on, without the edge step
-        fused = FusedMethod(StereoModel(runtime="onnxruntime", threads=1), edge_passes=0)
+        fused = FusedMethod(StereoModel(runtime="onnxruntime", threads=1), edge_passes=0,
+                            surface_cell_px=None)
         expected, matches = fused.fused(left, right)
     np.testing.assert_array_equal(item["initial"][0].numpy(), expected)
     np.testing.assert_array_equal(item["kept"][0].numpy(), matches.kept.astype(np.float32))

@@ -1,6 +1,7 @@
 """`--method sgbm-fused` (the default): the network first, SGBM over the range its estimate
 gives, SGBM kept where its left-right check holds and the network in its holes
-(stereo_cli.methods.fusion), then the edge step (stereo_cli.methods.edges)."""
+(stereo_cli.methods.fusion), then the edge step (stereo_cli.methods.edges) and the surface
+step (stereo_cli.methods.surfaces)."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,11 +13,15 @@ from stereo_cli.methods.classical import (SETTING, ClassicalMatches, SgbmSetting
                                           classical_matches, disparity_range, fitting_range)
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.fusion import fused_disparity
+from stereo_cli.methods.surfaces import CELL_PX, surfaces_fitted
 from stereo_cli.network.session import StereoModel, checked_estimate
 
 # The passes of the edge step (stereo_cli.methods.edges) sgbm-fused runs over its fused map:
 # chosen by the rule in docs/methods.md ("How an edge step is to be chosen").
 EDGE_PASSES = 1
+# The surface step's grid (stereo_cli.methods.surfaces), chosen by the rule in
+# docs/methods.md ("How a surface step is to be chosen"); None: no surface step.
+SURFACE_CELL_PX = CELL_PX
 # The shipped refiner was trained on sgbm-fused's map without the edge step, with SGBM in
 # this setting (refiner_initialiser); a new SETTING reaches sgbm-refined only with a refiner
 # retrained on it (docs/methods.md).
@@ -26,14 +31,17 @@ REFINER_SGBM_SETTING = SgbmSetting(5, "3-way", 8, 32, 10, 100)
 
 class FusedMethod:
     """`--method sgbm-fused`: the network first, SGBM over the range its estimate gives,
-    then stereo_cli.methods.fusion, then `edge_passes` passes of stereo_cli.methods.edges;
-    SGBM in `sgbm_setting`."""
+    then stereo_cli.methods.fusion, then `edge_passes` passes of stereo_cli.methods.edges,
+    then stereo_cli.methods.surfaces over cells of `surface_cell_px` (None: no surface
+    step); SGBM in `sgbm_setting`."""
 
     def __init__(self, network: StereoModel, edge_passes: int = EDGE_PASSES,
-                 sgbm_setting: SgbmSetting = SETTING):
+                 sgbm_setting: SgbmSetting = SETTING,
+                 surface_cell_px: int | None = SURFACE_CELL_PX):
         self.network = network
         self.edge_passes = edge_passes
         self.sgbm_setting = sgbm_setting
+        self.surface_cell_px = surface_cell_px
 
     @property
     def runtime(self) -> str:
@@ -64,6 +72,8 @@ class FusedMethod:
         fused = fused_disparity(classical, network_px)
         for _ in range(self.edge_passes):
             fused = snapped_to_image_edges(left, fused)
+        if self.surface_cell_px:
+            fused = surfaces_fitted(left, fused, classical.kept, self.surface_cell_px)
         return fused, classical
 
     def estimate(self, left: np.ndarray, right: np.ndarray, max_disp: float | None = None,
@@ -99,4 +109,5 @@ def refiner_initialiser(network: StereoModel) -> FusedMethod:
     """sgbm-fused over `network` as the shipped refiner was trained on its map (without the
     edge step, SGBM in its setting): what the command, its training and export.adapt start a
     refiner from."""
-    return FusedMethod(network, REFINER_EDGE_PASSES, REFINER_SGBM_SETTING)
+    return FusedMethod(network, REFINER_EDGE_PASSES, REFINER_SGBM_SETTING,
+                       surface_cell_px=None)

@@ -1,0 +1,108 @@
+"""The surface step of `sgbm-fused` (issue 46): planes fitted region by region to the fused
+map, where the left view's own edges bound the regions, after SPS-Stereo's slanted planes
+over superpixels (Yamaguchi et al., ECCV 2014).
+
+Regions: the grid of CELL_PX cells, each cut by the left view's Canny edges into its connected
+pieces (OpenCV core only).  Fit: in each region a plane d = a x + b y + c, by least squares
+over the pixels SGBM's left-right check kept, then again over those within INLIER_PX of the
+first fit.  Switch: where the plane holds at least HOLDS_SHARE of the region's pixels within
+INLIER_PX (and was fitted to MIN_FIT_PIXELS pixels or more), the whole region takes the
+plane: the foreground that fattened into a background region goes back, and the network's
+guesses in SGBM's holes take the surface around them.  Edge pixels, and regions too small or
+too mixed for one plane, keep the fused map, and so do the grid's lines.  The settings were chosen by the rule of
+docs/methods.md ("How a surface step is to be chosen").
+"""
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+CELL_PX = 24  # the grid's cell side: the rule's winner among 8, 12, 16, 24, 32, 48
+MIN_FIT_PIXELS = 12  # trusted pixels a plane is fitted to at the least
+INLIER_PX = 1.0  # how near a pixel's disparity is to a plane that holds it
+HOLDS_SHARE = 0.5  # of a region's pixels the plane must hold for the region to take it
+CANNY_LOW, CANNY_HIGH = 40, 120  # the edges' hysteresis thresholds, grey levels
+
+
+def edge_regions(left_rgb: np.ndarray, cell_px: int = CELL_PX) -> np.ndarray:
+    """(H, W) int32 region labels: 0 on the left view's edges and on the grid's lines (every
+    cell_px-th row and column), else the index (from 1) of the connected piece of a cell the
+    pixel lies in.  (Regions that also took the grid's lines, as the parts of the image's
+    pieces in each cell, did worse on the real pairs: docs/experiments.md.)"""
+    grey = cv2.cvtColor(np.clip(left_rgb, 0, 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
+    free = cv2.Canny(cv2.GaussianBlur(grey, (3, 3), 0), CANNY_LOW, CANNY_HIGH) == 0
+    free[::cell_px, :] = False
+    free[:, ::cell_px] = False
+    _, labels = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
+    return labels.astype(np.int32)
+
+
+def plane_fits(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """(planes (R, 3): a, b, c of d = a x + b y + c for each label, the number of pixels each
+    was fitted to (0: none)): least squares over the trusted pixels of each region, then
+    again over those within INLIER_PX of that fit.  Label 0 is never fitted."""
+    count = int(labels.max()) + 1
+    height, width = labels.shape
+    y, x = np.mgrid[0:height, 0:width].astype(np.float32)
+    used = trusted & (labels > 0) & np.isfinite(disparity_px)
+    planes, fitted = least_squares_planes(labels, x, y, disparity_px, used, count)
+    inliers = used & (np.abs(plane_disparity(labels, planes) - disparity_px) <= INLIER_PX)
+    return least_squares_planes(labels, x, y, disparity_px, inliers, count)
+
+
+def least_squares_planes(labels, x, y, disparity_px, used, count: int):
+    """One least-squares plane per label over the `used` pixels, from the sums of the normal
+    equations (np.bincount: every region at once); a label with fewer than MIN_FIT_PIXELS
+    pixels, or all of them on one line, gets none (0, 0, 0, fitted by 0 pixels)."""
+    label, xs, ys = labels[used], x[used], y[used]
+    ds = disparity_px[used].astype(np.float32)
+
+    def summed(weights):
+        return np.bincount(label, weights, count)
+    n, sx, sy = summed(None), summed(xs), summed(ys)
+    sxx, sxy, syy = summed(xs * xs), summed(xs * ys), summed(ys * ys)
+    normal = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1),
+                       np.stack([sx, sy, n], -1)], -2)
+    moments = np.stack([summed(xs * ds), summed(ys * ds), summed(ds)], -1)
+    solvable = (n >= MIN_FIT_PIXELS) & (np.abs(np.linalg.det(normal)) > 1e-6)
+    planes = np.zeros((count, 3))
+    planes[solvable] = np.linalg.solve(normal[solvable], moments[solvable][..., None])[..., 0]
+    return planes, np.where(solvable, n, 0)
+
+
+def plane_disparity(labels: np.ndarray, planes: np.ndarray) -> np.ndarray:
+    """(H, W) float32: each pixel's disparity on its region's plane."""
+    height, width = labels.shape
+    y, x = np.mgrid[0:height, 0:width].astype(np.float32)
+    plane = planes.astype(np.float32)[labels]
+    return plane[..., 0] * x + plane[..., 1] * y + plane[..., 2]
+
+
+def regions_held(labels: np.ndarray, planes: np.ndarray, fitted: np.ndarray,
+                 disparity_px: np.ndarray) -> np.ndarray:
+    """(R,) bool: the regions whose plane was fitted and holds at least HOLDS_SHARE of their
+    pixels within INLIER_PX (label 0 never)."""
+    count = len(planes)
+    holds = np.abs(plane_disparity(labels, planes) - disparity_px) <= INLIER_PX
+    share = np.bincount(labels.ravel(), holds.ravel(), count) / \
+        np.maximum(np.bincount(labels.ravel(), None, count), 1)
+    held = (fitted >= MIN_FIT_PIXELS) & (share >= HOLDS_SHARE)
+    held[0] = False
+    return held
+
+
+def surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """The fused map (H, W) float32 px with every region that its plane holds replaced by
+    the plane, over given regions (labels, 0: none)."""
+    planes, fitted = plane_fits(labels, fused_px, kept)
+    takes = regions_held(labels, planes, fitted, fused_px)[labels]
+    return np.where(takes, plane_disparity(labels, planes), fused_px).astype(np.float32)
+
+
+def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
+                    cell_px: int = CELL_PX) -> np.ndarray:
+    """The surface step: the fused map (H, W) px of the left view (H, W, 3) 0..255 with its
+    regions' planes where they hold (`kept`: SGBM's left-right-consistent pixels, which the
+    planes are fitted to)."""
+    return surfaces_taken(edge_regions(left_rgb, cell_px), fused_px, kept)
