@@ -102,19 +102,22 @@ def test_regions_are_cells_cut_by_the_image_s_edges():
     assert labels[5, 25] != labels[30, 25]  # cells of different rows
 
 
-def test_the_surface_step_is_the_recorded_winner_of_its_recorded_rows():
-    def row(cell, rule, bad1, error, step_s):
+def test_the_rule_s_winner_is_reproduced_from_its_recorded_rows():
+    def row(cell, rule, bad1, error, step_ms):
         return {"cell": cell, "rule": rule, "synthetic": {"bad1": bad1},
-                "oakd": {"error": error}, "step_s": step_s, "default_s": 0.81}
+                "oakd": {"error": error}, "step_s": step_ms / 1000, "default_s": 0.63}
     # bench.surfaces, 2026-12-22 (docs/experiments.md, "The surface step")
-    rows = [row(None, "all", 38.79, 5.510, 0.0),
-            row(24, "all", 36.93, 5.529, 0.056),
-            row(24, "far", 37.68, 5.553, 0.059),
-            row(24, "untrusted", 38.25, 5.494, 0.056),
-            row(12, "untrusted", 38.64, 5.489, 0.056),
-            row(8, "untrusted", 38.75, 5.488, 0.056),
-            row(32, "all", 36.85, 5.580, 0.050),  # OAK-D error 1.3 % higher: out
-            row(16, "all", 37.42, 5.504, 0.082)]  # 10.1 % of the default's time: out
-    assert (winner(rows)["cell"], winner(rows)["rule"]) == (24, "all")
-    assert surfaces.CELL_PX == 24
-    assert winner(rows[:1] + rows[4:6])["cell"] is None  # no 0.2-point gain: none
+    rows = [row(None, "all", 38.79, 5.510, 0),
+            row(8, "all", 38.32, 5.489, 58), row(12, "all", 37.84, 5.496, 54),
+            row(16, "all", 37.42, 5.504, 57), row(24, "all", 36.93, 5.529, 56),
+            row(32, "all", 36.85, 5.553, 57), row(48, "all", 36.90, 5.617, 57),
+            row(24, "far", 37.68, 5.553, 61), row(24, "untrusted", 38.25, 5.494, 58)]
+    # 48 px: OAK-D error 1.9 % higher, out; 32 px: 0.8 %, in, and the lowest bad-1
+    assert (winner(rows)["cell"], winner(rows)["rule"]) == (32, "all")
+    # 10 % of the default's time at most: 63 ms in, 64 ms out
+    assert winner(rows[:5] + [row(32, "all", 36.0, 5.5, 63)])["synthetic"]["bad1"] == 36.0
+    assert winner(rows[:5] + [row(32, "all", 36.0, 5.5, 64)])["cell"] == 24
+    assert winner([rows[0], row(8, "all", 38.60, 5.4, 10)])["cell"] is None  # < 0.2 points
+    # it raised the OAK-D proxy's error, which issue 46 does not allow: not run by default
+    from stereo_cli.methods.sgbm_fused import SURFACE_CELL_PX
+    assert SURFACE_CELL_PX is None
