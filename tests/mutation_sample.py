@@ -73,6 +73,9 @@ MODULES = {
     "stereo_cli/confidence/features.py": "tests/test_confidence.py",
     "stereo_cli/confidence/model.py": "tests/test_confidence.py",
     "stereo_cli/confidence/sparsification.py": "tests/test_confidence.py",
+    "stereo_cli/methods/surfaces.py": "tests/test_surfaces.py tests/test_methods.py",
+    "stereo_cli/viewer/layout.py": "tests/test_viewer.py",
+    "stereo_cli/viewer/recording.py": "tests/test_viewer.py",
 }
 # the cameras' modules are sampled at 10 mutants (their tests render and calibrate rigs)
 SAMPLE_SIZES = {module: 10 for module in MODULES if module.startswith("stereo_cli/cameras/")}

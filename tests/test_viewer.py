@@ -15,6 +15,7 @@ from plyfile import PlyData
 
 from stereo_cli.cameras.calibration import cloud_pixels, explicit_calibration
 from stereo_cli.colormap import Colouring
+from stereo_cli.io.atomic import current_umask
 from stereo_cli.io.files import read_kitti_png
 from stereo_cli.runs.shards import parse_shard
 from stereo_cli.viewer import layout
@@ -211,7 +212,7 @@ def test_a_pair_records_every_entity_as_its_files_hold_it(tmp_path, rerun_cli):
     assert step[layout.CAMERA]["Pinhole:resolution"][0].as_py() == [640, 480]
     assert step[layout.LOG]["TextLog:text"][0].as_py().startswith("desk_left: sgbm")
     assert 0 < step[layout.SECONDS]["Scalars:scalars"][0].as_py() < 60
-    assert oct((out / "run.rrd").stat().st_mode & 0o777) == "0o644"
+    assert (out / "run.rrd").stat().st_mode & 0o777 == 0o666 & ~current_umask()
 
 
 def test_the_default_stride_keeps_a_sixteenth_of_the_cloud_and_umask_is_kept(tmp_path):

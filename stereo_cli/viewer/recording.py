@@ -155,7 +155,11 @@ class Recording:
         self.stream = rr.RecordingStream(APPLICATION_ID)
         if self.path:
             self.temporary = temporary_beside(self.path)
-            self.stream.save(self.temporary, default_blueprint=blueprint(rr))
+            try:
+                self.stream.save(self.temporary, default_blueprint=blueprint(rr))
+            except BaseException:
+                self.temporary.unlink(missing_ok=True)
+                raise
         else:
             self.stream.connect_grpc(target.connect_url, default_blueprint=blueprint(rr))
         self.stream.log(layout.WORLD, rr.ViewCoordinates.RDF, static=True)
