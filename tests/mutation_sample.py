@@ -240,7 +240,11 @@ def score(tree: Path, mutant: Mutant, tests: str) -> str:
 BOX_ONLY = ("the box only bounds where the layer is evaluated: any box that holds the "
             "layer's pixels renders the same")
 NOT_BELOW_ZERO = "disparities are clipped at 0, so x_l >= x >= 0 and x - d <= W - 1"
+STACKED_1D = "np.stack of 1-D arrays: axis -1 is axis 1"
 EQUIVALENT: dict[str, str] = {
+    "stereo_cli/methods/surfaces.py:66:48:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:66:78:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:68:71:(1)": STACKED_1D,
     "export/data/augment.py:14:18:(False)": "frozen only forbids assignment; nothing assigns",
     "export/data/synthetic.py:109:7:(scale <= 1.0)": "a scale of exactly 1.0 has probability 0",
     "export/data/synthetic.py:243:22:(self.mask != self.label)": BOX_ONLY,

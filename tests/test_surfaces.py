@@ -88,6 +88,19 @@ def test_regions_too_small_or_too_mixed_keep_the_fused_map():
     assert np.array_equal(taken[:3, :3], fused[:3, :3])
 
 
+def test_a_plane_holds_the_pixels_within_one_pixel_of_it_and_half_a_region_is_enough():
+    labels = np.zeros((4, 10), np.int32)
+    labels[:, :5], labels[:, 5:] = 1, 2
+    planes = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.0, 10.0]])
+    fitted = np.array([0, 20, 20])
+    disparity = np.full((4, 10), 10.0, np.float32)
+    disparity[:2, :5] = 11.0  # region 1: half exactly 1 px off (held), half 1.5 px off
+    disparity[2:, :5] = 11.5
+    disparity[:, 5:8] = 11.5  # region 2: 60 % 1.5 px off: the plane holds 40 %
+    assert regions_held(labels, planes, fitted, disparity).tolist() == [False, True, False]
+    assert not regions_held(labels, planes, np.array([0, 11, 20]), disparity)[1]  # < 12
+
+
 def test_regions_are_cells_cut_by_the_image_s_edges():
     flat = np.full((HEIGHT, WIDTH, 3), 128.0)
     labels = edge_regions(flat, 24)  # no edge: the cells inside the grid's lines, from 1
