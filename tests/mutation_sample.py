@@ -243,6 +243,7 @@ NOT_BELOW_ZERO = "disparities are clipped at 0, so x_l >= x >= 0 and x - d <= W 
 STACKED_1D = "np.stack of 1-D arrays: axis -1 is axis 1"
 EQUIVALENT: dict[str, str] = {
     "stereo_cli/viewer/layout.py:35:18:(False)": "frozen only forbids assignment; nothing assigns",
+    "stereo_cli/viewer/recording.py:32:18:(False)": "frozen only forbids assignment; nothing assigns",
     "stereo_cli/methods/surfaces.py:66:48:(1)": STACKED_1D,
     "stereo_cli/methods/surfaces.py:66:78:(1)": STACKED_1D,
     "stereo_cli/methods/surfaces.py:68:71:(1)": STACKED_1D,

@@ -19,7 +19,8 @@ from stereo_cli.io.atomic import current_umask
 from stereo_cli.io.files import read_kitti_png
 from stereo_cli.runs.shards import parse_shard
 from stereo_cli.viewer import layout
-from stereo_cli.viewer.recording import RecordingTarget, check_path, check_reachable
+from stereo_cli.viewer.recording import (RecordingTarget, check_path, check_reachable,
+                                        check_target, recording_for, viewer_address)
 from tests.bag_scenes import BagScene, rectified_cameras, sample_views, write_bag
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
@@ -178,6 +179,30 @@ def test_paths_and_addresses_refused_before_a_run(tmp_path):
         check_reachable(f"rerun+http://127.0.0.1:{free_port()}/proxy")
 
 
+def test_a_viewer_s_address_and_a_target_checked_before_the_run(tmp_path):
+    assert viewer_address("rerun+http://viewer-host/proxy") == ("viewer-host", 9876)
+    assert viewer_address("rerun+http://127.0.0.1:9090/proxy") == ("127.0.0.1", 9090)
+    check_target(None)
+    with pytest.raises(ValueError, match="does not exist"):
+        check_target(RecordingTarget(str(tmp_path / "missing" / "run.rrd")))
+    with pytest.raises(OSError, match="no Rerun viewer"):
+        check_target(RecordingTarget(None, f"rerun+http://127.0.0.1:{free_port()}/proxy"))
+
+
+@pytest.mark.parametrize("stop, keep, kept", [
+    (KeyboardInterrupt, True, True), (KeyboardInterrupt, False, False),
+    (SystemExit, False, True), (ValueError, True, False)])
+def test_a_recording_is_kept_or_removed_as_the_block_ends(tmp_path, stop, keep, kept):
+    path = tmp_path / "run.rrd"
+    with pytest.raises(stop):
+        with recording_for(RecordingTarget(str(path)), keep_on_interrupt=keep) as recording:
+            recording.log(0, layout.PairView("a", np.zeros((4, 6, 3)), np.ones((4, 6)),
+                                             np.zeros((4, 6, 3), np.uint8), "sgbm", 0.1))
+            raise stop()
+    assert path.exists() == kept and recording.steps == 1
+    assert sorted(p.name for p in tmp_path.iterdir()) == (["run.rrd"] if kept else [])
+
+
 def free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
@@ -266,6 +291,28 @@ def test_a_batch_records_one_step_per_pair_and_a_shard_a_file_of_its_own(tmp_pat
     frames = [sorted(recorded(tmp_path / f"run-{k}-of-2.rrd")[layout.DISPARITY])
               for k in (1, 2)]
     assert sorted(frames[0] + frames[1]) == [0, 1, 2] and frames[0] and frames[1]
+
+
+def test_ctrl_c_in_a_batch_keeps_the_steps_of_the_pairs_done(tmp_path, monkeypatch, rerun_cli):
+    from click.testing import CliRunner
+
+    from stereo_cli.cli import main
+    from stereo_cli.methods import sgbm
+
+    folder = pair_folder(tmp_path / "in", 4)
+    calls, real = [], sgbm.ClassicalMethod.predict
+
+    def interrupted_on_the_third(self, left, right, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(self, left, right, *args, **kwargs)
+    monkeypatch.setattr(sgbm.ClassicalMethod, "predict", interrupted_on_the_third)
+    result = CliRunner().invoke(main, ["batch", str(folder), "-o", str(tmp_path / "out"),
+                                       *FAST, "--rerun", str(tmp_path / "run.rrd"), "-q"])
+    assert result.exit_code == 130, result.output
+    verified(rerun_cli, tmp_path / "run.rrd")
+    assert sorted(recorded(tmp_path / "run.rrd")[layout.DISPARITY]) == [0, 1]
 
 
 def sbs_video(path, count):

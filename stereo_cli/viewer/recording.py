@@ -99,14 +99,24 @@ def check_path(path: str) -> Path:
     return path
 
 
-def check_reachable(url: str) -> None:
-    """OSError in one line unless something listens at the viewer URL's host and port."""
+VIEWER_PORT = 9876  # where a viewer listens when its URL names no port
+
+
+def viewer_address(url: str) -> tuple[str, int]:
+    """(host, port) of a viewer's URL (rerun+http://HOST[:PORT]/proxy); InputError for a URL
+    that is not a viewer's."""
     parts = urlsplit(url)
     if not parts.scheme.startswith("rerun") or not parts.hostname:
         raise InputError(f"--rerun-connect {url}: a viewer's address looks like "
                          f"{DEFAULT_CONNECT_URL}")
+    return parts.hostname, parts.port or VIEWER_PORT
+
+
+def check_reachable(url: str) -> None:
+    """OSError in one line unless something listens at the viewer URL's host and port."""
+    address = viewer_address(url)
     try:
-        socket.create_connection((parts.hostname, parts.port or 9876), CONNECT_CHECK_S).close()
+        socket.create_connection(address, CONNECT_CHECK_S).close()
     except OSError:
         raise OSError(f"--rerun-connect: no Rerun viewer at {url} (start one with `rerun`, "
                       "or `rerun --serve-web` on a machine without a display)") from None
