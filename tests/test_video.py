@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -132,24 +133,30 @@ def test_depth_per_frame_from_an_explicit_calibration(tmp_path):
     assert np.allclose(depth[valid], 50.0 / disparity[valid], rtol=0.01, atol=1 / 256)
 
 
-def test_ctrl_c_leaves_whole_frames_and_a_playable_video(tmp_path):
-    video = sbs_video(tmp_path / "in.avi", 60, size=(640, 480))
-    out = tmp_path / "out"
-    out.mkdir()
-
+def interrupted_video(args, frames_dir, frames_first: int) -> tuple[int, str]:
+    """(exit code, stderr) of `stereo-disp video ARGS --frames FRAMES_DIR` sent Ctrl-C once
+    FRAMES_DIR holds `frames_first` frames."""
     def to_the_default():  # a suite started in the background hands children SIGINT ignored
         signal.signal(signal.SIGINT, signal.SIG_DFL)
-    process = subprocess.Popen([EXE, "video", video, "--sbs", "-o", out / "d.mp4", "--frames",
-                                out / "frames", "-q", "--threads", "1"],
+    process = subprocess.Popen([EXE, "video", *args, "--frames", frames_dir],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                preexec_fn=to_the_default)
     deadline = time.monotonic() + 120
-    while len(list((out / "frames").glob("0*.png"))) < 2:
+    while len(list(Path(frames_dir).glob("0*.png"))) < frames_first:
         assert time.monotonic() < deadline and process.poll() is None
         time.sleep(0.05)
     process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 130
+    return process.returncode, stderr
+
+
+def test_ctrl_c_leaves_whole_frames_and_a_playable_video(tmp_path):
+    video = sbs_video(tmp_path / "in.avi", 60, size=(640, 480))
+    out = tmp_path / "out"
+    out.mkdir()
+    returncode, stderr = interrupted_video([video, "--sbs", "-o", out / "d.mp4", "-q",
+                                            "--threads", "1"], out / "frames", 2)
+    assert returncode == 130
     done = sorted((out / "frames").glob("0*.png"))
     in_video = len(decoded(out / "d.mp4"))
     assert stderr.strip().splitlines() == [

@@ -23,6 +23,7 @@ from stereo_cli.viewer.recording import (RecordingTarget, check_path, check_reac
                                         check_target, recording_for, viewer_address)
 from tests.bag_scenes import BagScene, rectified_cameras, sample_views, write_bag
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
+from tests.test_video import interrupted_video
 
 EXE = shutil.which("stereo-disp")
 RERUN = shutil.which("rerun")
@@ -345,19 +346,10 @@ def test_a_video_records_each_frame_with_the_depth_its_frames_hold(tmp_path, rer
 def test_ctrl_c_leaves_a_valid_recording_of_every_frame_done(tmp_path, rerun_cli):
     video = sbs_video(tmp_path / "in.avi", 80)
 
-    def to_the_default():  # a suite started in the background hands children SIGINT ignored
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
-    process = subprocess.Popen([EXE, "video", video, "--sbs", "-o", tmp_path / "d.avi",
-                                "--frames", tmp_path / "frames", *FAST, "--rerun",
-                                tmp_path / "run.rrd", "-q"], stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True, preexec_fn=to_the_default)
-    deadline = time.monotonic() + 120
-    while len(list((tmp_path / "frames").glob("0*.png"))) < 3:
-        assert time.monotonic() < deadline and process.poll() is None
-        time.sleep(0.05)
-    process.send_signal(signal.SIGINT)
-    _, stderr = process.communicate(timeout=120)
-    assert process.returncode == 130, stderr
+    returncode, stderr = interrupted_video([video, "--sbs", "-o", tmp_path / "d.avi", *FAST,
+                                            "--rerun", tmp_path / "run.rrd", "-q"],
+                                           tmp_path / "frames", 3)
+    assert returncode == 130, stderr
     assert f"(and {tmp_path / 'run.rrd'} their steps)" in stderr
     verified(rerun_cli, tmp_path / "run.rrd")
     frames = sorted(recorded(tmp_path / "run.rrd")[layout.DISPARITY])
