@@ -16,7 +16,7 @@ from plyfile import PlyData
 from stereo_cli.cameras.calibration import cloud_pixels, explicit_calibration
 from stereo_cli.colormap import Colouring
 from stereo_cli.io.atomic import current_umask
-from stereo_cli.io.files import read_kitti_png
+from stereo_cli.io.files import read_kitti_png, view_pixels
 from stereo_cli.runs.shards import parse_shard
 from stereo_cli.viewer import layout
 from stereo_cli.viewer.recording import (RecordingTarget, check_path, check_reachable,
@@ -129,7 +129,7 @@ def test_the_pinhole_depth_and_confidence_as_the_viewer_takes_them():
                        [[10.0, 0.0, 0.0, 50.0, 2.0]])
     confidence = np.array([0.0, 0.5, 1.0, np.nan, 1.5, 0.2], np.float32)
     assert layout.confidence_grey(confidence).tolist() == [0, 128, 255, 0, 255, 51]
-    assert layout.left_view_bytes(np.array([[[-3.0, 127.5, 300.0]]])).tolist() == \
+    assert view_pixels(np.array([[[-3.0, 127.5, 300.0]]])).tolist() == \
         [[[0, 128, 255]]]
 
 

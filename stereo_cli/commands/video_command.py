@@ -208,10 +208,10 @@ class FrameRun:
             return
         calibration = self.calibrations.for_pair("video", disparity.shape[1],
                                                  disparity.shape[0])
-        if self.colouring.legend:
-            colour = disparity_colours(self.colouring, disparity)
-        self.recording.log(index, PairView(f"frame {index}", left, disparity, colour,
-                                           self.method, seconds, calibration))
+        self.recording.log(index, PairView(
+            f"frame {index}", left, disparity,
+            disparity_colours(self.colouring, disparity, colour), self.method, seconds,
+            calibration))
 
     def colour(self, disparity: np.ndarray) -> np.ndarray:
         """The colour frame (H, W, 3) uint8 RGB on one scale for every frame: --color-range,

@@ -18,9 +18,9 @@ def current_umask() -> int:
     return mask
 
 
-@contextmanager
-def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path next to `path`; rename it into place only if the block succeeds."""
+def new_temporary(path: str | os.PathLike) -> Path:
+    """A new empty file beside `path`, '.STEM.XXXXXXXX.SUFFIX' (leftover_temporaries finds
+    it), with the user's umask; OSError named by `path` where it cannot be made."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
     if not folder.is_dir():
@@ -32,8 +32,15 @@ def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
         raise OSError(error.errno, error.strerror, str(path)) from None
     os.close(handle)
     os.chmod(temporary, 0o666 & ~current_umask())  # mkstemp's 0600 would survive the rename
+    return Path(temporary)
+
+
+@contextmanager
+def atomic_write(path: str | os.PathLike) -> Iterator[Path]:
+    """Yield a temporary path next to `path`; rename it into place only if the block succeeds."""
+    temporary = new_temporary(path)
     try:
-        yield Path(temporary)
+        yield temporary
         os.replace(temporary, path)
     except OSError as error:  # e.g. the disk filled up while writing
         raise OSError(error.errno, error.strerror, str(path)) from None

@@ -209,6 +209,13 @@ def write_npy(path: str | os.PathLike, disparity_px: np.ndarray) -> None:
             np.save(handle, np.asarray(disparity_px, dtype=np.float32))
 
 
+def view_pixels(view: np.ndarray) -> np.ndarray:
+    """A view (H, W, 3) float32 RGB 0..255 as uint8 pixels (rounded); uint8 as it is."""
+    if view.dtype == np.uint8:
+        return view
+    return np.clip(np.rint(view), 0, 255).astype(np.uint8)
+
+
 def write_rgb_png(path: str | os.PathLike, rgb: np.ndarray) -> None:
     """Write an (H, W, 3) uint8 RGB image as PNG, atomically."""
     write_png(path, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 
 from stereo_cli.errors import InputError
-from stereo_cli.io.files import to_rgb_float
+from stereo_cli.io.files import to_rgb_float, view_pixels
 
 # encoding -> (numpy type, channels, channel order): the order is what to_rgb_float takes
 # ('bgr' for OpenCV's order, 'rgb', or 'grey'); cv_bridge reads 8UC3 as BGR, as OpenCV does.
@@ -81,13 +81,6 @@ def float_image_fields(values: np.ndarray) -> dict:
     height, width = values.shape
     return {"height": height, "width": width, "encoding": "32FC1", "is_bigendian": 0,
             "step": 4 * width, "data": values.view(np.uint8).reshape(-1)}
-
-
-def view_pixels(view: np.ndarray) -> np.ndarray:
-    """A view (H, W, 3) float32 RGB 0..255 as uint8 pixels (rounded); uint8 as it is."""
-    if view.dtype == np.uint8:
-        return view
-    return np.clip(np.rint(view), 0, 255).astype(np.uint8)
 
 
 def rgb_image_fields(view: np.ndarray) -> dict:

@@ -9,7 +9,8 @@ import numpy as np
 
 from stereo_cli.cameras.calibration import Calibration, cloud_depth
 from stereo_cli.ros.camera_info import rectified_camera_info_fields
-from stereo_cli.ros.images import float_image_fields, rgb_image_fields, view_pixels
+from stereo_cli.io.files import view_pixels
+from stereo_cli.ros.images import float_image_fields, rgb_image_fields
 from stereo_cli.ros.pairing import NANOSECONDS
 
 MIN_DISPARITY_PX = 0.0  # every method searches from 0

@@ -9,7 +9,7 @@ import numpy as np
 
 from stereo_cli.cameras.calibration import disparity_to_depth
 from stereo_cli.ros.bags import BagWriter
-from stereo_cli.ros.images import view_pixels
+from stereo_cli.io.files import view_pixels
 from stereo_cli.ros.messages import MessageMaker, organised_cloud
 from stereo_cli.ros.stereo import BagPair
 

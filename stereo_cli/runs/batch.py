@@ -7,6 +7,8 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
+
 from stereo_cli.cameras import Camera
 from stereo_cli.colormap import Colouring
 from stereo_cli.runs.outputs import (Calibrations, depth_labels, USER_ERRORS, write_geometry,
@@ -121,10 +123,12 @@ class BatchRecording:
     method: str
     colouring: Colouring = Colouring()
 
-    def log(self, pair: Pair, images, estimate: PairEstimate) -> None:
+    def log(self, pair: Pair, images, estimate: PairEstimate,
+            drawn: np.ndarray | None = None) -> None:
+        """The pair's step (`drawn`: its colour image, where the run drew one)."""
         disparity = estimate.disparity
         self.recording.log(self.steps[pair.key], PairView(
-            pair.key, images[0], disparity, disparity_colours(self.colouring, disparity),
+            pair.key, images[0], disparity, disparity_colours(self.colouring, disparity, drawn),
             self.method, estimate.seconds, estimate.calibration, estimate.confidence))
 
     def log_failure(self, pair: Pair, message: str) -> None:
@@ -162,10 +166,10 @@ def write_pair(pair: Pair, images, estimate: PairEstimate, outputs: BatchOutputs
         target.parent.mkdir(parents=True, exist_ok=True)
         if outputs.confidence:
             write_confidence(outputs.confidence_path(pair.key), confidence)
-        if outputs.colour:
-            write_rgb_png(outputs.folder / f"{pair.key}_color.png",
-                          outputs.colouring.image(disparity,
-                                                  depth_labels(calibration, outputs.depth)))
+        drawn = outputs.colouring.image(disparity, depth_labels(calibration, outputs.depth)) \
+            if outputs.colour else None
+        if drawn is not None:
+            write_rgb_png(outputs.folder / f"{pair.key}_color.png", drawn)
         if calibration and (outputs.depth or outputs.points):
             write_geometry(
                 disparity, images[0], calibration,
@@ -182,7 +186,7 @@ def write_pair(pair: Pair, images, estimate: PairEstimate, outputs: BatchOutputs
         return Record(pair.key, relative, "failed", time.perf_counter() - estimate.started,
                       one_line(error))
     if recording:
-        recording.log(pair, images, estimate)
+        recording.log(pair, images, estimate, drawn)
     return Record(pair.key, relative, "written", time.perf_counter() - estimate.started)
 
 

@@ -17,7 +17,7 @@ from stereo_cli.cameras.calibration import (Calibration, CalibrationError, cloud
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.evaluation.evaluate import EvaluationError
 from stereo_cli.evaluation.kitti import SubmissionError
-from stereo_cli.io.files import ImageError, write_depth, write_rgb_png
+from stereo_cli.io.files import ImageError, view_pixels, write_depth, write_rgb_png
 from stereo_cli.io.atomic import write_bytes
 
 # Exceptions a user can cause; each becomes one line and exit code 1, never a traceback.
@@ -134,7 +134,7 @@ def write_rectified_views(folder: Path, name: str, left: np.ndarray, right: np.n
     for view, image in (("left", left), ("right", right)):
         path = folder / f"{name}_{view}.png"
         path.parent.mkdir(parents=True, exist_ok=True)
-        write_rgb_png(path, np.clip(np.rint(image), 0, 255).astype(np.uint8))
+        write_rgb_png(path, view_pixels(image))
         written.append(str(path))
     return written
 

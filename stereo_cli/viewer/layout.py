@@ -72,17 +72,16 @@ def confidence_grey(confidence: np.ndarray) -> np.ndarray:
     return np.rint(np.clip(np.nan_to_num(confidence), 0, 1) * 255).astype(np.uint8)
 
 
-def left_view_bytes(left_rgb: np.ndarray) -> np.ndarray:
-    """The rectified left view (H, W, 3) float 0..255 as 8-bit RGB, as --write-rectified
-    writes it."""
-    return np.clip(np.rint(left_rgb), 0, 255).astype(np.uint8)
-
-
 def log_line(view: PairView) -> str:
     """The pair's text line: name, method, seconds."""
     return f"{view.name}: {view.method}, {view.seconds:.3f} s"
 
 
-def disparity_colours(colouring: Colouring, disparity_px: np.ndarray) -> np.ndarray:
-    """The colour image's colours (H, W, 3) uint8, without its legend bar."""
+def disparity_colours(colouring: Colouring, disparity_px: np.ndarray,
+                      drawn: np.ndarray | None = None) -> np.ndarray:
+    """The colour image's colours (H, W, 3) uint8, without its legend bar: `drawn` (the
+    colour image the run already drew of this disparity) where it has no legend, else drawn
+    anew."""
+    if drawn is not None and not colouring.legend:
+        return drawn
     return replace(colouring, legend=False).image(disparity_px)

@@ -7,7 +7,6 @@ from __future__ import annotations
 import importlib.util
 import os
 import socket
-import tempfile
 import threading
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
@@ -17,7 +16,8 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from stereo_cli.errors import InputError
-from stereo_cli.io.atomic import current_umask, temporary_prefix, temporary_suffix
+from stereo_cli.io.atomic import new_temporary
+from stereo_cli.io.files import view_pixels
 from stereo_cli.viewer import layout
 from stereo_cli.viewer.layout import PairView
 
@@ -152,19 +152,17 @@ def blueprint(rr):
 
 class Recording:
     """A run's recording, open: `log` one step per pair, then `finish` (or `abandon`).
-    Opening checks the target (a writable folder, a listening viewer) before any pair runs.
-    Steps may be logged from any thread, each one whole."""
+    Open it before any pair runs, its target checked first (check_target: a writable folder,
+    a listening viewer).  Steps may be logged from any thread, each one whole."""
 
     def __init__(self, target: RecordingTarget, max_depth_m: float | None = None):
         rr = import_rerun()
         self.rr, self.target, self.max_depth_m = rr, target, max_depth_m
-        self.path = check_path(target.path) if target.path else None
+        self.path = Path(target.path) if target.path else None
         self.temporary: Path | None = None
-        if not self.path:
-            check_reachable(target.connect_url)
         self.stream = rr.RecordingStream(APPLICATION_ID)
         if self.path:
-            self.temporary = temporary_beside(self.path)
+            self.temporary = new_temporary(self.path)
             try:
                 self.stream.save(self.temporary, default_blueprint=blueprint(rr))
             except BaseException:
@@ -182,7 +180,7 @@ class Recording:
         rr, stream = self.rr, self.stream
         with self.lock:
             self.set_time(index, stamp_ns)
-            stream.log(layout.LEFT_VIEW, rr.Image(layout.left_view_bytes(view.left_rgb)))
+            stream.log(layout.LEFT_VIEW, rr.Image(view_pixels(view.left_rgb)))
             stream.log(layout.DISPARITY, rr.Image(view.colour_rgb))
             if view.calibration is not None:
                 height, width = view.disparity_px.shape
@@ -241,20 +239,6 @@ class Recording:
             if self.temporary is not None:
                 self.temporary.unlink(missing_ok=True)
                 self.temporary = None
-
-
-def temporary_beside(path: Path) -> Path:
-    """A new empty file beside `path`, named as io.atomic names its temporaries (so a killed
-    run's leftover is found as theirs are) and given the user's umask."""
-    folder = path.parent if str(path.parent) else Path(".")
-    try:
-        handle, name = tempfile.mkstemp(prefix=temporary_prefix(path),
-                                        suffix=temporary_suffix(path), dir=folder)
-    except OSError as error:  # read-only, full, not ours: named by the file asked for
-        raise OSError(error.errno, error.strerror, str(path)) from None
-    os.close(handle)
-    os.chmod(name, 0o666 & ~current_umask())
-    return Path(name)
 
 
 @contextmanager
