@@ -244,6 +244,8 @@ STACKED_1D = "np.stack of 1-D arrays: axis -1 is axis 1"
 EQUIVALENT: dict[str, str] = {
     "stereo_cli/viewer/layout.py:35:18:(False)": "frozen only forbids assignment; nothing assigns",
     "stereo_cli/viewer/recording.py:32:18:(False)": "frozen only forbids assignment; nothing assigns",
+    "stereo_cli/viewer/recording.py:169:49:(False)": "the temporary was just made: it is there "
+                                                     "to unlink",
     "stereo_cli/methods/surfaces.py:66:48:(1)": STACKED_1D,
     "stereo_cli/methods/surfaces.py:66:78:(1)": STACKED_1D,
     "stereo_cli/methods/surfaces.py:68:71:(1)": STACKED_1D,

@@ -163,6 +163,12 @@ def test_the_text_line_the_shard_names_and_the_colours_without_the_legend():
     colours = layout.disparity_colours(with_legend, disparity)
     assert np.array_equal(colours, Colouring(color_range=(0.0, 20.0)).image(disparity))
     assert with_legend.image(disparity).shape[0] > colours.shape[0]
+    # a colour image the run drew already is reused, unless it carries the legend's bar
+    drawn = with_legend.image(disparity)
+    assert np.array_equal(layout.disparity_colours(with_legend, disparity, drawn), colours)
+    plain = Colouring(color_range=(0.0, 20.0))
+    drawn = plain.image(disparity)
+    assert layout.disparity_colours(plain, disparity, drawn) is drawn
 
 
 def test_paths_and_addresses_refused_before_a_run(tmp_path):
