@@ -1,11 +1,11 @@
-"""The surface step's first A/B (issue 46): planes fitted region by region to `sgbm-fused`'s
+"""The surface step's A/Bs (issue 46): planes fitted region by region to `sgbm-fused`'s
 map, the regions cut from a grid by the left view's own edges (OpenCV core only).
 
-    python -m bench.surfaces [--scenes 32] [--cells 8 16 24:far 24:untrusted] [--repeats 5]
-                             [--labels NPZ]
+    python -m bench.surfaces [--scenes 32] [--first-scene 200] [--cells 8 16 24:occluded]
+                             [--repeats 5] [--labels NPZ]
 
 Each candidate: the grid's cell size (px) and the switch rule (planes_taken: all, far,
-untrusted).  In each cell, the connected pieces of the
+untrusted, occluded).  In each cell, the connected pieces of the
 left view that no Canny edge crosses are the regions; each region gets a plane d = a x + b y +
 c, fitted by least squares to its pixels that SGBM's left-right check kept, then once again
 to those within 1 px of the first fit; where the plane holds at least half of the region's
@@ -13,11 +13,15 @@ fused pixels within 1 px (and the fit had at least MIN_FIT_PIXELS pixels), the w
 takes the plane.  Edge pixels and regions that fail keep the fused map.
 
 The rule, fixed before any candidate was scored (the motorcycle is only reported, never
-used to choose):
+used to choose).  The second A/B's (2026-12-22, fifth session), over validation scenes
+200..231, which no earlier choice saw:
 1. A candidate qualifies if its pooled bad-1 on the synthetic validation scenes is at least
-   0.2 points below the default's, its OAK-D photometric error is no more than 1 % above the
-   default's, and its step adds at most 10 % to the default's time at 375x1242.
+   0.2 points below the default's, its OAK-D photometric error is no higher than the
+   default's (PROXY_SLACK 0: issue 46 asks for the proxies no worse), and its step adds at
+   most 10 % to the default's time at 375x1242.
 2. Of those, the lowest synthetic bad-1 wins; none qualifying, the default stays as it is.
+(The first A/B, over scenes 0..31, allowed the OAK-D error 1 % above the default's: its
+winner, 32 px, raised it 0.8 % and was not shipped.)
 """
 from __future__ import annotations
 
@@ -37,9 +41,12 @@ from stereo_cli.methods.surfaces import (INLIER_PX, edge_regions, plane_disparit
 from stereo_cli.network.session import StereoModel
 
 BAD1_GAIN_POINTS = 0.2
-PROXY_SLACK = 0.01
+PROXY_SLACK = 0.0
 TIME_BUDGET = 0.10
-SWITCH_RULES = ("all", "far", "untrusted")
+# The second A/B's scenes: never scored before (the first A/B took 0..31, the confidence fit
+# takes 32 on), so that a candidate seen to do well there is scored afresh.
+FRESH_FIRST_SCENE = 200
+SWITCH_RULES = ("all", "far", "untrusted", "occluded")
 
 
 def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
@@ -48,9 +55,10 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
     Which pixels of a region its plane holds take the plane: `all` of them (the step as it
     ships, surfaces_taken); the `far` ones (no more than 1 px nearer than the fused map: a
     fattened foreground goes back, the background is not pulled forward); the `untrusted`
-    ones (those SGBM's check did not keep)."""
-    if rule == "all":
-        return surfaces_taken(labels, fused_px, kept)
+    ones (those SGBM's check did not keep); `occluded`: all, then the occluded runs
+    given the background's plane (surfaces.occlusions_filled)."""
+    if rule in ("all", "occluded"):
+        return surfaces_taken(labels, fused_px, kept, fill_occlusions=rule == "occluded")
     planes, fitted = plane_fits(labels, fused_px, kept)
     plane_d = plane_disparity(labels, planes)
     switch = regions_held(labels, planes, fitted, fused_px)[labels]
@@ -91,12 +99,12 @@ class SurfaceMethod:
         return surfaces_fitted(left, fused, classical.kept, self.cell_px, self.rule)
 
 
-def scored_images(scene_count: int) -> dict[str, np.ndarray]:
+def scored_images(scene_count: int, first_scene: int = 0) -> dict[str, np.ndarray]:
     """Every left view a candidate's regions are made of, by name: the synthetic scenes, the
     motorcycle, the OAK-D pairs' left views and mirrored right views (the photometric proxy
     runs both), and the desk pair at 375x1242 (the timing)."""
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
-    images = {f"syn{i}": validation_scene(i, config).left for i in range(scene_count)}
+    images = {f"syn{i}": validation_scene(i, config).left for i in range(first_scene, first_scene + scene_count)}
     images["moto"] = motorcycle()[0]
     for index, (left, right) in enumerate(oakd_pairs()):
         images[f"oakd{index}L"], images[f"oakd{index}R"] = left, right[:, ::-1]
@@ -115,11 +123,12 @@ def stored_label_sets(labels_path, images: dict) -> dict[str, dict]:
     return sets
 
 
-def candidate_rows(model: StereoModel, cells: list[int], scene_count: int,
-                   repeats: int, label_sets: dict | None = None) -> list[dict]:
+def candidate_rows(model: StereoModel, cells: list[str], scene_count: int,
+                   repeats: int, label_sets: dict | None = None,
+                   first_scene: int = 0) -> list[dict]:
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
     synthetic = [(s.left, s.right, s.disparity_px)
-                 for s in (validation_scene(i, config) for i in range(scene_count))]
+                 for s in (validation_scene(i, config) for i in range(first_scene, first_scene + scene_count))]
     moto_left, moto_right, moto_truth = motorcycle()
     pairs = oakd_pairs()
     desk_left, desk_right = sample_pair_rgb(375, 1242)
@@ -183,6 +192,8 @@ def row_line(row: dict) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenes", type=int, default=32)
+    parser.add_argument("--first-scene", type=int, default=FRESH_FIRST_SCENE,
+                        help="the first validation scene scored (0: the first A/B's)")
     parser.add_argument("--cells", nargs="+", default=["8", "16", "24"],
                         help="cell sizes, px, each with its switch rule: N or N:RULE")
     parser.add_argument("--repeats", type=int, default=5)
@@ -192,7 +203,7 @@ def main() -> None:
     parser.add_argument("--labels", metavar="NPZ",
                         help="bench.superpixel_labels' output: its variants as candidates")
     args = parser.parse_args()
-    images = scored_images(args.scenes) if args.dump_images or args.labels else {}
+    images = scored_images(args.scenes, args.first_scene) if args.dump_images or args.labels else {}
     if args.dump_images:
         np.savez(args.dump_images, **images)
         return
@@ -202,7 +213,8 @@ def main() -> None:
           "(reported only) | bad-2 | step time at 375x1242 |")
     print("|---|---|---|---|---|---|---|---|")
     label_sets = stored_label_sets(args.labels, images) if args.labels else None
-    rows = candidate_rows(model, args.cells, args.scenes, args.repeats, label_sets)
+    rows = candidate_rows(model, args.cells, args.scenes, args.repeats, label_sets,
+                          args.first_scene)
     best = winner(rows)
     chosen = row_line(best).split(" | ")[0].lstrip("| ")
     print(f"\nthe rule's winner: {chosen}")
