@@ -61,7 +61,7 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
         return surfaces_taken(labels, fused_px, kept, fill_occlusions=rule == "occluded")
     planes, fitted = plane_fits(labels, fused_px, kept)
     plane_d = plane_disparity(labels, planes)
-    switch = regions_held(labels, planes, fitted, fused_px)[labels]
+    switch = regions_held(labels, plane_d, fitted, fused_px)[labels]
     switch &= (plane_d <= fused_px + INLIER_PX) if rule == "far" else ~kept
     return np.where(switch, plane_d, fused_px).astype(np.float32)
 

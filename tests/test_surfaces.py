@@ -75,7 +75,7 @@ def test_regions_too_small_or_too_mixed_keep_the_fused_map():
     kept = np.ones((HEIGHT, WIDTH), bool)
     planes, fitted = plane_fits(labels, fused, kept)
     assert fitted[1] == 0 and surfaces.MIN_FIT_PIXELS > 9
-    held = regions_held(labels, planes, fitted, fused)
+    held = regions_held(labels, plane_disparity(labels, planes), fitted, fused)
     assert held.tolist() == [False, False, False]  # a plane through both halves holds neither
     assert np.array_equal(surfaces_taken(labels, fused, kept), fused)
     # one surface with a block of 5 % of it off by 5 px: left out of the refit, the plane
@@ -83,7 +83,8 @@ def test_regions_too_small_or_too_mixed_keep_the_fused_map():
     fused[10:30, 10:40] = 20.0
     fused[10:15, 10:16] = 25.0
     taken = surfaces_taken(labels, fused, kept)
-    assert regions_held(labels, *plane_fits(labels, fused, kept), fused)[2]
+    planes, fitted = plane_fits(labels, fused, kept)
+    assert regions_held(labels, plane_disparity(labels, planes), fitted, fused)[2]
     assert np.abs(taken[10:30, 10:40] - 20.0).max() < 1e-3
     assert np.array_equal(taken[:3, :3], fused[:3, :3])
 
@@ -97,8 +98,9 @@ def test_a_plane_holds_the_pixels_within_one_pixel_of_it_and_half_a_region_is_en
     disparity[:2, :5] = 11.0  # region 1: half exactly 1 px off (held), half 1.5 px off
     disparity[2:, :5] = 11.5
     disparity[:, 5:8] = 11.5  # region 2: 60 % 1.5 px off: the plane holds 40 %
-    assert regions_held(labels, planes, fitted, disparity).tolist() == [False, True, False]
-    assert not regions_held(labels, planes, np.array([0, 11, 20]), disparity)[1]  # < 12
+    plane_px = plane_disparity(labels, planes)
+    assert regions_held(labels, plane_px, fitted, disparity).tolist() == [False, True, False]
+    assert not regions_held(labels, plane_px, np.array([0, 11, 20]), disparity)[1]  # < 12
 
 
 def test_regions_are_cells_cut_by_the_image_s_edges():

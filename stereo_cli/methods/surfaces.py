@@ -43,50 +43,63 @@ def plane_fits(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
     """(planes (R, 3): a, b, c of d = a x + b y + c for each label, the number of pixels each
     was fitted to (0: none)): least squares over the trusted pixels of each region, then
-    again over those within INLIER_PX of that fit.  Label 0 is never fitted."""
+    again over those within INLIER_PX of that fit (the first fit's sums less those of the
+    pixels beyond it).  Label 0 is never fitted."""
     count = int(labels.max()) + 1
-    height, width = labels.shape
-    y, x = np.mgrid[0:height, 0:width].astype(np.float32)
-    used = trusted & (labels > 0) & np.isfinite(disparity_px)
-    planes, fitted = least_squares_planes(labels, x, y, disparity_px, used, count)
-    inliers = used & (np.abs(plane_disparity(labels, planes) - disparity_px) <= INLIER_PX)
-    return least_squares_planes(labels, x, y, disparity_px, inliers, count)
+    width = labels.shape[1]
+    index = np.flatnonzero(trusted & (labels > 0) & np.isfinite(disparity_px))
+    label = labels.ravel()[index]
+    xs, ys = (index % width).astype(np.float64), (index // width).astype(np.float64)
+    ds = disparity_px.ravel()[index].astype(np.float64)
+    sums = normal_sums(label, xs, ys, ds, count)
+    planes, _ = solved_planes(sums)
+    fitted_px = planes[:, 0][label] * xs + planes[:, 1][label] * ys + planes[:, 2][label]
+    far = np.abs(fitted_px - ds) > INLIER_PX
+    return solved_planes(sums - normal_sums(label[far], xs[far], ys[far], ds[far], count))
 
 
-def least_squares_planes(labels, x, y, disparity_px, used, count: int):
-    """One least-squares plane per label over the `used` pixels, from the sums of the normal
-    equations (np.bincount: every region at once); a label with fewer than MIN_FIT_PIXELS
-    pixels, or all of them on one line, gets none (0, 0, 0, fitted by 0 pixels)."""
-    label, xs, ys = labels[used], x[used], y[used]
-    ds = disparity_px[used].astype(np.float32)
+def normal_sums(label: np.ndarray, xs: np.ndarray, ys: np.ndarray, ds: np.ndarray,
+                count: int) -> np.ndarray:
+    """(count, 9) float64: for each of `count` labels, the sums over its pixels (label, x, y,
+    disparity) given of 1, x, y, x^2, x y, y^2, x d, y d and d (np.bincount: every region
+    at once): the normal equations of its least-squares plane."""
+    terms = (None, xs, ys, xs * xs, xs * ys, ys * ys, xs * ds, ys * ds, ds)
+    return np.stack([np.bincount(label, term, count) for term in terms], -1)
 
-    def summed(weights):
-        return np.bincount(label, weights, count)
-    n, sx, sy = summed(None), summed(xs), summed(ys)
-    sxx, sxy, syy = summed(xs * xs), summed(xs * ys), summed(ys * ys)
+
+def solved_planes(sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(planes (R, 3), the number of pixels each was fitted to) from normal_sums' (R, 9); a
+    label with fewer than MIN_FIT_PIXELS pixels, or all of them on one line, gets none
+    (0, 0, 0, fitted by 0 pixels)."""
+    n, sx, sy, sxx, sxy, syy, sxd, syd, sd = sums.T
     normal = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1),
                        np.stack([sx, sy, n], -1)], -2)
-    moments = np.stack([summed(xs * ds), summed(ys * ds), summed(ds)], -1)
+    moments = np.stack([sxd, syd, sd], -1)
     solvable = (n >= MIN_FIT_PIXELS) & (np.abs(np.linalg.det(normal)) > 1e-6)
-    planes = np.zeros((count, 3))
+    planes = np.zeros((len(sums), 3))
     planes[solvable] = np.linalg.solve(normal[solvable], moments[solvable][..., None])[..., 0]
-    return planes, np.where(solvable, n, 0)
+    return planes, np.where(solvable, np.rint(n), 0)
 
 
 def plane_disparity(labels: np.ndarray, planes: np.ndarray) -> np.ndarray:
     """(H, W) float32: each pixel's disparity on its region's plane."""
     height, width = labels.shape
-    y, x = np.mgrid[0:height, 0:width].astype(np.float32)
-    plane = planes.astype(np.float32)[labels]
-    return plane[..., 0] * x + plane[..., 1] * y + plane[..., 2]
+    x = np.arange(width, dtype=np.float32)[None, :]
+    y = np.arange(height, dtype=np.float32)[:, None]
+    table = planes.astype(np.float32)
+    disparity = table[:, 0][labels] * x
+    disparity += table[:, 1][labels] * y
+    disparity += table[:, 2][labels]
+    return disparity
 
 
-def regions_held(labels: np.ndarray, planes: np.ndarray, fitted: np.ndarray,
+def regions_held(labels: np.ndarray, plane_px: np.ndarray, fitted: np.ndarray,
                  disparity_px: np.ndarray) -> np.ndarray:
-    """(R,) bool: the regions whose plane was fitted and holds at least HOLDS_SHARE of their
-    pixels within INLIER_PX (label 0 never)."""
-    count = len(planes)
-    holds = np.abs(plane_disparity(labels, planes) - disparity_px) <= INLIER_PX
+    """(R,) bool, R = len(fitted): the regions whose plane was fitted and holds at least
+    HOLDS_SHARE of their pixels within INLIER_PX (label 0 never); plane_px (H, W) is each
+    pixel's disparity on its region's plane (plane_disparity)."""
+    count = len(fitted)
+    holds = np.abs(plane_px - disparity_px) <= INLIER_PX
     share = np.bincount(labels.ravel(), holds.ravel(), count) / \
         np.maximum(np.bincount(labels.ravel(), None, count), 1)
     held = (fitted >= MIN_FIT_PIXELS) & (share >= HOLDS_SHARE)
@@ -100,8 +113,9 @@ def surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
     the plane, over given regions (labels, 0: none); with fill_occlusions, then
     occlusions_filled."""
     planes, fitted = plane_fits(labels, fused_px, kept)
-    takes = regions_held(labels, planes, fitted, fused_px)[labels]
-    surfaced = np.where(takes, plane_disparity(labels, planes), fused_px).astype(np.float32)
+    plane_px = plane_disparity(labels, planes)
+    takes = regions_held(labels, plane_px, fitted, fused_px)[labels]
+    surfaced = np.where(takes, plane_px, fused_px).astype(np.float32)
     if fill_occlusions:
         return occlusions_filled(labels, planes, takes, surfaced, kept)
     return surfaced
