@@ -41,7 +41,8 @@ def predict(left, right=None, iterations: int | None = None, model: str | None =
             runtime: str = "auto", max_memory_gb: float | None = None,
             method: str = DEFAULT_METHOD, rectify=None, rectify_alpha: float = 0.0,
             layout: str | None = None, confidence: bool = False,
-            min_confidence: float | None = None, views: tuple[int, int] | None = None):
+            min_confidence: float | None = None, views: tuple[int, int] | None = None,
+            quality: str = "default"):
     """Disparity (H, W) float32 px of a rectified pair by `method` (one of METHODS:
     'sgbm-fused', 'iresnet', 'sgbm', 'sgbm-refined'; stereo_cli.methods).
 
@@ -57,7 +58,8 @@ def predict(left, right=None, iterations: int | None = None, model: str | None =
     per (method, model, iterations, threads, precision, runtime) and reuses them.
     confidence: also return the confidence (H, W) float32 in [0, 1] (higher = more
     reliable; stereo_cli.confidence): (disparity, confidence).  min_confidence: NaN where
-    the confidence is below it.
+    the confidence is below it.  quality: sgbm-fused's setting, 'fast', 'default' or 'best'
+    (stereo_cli.methods.quality).
     """
     def load(image):
         if isinstance(image, (str, os.PathLike)):
@@ -68,7 +70,7 @@ def predict(left, right=None, iterations: int | None = None, model: str | None =
     options = ModelOptions(str(model) if model else None, iterations, threads, precision,
                            runtime, max_disp, lr_check,
                            int(max_memory_gb * 2 ** 30) if max_memory_gb else None, method,
-                           confidence, min_confidence)
+                           confidence, min_confidence, quality)
     camera = camera_for(layout, AUTO, photo_views=views) if str(rectify) == AUTO else \
         replace(cached_camera(layout, rectify_key(rectify), rectify_alpha), photo_views=views)
     if isinstance(left, (str, os.PathLike)) and (right is None or

@@ -47,11 +47,14 @@ def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk)
     kept = classical.kept
     assert 0.5 < kept.mean() < 1  # SGBM keeps most of the desk, not all
     np.testing.assert_array_equal(fused[kept], classical.disparity_px[kept])
-    # the default then moves the map's depth edges onto the image's (EDGE_PASSES passes);
-    # the surface step runs where it is asked for (not yet by default: SURFACE_CELL_PX)
-    assert EDGE_PASSES == 1 and SURFACE_CELL_PX is None
+    # the default then moves the map's depth edges onto the image's (EDGE_PASSES passes),
+    # then fits its surfaces (over cells of SURFACE_CELL_PX)
+    assert EDGE_PASSES == 1 and SURFACE_CELL_PX == 16
     snapped = snapped_to_image_edges(left, fused)
-    np.testing.assert_array_equal(FusedMethod(network).predict(left, right), snapped)
+    np.testing.assert_array_equal(FusedMethod(network, surface_cell_px=None).predict(
+        left, right), snapped)
+    np.testing.assert_array_equal(FusedMethod(network).predict(left, right),
+                                  surfaces_fitted(left, snapped, kept, 16))
     np.testing.assert_array_equal(FusedMethod(network, surface_cell_px=24).predict(
         left, right), surfaces_fitted(left, snapped, kept, 24))
 

@@ -50,14 +50,16 @@ def test_no_options_give_the_defaults():
 
 
 def test_every_option_reaches_its_field(tmp_path):
-    parsed = parse("--method", "iresnet", "--iters", "3", "--model", tmp_path / "g.onnx",
+    parsed = parse("--method", "iresnet", "--quality", "best", "--iters", "3",
+                   "--model", tmp_path / "g.onnx",
                    "--precision", "int8",
                    "--runtime", "openvino", "--threads", "2", "--max-disp", "200",
                    "--lr-check", "--max-memory", "1.5", "--min-confidence", "0.25",
                    "--calib", tmp_path / "calib.txt", "--focal", "700.5", "--baseline", "0.12",
                    "--doffs", "3.5", "--cx", "320", "--cy", "240.5", "--max-depth", "5")
     assert parsed["model"] == {
-        "method": "iresnet", "model_path": str(tmp_path / "g.onnx"), "iterations": 3, "threads": 2,
+        "method": "iresnet", "quality": "best", "model_path": str(tmp_path / "g.onnx"),
+        "iterations": 3, "threads": 2,
         "precision": "int8", "runtime": "openvino", "max_disp": 200.0, "lr_check": True,
         "max_memory_bytes": 3 * 2 ** 29, "confidence": False, "min_confidence": 0.25}
     assert parsed["calibration"] == {"calib_path": str(tmp_path / "calib.txt"),
@@ -102,6 +104,7 @@ def test_each_command_gets_one_object_per_group():
     (["--iters", "1"], True), (["--iters", "4"], False),
     (["--method", "sgbm"], True), (["--method", "sgbm-fused"], True),
     (["--method", "iresnet"], True), (["--method", "bm"], False),
+    (["--quality", "fast"], True), (["--quality", "best"], True), (["--quality", "max"], False),
     (["--runtime", "onnxruntime"], True), (["--runtime", "tensorrt"], False),
     (["--precision", "fp32"], True), (["--precision", "fp16"], False),
     (["--focal", "abc"], False), (["--baseline", "abc"], False), (["--doffs", "abc"], False),
@@ -124,7 +127,8 @@ def test_help_documents_every_option_and_shows_the_defaults_that_matter():
                     if isinstance(p, click.Option) and len(p.help or "") < 10]
     assert undocumented == []
     text = " ".join(CliRunner().invoke(predict_command, ["--help"]).output.split())
-    for option, default in [("--method", "sgbm-fused"), ("--precision", "fp32"),
+    for option, default in [("--method", "sgbm-fused"), ("--quality", "default"),
+                            ("--precision", "fp32"),
                             ("--runtime", "auto"), ("--doffs", "0.0")]:
         assert re.search(rf"{option} \S+ [^[]*\[default: {re.escape(default)}\]", text), option
     assert re.search(r"--iters \[1\|2\|3\] DRS-net refinements \(iResNet-i1/i2/i3\); default 2, "

@@ -19,6 +19,7 @@ from stereo_cli.colormap import (COLORMAPS, DEFAULT_COLORMAP, ROBUST_PERCENTILE,
 from stereo_cli.errors import one_line
 from stereo_cli.methods import DEFAULT_METHOD, METHODS
 from stereo_cli.methods.options import ModelOptions
+from stereo_cli.methods.quality import DEFAULT_QUALITY, QUALITIES
 from stereo_cli.runs.options import OutputOptions
 from stereo_cli.runs.outputs import USER_ERRORS
 from stereo_cli.network.runtimes import RUNTIMES
@@ -26,12 +27,12 @@ from stereo_cli.network.session import DEFAULT_PRECISION, PRECISIONS, InputError
 from stereo_cli.viewer.layout import DEFAULT_CLOUD_STRIDE
 from stereo_cli.viewer.recording import DEFAULT_CONNECT_URL, RecordingTarget
 
-MODEL_OPTION_NAMES = ("method", "iterations", "model_path", "precision", "runtime", "threads",
+MODEL_OPTION_NAMES = ("method", "quality", "iterations", "model_path", "precision", "runtime", "threads",
                       "max_disp", "lr_check", "max_memory_gb", "min_confidence")
 
 
 def model_options(command):
-    """--method, --iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check,
+    """--method, --quality, --iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check,
     --max-memory and --min-confidence, given to the command as one `model_options`
     (methods.options.ModelOptions)."""
     options = [
@@ -40,6 +41,11 @@ def model_options(command):
                      help="sgbm-fused: OpenCV's SGBM where its left-right check keeps a "
                           "match, the network in its holes; iresnet: the network alone; "
                           "sgbm: OpenCV's SGBM alone (holes filled from the background)."),
+        click.option("--quality", type=click.Choice(tuple(QUALITIES)),
+                     default=DEFAULT_QUALITY, show_default=True,
+                     help="sgbm-fused's setting: fast (" + QUALITIES["fast"].describe() +
+                          "), default, or best (" + QUALITIES["best"].describe() +
+                          "); the README's table has what each scores and takes."),
         click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]),
                      help="DRS-net refinements (iResNet-i1/i2/i3); default 2, and 1 for "
                           "sgbm-refined (as its refiner was trained)."),
@@ -116,7 +122,7 @@ def colour_options(command):
 def model_options_from(given: dict) -> ModelOptions:
     """The model options' values, as click parses them, as one session.ModelOptions."""
     return ModelOptions(
-        method=given["method"], model_path=given["model_path"],
+        method=given["method"], quality=given["quality"], model_path=given["model_path"],
         iterations=int(given["iterations"]) if given["iterations"] else None,
         threads=given["threads"], precision=given["precision"], runtime=given["runtime"],
         max_disp=given["max_disp"], lr_check=given["lr_check"],

@@ -9,9 +9,9 @@
                  trained graph, whose metadata names the initial estimate it was trained on:
                  SGBM's, or sgbm-fused's), with SGBM's left-right mask as an input
 
-The rooms: classical.py (SGBM's matches and range), fusion.py and edges.py (the steps of
-sgbm-fused), one module per method, signals.py (a method's disparity with its signals and
-confidence), options.py (the model options group, `ModelOptions`, which loads a method
+The rooms: classical.py (SGBM's matches and range), fusion.py, edges.py and surfaces.py (the
+steps of sgbm-fused), quality.py (sgbm-fused's named settings, --quality), one module per
+method, signals.py (a method's disparity with its signals and confidence), options.py (the model options group, `ModelOptions`, which loads a method
 through this registry).
 This front door holds the interface and the registry.
 """
@@ -23,6 +23,7 @@ import numpy as np
 
 from stereo_cli.confidence.model import ConfidenceModel
 from stereo_cli.errors import InputError
+from stereo_cli.methods.quality import DEFAULT_QUALITY, QUALITIES, QualitySetting
 from stereo_cli.methods.sgbm import ClassicalMethod
 from stereo_cli.methods.sgbm_fused import (EDGE_PASSES, REFINER_SGBM_SETTING, FusedMethod,
                                            refiner_initialiser)
@@ -72,16 +73,18 @@ class Method(Protocol):
         """The fitted model that turns `estimate`'s signals into a confidence."""
 
 
-def method_for(method: str, graph: StereoModel | None, network: StereoModel | None = None):
+def method_for(method: str, graph: StereoModel | None, network: StereoModel | None = None,
+               setting: QualitySetting = QUALITIES[DEFAULT_QUALITY]):
     """The object that runs `method`; `graph` is the loaded graph the method runs (None for
     sgbm): the network's, or for sgbm-refined the refiner's, with `network` where the
-    refiner starts from sgbm-fused."""
+    refiner starts from sgbm-fused; sgbm-fused's steps as `setting` says (--quality: its
+    network's iterations and resolution are the loaded graph's)."""
     if method == "iresnet":
         return graph
     if method == "sgbm":
         return ClassicalMethod()
     if method == "sgbm-fused":
-        return FusedMethod(graph)
+        return FusedMethod(graph, setting.edge_passes, surface_cell_px=setting.surface_cell_px)
     if method == "sgbm-refined":
         return RefinedMethod(graph, network)
     raise InputError(f"unknown method {method!r}: one of {', '.join(METHODS)}")

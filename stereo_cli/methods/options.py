@@ -12,6 +12,7 @@ from stereo_cli.confidence import masked_disparity
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.methods import (DEFAULT_ITERATIONS_OF, DEFAULT_METHOD, METHODS, NETWORK_METHODS,
                                 method_for)
+from stereo_cli.methods.quality import DEFAULT_QUALITY, quality_setting
 from stereo_cli.methods.sgbm_refined import initial_network
 from stereo_cli.methods.signals import predict_with_confidence
 from stereo_cli.network.session import DEFAULT_PRECISION, StereoModel
@@ -27,8 +28,8 @@ def cached_method(options: "ModelOptions"):
 @dataclass(frozen=True)
 class ModelOptions:
     """How a command runs its pairs: which method, which graph, in which engine, how each
-    pair is fitted to it, and whether it gives its confidence (the --method, --model,
-    --iters, --precision, --runtime, --threads, --max-disp, --lr-check, --max-memory,
+    pair is fitted to it, and whether it gives its confidence (the --method, --quality,
+    --model, --iters, --precision, --runtime, --threads, --max-disp, --lr-check, --max-memory,
     --confidence and --min-confidence options).  Plain data, so that it travels to worker
     processes."""
     model_path: str | None = None
@@ -42,6 +43,7 @@ class ModelOptions:
     method: str = DEFAULT_METHOD
     confidence: bool = False  # give each disparity its confidence map (--confidence)
     min_confidence: float | None = None  # invalidate the pixels below it (--min-confidence)
+    quality: str = DEFAULT_QUALITY  # sgbm-fused's setting (stereo_cli.methods.quality)
 
     @property
     def wants_confidence(self) -> bool:
@@ -53,16 +55,21 @@ class ModelOptions:
         confidence is wanted and it cannot give it (check_confidence)."""
         if self.method not in METHODS:
             raise InputError(f"unknown method {self.method!r}: one of {', '.join(METHODS)}")
+        setting = quality_setting(self.quality, self.method)
         if self.method not in NETWORK_METHODS:
             if self.model_path:
                 raise ModelError(f"--method {self.method} runs no graph: leave out --model")
             method = method_for(self.method, None)
         else:
-            iterations = self.iterations or DEFAULT_ITERATIONS_OF[self.method]
+            fused = self.method == "sgbm-fused"
+            iterations = self.iterations or (setting.iterations if fused else
+                                             DEFAULT_ITERATIONS_OF[self.method])
             graph = StereoModel(self.model_path, iterations, self.threads, self.precision,
-                                self.runtime, pairs, method=NETWORK_METHODS[self.method])
+                                self.runtime, pairs, method=NETWORK_METHODS[self.method],
+                                resolution=setting.network_resolution if fused else 1.0)
             method = method_for(self.method, graph, initial_network(graph, self.threads,
-                                                                    self.runtime, pairs))
+                                                                    self.runtime, pairs),
+                                setting)
         self.check_confidence(method)
         return method
 

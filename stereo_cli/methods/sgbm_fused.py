@@ -13,16 +13,15 @@ from stereo_cli.methods.classical import (SETTING, ClassicalMatches, SgbmSetting
                                           classical_matches, disparity_range, fitting_range)
 from stereo_cli.methods.edges import snapped_to_image_edges
 from stereo_cli.methods.fusion import fused_disparity
-from stereo_cli.methods.surfaces import surfaces_fitted
+from stereo_cli.methods.surfaces import CELL_PX, surfaces_fitted
 from stereo_cli.network.session import StereoModel, checked_estimate
 
 # The passes of the edge step (stereo_cli.methods.edges) sgbm-fused runs over its fused map:
 # chosen by the rule in docs/methods.md ("How an edge step is to be chosen").
 EDGE_PASSES = 1
-# The surface step's grid (stereo_cli.methods.surfaces; None: no surface step).  Off: the
-# rule's winner (32 px, docs/methods.md "How a surface step is to be chosen") raised the
-# OAK-D proxy's error, which issue 46 does not allow.
-SURFACE_CELL_PX = None
+# The surface step's grid (stereo_cli.methods.surfaces; None: no surface step): chosen by
+# the rule in docs/methods.md ("How a surface step is to be chosen").
+SURFACE_CELL_PX = CELL_PX
 # The shipped refiner was trained on sgbm-fused's map without the edge step, with SGBM in
 # this setting (refiner_initialiser); a new SETTING reaches sgbm-refined only with a refiner
 # retrained on it (docs/methods.md).

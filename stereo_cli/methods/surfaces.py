@@ -9,16 +9,16 @@ first fit.  Switch: where the plane holds at least HOLDS_SHARE of the region's p
 INLIER_PX (and was fitted to MIN_FIT_PIXELS pixels or more), the whole region takes the
 plane: the foreground that fattened into a background region goes back, and the network's
 guesses in SGBM's holes take the surface around them.  Edge pixels, and regions too small or
-too mixed for one plane, keep the fused map, and so do the grid's lines.  `sgbm-fused` does
-not run it yet (SURFACE_CELL_PX in stereo_cli/methods/sgbm_fused.py): docs/methods.md, "How a
-surface step is to be chosen", has the A/B.
+too mixed for one plane, keep the fused map, and so do the grid's lines.  `sgbm-fused` runs it
+(SURFACE_CELL_PX in stereo_cli/methods/sgbm_fused.py): docs/methods.md, "How a surface step
+is to be chosen", has the rule and its A/B.
 """
 from __future__ import annotations
 
 import cv2
 import numpy as np
 
-CELL_PX = 24  # the grid's cell side, px (bench.surfaces scored 8 to 48)
+CELL_PX = 16  # the grid's cell side, px: chosen by bench.surfaces' rule (docs/methods.md)
 MIN_FIT_PIXELS = 12  # trusted pixels a plane is fitted to at the least
 INLIER_PX = 1.0  # how near a pixel's disparity is to a plane that holds it
 HOLDS_SHARE = 0.5  # of a region's pixels the plane must hold for the region to take it

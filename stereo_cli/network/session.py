@@ -62,7 +62,10 @@ class StereoModel:
     def __init__(self, path: str | os.PathLike | None = None,
                  iterations: int = DEFAULT_ITERATIONS, threads: int | None = None,
                  precision: str = DEFAULT_PRECISION, runtime: str = "auto",
-                 pairs: int | None = None, method: str = "iresnet"):
+                 pairs: int | None = None, method: str = "iresnet", resolution: float = 1.0):
+        if not 0 < resolution <= 1:
+            raise InputError(f"the network's resolution is {resolution}: a fraction in (0, 1]")
+        self.resolution = resolution  # of each pair's size the network runs at, at most
         self.path = Path(path) if path else bundled_model_path(iterations, precision, method)
         if not self.path.is_file():
             raise ModelError(f"{self.path}: no such model file")
@@ -100,8 +103,9 @@ class StereoModel:
 
     def describe(self) -> str:
         """Short name for logs: 'iresnet-eighth-i2.onnx (eighth, i2)'."""
+        at = f", at {self.resolution:g}x" if self.resolution < 1 else ""
         return (f"{self.path.name} ({self.metadata.get('stereo_disp.preset', '?')}, "
-                f"i{self.iterations}, {self.precision}, {self.runtime})")
+                f"i{self.iterations}, {self.precision}, {self.runtime}{at})")
 
     @property
     def precision(self) -> str:
@@ -167,10 +171,11 @@ class StereoModel:
     def run_scale(self, height: int, width: int, max_disp: float | None = None,
                   max_memory_bytes: int | None = None) -> float:
         """The scale a (height, width) pair runs at: below 1 when max_disp is beyond the
-        network's range (so that it fits), or when the pair's estimated peak memory is beyond
-        the budget (`stereo_cli.network.memory`: --max-memory, else 4 GiB or 3/4 of what is free)."""
-        scale = 1.0
-        if max_disp and max_disp > self.max_disparity_px:
+        network's range (so that it fits), when the pair's estimated peak memory is beyond the
+        budget (`stereo_cli.network.memory`: --max-memory, else 4 GiB or 3/4 of what is free),
+        or when the network was loaded to run at a lower `resolution` (--quality fast)."""
+        scale = self.resolution
+        if max_disp and max_disp * scale > self.max_disparity_px:
             scale = self.max_disparity_px / float(max_disp)
         budget = memory_budget(max_memory_bytes)
         fits = scale_to_fit(height, width, budget)

@@ -1,0 +1,197 @@
+"""The quality presets' A/B (issue 46): `--quality fast` and `best` picked from a grid of
+`sgbm-fused` settings (stereo_cli.methods.quality.QualitySetting).
+
+    python -m bench.quality [--scenes 32] [--repeats 5] [--json OUT]
+
+The grid: the network's resolution (0.5, 0.625, 0.75, 1 of the pair's size), its refinements
+(i1, i2, i3), the edge step's passes (0, 1, 2) and the surface step's grid (none, 12, 16,
+24 px), as FAST_GRID and BEST_GRID list them.  Each setting is scored on the synthetic world
+without per-view differences (where SGBM behaves as on real pairs: docs/methods.md), 32
+scenes at 256x512 from validation scene 232 on (never scored before), disparities up to 128
+px: EPE and bad-2 pooled over them; on the OAK-D photometric proxy; and on its time at
+375x1242 (the desk sample pair) as a multiple of OpenCV SGBM's (3-way, 128 disparities) in
+the same run.
+
+The rule, fixed before any setting was scored:
+- fast: of the settings that take at most FAST_CEILING x SGBM-128's time, beat SGBM at its
+  best on the motorcycle on EPE and bad-2 (bench.accuracy's oracle row, computed in the same
+  run), and score a lower OAK-D error than the issues' reference SGBM (80 disparities, holes
+  filled as the devkit fills them), the quickest; within TIME_TIE of its time, the lowest
+  synthetic bad-2.  None qualifying, fast is the default.  Issue 46 defines fast by the
+  motorcycle, so the motorcycle is a gate here, as in docs/methods.md's rule for the
+  default; no setting's parameter is tuned on it.  (The synthetic world cannot be the gate:
+  SGBM at its best there scores several times the network's error.)
+- best: of the settings that take at most BEST_CEILING x the default's time and have an
+  OAK-D error no higher than the default's, the lowest synthetic bad-2, if at least
+  BEST_GAIN_POINTS below the default's; else best is the default.  The motorcycle is
+  reported, never used to choose it.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+from dataclasses import asdict
+
+import cv2
+import numpy as np
+
+from bench.accuracy import (motorcycle, oakd_pairs, photometric_proxy, scores,
+                            sgbm_at_its_best)
+from bench.sgbm import sgbm_filled, sgbm_matcher
+from bench.speed import sample_pair, sample_pair_rgb, time_it
+from export.data.synthetic import SceneConfig, validation_scene
+from stereo_cli.methods import ClassicalMethod, FusedMethod
+from stereo_cli.methods.quality import DEFAULT_QUALITY, QUALITIES, QualitySetting
+from stereo_cli.metrics import endpoint_metrics
+from stereo_cli.network.session import StereoModel
+
+FIRST_SCENE = 232  # bench.surfaces' second A/B took 200..231
+SCENE_HW = (256, 512)
+SCENE_DISPARITIES = 128
+FAST_CEILING = 3.0  # x SGBM-128 (issue 46)
+BEST_CEILING = 3.0  # x the default's time (issue 46)
+TIME_TIE = 0.05  # of the quickest's time
+BEST_GAIN_POINTS = 0.2
+FAST_GRID = [QualitySetting(resolution, iterations, edges, cell)
+             for resolution in (0.5, 0.625, 0.75) for iterations in (1, 2)
+             for edges in (0, 1) for cell in (None, 16)]
+BEST_GRID = [QualitySetting(1.0, iterations, edges, cell)
+             for iterations in (2, 3) for edges in (1, 2) for cell in (12, 16, 24)]
+
+
+def grid() -> list[QualitySetting]:
+    """The default first, then FAST_GRID and BEST_GRID without repeats."""
+    default = QUALITIES[DEFAULT_QUALITY]
+    settings = [default]
+    for setting in FAST_GRID + BEST_GRID:
+        if setting not in settings:
+            settings.append(setting)
+    return settings
+
+
+def fast_choice(rows: list[dict], sgbm_best: dict, reference: dict) -> dict:
+    """The rule's fast (module docstring) over rows with 'bad2', 'oakd' (the proxy's error,
+    or None), 'moto_epe', 'moto_bad2', 'times_sgbm'; rows[0] is the default; `sgbm_best`
+    ('epe', 'bad2': SGBM at its best on the motorcycle) and `reference` ('oakd') are the
+    bars."""
+    def qualifies(row):
+        proxy_ok = row["oakd"] is None or row["oakd"] < reference["oakd"]
+        return (row["times_sgbm"] <= FAST_CEILING and row["moto_epe"] < sgbm_best["epe"]
+                and row["moto_bad2"] < sgbm_best["bad2"] and proxy_ok)
+    qualified = [row for row in rows if qualifies(row)]
+    if not qualified:
+        return rows[0]
+    quickest = min(row["times_sgbm"] for row in qualified)
+    near = [row for row in qualified if row["times_sgbm"] <= quickest * (1 + TIME_TIE)]
+    return min(near, key=lambda row: row["bad2"])
+
+
+def best_choice(rows: list[dict]) -> dict:
+    """The rule's best (module docstring); rows[0] is the default."""
+    default = rows[0]
+
+    def qualifies(row):
+        proxy_ok = default["oakd"] is None or row["oakd"] <= default["oakd"]
+        return row["seconds"] <= BEST_CEILING * default["seconds"] and proxy_ok
+    qualified = [row for row in rows[1:] if qualifies(row)]
+    if not qualified:
+        return default
+    lowest = min(qualified, key=lambda row: row["bad2"])
+    return lowest if lowest["bad2"] <= default["bad2"] - BEST_GAIN_POINTS else default
+
+
+class Graphs:
+    """The shipped network graphs, one per (iterations, resolution), loaded once."""
+
+    def __init__(self, threads: int):
+        self.threads, self.loaded = threads, {}
+
+    def __call__(self, iterations: int, resolution: float) -> StereoModel:
+        key = (iterations, resolution)
+        if key not in self.loaded:
+            self.loaded[key] = StereoModel(None, iterations, self.threads,
+                                           runtime="onnxruntime", resolution=resolution)
+        return self.loaded[key]
+
+
+def setting_method(graphs: Graphs, setting: QualitySetting) -> FusedMethod:
+    return FusedMethod(graphs(setting.iterations, setting.network_resolution),
+                       setting.edge_passes, surface_cell_px=setting.surface_cell_px)
+
+
+def scored_row(name: str, run, synthetic, pairs, timed_s: float, sgbm_s: float) -> dict:
+    """A row of the table: `run` (left, right) -> disparity scored as the docstring says."""
+    def predict(left, right):
+        return run(left.astype(np.float32), right.astype(np.float32))
+    moto_left, moto_right, moto_truth = motorcycle()
+    moto = scores(predict(moto_left, moto_right), moto_truth)
+    estimates = np.concatenate([predict(left, right).ravel() for left, right, _ in synthetic])
+    truths = np.concatenate([truth.ravel() for _, _, truth in synthetic])
+    metrics = endpoint_metrics(estimates, truths, (2,))
+    return {"setting": name, "epe": metrics["epe"], "bad2": metrics["bad2"],
+            "oakd": photometric_proxy(pairs, predict)["error"] if pairs else None,
+            "moto_epe": moto["epe"], "moto_bad2": moto["bad2"], "seconds": timed_s,
+            "times_sgbm": timed_s / sgbm_s}
+
+
+def row_line(row: dict) -> str:
+    oakd = f"{row['oakd']:.3f}" if row["oakd"] is not None else "-"
+    return (f"| {row['setting']} | {row['epe']:.3f} | {row['bad2']:.2f} | {oakd} | "
+            f"{row['moto_epe']:.3f} | {row['moto_bad2']:.2f} | {row['seconds']:.3f} s | "
+            f"{row['times_sgbm']:.2f}x |")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--scenes", type=int, default=32)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--json", metavar="OUT", help="also write the rows as JSON")
+    args = parser.parse_args()
+    cv2.setNumThreads(args.threads)
+    config = SceneConfig(height=SCENE_HW[0], width=SCENE_HW[1],
+                         max_disparity_px=SCENE_DISPARITIES, photometric=False)
+    synthetic = [(s.left, s.right, s.disparity_px) for s in
+                 (validation_scene(i, config)
+                  for i in range(FIRST_SCENE, FIRST_SCENE + args.scenes))]
+    pairs = oakd_pairs()
+    desk_bgr = sample_pair(375, 1242)
+    desk_left, desk_right = sample_pair_rgb(375, 1242)
+    matcher = sgbm_matcher(128)
+    sgbm_s = statistics.median(time_it(lambda: matcher.compute(*desk_bgr), args.repeats))
+    print(f"OpenCV SGBM 3-way, 128 disparities, at 375x1242: {sgbm_s:.3f} s\n")
+    sgbm_best = sgbm_at_its_best(*motorcycle())["motorcycle"]
+    print(f"SGBM at its best on the motorcycle (fast's bar): EPE {sgbm_best['epe']:.3f}, "
+          f"bad-2 {sgbm_best['bad2']:.2f} %\n")
+    print("| setting | synthetic EPE | bad-2 | OAK-D error | motorcycle EPE | "
+          "bad-2 | time at 375x1242 | x SGBM-128 |")
+    print("|---|---|---|---|---|---|---|---|")
+    classical = ClassicalMethod()
+    sgbm = scored_row("sgbm", classical.predict, synthetic, pairs, statistics.median(
+        time_it(lambda: classical.predict(desk_left, desk_right), args.repeats)), sgbm_s)
+    print(row_line(sgbm), flush=True)
+    reference = scored_row("reference SGBM, 80 disparities (fast's OAK-D bar)", sgbm_filled,
+                           synthetic, pairs, statistics.median(time_it(
+                               lambda: sgbm_filled(desk_left, desk_right), args.repeats)),
+                           sgbm_s)
+    print(row_line(reference), flush=True)
+    graphs, rows = Graphs(args.threads), []
+    for setting in grid():
+        method = setting_method(graphs, setting)
+        seconds = statistics.median(time_it(lambda: method.predict(desk_left, desk_right),
+                                            args.repeats))
+        rows.append(scored_row(setting.describe(), method.predict, synthetic, pairs,
+                               seconds, sgbm_s) | {"quality": asdict(setting)})
+        print(row_line(rows[-1]), flush=True)
+    fast, best = fast_choice(rows, sgbm_best, reference), best_choice(rows)
+    print(f"\nthe rule's fast: {fast['setting']}\nthe rule's best: {best['setting']}")
+    if args.json:
+        with open(args.json, "w") as out:
+            json.dump({"sgbm_at_its_best": sgbm_best, "sgbm": sgbm, "reference": reference,
+                       "rows": rows,
+                       "sgbm_128_s": sgbm_s}, out, indent=1)
+
+
+if __name__ == "__main__":
+    main()
