@@ -5,8 +5,9 @@ import numpy as np
 
 from bench.surfaces import winner
 from stereo_cli.methods import surfaces
-from stereo_cli.methods.surfaces import (edge_regions, plane_disparity, plane_fits,
-                                         regions_held, surfaces_fitted, surfaces_taken)
+from stereo_cli.methods.surfaces import (edge_regions, occlusions_filled, plane_disparity,
+                                         plane_fits, regions_held, row_neighbours,
+                                         surfaces_fitted, surfaces_taken)
 
 HEIGHT, WIDTH = 48, 96
 ROWS, COLUMNS = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
@@ -120,19 +121,90 @@ def test_regions_are_cells_cut_by_the_image_s_edges():
 def test_the_rule_s_winner_is_reproduced_from_its_recorded_rows():
     def row(cell, rule, bad1, error, step_ms):
         return {"cell": cell, "rule": rule, "synthetic": {"bad1": bad1},
-                "oakd": {"error": error}, "step_s": step_ms / 1000, "default_s": 0.63}
-    # bench.surfaces, 2026-12-22 (docs/experiments.md, "The surface step")
-    rows = [row(None, "all", 38.79, 5.510, 0),
-            row(8, "all", 38.32, 5.489, 58), row(12, "all", 37.84, 5.496, 54),
-            row(16, "all", 37.42, 5.504, 57), row(24, "all", 36.93, 5.529, 56),
-            row(32, "all", 36.85, 5.553, 57), row(48, "all", 36.90, 5.617, 57),
-            row(24, "far", 37.68, 5.553, 61), row(24, "untrusted", 38.25, 5.494, 58)]
-    # 48 px: OAK-D error 1.9 % higher, out; 32 px: 0.8 %, in, and the lowest bad-1
-    assert (winner(rows)["cell"], winner(rows)["rule"]) == (32, "all")
-    # 10 % of the default's time at most: 63 ms in, 64 ms out
-    assert winner(rows[:5] + [row(32, "all", 36.0, 5.5, 63)])["synthetic"]["bad1"] == 36.0
-    assert winner(rows[:5] + [row(32, "all", 36.0, 5.5, 64)])["cell"] == 24
-    assert winner([rows[0], row(8, "all", 38.60, 5.4, 10)])["cell"] is None  # < 0.2 points
-    # it raised the OAK-D proxy's error, which issue 46 does not allow: not run by default
+                "oakd": {"error": error}, "step_s": step_ms / 1000, "default_s": 0.40}
+    # bench.surfaces' second A/B, 2026-12-22 (docs/experiments.md, "The surface step")
+    rows = [row(None, "all", 31.90, 5.510, 0),
+            row(8, "all", 31.34, 5.489, 39), row(12, "all", 30.84, 5.496, 27),
+            row(16, "all", 30.47, 5.504, 28), row(24, "all", 29.91, 5.529, 36),
+            row(32, "all", 29.77, 5.553, 36), row(16, "occluded", 30.47, 5.498, 52),
+            row(24, "occluded", 29.91, 5.525, 61)]
+    # 24 and 32 px raise the OAK-D error (no slack): out; 16 px occluded is over the time
+    assert (winner(rows)["cell"], winner(rows)["rule"]) == (16, "all")
+    # the OAK-D error equal to the default's is in
+    assert winner(rows + [row(24, "far", 30.0, 5.510, 30)])["rule"] == "far"
+    # 10 % of the default's time at most: 40 ms in, 41 ms out
+    assert winner(rows[:4] + [row(32, "all", 30.0, 5.5, 40)])["synthetic"]["bad1"] == 30.0
+    assert winner(rows[:4] + [row(32, "all", 30.0, 5.5, 41)])["cell"] == 16
+    assert winner([rows[0], row(8, "all", 31.71, 5.4, 10)])["cell"] is None  # < 0.2 points
+    assert winner([rows[0], row(8, "all", 31.70, 5.4, 10)])["cell"] == 8
+    # the winner is what sgbm-fused runs
     from stereo_cli.methods.sgbm_fused import SURFACE_CELL_PX
-    assert SURFACE_CELL_PX is None
+    assert SURFACE_CELL_PX == 16
+
+
+def test_an_occluded_run_takes_the_background_plane_on_its_left():
+    labels = np.zeros((3, 30), np.int32)
+    labels[:, :10], labels[:, 14:] = 1, 2  # columns 10..13: no region's
+    planes = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 10.0], [0.0, 0.5, 20.0]])
+    taken = labels > 0
+    surfaced = np.full((3, 30), 15.0, np.float32)  # what the fused map says in the run
+    kept = taken.copy()
+    filled = occlusions_filled(labels, planes, taken, surfaced, kept)
+    # each pixel of the run: the left (far) plane there, 10 + 0.1 x
+    expected = surfaced.copy()
+    expected[:, 10:14] = 10 + 0.1 * np.arange(10, 14)
+    np.testing.assert_allclose(filled, expected, atol=1e-5)
+    # a pixel SGBM kept keeps its value; the foreground on the left is no occlusion
+    kept[1, 11] = True
+    assert occlusions_filled(labels, planes, taken, surfaced, kept)[1, 11] == 15.0
+    mirrored = planes[[0, 2, 1]]
+    assert np.array_equal(occlusions_filled(labels, mirrored, taken, surfaced, taken),
+                          surfaced)
+
+
+def test_an_occluded_run_is_no_wider_than_its_jump_and_the_jump_is_more_than_a_pixel():
+    def filled_run(width_px, far_px, near_px):
+        labels = np.zeros((1, 40), np.int32)
+        labels[0, :5], labels[0, 5 + width_px:] = 1, 2
+        planes = np.array([[0, 0, 0], [0, 0, far_px], [0, 0, near_px]], np.float64)
+        surfaced = np.full((1, 40), 99.0, np.float32)
+        taken = labels > 0
+        out = occlusions_filled(labels, planes, taken, surfaced, taken)
+        return out[0, 5:5 + width_px]
+    assert (filled_run(12, 10.0, 20.0) == 10.0).all()  # 12 = the jump of 10 + 2 px
+    assert (filled_run(13, 10.0, 20.0) == 99.0).all()  # wider: not an occlusion
+    assert (filled_run(2, 10.0, 11.0) == 99.0).all()  # a jump of 1 px (INLIER_PX)
+    assert (filled_run(2, 10.0, 11.01) == 10.0).all()
+    # a run with no region on one side of it is left alone
+    labels = np.zeros((1, 20), np.int32)
+    labels[0, 10:] = 1
+    planes = np.array([[0, 0, 0], [0, 0, 30.0]])
+    surfaced = np.full((1, 20), 5.0, np.float32)
+    assert np.array_equal(occlusions_filled(labels, planes, labels > 0, surfaced,
+                                            labels > 0), surfaced)
+
+
+def test_row_neighbours_are_the_nearest_taken_columns_each_side():
+    taken = np.array([[False, True, False, False, True, False]])
+    left_x, right_x = row_neighbours(taken)
+    assert left_x.tolist() == [[-1, 1, 1, 1, 4, 4]]
+    assert right_x.tolist() == [[1, 1, 4, 4, 4, 6]]
+
+
+def test_the_step_fills_occluded_runs_only_when_asked():
+    labels = np.zeros((HEIGHT, 30), np.int32)
+    labels[:, :10], labels[:, 14:] = 1, 2
+    fused = np.where(np.arange(30) < 12, 10.0, 20.0).astype(np.float32)[None].repeat(HEIGHT, 0)
+    kept = labels > 0  # the run between the two regions: SGBM's hole
+    plain = surfaces_taken(labels, fused, kept)
+    filled = surfaces_taken(labels, fused, kept, fill_occlusions=True)
+    assert np.array_equal(plain[:, 10:14], fused[:, 10:14])
+    assert np.allclose(filled[:, 10:14], 10.0) and np.array_equal(filled[:, :10], plain[:, :10])
+
+
+def test_a_plane_that_reaches_below_zero_gives_zero_there():
+    labels = np.ones((HEIGHT, WIDTH), np.int32)
+    fused = (0.5 - 0.02 * COLUMNS).astype(np.float32)  # the far wall's noise, fitted exactly
+    taken = surfaces_taken(labels, fused, np.ones((HEIGHT, WIDTH), bool))
+    assert taken.min() == 0.0
+    np.testing.assert_allclose(taken, np.maximum(fused, 0), atol=1e-4)

@@ -44,8 +44,9 @@ def model_options(command):
         click.option("--quality", type=click.Choice(tuple(QUALITIES)),
                      default=DEFAULT_QUALITY, show_default=True,
                      help="sgbm-fused's setting: fast (" + QUALITIES["fast"].describe() +
-                          "), default, or best (" + QUALITIES["best"].describe() +
-                          "); the README's table has what each scores and takes."),
+                          "), default (" + QUALITIES[DEFAULT_QUALITY].describe() + "), or "
+                          "best (for now the default: nothing more accurate was found); the "
+                          "README's table has what each scores and takes."),
         click.option("--iters", "iterations", type=click.Choice(["1", "2", "3"]),
                      help="DRS-net refinements (iResNet-i1/i2/i3); default 2, and 1 for "
                           "sgbm-refined (as its refiner was trained)."),

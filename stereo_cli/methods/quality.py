@@ -28,10 +28,14 @@ class QualitySetting:
 
 
 DEFAULT_QUALITY = "default"
+_DEFAULT_SETTING = QualitySetting(1.0, DEFAULT_ITERATIONS, EDGE_PASSES, SURFACE_CELL_PX)
 QUALITIES = {
-    "fast": QualitySetting(0.5, 1, 1, SURFACE_CELL_PX),
-    DEFAULT_QUALITY: QualitySetting(1.0, DEFAULT_ITERATIONS, EDGE_PASSES, SURFACE_CELL_PX),
-    "best": QualitySetting(1.0, 3, 2, SURFACE_CELL_PX),
+    # the quickest setting within 3x SGBM-128's time still ahead of SGBM at its best
+    "fast": QualitySetting(0.625, 2, 1, 16),
+    DEFAULT_QUALITY: _DEFAULT_SETTING,
+    # the default: no setting of the grid lowered the synthetic bad-2 by 0.2 points without
+    # raising the OAK-D error (docs/experiments.md, "The quality presets")
+    "best": _DEFAULT_SETTING,
 }
 QUALITY_METHOD = "sgbm-fused"  # the method the presets are settings of
 

@@ -110,12 +110,13 @@ def regions_held(labels: np.ndarray, plane_px: np.ndarray, fitted: np.ndarray,
 def surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
                    fill_occlusions: bool = False) -> np.ndarray:
     """The fused map (H, W) float32 px with every region that its plane holds replaced by
-    the plane, over given regions (labels, 0: none); with fill_occlusions, then
-    occlusions_filled."""
+    the plane (at 0 px at the least), over given regions (labels, 0: none); with
+    fill_occlusions, then occlusions_filled."""
     planes, fitted = plane_fits(labels, fused_px, kept)
     plane_px = plane_disparity(labels, planes)
     takes = regions_held(labels, plane_px, fitted, fused_px)[labels]
-    surfaced = np.where(takes, plane_px, fused_px).astype(np.float32)
+    # no disparity below 0 (a plane fitted to a far surface's noise can reach under it)
+    surfaced = np.where(takes, np.maximum(plane_px, 0), fused_px).astype(np.float32)
     if fill_occlusions:
         return occlusions_filled(labels, planes, takes, surfaced, kept)
     return surfaced
