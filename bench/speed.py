@@ -1,5 +1,5 @@
 """Speed table: latency and peak memory of each method (`--method`: iresnet, sgbm-fused, sgbm;
-with SGBM's share of the time, and what `--confidence` adds to it), the shipped graphs (fp32 and INT8; in onnxruntime and, where
+and sgbm-fused's `--quality` presets other than the default; with SGBM's share of the time, and what `--confidence` adds to it), the shipped graphs (fp32 and INT8; in onnxruntime and, where
 installed, OpenVINO), OpenCV SGBM and PyTorch eager, then `stereo-disp batch` throughput.
 
     python -m bench.speed [--repeats 10] [--rounds 3] [--sizes 375x1242 480x640 1110x1282]
@@ -28,6 +28,8 @@ from stereo_cli.methods import METHODS
 from stereo_cli.network.runtimes import RUNTIMES
 
 ROOT = Path(__file__).resolve().parent.parent
+# The rows of sgbm-fused's presets besides its default (`best` is the default for now).
+PRESET_ROWS = ("sgbm-fused:fast",)
 
 
 def sample_pair(height: int, width: int):
@@ -68,10 +70,13 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
     if kind == "method":
         from stereo_cli.methods import predict_with_confidence
         from stereo_cli.methods.options import ModelOptions
+        from stereo_cli.methods.quality import DEFAULT_QUALITY
         from stereo_cli.methods.classical import (classical_matches, coarse_range,
                                                   disparity_range, fitting_range)
 
-        method = ModelOptions(method=target, threads=threads, runtime=runtime).load()
+        target, _, quality = target.partition(":")  # "sgbm-fused:fast": --quality fast
+        method = ModelOptions(method=target, threads=threads, runtime=runtime,
+                              quality=quality or DEFAULT_QUALITY).load()
         lf, rf = left[:, :, ::-1].astype(np.float32), right[:, :, ::-1].astype(np.float32)
         times = time_it(lambda: method.predict(lf, rf), repeats)
         with_confidence = time_it(lambda: predict_with_confidence(method, lf, rf), repeats)
@@ -82,7 +87,8 @@ def measure(kind: str, target: str, height: int, width: int, repeats: int,
                                      else coarse_range(lf, rf), width)
             alone = time_it(lambda: classical_matches(lf, rf, searched), repeats)
             sgbm_share = statistics.median(alone) / statistics.median(times)
-        name = f"--method {target} ({method.describe()})"
+        preset = f" --quality {quality}" if quality else ""
+        name = f"--method {target}{preset} ({method.describe()})"
     elif kind == "onnx":
         from stereo_cli.network.session import StereoModel
 
@@ -195,7 +201,8 @@ def main() -> None:
         jobs = []
         for size in args.sizes:
             height, width = (int(v) for v in size.split("x"))
-            jobs += [("method", m, height, width, runtime) for m in METHODS
+            jobs += [("method", m, height, width, runtime)
+                     for m in (*METHODS, *PRESET_ROWS)
                      for runtime in (args.runtimes or installed_runtimes())[:1]]
             jobs += [("onnx", m, height, width, runtime) for m, runtime in engines]
             jobs += [("sgbm", d, height, width) for d in ("128", "192")]
