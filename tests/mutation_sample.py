@@ -74,6 +74,7 @@ MODULES = {
     "stereo_cli/confidence/model.py": "tests/test_confidence.py",
     "stereo_cli/confidence/sparsification.py": "tests/test_confidence.py",
     "stereo_cli/methods/surfaces.py": "tests/test_surfaces.py tests/test_methods.py",
+    "stereo_cli/methods/quality.py": "tests/test_quality.py tests/test_options.py",
     "stereo_cli/viewer/layout.py": "tests/test_viewer.py",
     "stereo_cli/viewer/recording.py": "tests/test_viewer.py",
 }
