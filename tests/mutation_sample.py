@@ -242,14 +242,20 @@ BOX_ONLY = ("the box only bounds where the layer is evaluated: any box that hold
             "layer's pixels renders the same")
 NOT_BELOW_ZERO = "disparities are clipped at 0, so x_l >= x >= 0 and x - d <= W - 1"
 STACKED_1D = "np.stack of 1-D arrays: axis -1 is axis 1"
+EVEN_CANNY = ("Canny's L1 magnitude of a 3x3 Sobel on 8-bit pixels is always even (its "
+              "corner terms cancel mod 2), so > 40 is > 41 and > 120 is > 121")
 EQUIVALENT: dict[str, str] = {
     "stereo_cli/viewer/layout.py:35:18:(False)": "frozen only forbids assignment; nothing assigns",
     "stereo_cli/viewer/recording.py:32:18:(False)": "frozen only forbids assignment; nothing assigns",
     "stereo_cli/viewer/recording.py:169:49:(False)": "the temporary was just made: it is there "
                                                      "to unlink",
-    "stereo_cli/methods/surfaces.py:66:48:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:66:78:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:68:71:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:67:73:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:75:48:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:75:78:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:76:45:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:77:39:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:26:24:(41)": EVEN_CANNY,
+    "stereo_cli/methods/surfaces.py:26:28:(121)": EVEN_CANNY,
     "export/data/augment.py:14:18:(False)": "frozen only forbids assignment; nothing assigns",
     "export/data/synthetic.py:109:7:(scale <= 1.0)": "a scale of exactly 1.0 has probability 0",
     "export/data/synthetic.py:243:22:(self.mask != self.label)": BOX_ONLY,

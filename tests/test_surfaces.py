@@ -208,3 +208,22 @@ def test_a_plane_that_reaches_below_zero_gives_zero_there():
     taken = surfaces_taken(labels, fused, np.ones((HEIGHT, WIDTH), bool))
     assert taken.min() == 0.0
     np.testing.assert_allclose(taken, np.maximum(fused, 0), atol=1e-4)
+
+
+def test_an_edge_is_a_step_of_41_grey_levels_not_40():
+    # blurred by [1 2 1] / 4, a step of h makes Sobel magnitudes 4 x round(3 h / 4): 124 for
+    # 41 (over the high threshold, 120), 120 for 40 (not over it)
+    def cut_columns(step):
+        grey = np.where(COLUMNS < EDGE_COLUMN, 100.0, 100.0 + step)
+        labels = edge_regions(np.repeat(grey[..., None], 3, axis=2), cell_px=HEIGHT)
+        return sorted(set(np.flatnonzero((labels[1:-1] == 0).all(axis=0))) - {0, HEIGHT})
+    assert cut_columns(41) in ([EDGE_COLUMN - 1], [EDGE_COLUMN])
+    assert cut_columns(40) == []
+
+
+def test_every_label_gets_a_plane_even_the_last_without_trusted_pixels():
+    labels = np.zeros((HEIGHT, WIDTH), np.int32)
+    labels[:, :40], labels[:, 40:70], labels[:, 70:] = 1, 2, 3
+    trusted = labels < 3  # the highest label has none
+    planes, fitted = plane_fits(labels, np.full((HEIGHT, WIDTH), 9.0, np.float32), trusted)
+    assert planes.shape == (4, 3) and fitted.tolist() == [0, HEIGHT * 40, HEIGHT * 30, 0]
