@@ -212,9 +212,10 @@ def test_a_plane_that_reaches_below_zero_gives_zero_there():
 
 def test_an_edge_is_a_step_of_41_grey_levels_not_40():
     # blurred by [1 2 1] / 4, a step of h makes Sobel magnitudes 4 x round(3 h / 4): 124 for
-    # 41 (over the high threshold, 120), 120 for 40 (not over it)
+    # 41 (over the high threshold, 120), 120 for 40 (not over it); from black, which the
+    # image's clip to 0..255 leaves black
     def cut_columns(step):
-        grey = np.where(COLUMNS < EDGE_COLUMN, 100.0, 100.0 + step)
+        grey = np.where(COLUMNS < EDGE_COLUMN, 0.0, float(step))
         labels = edge_regions(np.repeat(grey[..., None], 3, axis=2), cell_px=HEIGHT)
         return sorted(set(np.flatnonzero((labels[1:-1] == 0).all(axis=0))) - {0, HEIGHT})
     assert cut_columns(41) in ([EDGE_COLUMN - 1], [EDGE_COLUMN])
