@@ -299,7 +299,7 @@ EQUIVALENT: dict[str, str] = {
     "stereo_cli/cameras/rig_files.py:63:80:(2)": "numpy reads any negative size as the unknown one",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
     "stereo_cli/methods/sgbm.py:58:34:(True)": "SGBM's estimate does not read lr_check",
-    "stereo_cli/methods/sgbm_fused.py:81:34:(True)": "every caller passes lr_check",
+    "stereo_cli/methods/sgbm_fused.py:80:34:(True)": "every caller passes lr_check",
     "stereo_cli/methods/sgbm_refined.py:86:48:(True)":
         "every caller passes lr_check (export.adapt's call without it is SGBM's)",
     "stereo_cli/methods/signals.py:24:33:(True)":
