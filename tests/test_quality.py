@@ -135,22 +135,22 @@ def test_fast_is_the_quickest_that_clears_every_bar():
             row("quick but OAK-D at the reference", times_sgbm=1.7, oakd=5.69),
             row("clears all", times_sgbm=2.0, bad2=12.0),
             row("clears all, within 5 % and better", times_sgbm=2.09, bad2=11.0),
-            row("clears all, beyond 5 %", times_sgbm=2.11, bad2=9.0),
-            row("over 3x", times_sgbm=3.01, bad2=1.0)]
+            row("clears all, beyond 5 %", times_sgbm=2.11, bad2=9.0)]
     assert fast_choice(rows, SGBM_BEST, REFERENCE)["setting"] == \
         "clears all, within 5 % and better"
     assert fast_choice([default, rows[1]], SGBM_BEST, REFERENCE) is default
-    assert fast_choice([default, row("at 3x", times_sgbm=3.0)], SGBM_BEST,
-                       REFERENCE)["setting"] == "at 3x"
+    # issue 46's 3x is a target, reported: over it, the quickest that clears the bars is fast
+    assert fast_choice([default, row("at 3.5x", times_sgbm=3.5)], SGBM_BEST,
+                       REFERENCE)["setting"] == "at 3.5x"
 
 
 def test_best_is_the_most_accurate_within_its_time_and_proxy_if_it_gains_enough():
-    default = row("default", bad2=10.0, oakd=5.5, seconds=0.5)
+    default = row("default", bad2=10.0, oakd=5.5, times_sgbm=4.0)
     rows = [default,
-            row("too slow", bad2=5.0, seconds=1.51),
+            row("too slow", bad2=5.0, times_sgbm=12.01),
             row("proxy worse", bad2=6.0, oakd=5.501),
-            row("at 3x", bad2=9.0, seconds=1.5),
-            row("quicker, less gain", bad2=9.5, seconds=0.6)]
+            row("at 3x", bad2=9.0, times_sgbm=12.0),
+            row("quicker, less gain", bad2=9.5, times_sgbm=4.5)]
     assert best_choice(rows)["setting"] == "at 3x"
     assert best_choice([default, row("gains 0.2", bad2=9.8)])["setting"] == "gains 0.2"
     assert best_choice([default, row("gains 0.19", bad2=9.81)]) is default
