@@ -2,6 +2,12 @@
 `sgbm-fused` settings (stereo_cli.methods.quality.QualitySetting).
 
     python -m bench.quality [--scenes 32] [--repeats 5] [--json OUT]
+    python -m bench.quality --timing 30
+
+--timing N times only the presets as they ship (stereo_cli.methods.quality.QUALITIES) and
+SGBM-128, in N interleaved rounds, and prints each one's median and fastest time and their
+ratios to SGBM-128's: the README's time column (the grid's per-setting ratios are too
+noisy on a shared machine for a table of record).
 
 The grid: the network's resolution (0.5, 0.625, 0.75, 1 of the pair's size), its refinements
 (i1, i2, i3), the edge step's passes (0, 1, 2) and the surface step's grid (none, 12, 16,
@@ -161,14 +167,50 @@ def row_line(row: dict) -> str:
             f"{row['times_sgbm']:.2f}x |")
 
 
+def print_preset_timing(rounds: int, threads: int) -> None:
+    """--timing: SGBM-128 and each distinct shipped preset, one run of each per round."""
+    desk_bgr = sample_pair(375, 1242)
+    desk_left, desk_right = sample_pair_rgb(375, 1242)
+    matcher = sgbm_matcher(128)
+    graphs = Graphs(threads)
+    runs = {"OpenCV SGBM 3-way, 128 disparities": lambda: matcher.compute(*desk_bgr)}
+    for name, setting in QUALITIES.items():
+        same = [other for other, known in QUALITIES.items()
+                if known == setting and f"--quality {other}" in runs]
+        if same:
+            continue
+        method = setting_method(graphs, setting)
+        runs[f"--quality {name}"] = lambda method=method: method.predict(desk_left, desk_right)
+    times = {name: [] for name in runs}
+    for run in runs.values():
+        run()
+    for _ in range(rounds):
+        for name, run in runs.items():
+            started = time.perf_counter()
+            run()
+            times[name].append(time.perf_counter() - started)
+    sgbm_median, sgbm_min = (f(next(iter(times.values()))) for f in (statistics.median, min))
+    print(f"| at 375x1242, {rounds} interleaved rounds | median | x SGBM-128 | fastest | "
+          "x SGBM-128 |\n|---|---|---|---|---|")
+    for name, measured in times.items():
+        median, fastest = statistics.median(measured), min(measured)
+        print(f"| {name} | {median:.3f} s | {median / sgbm_median:.2f}x | {fastest:.3f} s | "
+              f"{fastest / sgbm_min:.2f}x |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenes", type=int, default=32)
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--json", metavar="OUT", help="also write the rows as JSON")
+    parser.add_argument("--timing", type=int, metavar="ROUNDS",
+                        help="time only the shipped presets and SGBM-128, interleaved")
     args = parser.parse_args()
     cv2.setNumThreads(args.threads)
+    if args.timing:
+        print_preset_timing(args.timing, args.threads)
+        return
     config = SceneConfig(height=SCENE_HW[0], width=SCENE_HW[1],
                          max_disparity_px=SCENE_DISPARITIES, photometric=False)
     synthetic = [(s.left, s.right, s.disparity_px) for s in
