@@ -22,6 +22,16 @@ used to choose).  The second A/B's (2026-12-22, fifth session), over validation 
 2. Of those, the lowest synthetic bad-1 wins; none qualifying, the default stays as it is.
 (The first A/B, over scenes 0..31, allowed the OAK-D error 1 % above the default's: its
 winner, 32 px, raised it 0.8 % and was not shipped.)
+
+The third A/B's rule (2026-12-22, fifth session, written before it was scored), over
+validation scenes 264..295 (`--first-scene 264 --baseline 16`): the default is now
+`sgbm-fused` with its 16 px surfaces (`--baseline 16`, the first row); the candidates are the
+`merged` rule (merged_planes_taken: neighbouring regions across a grid line whose planes
+agree share one plane) at 12, 16 and 24 px.  Rules 1 and 2 as above, against the first row,
+the time being what a candidate adds to the default's own step, at most 10 % of the
+default's time with its step.  The session's one model ship (the confidence refit that a
+change of the default needs) being spent, a winner is recorded for the next session, not
+shipped in this one.
 """
 from __future__ import annotations
 
@@ -36,8 +46,9 @@ from bench.accuracy import (VALIDATION_CROP, motorcycle, oakd_pairs, photometric
 from bench.speed import sample_pair_rgb, time_it
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
-from stereo_cli.methods.surfaces import (INLIER_PX, edge_regions, plane_disparity, plane_fits,
-                                         regions_held, surfaces_taken)
+from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions, normal_sums,
+                                         plane_disparity, plane_fits, regions_held,
+                                         solved_planes, surfaces_taken)
 from stereo_cli.network.session import StereoModel
 
 BAD1_GAIN_POINTS = 0.2
@@ -46,7 +57,8 @@ TIME_BUDGET = 0.10
 # The second A/B's scenes: never scored before (the first A/B took 0..31, the confidence fit
 # takes 32 on), so that a candidate seen to do well there is scored afresh.
 FRESH_FIRST_SCENE = 200
-SWITCH_RULES = ("all", "far", "untrusted", "occluded")
+SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged")
+MIN_BORDER_PIXELS = 4  # of a shared border across a grid line, for two regions to merge
 
 
 def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
@@ -66,11 +78,91 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
     return np.where(switch, plane_d, fused_px).astype(np.float32)
 
 
+def border_pairs(labels: np.ndarray, cell_px: int) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """(a, b, where): for each pixel of the grid's lines with a region on both sides across
+    it (left and right of a column line, above and below a row line), the two labels, and
+    the pixel's (rows, columns)."""
+    height, width = labels.shape
+    firsts, seconds, rows, columns = [], [], [], []
+    for line in range(cell_px, width - 1, cell_px):
+        firsts.append(labels[:, line - 1]), seconds.append(labels[:, line + 1])
+        rows.append(np.arange(height)), columns.append(np.full(height, line))
+    for line in range(cell_px, height - 1, cell_px):
+        firsts.append(labels[line - 1]), seconds.append(labels[line + 1])
+        rows.append(np.full(width, line)), columns.append(np.arange(width))
+    a, b = np.concatenate(firsts), np.concatenate(seconds)
+    y, x = np.concatenate(rows), np.concatenate(columns)
+    both = (a > 0) & (b > 0) & (a != b) & (labels[y, x] == 0)
+    return a[both], b[both], (y[both], x[both])
+
+
+def merged_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(count,) int: each label's component (its smallest label) over the pairs (a, b)."""
+    component = np.arange(count)
+    while True:
+        low = np.minimum(component[a], component[b])
+        before = component.copy()
+        np.minimum.at(component, a, low)
+        np.minimum.at(component, b, low)
+        component = component[component]
+        if np.array_equal(component, before):
+            return component
+
+
+def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
+                        cell_px: int) -> np.ndarray:
+    """The `merged` rule: the regions' planes as surfaces.plane_fits makes them; then held
+    regions on the two sides of a grid line whose planes agree within INLIER_PX on at least
+    HOLDS_SHARE of their shared border (MIN_BORDER_PIXELS or more) are joined, and each
+    joined set gets one plane from all its members' inlier sums; a region takes the joined
+    plane where that holds it (else its own), and a grid-line pixel between two members of
+    one set takes the set's plane."""
+    count = int(labels.max()) + 1
+    width = labels.shape[1]
+    index = np.flatnonzero(kept & (labels > 0) & np.isfinite(fused_px))
+    label = labels.ravel()[index]
+    xs, ys = (index % width).astype(np.float64), (index // width).astype(np.float64)
+    ds = fused_px.ravel()[index].astype(np.float64)
+    sums = normal_sums(label, xs, ys, ds, count)
+    first, _ = solved_planes(sums)
+    fitted_px = first[:, 0][label] * xs + first[:, 1][label] * ys + first[:, 2][label]
+    far = np.abs(fitted_px - ds) > INLIER_PX
+    sums = sums - normal_sums(label[far], xs[far], ys[far], ds[far], count)
+    planes, fitted = solved_planes(sums)
+    held = regions_held(labels, plane_disparity(labels, planes), fitted, fused_px)
+    a, b, (y, x) = border_pairs(labels, cell_px)
+
+    def at(plane_table, which, on=slice(None)):
+        return (plane_table[which, 0] * x[on] + plane_table[which, 1] * y[on]
+                + plane_table[which, 2])
+    agree = held[a] & held[b] & (np.abs(at(planes, a) - at(planes, b)) <= INLIER_PX)
+    pair = np.minimum(a, b) * count + np.maximum(a, b)
+    keys, inverse = np.unique(pair, return_inverse=True)
+    shared = np.bincount(inverse, minlength=len(keys))
+    agreeing = np.bincount(inverse, agree, len(keys))
+    joined = (shared >= MIN_BORDER_PIXELS) & (agreeing >= HOLDS_SHARE * shared)
+    component = merged_components(count, keys[joined] // count, keys[joined] % count)
+    joint = np.zeros_like(sums)
+    np.add.at(joint, component, np.where(held[:, None], sums, 0))
+    joint_planes, joint_fitted = solved_planes(joint)
+    own_px = plane_disparity(labels, planes)
+    joint_px = plane_disparity(labels, joint_planes[component])
+    joint_held = regions_held(labels, joint_px, joint_fitted[component], fused_px) & held
+    out = np.where(held[labels], own_px, fused_px)
+    out = np.where(joint_held[labels], joint_px, out)
+    line = (component[a] == component[b]) & joint_held[a] & joint_held[b]
+    out[y[line], x[line]] = at(joint_planes[component], a[line], line)
+    return np.maximum(out, 0).astype(np.float32)
+
+
 def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
                     cell_px: int, rule: str = "all") -> np.ndarray:
     """The fused map with each region that a plane holds replaced by the plane (its pixels
     as `rule` says, planes_taken)."""
-    return planes_taken(edge_regions(left_rgb, cell_px), fused_px, kept, rule)
+    labels = edge_regions(left_rgb, cell_px)
+    if rule == "merged":
+        return merged_planes_taken(labels, fused_px, kept, cell_px)
+    return planes_taken(labels, fused_px, kept, rule)
 
 
 def image_key(left_rgb: np.ndarray) -> str:
@@ -125,7 +217,7 @@ def stored_label_sets(labels_path, images: dict) -> dict[str, dict]:
 
 def candidate_rows(model: StereoModel, cells: list[str], scene_count: int,
                    repeats: int, label_sets: dict | None = None,
-                   first_scene: int = 0) -> list[dict]:
+                   first_scene: int = 0, baseline: str | None = None) -> list[dict]:
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
     synthetic = [(s.left, s.right, s.disparity_px)
                  for s in (validation_scene(i, config) for i in range(first_scene, first_scene + scene_count))]
@@ -137,7 +229,8 @@ def candidate_rows(model: StereoModel, cells: list[str], scene_count: int,
                                           repeats))
     fused, classical = plain.fused(desk_left, desk_right)
     rows = []
-    candidates = [(None, "all", None), *((*cell_rule(cell), None) for cell in cells),
+    first = (*cell_rule(baseline), None) if baseline else (None, "all", None)
+    candidates = [first, *((*cell_rule(cell), None) for cell in cells),
                   *((name, "all", labels) for name, labels in (label_sets or {}).items())]
     for cell, rule, labels in candidates:
         method = SurfaceMethod(model, cell if labels is None else None, labels, rule)
@@ -166,14 +259,17 @@ def cell_rule(text: str) -> tuple[int, str]:
 
 
 def winner(rows: list[dict]) -> dict:
-    """The rule of this module's docstring: the default unless a candidate qualifies."""
+    """The rule of this module's docstring: the default (rows[0]; its step, if it has one,
+    is part of its time) unless a candidate qualifies."""
     plain = rows[0]
 
     def qualifies(row):
         proxy_ok = plain["oakd"] is None or \
             row["oakd"]["error"] <= plain["oakd"]["error"] * (1 + PROXY_SLACK)
+        added_s = row["step_s"] - plain["step_s"]  # over the default's own step, if any
         return (row["synthetic"]["bad1"] <= plain["synthetic"]["bad1"] - BAD1_GAIN_POINTS
-                and proxy_ok and row["step_s"] <= TIME_BUDGET * row["default_s"])
+                and proxy_ok
+                and added_s <= TIME_BUDGET * (row["default_s"] + plain["step_s"]))
     qualified = [row for row in rows[1:] if qualifies(row)]
     return min(qualified, key=lambda row: row["synthetic"]["bad1"]) if qualified else plain
 
@@ -197,6 +293,8 @@ def main() -> None:
     parser.add_argument("--cells", nargs="+", default=["8", "16", "24"],
                         help="cell sizes, px, each with its switch rule: N or N:RULE")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--baseline", metavar="N[:RULE]",
+                        help="the default's own surface step, the first row (default: none)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--dump-images", metavar="NPZ",
                         help="write the scored left views for bench.superpixel_labels; exit")
@@ -214,7 +312,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|")
     label_sets = stored_label_sets(args.labels, images) if args.labels else None
     rows = candidate_rows(model, args.cells, args.scenes, args.repeats, label_sets,
-                          args.first_scene)
+                          args.first_scene, args.baseline)
     best = winner(rows)
     chosen = row_line(best).split(" | ")[0].lstrip("| ")
     print(f"\nthe rule's winner: {chosen}")

@@ -228,3 +228,31 @@ def test_every_label_gets_a_plane_even_the_last_without_trusted_pixels():
     trusted = labels < 3  # the highest label has none
     planes, fitted = plane_fits(labels, np.full((HEIGHT, WIDTH), 9.0, np.float32), trusted)
     assert planes.shape == (4, 3) and fitted.tolist() == [0, HEIGHT * 40, HEIGHT * 30, 0]
+
+
+def test_the_third_a_b_counts_only_what_a_candidate_adds_to_the_default_s_own_step():
+    def row(cell, bad1, step_ms):
+        return {"cell": cell, "rule": "merged", "synthetic": {"bad1": bad1},
+                "oakd": {"error": 5.5}, "step_s": step_ms / 1000, "default_s": 0.40}
+    baseline = row(16, 30.0, 28)  # 10 % of 0.428 s: 42.8 ms more at most
+    assert winner([baseline, row(16, 29.0, 70)])["step_s"] == 0.070
+    assert winner([baseline, row(16, 29.0, 71)]) is baseline
+
+
+def test_merged_components_join_every_chain_of_pairs():
+    from bench.surfaces import merged_components
+    component = merged_components(7, np.array([5, 2, 3]), np.array([3, 1, 6]))
+    assert component.tolist() == [0, 1, 1, 3, 4, 3, 3]
+
+
+def test_regions_on_one_plane_across_a_grid_line_take_one_plane_and_the_line_too():
+    from bench.surfaces import merged_planes_taken
+    labels = np.zeros((HEIGHT, WIDTH), np.int32)
+    labels[:, 1:24], labels[:, 25:48], labels[:, 49:72] = 1, 2, 3  # grid lines at 24, 48
+    plane = (5.0 + 0.1 * COLUMNS).astype(np.float32)
+    fused = plane + np.random.default_rng(5).normal(0, 0.2, plane.shape).astype(np.float32)
+    fused[:, 49:72] = 40.0  # region 3: another surface
+    taken = merged_planes_taken(labels, fused, np.ones(fused.shape, bool), 24)
+    assert np.abs(taken[:, 1:48] - plane[:, 1:48]).max() < 0.1  # one plane, the line too
+    assert np.allclose(taken[:, 49:72], 40.0, atol=1e-3)
+    assert np.array_equal(taken[:, 48], fused[:, 48])  # between two surfaces: as it was
