@@ -42,7 +42,7 @@ def test_a_large_pair_runs_downscaled_within_the_budget_and_says_so(tmp_path):
     assert result.exit_code == 0, result.output
     # 0.25 GiB: (268.4 MB - 209.7 MB - 140 B x 307,200 px) / (320 B x 307,200 px) = 0.160,
     # scale 0.40
-    assert "run at 0.40x" in result.output
+    assert "network run at 0.4x" in result.output
     codes = cv2.imread(str(tmp_path / "d.png"), cv2.IMREAD_UNCHANGED)
     assert codes.shape == (480, 640)  # the result at the input's size
 

@@ -96,7 +96,7 @@ def test_fast_runs_the_network_downscaled_and_says_so(tmp_path, desk):
                                        "--quality", "fast", "--runtime", "onnxruntime"])
     assert result.exit_code == 0, result.output
     resolution = QUALITIES["fast"].network_resolution
-    assert f"network run at {resolution:.2f}x" in result.output
+    assert f"network run at {resolution:.3g}x" in result.output
     assert f"at {resolution:g}x" in result.output  # the network's description
     method = ModelOptions(quality="fast", runtime="onnxruntime").load()
     np.testing.assert_array_equal(np.load(out), method.predict(*desk))

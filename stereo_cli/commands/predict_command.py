@@ -133,7 +133,7 @@ def predict_pair(request: PredictRequest, camera_options: CameraOptions,
         written.append(outputs.recording.name)
     if not outputs.quiet:
         scale = model_options.run_scale(model, height, width)
-        scaled = f"  network run at {scale:.2f}x" if scale < 1 else ""
+        scaled = f"  network run at {scale:.3g}x" if scale < 1 else ""
         click.echo(f"{left_path.name} {width}x{height}  {model.describe()}  "
                    f"{seconds:.2f} s{scaled}  -> {', '.join(written)}")
         summary = rectification_summary(camera)
