@@ -404,7 +404,12 @@ def test_streaming_to_a_running_viewer(tmp_path, rerun_cli):
         time.sleep(1)
     finally:
         server.send_signal(signal.SIGINT)
-        server.wait(timeout=30)
+        try:
+            server.wait(timeout=60)
+        except subprocess.TimeoutExpired:  # a busy machine: fail, but leave no viewer behind
+            server.kill()
+            server.wait()
+            raise
     # the viewer's own file, stopped by Ctrl-C, has no footer for `rrd verify`: print it
     listing = rerun_cli("rrd", "print", tmp_path / "live.rrd")
     assert listing.returncode == 0, listing.stderr
