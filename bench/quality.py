@@ -174,11 +174,11 @@ def print_preset_timing(rounds: int, threads: int) -> None:
     matcher = sgbm_matcher(128)
     graphs = Graphs(threads)
     runs = {"OpenCV SGBM 3-way, 128 disparities": lambda: matcher.compute(*desk_bgr)}
+    timed_settings = set()
     for name, setting in QUALITIES.items():
-        same = [other for other, known in QUALITIES.items()
-                if known == setting and f"--quality {other}" in runs]
-        if same:
+        if setting in timed_settings:  # best is the default for now: timed once
             continue
+        timed_settings.add(setting)
         method = setting_method(graphs, setting)
         runs[f"--quality {name}"] = lambda method=method: method.predict(desk_left, desk_right)
     times = {name: [] for name in runs}

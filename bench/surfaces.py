@@ -46,7 +46,7 @@ from bench.accuracy import (VALIDATION_CROP, motorcycle, oakd_pairs, photometric
 from bench.speed import sample_pair_rgb, time_it
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
-from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions, normal_sums,
+from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions, inlier_sums,
                                          plane_disparity, plane_fits, regions_held,
                                          solved_planes, surfaces_taken)
 from stereo_cli.network.session import StereoModel
@@ -59,6 +59,7 @@ TIME_BUDGET = 0.10
 FRESH_FIRST_SCENE = 200
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged")
 MIN_BORDER_PIXELS = 4  # of a shared border across a grid line, for two regions to merge
+OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
 
 
 def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
@@ -68,14 +69,54 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
     ships, surfaces_taken); the `far` ones (no more than 1 px nearer than the fused map: a
     fattened foreground goes back, the background is not pulled forward); the `untrusted`
     ones (those SGBM's check did not keep); `occluded`: all, then the occluded runs
-    given the background's plane (surfaces.occlusions_filled)."""
-    if rule in ("all", "occluded"):
-        return surfaces_taken(labels, fused_px, kept, fill_occlusions=rule == "occluded")
+    given the background's plane (occlusions_filled)."""
+    if rule == "all":
+        return surfaces_taken(labels, fused_px, kept)
     planes, fitted = plane_fits(labels, fused_px, kept)
     plane_d = plane_disparity(labels, planes)
-    switch = regions_held(labels, plane_d, fitted, fused_px)[labels]
-    switch &= (plane_d <= fused_px + INLIER_PX) if rule == "far" else ~kept
+    held = regions_held(labels, plane_d, fitted, fused_px)[labels]
+    if rule == "occluded":
+        surfaced = np.where(held, np.maximum(plane_d, 0), fused_px).astype(np.float32)
+        return occlusions_filled(labels, planes, held, surfaced, kept)
+    switch = held & ((plane_d <= fused_px + INLIER_PX) if rule == "far" else ~kept)
     return np.where(switch, plane_d, fused_px).astype(np.float32)
+
+
+def row_neighbours(taken: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) int64 each: the column of the nearest `taken` pixel at or left of each pixel
+    on its row (-1: none), and at or right of it (W: none)."""
+    width = taken.shape[1]
+    columns = np.arange(width)
+    left_x = np.maximum.accumulate(np.where(taken, columns, -1), axis=1)
+    right_x = np.minimum.accumulate(np.where(taken, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    return left_x, right_x
+
+
+def occlusions_filled(labels: np.ndarray, planes: np.ndarray, taken: np.ndarray,
+                      surfaced_px: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """The `occluded` rule's second half: surfaced_px (H, W) float32 with its occluded runs
+    given the background's plane, as in SPS-Stereo's occlusion boundaries: in the left view a
+    surface nearer than its neighbour hides the run of the neighbour just left of it from the
+    right view.  So a run of pixels on a row that SGBM did not keep and no plane took
+    (`taken`: the pixels that took their region's plane), with a taken region on each side,
+    is occluded where, at each of its pixels, the left side's plane is farther than the right
+    side's by more than INLIER_PX and the run is no wider than that jump plus
+    OCCLUSION_MARGIN_PX; it takes the left (background) side's plane."""
+    height, width = labels.shape
+    left_x, right_x = row_neighbours(taken)
+    rows = np.arange(height)[:, None]
+    x = np.arange(width, dtype=np.float32)[None, :]
+    y = np.arange(height, dtype=np.float32)[:, None]
+
+    def side_plane(side_x):
+        plane = planes.astype(np.float32)[labels[rows, np.clip(side_x, 0, width - 1)]]
+        return plane[..., 0] * x + plane[..., 1] * y + plane[..., 2]
+    background_px, foreground_px = side_plane(left_x), side_plane(right_x)
+    jump_px = foreground_px - background_px
+    run_px = right_x - left_x - 1
+    occluded = (~kept & ~taken & (left_x >= 0) & (right_x < width) & (jump_px > INLIER_PX)
+                & (run_px <= jump_px + OCCLUSION_MARGIN_PX))
+    return np.where(occluded, background_px, surfaced_px).astype(np.float32)
 
 
 def border_pairs(labels: np.ndarray, cell_px: int) -> tuple[np.ndarray, np.ndarray, tuple]:
@@ -118,18 +159,10 @@ def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarr
     plane where that holds it (else its own), and a grid-line pixel between two members of
     one set takes the set's plane."""
     count = int(labels.max()) + 1
-    width = labels.shape[1]
-    index = np.flatnonzero(kept & (labels > 0) & np.isfinite(fused_px))
-    label = labels.ravel()[index]
-    xs, ys = (index % width).astype(np.float64), (index // width).astype(np.float64)
-    ds = fused_px.ravel()[index].astype(np.float64)
-    sums = normal_sums(label, xs, ys, ds, count)
-    first, _ = solved_planes(sums)
-    fitted_px = first[:, 0][label] * xs + first[:, 1][label] * ys + first[:, 2][label]
-    far = np.abs(fitted_px - ds) > INLIER_PX
-    sums = sums - normal_sums(label[far], xs[far], ys[far], ds[far], count)
+    sums = inlier_sums(labels, fused_px, kept)
     planes, fitted = solved_planes(sums)
-    held = regions_held(labels, plane_disparity(labels, planes), fitted, fused_px)
+    own_px = plane_disparity(labels, planes)
+    held = regions_held(labels, own_px, fitted, fused_px)
     a, b, (y, x) = border_pairs(labels, cell_px)
 
     def at(plane_table, which, on=slice(None)):
@@ -145,7 +178,6 @@ def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarr
     joint = np.zeros_like(sums)
     np.add.at(joint, component, np.where(held[:, None], sums, 0))
     joint_planes, joint_fitted = solved_planes(joint)
-    own_px = plane_disparity(labels, planes)
     joint_px = plane_disparity(labels, joint_planes[component])
     joint_held = regions_held(labels, joint_px, joint_fitted[component], fused_px) & held
     out = np.where(held[labels], own_px, fused_px)

@@ -20,7 +20,6 @@ import os
 from dataclasses import replace
 from pathlib import Path
 
-
 from stereo_cli.cameras import AUTO, Camera, camera_for
 from stereo_cli.cameras.calibration import (Calibration, disparity_to_depth, point_cloud,
                                             read_calibration)
@@ -29,6 +28,7 @@ from stereo_cli.errors import InputError
 from stereo_cli.io.files import read_image_rgb, to_rgb_float
 from stereo_cli.methods import DEFAULT_METHOD, METHODS
 from stereo_cli.methods.options import ModelOptions, cached_method
+from stereo_cli.methods.quality import DEFAULT_QUALITY
 from stereo_cli.network.session import DEFAULT_PRECISION, StereoModel
 
 __all__ = ["predict", "METHODS", "StereoModel", "Calibration", "read_calibration",
@@ -42,7 +42,7 @@ def predict(left, right=None, iterations: int | None = None, model: str | None =
             method: str = DEFAULT_METHOD, rectify=None, rectify_alpha: float = 0.0,
             layout: str | None = None, confidence: bool = False,
             min_confidence: float | None = None, views: tuple[int, int] | None = None,
-            quality: str = "default"):
+            quality: str = DEFAULT_QUALITY):
     """Disparity (H, W) float32 px of a rectified pair by `method` (one of METHODS:
     'sgbm-fused', 'iresnet', 'sgbm', 'sgbm-refined'; stereo_cli.methods).
 

@@ -3,11 +3,10 @@ put back onto the image's edge, regions too small or too mixed left as they were
 A/B's choice reproduced from its recorded table (docs/experiments.md)."""
 import numpy as np
 
-from bench.surfaces import winner
+from bench.surfaces import occlusions_filled, planes_taken, row_neighbours, winner
 from stereo_cli.methods import surfaces
-from stereo_cli.methods.surfaces import (edge_regions, occlusions_filled, plane_disparity,
-                                         plane_fits, regions_held, row_neighbours,
-                                         surfaces_fitted, surfaces_taken)
+from stereo_cli.methods.surfaces import (edge_regions, plane_disparity, plane_fits,
+                                         regions_held, surfaces_fitted, surfaces_taken)
 
 HEIGHT, WIDTH = 48, 96
 ROWS, COLUMNS = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
@@ -197,7 +196,7 @@ def test_the_step_fills_occluded_runs_only_when_asked():
     fused = np.where(np.arange(30) < 12, 10.0, 20.0).astype(np.float32)[None].repeat(HEIGHT, 0)
     kept = labels > 0  # the run between the two regions: SGBM's hole
     plain = surfaces_taken(labels, fused, kept)
-    filled = surfaces_taken(labels, fused, kept, fill_occlusions=True)
+    filled = planes_taken(labels, fused, kept, "occluded")
     assert np.array_equal(plain[:, 10:14], fused[:, 10:14])
     assert np.allclose(filled[:, 10:14], 10.0) and np.array_equal(filled[:, :10], plain[:, :10])
 

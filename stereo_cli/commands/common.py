@@ -27,13 +27,13 @@ from stereo_cli.network.session import DEFAULT_PRECISION, PRECISIONS, InputError
 from stereo_cli.viewer.layout import DEFAULT_CLOUD_STRIDE
 from stereo_cli.viewer.recording import DEFAULT_CONNECT_URL, RecordingTarget
 
-MODEL_OPTION_NAMES = ("method", "quality", "iterations", "model_path", "precision", "runtime", "threads",
-                      "max_disp", "lr_check", "max_memory_gb", "min_confidence")
+MODEL_OPTION_NAMES = ("method", "quality", "iterations", "model_path", "precision", "runtime",
+                      "threads", "max_disp", "lr_check", "max_memory_gb", "min_confidence")
 
 
 def model_options(command):
-    """--method, --quality, --iters, --model, --precision, --runtime, --threads, --max-disp, --lr-check,
-    --max-memory and --min-confidence, given to the command as one `model_options`
+    """--method, --quality, --iters, --model, --precision, --runtime, --threads, --max-disp,
+    --lr-check, --max-memory and --min-confidence, given to the command as one `model_options`
     (methods.options.ModelOptions)."""
     options = [
         click.option("--method", type=click.Choice(METHODS), default=DEFAULT_METHOD,

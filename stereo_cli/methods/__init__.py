@@ -11,8 +11,8 @@
 
 The rooms: classical.py (SGBM's matches and range), fusion.py, edges.py and surfaces.py (the
 steps of sgbm-fused), quality.py (sgbm-fused's named settings, --quality), one module per
-method, signals.py (a method's disparity with its signals and confidence), options.py (the model options group, `ModelOptions`, which loads a method
-through this registry).
+method, signals.py (a method's disparity with its signals and confidence), options.py (the
+model options group, `ModelOptions`, which loads a method through this registry).
 This front door holds the interface and the registry.
 """
 from __future__ import annotations

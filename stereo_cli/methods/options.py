@@ -12,7 +12,7 @@ from stereo_cli.confidence import masked_disparity
 from stereo_cli.errors import InputError, ModelError
 from stereo_cli.methods import (DEFAULT_ITERATIONS_OF, DEFAULT_METHOD, METHODS, NETWORK_METHODS,
                                 method_for)
-from stereo_cli.methods.quality import DEFAULT_QUALITY, quality_setting
+from stereo_cli.methods.quality import DEFAULT_QUALITY, QUALITY_METHOD, quality_setting
 from stereo_cli.methods.sgbm_refined import initial_network
 from stereo_cli.methods.signals import predict_with_confidence
 from stereo_cli.network.session import DEFAULT_PRECISION, StereoModel
@@ -61,7 +61,7 @@ class ModelOptions:
                 raise ModelError(f"--method {self.method} runs no graph: leave out --model")
             method = method_for(self.method, None)
         else:
-            fused = self.method == "sgbm-fused"
+            fused = self.method == QUALITY_METHOD
             iterations = self.iterations or (setting.iterations if fused else
                                              DEFAULT_ITERATIONS_OF[self.method])
             graph = StereoModel(self.model_path, iterations, self.threads, self.precision,

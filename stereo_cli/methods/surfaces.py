@@ -9,7 +9,9 @@ first fit.  Switch: where the plane holds at least HOLDS_SHARE of the region's p
 INLIER_PX (and was fitted to MIN_FIT_PIXELS pixels or more), the whole region takes the
 plane: the foreground that fattened into a background region goes back, and the network's
 guesses in SGBM's holes take the surface around them.  Edge pixels, and regions too small or
-too mixed for one plane, keep the fused map, and so do the grid's lines.  `sgbm-fused` runs it
+too mixed for one plane, keep the fused map, and so do the grid's lines.  (The candidates
+that lost, occlusion boundaries and planes joined across the grid's lines among them, live in
+bench/surfaces.py.)  `sgbm-fused` runs it
 (SURFACE_CELL_PX in stereo_cli/methods/sgbm_fused.py): docs/methods.md, "How a surface step
 is to be chosen", has the rule and its A/B.
 """
@@ -22,7 +24,6 @@ CELL_PX = 16  # the grid's cell side, px: chosen by bench.surfaces' rule (docs/m
 MIN_FIT_PIXELS = 12  # trusted pixels a plane is fitted to at the least
 INLIER_PX = 1.0  # how near a pixel's disparity is to a plane that holds it
 HOLDS_SHARE = 0.5  # of a region's pixels the plane must hold for the region to take it
-OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
 CANNY_LOW, CANNY_HIGH = 40, 120  # the edges' hysteresis thresholds, grey levels
 
 
@@ -43,8 +44,15 @@ def plane_fits(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
     """(planes (R, 3): a, b, c of d = a x + b y + c for each label, the number of pixels each
     was fitted to (0: none)): least squares over the trusted pixels of each region, then
-    again over those within INLIER_PX of that fit (the first fit's sums less those of the
-    pixels beyond it).  Label 0 is never fitted."""
+    again over those within INLIER_PX of that fit (inlier_sums).  Label 0 is never fitted."""
+    return solved_planes(inlier_sums(labels, disparity_px, trusted))
+
+
+def inlier_sums(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray
+                ) -> np.ndarray:
+    """(R, 9) float64, R = labels.max() + 1: normal_sums over each region's trusted pixels
+    within INLIER_PX of the plane fitted to all of them (the first fit's sums less those of
+    the pixels beyond it).  Label 0 is never summed."""
     count = int(labels.max()) + 1
     width = labels.shape[1]
     index = np.flatnonzero(trusted & (labels > 0) & np.isfinite(disparity_px))
@@ -55,7 +63,7 @@ def plane_fits(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray
     planes, _ = solved_planes(sums)
     fitted_px = planes[:, 0][label] * xs + planes[:, 1][label] * ys + planes[:, 2][label]
     far = np.abs(fitted_px - ds) > INLIER_PX
-    return solved_planes(sums - normal_sums(label[far], xs[far], ys[far], ds[far], count))
+    return sums - normal_sums(label[far], xs[far], ys[far], ds[far], count)
 
 
 def normal_sums(label: np.ndarray, xs: np.ndarray, ys: np.ndarray, ds: np.ndarray,
@@ -107,62 +115,19 @@ def regions_held(labels: np.ndarray, plane_px: np.ndarray, fitted: np.ndarray,
     return held
 
 
-def surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                   fill_occlusions: bool = False) -> np.ndarray:
+def surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray) -> np.ndarray:
     """The fused map (H, W) float32 px with every region that its plane holds replaced by
-    the plane (at 0 px at the least), over given regions (labels, 0: none); with
-    fill_occlusions, then occlusions_filled."""
+    the plane (at 0 px at the least), over given regions (labels, 0: none)."""
     planes, fitted = plane_fits(labels, fused_px, kept)
     plane_px = plane_disparity(labels, planes)
     takes = regions_held(labels, plane_px, fitted, fused_px)[labels]
     # no disparity below 0 (a plane fitted to a far surface's noise can reach under it)
-    surfaced = np.where(takes, np.maximum(plane_px, 0), fused_px).astype(np.float32)
-    if fill_occlusions:
-        return occlusions_filled(labels, planes, takes, surfaced, kept)
-    return surfaced
-
-
-def row_neighbours(taken: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W) int64 each: the column of the nearest `taken` pixel at or left of each pixel
-    on its row (-1: none), and at or right of it (W: none)."""
-    width = taken.shape[1]
-    columns = np.arange(width)
-    left_x = np.maximum.accumulate(np.where(taken, columns, -1), axis=1)
-    right_x = np.minimum.accumulate(np.where(taken, columns, width)[:, ::-1], axis=1)[:, ::-1]
-    return left_x, right_x
-
-
-def occlusions_filled(labels: np.ndarray, planes: np.ndarray, taken: np.ndarray,
-                      surfaced_px: np.ndarray, kept: np.ndarray) -> np.ndarray:
-    """surfaced_px (H, W) float32 with its occluded runs given the background's plane, as in
-    SPS-Stereo's occlusion boundaries: in the left view a surface nearer than its
-    neighbour hides the run of the neighbour just left of it from the right view.  So a run
-    of pixels on a row that SGBM did not keep and no plane took (`taken`: the pixels that
-    took their region's plane), with a taken region on each side, is occluded where, at
-    each of its pixels, the left side's plane is farther than the right side's by more than
-    INLIER_PX and the run is no wider than that jump plus OCCLUSION_MARGIN_PX; it takes the
-    left (background) side's plane."""
-    height, width = labels.shape
-    left_x, right_x = row_neighbours(taken)
-    rows = np.arange(height)[:, None]
-    x = np.arange(width, dtype=np.float32)[None, :]
-    y = np.arange(height, dtype=np.float32)[:, None]
-
-    def side_plane(side_x):
-        plane = planes.astype(np.float32)[labels[rows, np.clip(side_x, 0, width - 1)]]
-        return plane[..., 0] * x + plane[..., 1] * y + plane[..., 2]
-    background_px, foreground_px = side_plane(left_x), side_plane(right_x)
-    jump_px = foreground_px - background_px
-    run_px = right_x - left_x - 1
-    occluded = (~kept & ~taken & (left_x >= 0) & (right_x < width) & (jump_px > INLIER_PX)
-                & (run_px <= jump_px + OCCLUSION_MARGIN_PX))
-    return np.where(occluded, background_px, surfaced_px).astype(np.float32)
+    return np.where(takes, np.maximum(plane_px, 0), fused_px).astype(np.float32)
 
 
 def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                    cell_px: int = CELL_PX, fill_occlusions: bool = False) -> np.ndarray:
+                    cell_px: int = CELL_PX) -> np.ndarray:
     """The surface step: the fused map (H, W) px of the left view (H, W, 3) 0..255 with its
     regions' planes where they hold (`kept`: SGBM's left-right-consistent pixels, which the
-    planes are fitted to), and with fill_occlusions its occluded runs given the background's
-    plane (occlusions_filled)."""
-    return surfaces_taken(edge_regions(left_rgb, cell_px), fused_px, kept, fill_occlusions)
+    planes are fitted to)."""
+    return surfaces_taken(edge_regions(left_rgb, cell_px), fused_px, kept)
