@@ -256,6 +256,10 @@ EQUIVALENT: dict[str, str] = {
     "stereo_cli/methods/surfaces.py:85:39:(1)": STACKED_1D,
     "stereo_cli/methods/surfaces.py:27:24:(41)": EVEN_CANNY,
     "stereo_cli/methods/surfaces.py:27:28:(121)": EVEN_CANNY,
+    "stereo_cli/methods/surfaces.py:65:10:(np.abs(fitted_px - ds) >= INLIER_PX)":
+        "a pixel exactly INLIER_PX from a plane solved in float64 has probability 0",
+    "stereo_cli/methods/surfaces.py:112:61:(2)": "a region of fewer than 2 pixels has fewer "
+                                                 "than MIN_FIT_PIXELS fitted: never held",
     "export/data/augment.py:14:18:(False)": "frozen only forbids assignment; nothing assigns",
     "export/data/synthetic.py:109:7:(scale <= 1.0)": "a scale of exactly 1.0 has probability 0",
     "export/data/synthetic.py:243:22:(self.mask != self.label)": BOX_ONLY,

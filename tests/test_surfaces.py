@@ -101,6 +101,7 @@ def test_a_plane_holds_the_pixels_within_one_pixel_of_it_and_half_a_region_is_en
     plane_px = plane_disparity(labels, planes)
     assert regions_held(labels, plane_px, fitted, disparity).tolist() == [False, True, False]
     assert not regions_held(labels, plane_px, np.array([0, 11, 20]), disparity)[1]  # < 12
+    assert regions_held(labels, plane_px, np.array([0, 12, 20]), disparity)[1]  # 12 is enough
 
 
 def test_regions_are_cells_cut_by_the_image_s_edges():
@@ -255,3 +256,10 @@ def test_regions_on_one_plane_across_a_grid_line_take_one_plane_and_the_line_too
     assert np.abs(taken[:, 1:48] - plane[:, 1:48]).max() < 0.1  # one plane, the line too
     assert np.allclose(taken[:, 49:72], 40.0, atol=1e-3)
     assert np.array_equal(taken[:, 48], fused[:, 48])  # between two surfaces: as it was
+
+
+def test_values_above_255_are_white_not_wrapped():
+    grey = np.where(COLUMNS < EDGE_COLUMN, 0.0, 255.0)
+    bright = np.where(COLUMNS < EDGE_COLUMN, 0.0, 300.0)  # a float image out of range
+    as_rgb = [np.repeat(g[..., None], 3, axis=2) for g in (grey, bright)]
+    assert np.array_equal(edge_regions(as_rgb[1], 24), edge_regions(as_rgb[0], 24))
