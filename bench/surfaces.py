@@ -32,6 +32,16 @@ the time being what a candidate adds to the default's own step, at most 10 % of 
 default's time with its step.  The session's one model ship (the confidence refit that a
 change of the default needs) being spent, a winner is recorded for the next session, not
 shipped in this one.
+
+The fourth A/B's rule (2026-12-22, sixth session, written before it was scored), over fresh
+validation scenes 296..327 (`--first-scene 296 --baseline 16`): the candidates change which
+pixels the planes are fitted to, the switch staying `all`: `allfit`, every pixel of the
+fused map (the network's guesses in SGBM's holes too, as the issue's first measurement
+did), and `weighted`, SGBM's kept pixels at weight 1 and the rest at HOLE_WEIGHT (a fit
+weighted by the simplest confidence there is), each at 16 and 24 px.  Rules 1 and 2 as
+above, against the first row (the default with its 16 px step), the time being what a
+candidate adds to the default's own step.  A winner changes the default, and so ships with
+the confidence refit it needs (this session's one model ship).
 """
 from __future__ import annotations
 
@@ -57,7 +67,8 @@ TIME_BUDGET = 0.10
 # The second A/B's scenes: never scored before (the first A/B took 0..31, the confidence fit
 # takes 32 on), so that a candidate seen to do well there is scored afresh.
 FRESH_FIRST_SCENE = 200
-SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged")
+SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted")
+HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 MIN_BORDER_PIXELS = 4  # of a shared border across a grid line, for two regions to merge
 OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
 
@@ -69,9 +80,15 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
     ships, surfaces_taken); the `far` ones (no more than 1 px nearer than the fused map: a
     fattened foreground goes back, the background is not pulled forward); the `untrusted`
     ones (those SGBM's check did not keep); `occluded`: all, then the occluded runs
-    given the background's plane (occlusions_filled)."""
+    given the background's plane (occlusions_filled).  `allfit` and `weighted` switch as
+    `all` does, with planes fitted to every pixel, or to the kept ones at weight 1 and the
+    rest at HOLE_WEIGHT."""
     if rule == "all":
         return surfaces_taken(labels, fused_px, kept)
+    if rule == "allfit":
+        return surfaces_taken(labels, fused_px, np.isfinite(fused_px))
+    if rule == "weighted":
+        return surfaces_taken(labels, fused_px, np.where(kept, 1.0, HOLE_WEIGHT))
     planes, fitted = plane_fits(labels, fused_px, kept)
     plane_d = plane_disparity(labels, planes)
     held = regions_held(labels, plane_d, fitted, fused_px)[labels]

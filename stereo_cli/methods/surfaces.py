@@ -52,26 +52,32 @@ def inlier_sums(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarra
                 ) -> np.ndarray:
     """(R, 9) float64, R = labels.max() + 1: normal_sums over each region's trusted pixels
     within INLIER_PX of the plane fitted to all of them (the first fit's sums less those of
-    the pixels beyond it).  Label 0 is never summed."""
+    the pixels beyond it).  trusted: (H, W) bool, or each pixel's weight in the fit (float,
+    0: left out).  Label 0 is never summed."""
     count = int(labels.max()) + 1
     width = labels.shape[1]
-    index = np.flatnonzero(trusted & (labels > 0) & np.isfinite(disparity_px))
+    index = np.flatnonzero((trusted > 0) & (labels > 0) & np.isfinite(disparity_px))
     label = labels.ravel()[index]
+    weight = None if trusted.dtype == bool else trusted.ravel()[index].astype(np.float64)
     xs, ys = (index % width).astype(np.float64), (index // width).astype(np.float64)
     ds = disparity_px.ravel()[index].astype(np.float64)
-    sums = normal_sums(label, xs, ys, ds, count)
+    sums = normal_sums(label, xs, ys, ds, count, weight)
     planes, _ = solved_planes(sums)
     fitted_px = planes[:, 0][label] * xs + planes[:, 1][label] * ys + planes[:, 2][label]
     far = np.abs(fitted_px - ds) > INLIER_PX
-    return sums - normal_sums(label[far], xs[far], ys[far], ds[far], count)
+    return sums - normal_sums(label[far], xs[far], ys[far], ds[far], count,
+                              None if weight is None else weight[far])
 
 
 def normal_sums(label: np.ndarray, xs: np.ndarray, ys: np.ndarray, ds: np.ndarray,
-                count: int) -> np.ndarray:
+                count: int, weight: np.ndarray | None = None) -> np.ndarray:
     """(count, 9) float64: for each of `count` labels, the sums over its pixels (label, x, y,
-    disparity) given of 1, x, y, x^2, x y, y^2, x d, y d and d (np.bincount: every region
-    at once): the normal equations of its least-squares plane."""
+    disparity, and each one's weight, None: 1) given of 1, x, y, x^2, x y, y^2, x d, y d and
+    d, each times the weight (np.bincount: every region at once): the normal equations of
+    its (weighted) least-squares plane."""
     terms = (None, xs, ys, xs * xs, xs * ys, ys * ys, xs * ds, ys * ds, ds)
+    if weight is not None:
+        terms = tuple(weight if term is None else term * weight for term in terms)
     return np.stack([np.bincount(label, term, count) for term in terms], -1)
 
 
