@@ -82,16 +82,21 @@ def grid() -> list[QualitySetting]:
     return settings
 
 
+def fast_qualifies(row: dict, sgbm_best: dict, reference: dict) -> bool:
+    """Whether a row clears fast's bars (the rule's accuracy gates, time aside): ahead of
+    SGBM at its best on the motorcycle on EPE and bad-2, and an OAK-D error (None: no
+    pairs) below the reference SGBM's."""
+    proxy_ok = row["oakd"] is None or row["oakd"] < reference["oakd"]
+    return (row["moto_epe"] < sgbm_best["epe"] and row["moto_bad2"] < sgbm_best["bad2"]
+            and proxy_ok)
+
+
 def fast_choice(rows: list[dict], sgbm_best: dict, reference: dict) -> dict:
     """The rule's fast (module docstring) over rows with 'bad2', 'oakd' (the proxy's error,
     or None), 'moto_epe', 'moto_bad2', 'times_sgbm'; rows[0] is the default; `sgbm_best`
     ('epe', 'bad2': SGBM at its best on the motorcycle) and `reference` ('oakd') are the
     bars."""
-    def qualifies(row):
-        proxy_ok = row["oakd"] is None or row["oakd"] < reference["oakd"]
-        return (row["moto_epe"] < sgbm_best["epe"] and row["moto_bad2"] < sgbm_best["bad2"]
-                and proxy_ok)
-    qualified = [row for row in rows if qualifies(row)]
+    qualified = [row for row in rows if fast_qualifies(row, sgbm_best, reference)]
     if not qualified:
         return rows[0]
     quickest = min(row["times_sgbm"] for row in qualified)
@@ -167,20 +172,9 @@ def row_line(row: dict) -> str:
             f"{row['times_sgbm']:.2f}x |")
 
 
-def print_preset_timing(rounds: int, threads: int) -> None:
-    """--timing: SGBM-128 and each distinct shipped preset, one run of each per round."""
-    desk_bgr = sample_pair(375, 1242)
-    desk_left, desk_right = sample_pair_rgb(375, 1242)
-    matcher = sgbm_matcher(128)
-    graphs = Graphs(threads)
-    runs = {"OpenCV SGBM 3-way, 128 disparities": lambda: matcher.compute(*desk_bgr)}
-    timed_settings = set()
-    for name, setting in QUALITIES.items():
-        if setting in timed_settings:  # best is the default for now: timed once
-            continue
-        timed_settings.add(setting)
-        method = setting_method(graphs, setting)
-        runs[f"--quality {name}"] = lambda method=method: method.predict(desk_left, desk_right)
+def interleaved_rounds(runs: dict, rounds: int) -> dict[str, list[float]]:
+    """{name: its times, s} of one run of each of `runs` ({name: run()}) per round, after a
+    warm-up of each: a slow spell of the machine weighs on every one alike."""
     times = {name: [] for name in runs}
     for run in runs.values():
         run()
@@ -189,13 +183,72 @@ def print_preset_timing(rounds: int, threads: int) -> None:
             started = time.perf_counter()
             run()
             times[name].append(time.perf_counter() - started)
-    sgbm_median, sgbm_min = (f(next(iter(times.values()))) for f in (statistics.median, min))
+    return times
+
+
+def desk_sgbm_128():
+    """run() of OpenCV SGBM-128 on the desk pair at 375x1242: what every time is a multiple
+    of."""
+    desk_bgr = sample_pair(375, 1242)
+    matcher = sgbm_matcher(128)
+    return lambda: matcher.compute(*desk_bgr)
+
+
+SGBM_128 = "OpenCV SGBM 3-way, 128 disparities"
+
+
+def print_preset_timing(rounds: int, threads: int) -> None:
+    """--timing: SGBM-128 and each distinct shipped preset, one run of each per round."""
+    desk_left, desk_right = sample_pair_rgb(375, 1242)
+    graphs = Graphs(threads)
+    runs = {SGBM_128: desk_sgbm_128()}
+    timed_settings = set()
+    for name, setting in QUALITIES.items():
+        if setting in timed_settings:  # best is the default for now: timed once
+            continue
+        timed_settings.add(setting)
+        method = setting_method(graphs, setting)
+        runs[f"--quality {name}"] = lambda method=method: method.predict(desk_left, desk_right)
+    print_rounds(interleaved_rounds(runs, rounds), rounds)
+
+
+def print_rounds(times: dict[str, list[float]], rounds: int) -> None:
+    """The table of interleaved_rounds' times, SGBM-128's first."""
+    sgbm_median, sgbm_min = (f(times[SGBM_128]) for f in (statistics.median, min))
     print(f"| at 375x1242, {rounds} interleaved rounds | median | x SGBM-128 | fastest | "
           "x SGBM-128 |\n|---|---|---|---|---|")
     for name, measured in times.items():
         median, fastest = statistics.median(measured), min(measured)
         print(f"| {name} | {median:.3f} s | {median / sgbm_median:.2f}x | {fastest:.3f} s | "
               f"{fastest / sgbm_min:.2f}x |")
+
+
+def retime_candidates(recorded: dict) -> list[dict]:
+    """The rows of a recorded scoring (--json's) that --retime times again: the default
+    (rows[0]) and every setting that clears fast's bars."""
+    rows = recorded["rows"]
+    return [rows[0]] + [row for row in rows[1:] if fast_qualifies(
+        row, recorded["sgbm_at_its_best"], recorded["reference"])]
+
+
+def retimed_fast(recorded: dict, rounds: int, threads: int) -> dict:
+    """--retime: the settings of a recorded scoring (--json's file) that clear fast's bars,
+    timed again beside SGBM-128 in `rounds` interleaved rounds, and fast chosen by the rule
+    over them with those times (the default, rows[0], timed too)."""
+    candidates = retime_candidates(recorded)
+    desk_left, desk_right = sample_pair_rgb(375, 1242)
+    graphs = Graphs(threads)
+    runs = {SGBM_128: desk_sgbm_128()}
+    for row in candidates:
+        method = setting_method(graphs, QualitySetting(**row["quality"]))
+        runs[row["setting"]] = lambda method=method: method.predict(desk_left, desk_right)
+    times = interleaved_rounds(runs, rounds)
+    print_rounds(times, rounds)
+    sgbm_s = statistics.median(times[SGBM_128])
+    retimed = [row | {"seconds": statistics.median(times[row["setting"]]),
+                      "times_sgbm": statistics.median(times[row["setting"]]) / sgbm_s}
+               for row in candidates]
+    return fast_choice(retimed, recorded["sgbm_at_its_best"], recorded["reference"])
 
 
 def main() -> None:
@@ -206,8 +259,17 @@ def main() -> None:
     parser.add_argument("--json", metavar="OUT", help="also write the rows as JSON")
     parser.add_argument("--timing", type=int, metavar="ROUNDS",
                         help="time only the shipped presets and SGBM-128, interleaved")
+    parser.add_argument("--retime", metavar="JSON",
+                        help="a scoring's --json file: time the settings that clear fast's "
+                             "bars again, in --timing rounds (default 30), and choose fast")
     args = parser.parse_args()
     cv2.setNumThreads(args.threads)
+    if args.retime:
+        with open(args.retime) as recorded:
+            fast = retimed_fast(json.load(recorded), args.timing or 30, args.threads)
+        print(f"\nthe rule's fast: {fast['setting']} ({fast['times_sgbm']:.2f}x SGBM-128; "
+              f"the target: at most {FAST_TARGET:g}x)")
+        return
     if args.timing:
         print_preset_timing(args.timing, args.threads)
         return
@@ -217,12 +279,8 @@ def main() -> None:
                  (validation_scene(i, config)
                   for i in range(FIRST_SCENE, FIRST_SCENE + args.scenes))]
     pairs = oakd_pairs()
-    desk_bgr = sample_pair(375, 1242)
     desk_left, desk_right = sample_pair_rgb(375, 1242)
-    matcher = sgbm_matcher(128)
-
-    def sgbm_128():
-        matcher.compute(*desk_bgr)
+    sgbm_128 = desk_sgbm_128()
 
     def timed(run):
         return interleaved_seconds(lambda: run(desk_left, desk_right), sgbm_128, args.repeats)

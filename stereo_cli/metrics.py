@@ -4,6 +4,8 @@ All maps are (H, W) float px with NaN where there is no value (no GT, or no esti
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 # The 2015 devkit's D1 outlier: error > 3 px and > 5 % of the true disparity (both strict).
@@ -16,31 +18,41 @@ MIDDLEBURY_THRESHOLDS = (0.5, 1.0, 2.0, 4.0)
 
 def nearest_valid(values: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
     """For every element, the value of the nearest finite element at or before it and at or
-    after it along `axis` (NaN where there is none): forward and backward fill, vectorised."""
+    after it along `axis` (NaN where there is none): forward and backward fill, vectorised,
+    in the values' own float type."""
     moved = np.moveaxis(values, axis, -1)
     length = moved.shape[-1]
-    valid = np.isfinite(moved)
-    positions = np.arange(length)
-    before = np.maximum.accumulate(np.where(valid, positions, -1), axis=-1)
-    after = np.minimum.accumulate(np.where(valid, positions, length)[..., ::-1], axis=-1)[..., ::-1]
+    lines = moved.reshape(math.prod(moved.shape[:-1]), length)  # a copy unless axis is last
+    valid = np.isfinite(lines)
+    positions = np.arange(length, dtype=np.int32)
+    before = np.where(valid, positions, np.int32(-1))
+    np.maximum.accumulate(before, axis=1, out=before)
+    after = np.minimum.accumulate(np.where(valid, positions, np.int32(length))[:, ::-1],
+                                  axis=1)[:, ::-1]
+    # each line padded with NaN at both ends, so that index -1 and `length` read NaN
+    padded = np.full((len(lines), length + 2), np.nan, lines.dtype)
+    padded[:, 1:-1] = lines
+    starts = (np.arange(len(lines), dtype=np.int64) * (length + 2) + 1)[:, None]
+    flat = padded.ravel()
+
     def take(index: np.ndarray) -> np.ndarray:
-        picked = np.take_along_axis(moved, np.clip(index, 0, length - 1), axis=-1)
-        return np.where((index >= 0) & (index < length), picked, np.nan)
-    return np.moveaxis(take(before), -1, axis), np.moveaxis(take(after), -1, axis)
+        return np.moveaxis(flat[index + starts].reshape(moved.shape), -1, axis)
+    return take(before), take(after)
 
 
-def interpolate_background(disparity_px: np.ndarray) -> np.ndarray:
+def interpolate_background(disparity_px: np.ndarray, dtype=np.float64) -> np.ndarray:
     """The devkit's hole filling of an estimate before scoring.
 
     Per row: an inner run of holes takes the smaller of its two bounding values; holes before
     the first / after the last valid pixel take that pixel's value.  Per column: rows above the
     first / below the last valid row likewise.  A row with no valid pixel between valid rows
-    stays NaN.  (H, W) in, (H, W) float64 out.
+    stays NaN.  (H, W) in, (H, W) out in `dtype` (float64, as the devkit; float32 gives the
+    same values for a float32 map, faster).
     """
-    d = np.array(disparity_px, dtype=np.float64)
+    d = np.array(disparity_px, dtype=dtype)
     before, after = nearest_valid(d, axis=1)
-    inner = np.fmin(before, after)  # fmin: a missing side gives the other side's value
-    d = np.where(np.isfinite(d), d, inner)
+    inner = np.fmin(before, after, out=before)  # fmin: a missing side gives the other's
+    np.copyto(d, inner, where=~np.isfinite(d))
     if np.isfinite(d).all():  # every row had a valid pixel: the column pass changes nothing
         return d
     above, below = nearest_valid(d, axis=0)

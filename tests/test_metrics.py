@@ -3,7 +3,7 @@ import pytest
 
 from stereo_cli import metrics
 
-nan = np.nan
+nan, inf = np.nan, np.inf
 
 
 def test_background_interpolation_spec_vector():
@@ -46,6 +46,27 @@ def test_vectorised_fill_equals_the_devkit_loops(seed, hole_rate):
     d[5] = nan  # a whole empty row between valid ones
     d[:, 3] = nan
     assert np.array_equal(metrics.interpolate_background(d), devkit_fill_loop(d), equal_nan=True)
+    # in float32 (what the fusion asks for): the same values, in float32
+    single = metrics.interpolate_background(d.astype(np.float32), np.float32)
+    assert single.dtype == np.float32
+    assert np.array_equal(single, devkit_fill_loop(d.astype(np.float32)).astype(np.float32),
+                          equal_nan=True)
+
+
+def test_nearest_valid_fills_each_way_along_either_axis_by_hand():
+    values = np.array([[nan, 2, nan, inf, 5, nan], [1, nan, nan, nan, nan, nan]], np.float32)
+    before, after = metrics.nearest_valid(values, axis=1)
+    assert np.array_equal(before, [[nan, 2, 2, 2, 5, 5], [1, 1, 1, 1, 1, 1]], equal_nan=True)
+    assert np.array_equal(after, [[2, 2, 5, 5, 5, nan], [1, nan, nan, nan, nan, nan]],
+                          equal_nan=True)
+    assert before.dtype == np.float32
+    above, below = metrics.nearest_valid(values, axis=0)
+    assert np.array_equal(above, [[nan, 2, nan, nan, 5, nan], [1, 2, nan, nan, 5, nan]],
+                          equal_nan=True)
+    assert np.array_equal(below, [[1, 2, nan, nan, 5, nan], [1, nan, nan, nan, nan, nan]],
+                          equal_nan=True)
+    empty = metrics.nearest_valid(np.zeros((0, 4)), axis=1)
+    assert [e.shape for e in empty] == [(0, 4), (0, 4)]
 
 
 def test_d1_needs_both_3px_and_5_percent():

@@ -2,11 +2,14 @@
 network, the network at a lower resolution is the pair run downscaled, a preset with a
 method it is no setting of is refused in one line, and bench.quality's rule picks as its
 docstring says."""
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from bench.quality import best_choice, fast_choice, grid
+from bench.quality import best_choice, fast_choice, grid, retime_candidates
 from stereo_cli.cli import main
 from stereo_cli.errors import InputError
 from stereo_cli.io.files import read_image_rgb
@@ -161,3 +164,19 @@ def test_best_is_the_most_accurate_within_its_time_and_proxy_if_it_gains_enough(
 def test_the_grid_starts_at_the_default_and_holds_each_setting_once():
     settings = grid()
     assert settings[0] == QUALITIES[DEFAULT_QUALITY] and len(set(settings)) == len(settings)
+
+
+def test_the_retime_takes_the_recorded_settings_that_clear_fast_s_bars():
+    with open(Path(__file__).parents[1] / "bench" / "records" / "quality-scoring-2026-12-22.json") as recorded:
+        scoring = json.load(recorded)
+    candidates = retime_candidates(scoring)
+    assert candidates[0] is scoring["rows"][0]  # the default, timed beside them
+    lowered = {(c["quality"]["network_resolution"], c["quality"]["iterations"],
+                c["quality"]["edge_passes"], c["quality"]["surface_cell_px"])
+               for c in candidates[1:] if c["quality"]["network_resolution"] < 1}
+    # of the settings with the network downscaled, the four docs/experiments.md names
+    assert lowered == {(0.625, 2, 1, None), (0.625, 2, 1, 16), (0.75, 2, 1, None),
+                       (0.75, 2, 1, 16)}
+    bar = scoring["sgbm_at_its_best"]
+    assert all(c["moto_bad2"] < bar["bad2"] and c["oakd"] < scoring["reference"]["oakd"]
+               for c in candidates[1:])

@@ -94,6 +94,7 @@ def test_onnxruntime_sessions_get_our_settings():
     assert (options.intra_op_num_threads, options.inter_op_num_threads) == (3, 1)
     assert options.log_severity_level == 3
     assert options.get_session_config_entry("session.set_denormal_as_zero") == "1"
+    assert options.get_session_config_entry("session.force_spinning_stop") == "1"
     assert runtimes.session_options().intra_op_num_threads == physical_cores()
 
 

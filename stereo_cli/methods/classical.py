@@ -161,7 +161,8 @@ def to_sgbm_image(image: np.ndarray) -> np.ndarray:
     OpenCV's costs do not depend on it)."""
     image = np.asarray(image)
     if image.dtype != np.uint8:
-        image = np.clip(np.rint(image), 0, 255).astype(np.uint8)
+        rounded = np.rint(image)  # in place from here: a fresh array per step costs more
+        image = np.clip(rounded, 0, 255, out=rounded).astype(np.uint8)
     if image.ndim == 3 and image.shape[2] == 3 and \
             np.array_equal(image[..., 0], image[..., 1]) and \
             np.array_equal(image[..., 0], image[..., 2]):

@@ -18,13 +18,14 @@ def behind_background(network_px: np.ndarray, matches_px: np.ndarray) -> np.ndar
     """(H, W) float32: the network's disparity, but never nearer than the devkit's background
     fill of `matches_px` (NaN where there is no match; the network's alone where nothing
     fills)."""
-    background = interpolate_background(matches_px)  # NaN where unfillable
+    background = interpolate_background(matches_px, np.float32)  # NaN where unfillable
     # fmin: NaN -> network
-    return np.fmin(np.asarray(network_px, np.float64), background).astype(np.float32)
+    return np.fmin(np.asarray(network_px, np.float32), background, out=background)
 
 
 def fused_disparity(classical: ClassicalMatches, network_px: np.ndarray) -> np.ndarray:
     """(H, W) float32: classical.disparity_px where kept; elsewhere behind_background of the
     network's disparity and the kept matches."""
-    hole = behind_background(network_px, classical.disparity_px)
-    return np.where(classical.kept, classical.disparity_px, hole).astype(np.float32)
+    fused = behind_background(network_px, classical.disparity_px)
+    np.copyto(fused, classical.disparity_px, where=classical.kept)
+    return fused

@@ -81,9 +81,11 @@ def resolve_runtime(runtime: str, pairs: int | None = None) -> str:
 def session_options(threads: int | None = None):
     """onnxruntime settings of every stereo-disp session: graph optimisation without the NCHWc
     layout pass (its reorders between blocked and plain layouts cost more than they save on
-    this network), one thread per physical core, and denormal floats flushed to zero (tiny
-    activations otherwise hit the CPU's slow path; the disparities do not change).  The
-    measurements are in docs/experiments.md, "Why the inference code looks as it does"."""
+    this network), one thread per physical core, denormal floats flushed to zero (tiny
+    activations otherwise hit the CPU's slow path; the disparities do not change), and the
+    threads' spinning stopped when a run returns (else they keep the cores busy for a while
+    after it, and the SGBM that sgbm-fused runs next gets less of them).  The measurements
+    are in docs/experiments.md, "Why the inference code looks as it does"."""
     import onnxruntime as ort
 
     options = ort.SessionOptions()
@@ -92,6 +94,7 @@ def session_options(threads: int | None = None):
     options.inter_op_num_threads = 1
     options.log_severity_level = 3
     options.add_session_config_entry("session.set_denormal_as_zero", "1")
+    options.add_session_config_entry("session.force_spinning_stop", "1")
     return options
 
 
