@@ -51,22 +51,25 @@ def test_each_preset_reaches_the_steps_and_the_network(quality):
 def test_the_presets_are_the_rule_s_choices_from_the_recorded_table():
     # bench.quality's second scoring, 2026-12-22 (docs/experiments.md, "The quality
     # presets"): a few of its rows, as (setting, synthetic bad-2, OAK-D error, motorcycle EPE,
-    # bad-2, x SGBM-128)
-    recorded = [(QUALITIES[DEFAULT_QUALITY], 7.342, 5.5043, 1.2505, 8.235, 5.147),
+    # bad-2, x SGBM-128); the times of the settings that clear fast's bars (and the
+    # default's) are the retime's (`bench.quality --retime ... --timing 30`, sixth session),
+    # the others the scoring's own
+    recorded = [(QUALITIES[DEFAULT_QUALITY], 7.342, 5.5043, 1.2505, 8.235, 5.54),
                 (QualitySetting(0.5, 1, 0, None), 8.623, 5.6147, 1.3698, 9.456, 1.779),
                 (QualitySetting(0.5, 2, 1, 16), 7.743, 5.6661, 1.3250, 8.630, 2.590),
-                (QualitySetting(0.625, 2, 1, None), 7.677, 5.6468, 1.3029, 8.491, 2.842),
-                (QualitySetting(0.625, 2, 1, 16), 7.463, 5.6393, 1.2961, 8.436, 2.245),
-                (QualitySetting(0.75, 2, 1, 16), 7.386, 5.5523, 1.2858, 8.466, 3.545),
-                (QualitySetting(0.75, 2, 1, None), 7.603, 5.5551, 1.2932, 8.525, 3.903),
-                (QualitySetting(1.0, 2, 1, 12), 7.484, 5.4960, 1.2452, 8.200, 5.705),
-                (QualitySetting(1.0, 2, 2, 16), 7.180, 5.5196, 1.2651, 8.282, 5.380),
-                (QualitySetting(1.0, 3, 1, 24), 7.388, 5.5326, 1.2516, 7.960, 6.109)]
-    rows = [row(setting, bad2, oakd, epe, moto_bad2, 0.071 * times, times)
+                (QualitySetting(0.625, 2, 1, None), 7.677, 5.6468, 1.3029, 8.491, 2.87),
+                (QualitySetting(0.625, 2, 1, 16), 7.463, 5.6393, 1.2961, 8.436, 3.22),
+                (QualitySetting(0.75, 2, 1, 16), 7.386, 5.5523, 1.2858, 8.466, 3.98),
+                (QualitySetting(0.75, 2, 1, None), 7.603, 5.5551, 1.2932, 8.525, 3.57),
+                (QualitySetting(1.0, 2, 1, 12), 7.484, 5.4960, 1.2452, 8.200, 5.45),
+                (QualitySetting(1.0, 2, 2, 16), 7.180, 5.5196, 1.2651, 8.282, 5.67),
+                (QualitySetting(1.0, 3, 1, 24), 7.388, 5.5326, 1.2516, 7.960, 5.85)]
+    rows = [row(setting, bad2, oakd, epe, moto_bad2, 0.075 * times, times)
             for setting, bad2, oakd, epe, moto_bad2, times in recorded]
     sgbm_best, reference = {"epe": 1.5121, "bad2": 8.5576}, {"oakd": 5.6900}
     assert fast_choice(rows, sgbm_best, reference)["setting"] == QUALITIES["fast"]
-    # (0.5x misses SGBM at its best's bad-2 by 0.07 points)
+    # (0.5x misses SGBM at its best's bad-2 by 0.07 points; the surface step costs fast more
+    # than the 5 % within which the lower bad-2 would win)
     # best: what lowers the bad-2 (2 edge passes) raises the OAK-D error; what keeps it
     # (12 px) does not lower the bad-2: the default
     assert best_choice(rows)["setting"] == QUALITIES["best"] == QUALITIES[DEFAULT_QUALITY]

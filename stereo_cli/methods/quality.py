@@ -30,8 +30,9 @@ class QualitySetting:
 DEFAULT_QUALITY = "default"
 _DEFAULT_SETTING = QualitySetting(1.0, DEFAULT_ITERATIONS, EDGE_PASSES, SURFACE_CELL_PX)
 QUALITIES = {
-    # the quickest setting within 3x SGBM-128's time still ahead of SGBM at its best
-    "fast": QualitySetting(0.625, 2, 1, 16),
+    # the quickest setting still ahead of SGBM at its best (docs/experiments.md, "The
+    # quality presets": timed again in interleaved rounds, bench.quality --retime)
+    "fast": QualitySetting(0.625, 2, 1, None),
     DEFAULT_QUALITY: _DEFAULT_SETTING,
     # the default: no setting of the grid lowered the synthetic bad-2 by 0.2 points without
     # raising the OAK-D error (docs/experiments.md, "The quality presets")
