@@ -42,6 +42,16 @@ weighted by the simplest confidence there is), each at 16 and 24 px.  Rules 1 an
 above, against the first row (the default with its 16 px step), the time being what a
 candidate adds to the default's own step.  A winner changes the default, and so ships with
 the confidence refit it needs (this session's one model ship).
+
+The fifth A/B's rule (2026-12-22, seventh session, written before it was scored), over fresh
+validation scenes 328..359 (`--first-scene 328 --baseline 16`): the candidates gate the `all`
+switch by a data term (bench/surface_gates.py): of a held region, the pixels its plane moves
+by more than 1 px take the plane only where the plane's mean matching cost over them is no
+higher than the fused map's, by the `photo` or the `census` cost, each at 16 and 24 px.  Rules 1 and 2 as above, against the first row,
+the time being what a candidate adds to the default's own step; and because the `photo` cost
+measures nearly what the OAK-D photometric error does, a gated candidate must also keep the
+OAK-D consistent share no lower than the default's.  A winner changes the default and ships
+with the confidence refit it needs (this session's one model ship).
 """
 from __future__ import annotations
 
@@ -54,6 +64,7 @@ import numpy as np
 from bench.accuracy import (VALIDATION_CROP, motorcycle, oakd_pairs, photometric_proxy,
                             pooled, scores)
 from bench.speed import sample_pair_rgb, time_it
+from bench.surface_gates import GATE_COSTS, gated_planes_taken
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
 from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions, inlier_sums,
@@ -67,7 +78,8 @@ TIME_BUDGET = 0.10
 # The second A/B's scenes: never scored before (the first A/B took 0..31, the confidence fit
 # takes 32 on), so that a candidate seen to do well there is scored afresh.
 FRESH_FIRST_SCENE = 200
-SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted")
+SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
+                *GATE_COSTS)
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 MIN_BORDER_PIXELS = 4  # of a shared border across a grid line, for two regions to merge
 OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
@@ -205,10 +217,14 @@ def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarr
 
 
 def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                    cell_px: int, rule: str = "all") -> np.ndarray:
+                    cell_px: int, rule: str = "all", right_rgb: np.ndarray | None = None
+                    ) -> np.ndarray:
     """The fused map with each region that a plane holds replaced by the plane (its pixels
-    as `rule` says, planes_taken)."""
+    as `rule` says, planes_taken; a GATE_COSTS rule: gated_planes_taken, with the right
+    view)."""
     labels = edge_regions(left_rgb, cell_px)
+    if rule in GATE_COSTS:
+        return gated_planes_taken(labels, fused_px, kept, left_rgb, right_rgb, rule)
     if rule == "merged":
         return merged_planes_taken(labels, fused_px, kept, cell_px)
     return planes_taken(labels, fused_px, kept, rule)
@@ -237,7 +253,7 @@ class SurfaceMethod:
                                 self.rule)
         if self.cell_px is None:
             return fused
-        return surfaces_fitted(left, fused, classical.kept, self.cell_px, self.rule)
+        return surfaces_fitted(left, fused, classical.kept, self.cell_px, self.rule, right)
 
 
 def scored_images(scene_count: int, first_scene: int = 0) -> dict[str, np.ndarray]:
@@ -289,7 +305,8 @@ def candidate_rows(model: StereoModel, cells: list[str], scene_count: int,
                 lambda: planes_taken(desk_labels, fused, classical.kept), repeats))
         else:
             step_s = statistics.median(time_it(
-                lambda: surfaces_fitted(desk_left, fused, classical.kept, cell, rule),
+                lambda: surfaces_fitted(desk_left, fused, classical.kept, cell, rule,
+                                        desk_right),
                 repeats)) if cell else 0.0
         rows.append({"cell": cell, "rule": rule, "synthetic": pooled(synthetic, method.predict),
                      "oakd": photometric_proxy(pairs, method.predict) if pairs else None,
@@ -313,8 +330,10 @@ def winner(rows: list[dict]) -> dict:
     plain = rows[0]
 
     def qualifies(row):
-        proxy_ok = plain["oakd"] is None or \
+        proxy_ok = plain["oakd"] is None or (
             row["oakd"]["error"] <= plain["oakd"]["error"] * (1 + PROXY_SLACK)
+            and (row["rule"] not in GATE_COSTS  # the fifth A/B's added condition
+                 or row["oakd"]["consistent"] >= plain["oakd"]["consistent"]))
         added_s = row["step_s"] - plain["step_s"]  # over the default's own step, if any
         return (row["synthetic"]["bad1"] <= plain["synthetic"]["bad1"] - BAD1_GAIN_POINTS
                 and proxy_ok
