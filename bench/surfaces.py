@@ -52,6 +52,13 @@ the time being what a candidate adds to the default's own step; and because the 
 measures nearly what the OAK-D photometric error does, a gated candidate must also keep the
 OAK-D consistent share no lower than the default's.  A winner changes the default and ships
 with the confidence refit it needs (this session's one model ship).
+
+The sixth A/B's rule (2026-12-22, seventh session, written before it was scored), over fresh
+validation scenes 360..391 (`--first-scene 360 --baseline 16`): the `all` switch with the
+share of its region a plane must hold raised from 0.5 to 0.6, 0.7 or 0.8 (`holds60` ..
+`holds80`), at 16 and 24 px.  Rules 1 and 2 as above, against the first row, the time being
+what a candidate adds to the default's own step.  A winner changes the default and ships with
+the confidence refit it needs (this session's one model ship).
 """
 from __future__ import annotations
 
@@ -78,8 +85,9 @@ TIME_BUDGET = 0.10
 # The second A/B's scenes: never scored before (the first A/B took 0..31, the confidence fit
 # takes 32 on), so that a candidate seen to do well there is scored afresh.
 FRESH_FIRST_SCENE = 200
+HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8}  # the sixth A/B's shares
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
-                *GATE_COSTS)
+                *GATE_COSTS, *HOLDS_RULES)
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 MIN_BORDER_PIXELS = 4  # of a shared border across a grid line, for two regions to merge
 OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
@@ -94,9 +102,10 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
     ones (those SGBM's check did not keep); `occluded`: all, then the occluded runs
     given the background's plane (occlusions_filled).  `allfit` and `weighted` switch as
     `all` does, with planes fitted to every pixel, or to the kept ones at weight 1 and the
-    rest at HOLE_WEIGHT."""
-    if rule == "all":
-        return surfaces_taken(labels, fused_px, kept)
+    rest at HOLE_WEIGHT.  `holds60` .. `holds80` switch as `all` with the share of a region
+    its plane must hold at 0.6 .. 0.8 instead of HOLDS_SHARE."""
+    if rule == "all" or rule in HOLDS_RULES:
+        return surfaces_taken(labels, fused_px, kept, HOLDS_RULES.get(rule, HOLDS_SHARE))
     if rule == "allfit":
         return surfaces_taken(labels, fused_px, np.isfinite(fused_px))
     if rule == "weighted":

@@ -102,6 +102,9 @@ def test_a_plane_holds_the_pixels_within_one_pixel_of_it_and_half_a_region_is_en
     assert regions_held(labels, plane_px, fitted, disparity).tolist() == [False, True, False]
     assert not regions_held(labels, plane_px, np.array([0, 11, 20]), disparity)[1]  # < 12
     assert regions_held(labels, plane_px, np.array([0, 12, 20]), disparity)[1]  # 12 is enough
+    # a stricter share: region 1's half is not enough for 0.6; region 2's 40 % is for 0.4
+    assert regions_held(labels, plane_px, fitted, disparity, 0.6).tolist() == [False] * 3
+    assert regions_held(labels, plane_px, fitted, disparity, 0.4).tolist() == [False, True, True]
 
 
 def test_regions_are_cells_cut_by_the_image_s_edges():

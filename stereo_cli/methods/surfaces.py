@@ -108,25 +108,27 @@ def plane_disparity(labels: np.ndarray, planes: np.ndarray) -> np.ndarray:
 
 
 def regions_held(labels: np.ndarray, plane_px: np.ndarray, fitted: np.ndarray,
-                 disparity_px: np.ndarray) -> np.ndarray:
+                 disparity_px: np.ndarray, holds_share: float = HOLDS_SHARE) -> np.ndarray:
     """(R,) bool, R = len(fitted): the regions whose plane was fitted and holds at least
-    HOLDS_SHARE of their pixels within INLIER_PX (label 0 never); plane_px (H, W) is each
+    holds_share of their pixels within INLIER_PX (label 0 never); plane_px (H, W) is each
     pixel's disparity on its region's plane (plane_disparity)."""
     count = len(fitted)
     holds = np.abs(plane_px - disparity_px) <= INLIER_PX
     share = np.bincount(labels.ravel(), holds.ravel(), count) / \
         np.maximum(np.bincount(labels.ravel(), None, count), 1)
-    held = (fitted >= MIN_FIT_PIXELS) & (share >= HOLDS_SHARE)
+    held = (fitted >= MIN_FIT_PIXELS) & (share >= holds_share)
     held[0] = False
     return held
 
 
-def surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray) -> np.ndarray:
-    """The fused map (H, W) float32 px with every region that its plane holds replaced by
-    the plane (at 0 px at the least), over given regions (labels, 0: none)."""
+def surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
+                   holds_share: float = HOLDS_SHARE) -> np.ndarray:
+    """The fused map (H, W) float32 px with every region that its plane holds (at least
+    holds_share of its pixels: regions_held) replaced by the plane (at 0 px at the least),
+    over given regions (labels, 0: none)."""
     planes, fitted = plane_fits(labels, fused_px, kept)
     plane_px = plane_disparity(labels, planes)
-    takes = regions_held(labels, plane_px, fitted, fused_px)[labels]
+    takes = regions_held(labels, plane_px, fitted, fused_px, holds_share)[labels]
     # no disparity below 0 (a plane fitted to a far surface's noise can reach under it)
     return np.where(takes, np.maximum(plane_px, 0), fused_px).astype(np.float32)
 
