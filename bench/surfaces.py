@@ -4,9 +4,9 @@ map, the regions cut from a grid by the left view's own edges (OpenCV core only)
     python -m bench.surfaces [--scenes 32] [--first-scene 200] [--cells 8 16 24:occluded]
                              [--repeats 5] [--labels NPZ]
 
-Each candidate: the grid's cell size (px) and the switch rule (planes_taken: all, far,
-untrusted, occluded).  In each cell, the connected pieces of the
-left view that no Canny edge crosses are the regions; each region gets a plane d = a x + b y +
+Each candidate: the grid's cell size (px) and the switch rule (SWITCH_RULES: planes_taken's;
+`occluded` and `merged` in bench/surface_boundaries.py, the gates in bench/surface_gates.py).
+In each cell, the connected pieces of the left view that no Canny edge crosses are the regions; each region gets a plane d = a x + b y +
 c, fitted by least squares to its pixels that SGBM's left-right check kept, then once again
 to those within 1 px of the first fit; where the plane holds at least half of the region's
 fused pixels within 1 px (and the fit had at least MIN_FIT_PIXELS pixels), the whole region
@@ -47,10 +47,11 @@ The fifth A/B's rule (2026-12-22, seventh session, written before it was scored)
 validation scenes 328..359 (`--first-scene 328 --baseline 16`): the candidates gate the `all`
 switch by a data term (bench/surface_gates.py): of a held region, the pixels its plane moves
 by more than 1 px take the plane only where the plane's mean matching cost over them is no
-higher than the fused map's, by the `photo` or the `census` cost, each at 16 and 24 px.  Rules 1 and 2 as above, against the first row,
-the time being what a candidate adds to the default's own step; and because the `photo` cost
-measures nearly what the OAK-D photometric error does, a gated candidate must also keep the
-OAK-D consistent share no lower than the default's.  A winner changes the default and ships
+higher than the fused map's, by the `photo` or the `census` cost, each at 16 and 24 px.
+Rules 1 and 2 as above, against the first row, the time being what a candidate adds to the
+default's own step; and because the `photo` cost measures nearly what the OAK-D photometric
+error does, a gated candidate must also keep the OAK-D consistent share no lower than the
+default's.  A winner changes the default and ships
 with the confidence refit it needs (this session's one model ship).
 
 The sixth A/B's rule (2026-12-22, seventh session, written before it was scored), over fresh
@@ -59,6 +60,14 @@ share of its region a plane must hold raised from 0.5 to 0.6, 0.7 or 0.8 (`holds
 `holds80`), at 16 and 24 px.  Rules 1 and 2 as above, against the first row, the time being
 what a candidate adds to the default's own step.  A winner changes the default and ships with
 the confidence refit it needs (this session's one model ship).
+
+The seventh A/B's rule (2026-12-22, seventh session, written before it was scored), over
+fresh validation scenes 392..423 (`--first-scene 392 --baseline 16`): the sixth's stricter
+shares raised the OAK-D error, so the share lowered instead, to 0.3 or 0.4 (`holds30`,
+`holds40`), at 16 and 24 px.  Rules 1 and 2 as above, against the first row, the time being
+what a candidate adds to the default's own step.  A winner changes the default; with the
+session's time too short for the confidence refit and its checks, it is recorded for the
+next session to ship, not shipped in this one.
 """
 from __future__ import annotations
 
@@ -71,12 +80,12 @@ import numpy as np
 from bench.accuracy import (VALIDATION_CROP, motorcycle, oakd_pairs, photometric_proxy,
                             pooled, scores)
 from bench.speed import sample_pair_rgb, time_it
+from bench.surface_boundaries import merged_planes_taken, occlusions_filled
 from bench.surface_gates import GATE_COSTS, gated_planes_taken
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
-from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions, inlier_sums,
-                                         plane_disparity, plane_fits, regions_held,
-                                         solved_planes, surfaces_taken)
+from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions, plane_disparity,
+                                         plane_fits, regions_held, surfaces_taken)
 from stereo_cli.network.session import StereoModel
 
 BAD1_GAIN_POINTS = 0.2
@@ -85,12 +94,11 @@ TIME_BUDGET = 0.10
 # The second A/B's scenes: never scored before (the first A/B took 0..31, the confidence fit
 # takes 32 on), so that a candidate seen to do well there is scored afresh.
 FRESH_FIRST_SCENE = 200
-HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8}  # the sixth A/B's shares
+# the sixth A/B's shares, then the seventh's
+HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "holds40": 0.4}
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
                 *GATE_COSTS, *HOLDS_RULES)
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
-MIN_BORDER_PIXELS = 4  # of a shared border across a grid line, for two regions to merge
-OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
 
 
 def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
@@ -102,8 +110,8 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
     ones (those SGBM's check did not keep); `occluded`: all, then the occluded runs
     given the background's plane (occlusions_filled).  `allfit` and `weighted` switch as
     `all` does, with planes fitted to every pixel, or to the kept ones at weight 1 and the
-    rest at HOLE_WEIGHT.  `holds60` .. `holds80` switch as `all` with the share of a region
-    its plane must hold at 0.6 .. 0.8 instead of HOLDS_SHARE."""
+    rest at HOLE_WEIGHT.  The HOLDS_RULES switch as `all` with the share of a region its plane
+    must hold at 0.3 .. 0.8 instead of HOLDS_SHARE."""
     if rule == "all" or rule in HOLDS_RULES:
         return surfaces_taken(labels, fused_px, kept, HOLDS_RULES.get(rule, HOLDS_SHARE))
     if rule == "allfit":
@@ -118,111 +126,6 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
         return occlusions_filled(labels, planes, held, surfaced, kept)
     switch = held & ((plane_d <= fused_px + INLIER_PX) if rule == "far" else ~kept)
     return np.where(switch, plane_d, fused_px).astype(np.float32)
-
-
-def row_neighbours(taken: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(H, W) int64 each: the column of the nearest `taken` pixel at or left of each pixel
-    on its row (-1: none), and at or right of it (W: none)."""
-    width = taken.shape[1]
-    columns = np.arange(width)
-    left_x = np.maximum.accumulate(np.where(taken, columns, -1), axis=1)
-    right_x = np.minimum.accumulate(np.where(taken, columns, width)[:, ::-1], axis=1)[:, ::-1]
-    return left_x, right_x
-
-
-def occlusions_filled(labels: np.ndarray, planes: np.ndarray, taken: np.ndarray,
-                      surfaced_px: np.ndarray, kept: np.ndarray) -> np.ndarray:
-    """The `occluded` rule's second half: surfaced_px (H, W) float32 with its occluded runs
-    given the background's plane, as in SPS-Stereo's occlusion boundaries: in the left view a
-    surface nearer than its neighbour hides the run of the neighbour just left of it from the
-    right view.  So a run of pixels on a row that SGBM did not keep and no plane took
-    (`taken`: the pixels that took their region's plane), with a taken region on each side,
-    is occluded where, at each of its pixels, the left side's plane is farther than the right
-    side's by more than INLIER_PX and the run is no wider than that jump plus
-    OCCLUSION_MARGIN_PX; it takes the left (background) side's plane."""
-    height, width = labels.shape
-    left_x, right_x = row_neighbours(taken)
-    rows = np.arange(height)[:, None]
-    x = np.arange(width, dtype=np.float32)[None, :]
-    y = np.arange(height, dtype=np.float32)[:, None]
-
-    def side_plane(side_x):
-        plane = planes.astype(np.float32)[labels[rows, np.clip(side_x, 0, width - 1)]]
-        return plane[..., 0] * x + plane[..., 1] * y + plane[..., 2]
-    background_px, foreground_px = side_plane(left_x), side_plane(right_x)
-    jump_px = foreground_px - background_px
-    run_px = right_x - left_x - 1
-    occluded = (~kept & ~taken & (left_x >= 0) & (right_x < width) & (jump_px > INLIER_PX)
-                & (run_px <= jump_px + OCCLUSION_MARGIN_PX))
-    return np.where(occluded, background_px, surfaced_px).astype(np.float32)
-
-
-def border_pairs(labels: np.ndarray, cell_px: int) -> tuple[np.ndarray, np.ndarray, tuple]:
-    """(a, b, where): for each pixel of the grid's lines with a region on both sides across
-    it (left and right of a column line, above and below a row line), the two labels, and
-    the pixel's (rows, columns)."""
-    height, width = labels.shape
-    firsts, seconds, rows, columns = [], [], [], []
-    for line in range(cell_px, width - 1, cell_px):
-        firsts.append(labels[:, line - 1]), seconds.append(labels[:, line + 1])
-        rows.append(np.arange(height)), columns.append(np.full(height, line))
-    for line in range(cell_px, height - 1, cell_px):
-        firsts.append(labels[line - 1]), seconds.append(labels[line + 1])
-        rows.append(np.full(width, line)), columns.append(np.arange(width))
-    a, b = np.concatenate(firsts), np.concatenate(seconds)
-    y, x = np.concatenate(rows), np.concatenate(columns)
-    both = (a > 0) & (b > 0) & (a != b) & (labels[y, x] == 0)
-    return a[both], b[both], (y[both], x[both])
-
-
-def merged_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(count,) int: each label's component (its smallest label) over the pairs (a, b)."""
-    component = np.arange(count)
-    while True:
-        low = np.minimum(component[a], component[b])
-        before = component.copy()
-        np.minimum.at(component, a, low)
-        np.minimum.at(component, b, low)
-        component = component[component]
-        if np.array_equal(component, before):
-            return component
-
-
-def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                        cell_px: int) -> np.ndarray:
-    """The `merged` rule: the regions' planes as surfaces.plane_fits makes them; then held
-    regions on the two sides of a grid line whose planes agree within INLIER_PX on at least
-    HOLDS_SHARE of their shared border (MIN_BORDER_PIXELS or more) are joined, and each
-    joined set gets one plane from all its members' inlier sums; a region takes the joined
-    plane where that holds it (else its own), and a grid-line pixel between two members of
-    one set takes the set's plane."""
-    count = int(labels.max()) + 1
-    sums = inlier_sums(labels, fused_px, kept)
-    planes, fitted = solved_planes(sums)
-    own_px = plane_disparity(labels, planes)
-    held = regions_held(labels, own_px, fitted, fused_px)
-    a, b, (y, x) = border_pairs(labels, cell_px)
-
-    def at(plane_table, which, on=slice(None)):
-        return (plane_table[which, 0] * x[on] + plane_table[which, 1] * y[on]
-                + plane_table[which, 2])
-    agree = held[a] & held[b] & (np.abs(at(planes, a) - at(planes, b)) <= INLIER_PX)
-    pair = np.minimum(a, b) * count + np.maximum(a, b)
-    keys, inverse = np.unique(pair, return_inverse=True)
-    shared = np.bincount(inverse, minlength=len(keys))
-    agreeing = np.bincount(inverse, agree, len(keys))
-    joined = (shared >= MIN_BORDER_PIXELS) & (agreeing >= HOLDS_SHARE * shared)
-    component = merged_components(count, keys[joined] // count, keys[joined] % count)
-    joint = np.zeros_like(sums)
-    np.add.at(joint, component, np.where(held[:, None], sums, 0))
-    joint_planes, joint_fitted = solved_planes(joint)
-    joint_px = plane_disparity(labels, joint_planes[component])
-    joint_held = regions_held(labels, joint_px, joint_fitted[component], fused_px) & held
-    out = np.where(held[labels], own_px, fused_px)
-    out = np.where(joint_held[labels], joint_px, out)
-    line = (component[a] == component[b]) & joint_held[a] & joint_held[b]
-    out[y[line], x[line]] = at(joint_planes[component], a[line], line)
-    return np.maximum(out, 0).astype(np.float32)
 
 
 def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,

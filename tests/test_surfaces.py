@@ -3,7 +3,8 @@ put back onto the image's edge, regions too small or too mixed left as they were
 A/B's choice reproduced from its recorded table (docs/experiments.md)."""
 import numpy as np
 
-from bench.surfaces import occlusions_filled, planes_taken, row_neighbours, winner
+from bench.surface_boundaries import occlusions_filled, row_neighbours
+from bench.surfaces import planes_taken, winner
 from stereo_cli.methods import surfaces
 from stereo_cli.methods.surfaces import (edge_regions, plane_disparity, plane_fits,
                                          regions_held, surfaces_fitted, surfaces_taken)
@@ -243,7 +244,7 @@ def test_the_third_a_b_counts_only_what_a_candidate_adds_to_the_default_s_own_st
 
 
 def test_merged_components_join_every_chain_of_pairs():
-    from bench.surfaces import merged_components
+    from bench.surface_boundaries import merged_components
     component = merged_components(7, np.array([5, 2, 3]), np.array([3, 1, 6]))
     assert component.tolist() == [0, 1, 1, 3, 4, 3, 3]
 

@@ -1,0 +1,119 @@
+"""The surface step's candidates that work across its regions' boundaries (issue 46; they
+lost their A/Bs, docs/experiments.md): SPS-Stereo's occlusion boundaries (`occluded`: a run
+of SGBM's holes between a far plane and a near one takes the far plane) and planes joined
+across the grid's lines (`merged`).  bench/surfaces.py has the rules and runs them.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, inlier_sums, plane_disparity,
+                                         regions_held, solved_planes)
+
+MIN_BORDER_PIXELS = 4  # of a shared border across a grid line, for two regions to merge
+OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
+
+
+def row_neighbours(taken: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) int64 each: the column of the nearest `taken` pixel at or left of each pixel
+    on its row (-1: none), and at or right of it (W: none)."""
+    width = taken.shape[1]
+    columns = np.arange(width)
+    left_x = np.maximum.accumulate(np.where(taken, columns, -1), axis=1)
+    right_x = np.minimum.accumulate(np.where(taken, columns, width)[:, ::-1], axis=1)[:, ::-1]
+    return left_x, right_x
+
+
+def occlusions_filled(labels: np.ndarray, planes: np.ndarray, taken: np.ndarray,
+                      surfaced_px: np.ndarray, kept: np.ndarray) -> np.ndarray:
+    """The `occluded` rule's second half: surfaced_px (H, W) float32 with its occluded runs
+    given the background's plane, as in SPS-Stereo's occlusion boundaries: in the left view a
+    surface nearer than its neighbour hides the run of the neighbour just left of it from the
+    right view.  So a run of pixels on a row that SGBM did not keep and no plane took
+    (`taken`: the pixels that took their region's plane), with a taken region on each side,
+    is occluded where, at each of its pixels, the left side's plane is farther than the right
+    side's by more than INLIER_PX and the run is no wider than that jump plus
+    OCCLUSION_MARGIN_PX; it takes the left (background) side's plane."""
+    height, width = labels.shape
+    left_x, right_x = row_neighbours(taken)
+    rows = np.arange(height)[:, None]
+    x = np.arange(width, dtype=np.float32)[None, :]
+    y = np.arange(height, dtype=np.float32)[:, None]
+
+    def side_plane(side_x):
+        plane = planes.astype(np.float32)[labels[rows, np.clip(side_x, 0, width - 1)]]
+        return plane[..., 0] * x + plane[..., 1] * y + plane[..., 2]
+    background_px, foreground_px = side_plane(left_x), side_plane(right_x)
+    jump_px = foreground_px - background_px
+    run_px = right_x - left_x - 1
+    occluded = (~kept & ~taken & (left_x >= 0) & (right_x < width) & (jump_px > INLIER_PX)
+                & (run_px <= jump_px + OCCLUSION_MARGIN_PX))
+    return np.where(occluded, background_px, surfaced_px).astype(np.float32)
+
+
+def border_pairs(labels: np.ndarray, cell_px: int) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """(a, b, where): for each pixel of the grid's lines with a region on both sides across
+    it (left and right of a column line, above and below a row line), the two labels, and
+    the pixel's (rows, columns)."""
+    height, width = labels.shape
+    firsts, seconds, rows, columns = [], [], [], []
+    for line in range(cell_px, width - 1, cell_px):
+        firsts.append(labels[:, line - 1]), seconds.append(labels[:, line + 1])
+        rows.append(np.arange(height)), columns.append(np.full(height, line))
+    for line in range(cell_px, height - 1, cell_px):
+        firsts.append(labels[line - 1]), seconds.append(labels[line + 1])
+        rows.append(np.full(width, line)), columns.append(np.arange(width))
+    a, b = np.concatenate(firsts), np.concatenate(seconds)
+    y, x = np.concatenate(rows), np.concatenate(columns)
+    both = (a > 0) & (b > 0) & (a != b) & (labels[y, x] == 0)
+    return a[both], b[both], (y[both], x[both])
+
+
+def merged_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(count,) int: each label's component (its smallest label) over the pairs (a, b)."""
+    component = np.arange(count)
+    while True:
+        low = np.minimum(component[a], component[b])
+        before = component.copy()
+        np.minimum.at(component, a, low)
+        np.minimum.at(component, b, low)
+        component = component[component]
+        if np.array_equal(component, before):
+            return component
+
+
+def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
+                        cell_px: int) -> np.ndarray:
+    """The `merged` rule: the regions' planes as surfaces.plane_fits makes them; then held
+    regions on the two sides of a grid line whose planes agree within INLIER_PX on at least
+    HOLDS_SHARE of their shared border (MIN_BORDER_PIXELS or more) are joined, and each
+    joined set gets one plane from all its members' inlier sums; a region takes the joined
+    plane where that holds it (else its own), and a grid-line pixel between two members of
+    one set takes the set's plane."""
+    count = int(labels.max()) + 1
+    sums = inlier_sums(labels, fused_px, kept)
+    planes, fitted = solved_planes(sums)
+    own_px = plane_disparity(labels, planes)
+    held = regions_held(labels, own_px, fitted, fused_px)
+    a, b, (y, x) = border_pairs(labels, cell_px)
+
+    def at(plane_table, which, on=slice(None)):
+        return (plane_table[which, 0] * x[on] + plane_table[which, 1] * y[on]
+                + plane_table[which, 2])
+    agree = held[a] & held[b] & (np.abs(at(planes, a) - at(planes, b)) <= INLIER_PX)
+    pair = np.minimum(a, b) * count + np.maximum(a, b)
+    keys, inverse = np.unique(pair, return_inverse=True)
+    shared = np.bincount(inverse, minlength=len(keys))
+    agreeing = np.bincount(inverse, agree, len(keys))
+    joined = (shared >= MIN_BORDER_PIXELS) & (agreeing >= HOLDS_SHARE * shared)
+    component = merged_components(count, keys[joined] // count, keys[joined] % count)
+    joint = np.zeros_like(sums)
+    np.add.at(joint, component, np.where(held[:, None], sums, 0))
+    joint_planes, joint_fitted = solved_planes(joint)
+    joint_px = plane_disparity(labels, joint_planes[component])
+    joint_held = regions_held(labels, joint_px, joint_fitted[component], fused_px) & held
+    out = np.where(held[labels], own_px, fused_px)
+    out = np.where(joint_held[labels], joint_px, out)
+    line = (component[a] == component[b]) & joint_held[a] & joint_held[b]
+    out[y[line], x[line]] = at(joint_planes[component], a[line], line)
+    return np.maximum(out, 0).astype(np.float32)
