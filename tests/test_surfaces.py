@@ -267,3 +267,22 @@ def test_values_above_255_are_white_not_wrapped():
     bright = np.where(COLUMNS < EDGE_COLUMN, 0.0, 300.0)  # a float image out of range
     as_rgb = [np.repeat(g[..., None], 3, axis=2) for g in (grey, bright)]
     assert np.array_equal(edge_regions(as_rgb[1], 24), edge_regions(as_rgb[0], 24))
+
+
+def test_weighted_sums_and_a_faint_pixel_off_a_row_still_fix_a_plane():
+    # twelve kept pixels on one row of the plane d = 2 x + 5 y + 3, and one pixel off the
+    # row at weight 1e-4: the weights' sums by hand, and the plane they fix
+    xs, ys = np.append(np.arange(12.0), 4.0), np.append(np.zeros(12), 1.0)
+    ds = 2 * xs + 5 * ys + 3
+    weight = np.append(np.ones(12), 1e-4)
+    label = np.ones(13, np.int64)
+    sums = surfaces.normal_sums(label, xs, ys, ds, 2, weight)
+    assert np.allclose(sums[1, :3], [12.0001, 66.0004, 1e-4])  # sum of w, w x, w y
+    assert np.allclose(sums[1, 8], 2 * 66 + 3 * 12 + 16e-4)  # sum of w d
+    assert not sums[0].any()
+    planes, fitted = surfaces.solved_planes(sums)
+    assert np.allclose(planes[1], [2.0, 5.0, 3.0], atol=1e-6) and fitted[1] == 12
+    # the row alone fixes no plane
+    _, fitted = surfaces.solved_planes(surfaces.normal_sums(label[:12], xs[:12], ys[:12],
+                                                            ds[:12], 2))
+    assert fitted[1] == 0
