@@ -270,11 +270,11 @@ EQUIVALENT: dict[str, str] = {
     "export/data/synthetic.py:292:37:(1.5)": NOT_BELOW_ZERO,
     "export/data/synthetic.py:371:42:(width + 1)": NOT_BELOW_ZERO,
     "export/data/classical.py:54:88:(2)": "the network's thread count changes only its speed",
-    "export/onnx_export.py:166:25:(2)": "the example only traces the graph, whose axes are dynamic",
-    "export/onnx_export.py:166:42:(256)": "the example's values only trace the graph",
-    "export/onnx_export.py:204:28:(8 - torch.rand(1, 1, height, width, generator=generator))":
+    "export/onnx_export.py:168:25:(2)": "the example only traces the graph, whose axes are dynamic",
+    "export/onnx_export.py:168:42:(256)": "the example's values only trace the graph",
+    "export/onnx_export.py:208:28:(8 - torch.rand(1, 1, height, width, generator=generator))":
         "a parity check's input: any initial estimate compares the two forms alike",
-    "export/onnx_export.py:237:65:(65)": "the sizes --check compares at: any size checks it",
+    "export/onnx_export.py:241:65:(65)": "the sizes --check compares at: any size checks it",
     "export/confidence_fit.py:163:11:(trial_ratio <= ratio * (1 - ELIMINATION_GAIN))":
         "a ratio exactly at the threshold has probability 0",
     "export/confidence_fit.py:147:11:(model_ratio <= ratio)":
@@ -298,7 +298,7 @@ EQUIVALENT: dict[str, str] = {
         "equality is transitive: channels 0 = 1 = 2 either way",
     "stereo_cli/methods/classical.py:107:33:(1.0)":
         "a top under 1 px gives the 16 px floor either way (1 x 1.1 + 4 px)",
-    "stereo_cli/methods/classical.py:250:51:(2)":
+    "stereo_cli/methods/classical.py:248:51:(2)":
         "a side under 2 px is under the 7 px a block needs either way: no coarse pass",
     "stereo_cli/cameras/rig_files.py:63:80:(2)": "numpy reads any negative size as the unknown one",
     "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
