@@ -68,6 +68,15 @@ shares raised the OAK-D error, so the share lowered instead, to 0.3 or 0.4 (`hol
 what a candidate adds to the default's own step.  A winner changes the default; with the
 session's time too short for the confidence refit and its checks, it is recorded for the
 next session to ship, not shipped in this one.
+
+The eighth A/B's rule (2026-12-22, seventh session, written before it was scored), over
+fresh validation scenes 424..455 (`--first-scene 424 --baseline 16`): the shipped 16 px step,
+then SGBM's holes that no held 16 px region covers take the plane of a coarser grid's region
+where that plane holds (`holes24`, `holes32`, `holes48`: the coarser cell, px; holes_filled),
+since larger regions lowered the synthetic error and SGBM's holes are where the network
+guesses.  Rules 1 and 2 as above, against the first row, the time being what a candidate
+adds to the default's own step.  A winner changes the default and ships with the confidence
+refit it needs (this session's one model ship).
 """
 from __future__ import annotations
 
@@ -94,10 +103,11 @@ TIME_BUDGET = 0.10
 # The second A/B's scenes: never scored before (the first A/B took 0..31, the confidence fit
 # takes 32 on), so that a candidate seen to do well there is scored afresh.
 FRESH_FIRST_SCENE = 200
+HOLE_CELLS = {"holes24": 24, "holes32": 32, "holes48": 48}  # the eighth A/B's coarser grids
 # the sixth A/B's shares, then the seventh's
 HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "holds40": 0.4}
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
-                *GATE_COSTS, *HOLDS_RULES)
+                *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS)
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 
 
@@ -134,12 +144,33 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     """The fused map with each region that a plane holds replaced by the plane (its pixels
     as `rule` says, planes_taken; a GATE_COSTS rule: gated_planes_taken, with the right
     view)."""
+    if rule in HOLE_CELLS:
+        return holes_filled(left_rgb, fused_px, kept, cell_px, HOLE_CELLS[rule])
     labels = edge_regions(left_rgb, cell_px)
     if rule in GATE_COSTS:
         return gated_planes_taken(labels, fused_px, kept, left_rgb, right_rgb, rule)
     if rule == "merged":
         return merged_planes_taken(labels, fused_px, kept, cell_px)
     return planes_taken(labels, fused_px, kept, rule)
+
+
+def holes_filled(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell_px: int,
+                 coarse_px: int) -> np.ndarray:
+    """The shipped step at cell_px (surfaces_taken's `all`), then the pixels that SGBM's check
+    did not keep and no held cell_px region covers take the plane of their coarse_px region,
+    where that plane holds."""
+    surfaced = np.asarray(fused_px, np.float32)
+    covered = np.zeros(fused_px.shape, bool)
+    for cell, holes_only in ((cell_px, False), (coarse_px, True)):
+        labels = edge_regions(left_rgb, cell)
+        planes, fitted = plane_fits(labels, fused_px, kept)
+        plane_px = plane_disparity(labels, planes)
+        takes = regions_held(labels, plane_px, fitted, fused_px)[labels] & ~covered
+        if holes_only:
+            takes &= ~kept
+        surfaced = np.where(takes, np.maximum(plane_px, 0), surfaced)
+        covered |= takes
+    return surfaced.astype(np.float32)
 
 
 def image_key(left_rgb: np.ndarray) -> str:

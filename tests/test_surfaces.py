@@ -286,3 +286,20 @@ def test_weighted_sums_and_a_faint_pixel_off_a_row_still_fix_a_plane():
     _, fitted = surfaces.solved_planes(surfaces.normal_sums(label[:12], xs[:12], ys[:12],
                                                             ds[:12], 2))
     assert fitted[1] == 0
+
+
+def test_holes_no_held_cell_covers_take_the_coarser_grid_s_plane():
+    from bench.surfaces import holes_filled
+    flat = np.full((HEIGHT, WIDTH, 3), 128.0, np.float32)  # no edges: the regions are cells
+    truth = (0.1 * COLUMNS + 0.05 * ROWS + 20).astype(np.float32)
+    fused, kept = truth.copy(), np.ones((HEIGHT, WIDTH), bool)
+    hole = (slice(17, 32), slice(17, 32))  # one 16 px cell's inside, none of it kept
+    fused[hole], kept[hole] = 40.0, False
+    filled = holes_filled(flat, fused, kept, 16, 48)
+    assert np.allclose(filled[hole], truth[hole], atol=1e-3)  # the 48 px cell's plane
+    outside = np.ones((HEIGHT, WIDTH), bool)
+    outside[hole] = False
+    assert np.array_equal(filled[outside], surfaces_taken(
+        edge_regions(flat, 16), fused, kept)[outside])
+    assert np.array_equal(holes_filled(flat, fused, kept, 16, 16), surfaces_taken(
+        edge_regions(flat, 16), fused, kept))  # nothing left for the same grid
