@@ -77,6 +77,16 @@ since larger regions lowered the synthetic error and SGBM's holes are where the 
 guesses.  Rules 1 and 2 as above, against the first row, the time being what a candidate
 adds to the default's own step.  A winner changes the default and ships with the confidence
 refit it needs (this session's one model ship).
+
+The ninth A/B's rule (2026-12-22, seventh session, written before it was scored), over fresh
+validation scenes 456..487 (`--first-scene 456 --baseline 16`): the regions are cut at the
+fused map's own jumps too (neighbours more than edges.JUMP_PX apart), where a jump lies
+farther than 3 or 6 px from every image edge (`jumps3`, `jumps6`: jump_cut_regions), so that
+a region whose image edge is too faint for Canny is not flattened across its depth edge,
+while a fattened band beside an image edge still is; at 16 and 24 px, and 32 px with 6.
+Rules 1 and 2 as above, against the first row, the time being what a candidate adds to the
+default's own step.  A winner changes the default and ships with the confidence refit it
+needs (this session's one model ship).
 """
 from __future__ import annotations
 
@@ -93,6 +103,7 @@ from bench.surface_boundaries import merged_planes_taken, occlusions_filled
 from bench.surface_gates import GATE_COSTS, gated_planes_taken
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
+from stereo_cli.methods.edges import JUMP_PX
 from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions, plane_disparity,
                                          plane_fits, regions_held, surfaces_taken)
 from stereo_cli.network.session import StereoModel
@@ -103,11 +114,12 @@ TIME_BUDGET = 0.10
 # The second A/B's scenes: never scored before (the first A/B took 0..31, the confidence fit
 # takes 32 on), so that a candidate seen to do well there is scored afresh.
 FRESH_FIRST_SCENE = 200
+JUMP_CUTS = {"jumps3": 3, "jumps6": 6}  # the ninth A/B's: how far from an image edge, px
 HOLE_CELLS = {"holes24": 24, "holes32": 32, "holes48": 48}  # the eighth A/B's coarser grids
 # the sixth A/B's shares, then the seventh's
 HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "holds40": 0.4}
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
-                *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS)
+                *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS, *JUMP_CUTS)
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 
 
@@ -147,11 +159,35 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     if rule in HOLE_CELLS:
         return holes_filled(left_rgb, fused_px, kept, cell_px, HOLE_CELLS[rule])
     labels = edge_regions(left_rgb, cell_px)
+    if rule in JUMP_CUTS:
+        return surfaces_taken(jump_cut_regions(labels, fused_px, cell_px, JUMP_CUTS[rule]),
+                              fused_px, kept)
     if rule in GATE_COSTS:
         return gated_planes_taken(labels, fused_px, kept, left_rgb, right_rgb, rule)
     if rule == "merged":
         return merged_planes_taken(labels, fused_px, kept, cell_px)
     return planes_taken(labels, fused_px, kept, rule)
+
+
+def jump_cut_regions(labels: np.ndarray, fused_px: np.ndarray, cell_px: int,
+                     far_px: float) -> np.ndarray:
+    """edge_regions' labels (cell_px grid) cut again at the fused map's jumps (4-neighbours
+    more than edges.JUMP_PX apart, both pixels) that lie farther than far_px from every image
+    edge: the cut pixels are label 0, the pieces labelled afresh."""
+    image_edges = labels == 0
+    image_edges[::cell_px, :] = False  # the grid's lines are not image edges
+    image_edges[:, ::cell_px] = False
+    jumps = np.zeros(labels.shape, bool)
+    across = np.abs(np.diff(fused_px, axis=1)) > JUMP_PX
+    jumps[:, 1:] |= across
+    jumps[:, :-1] |= across
+    down = np.abs(np.diff(fused_px, axis=0)) > JUMP_PX
+    jumps[1:] |= down
+    jumps[:-1] |= down
+    edge_distance_px = cv2.distanceTransform((~image_edges).astype(np.uint8), cv2.DIST_L2, 3)
+    free = (labels > 0) & ~(jumps & (edge_distance_px > far_px))
+    _, cut = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
+    return cut.astype(np.int32)
 
 
 def holes_filled(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell_px: int,

@@ -303,3 +303,31 @@ def test_holes_no_held_cell_covers_take_the_coarser_grid_s_plane():
         edge_regions(flat, 16), fused, kept)[outside])
     assert np.array_equal(holes_filled(flat, fused, kept, 16, 16), surfaces_taken(
         edge_regions(flat, 16), fused, kept))  # nothing left for the same grid
+
+
+def two_planes(jump_column: int) -> np.ndarray:
+    """d = 30 px left of jump_column, 10 px from it on (a depth edge inside a 48 px cell)."""
+    return np.where(COLUMNS < jump_column, 30.0, 10.0).astype(np.float32)
+
+
+def test_a_jump_far_from_every_image_edge_cuts_its_region():
+    from bench.surfaces import jump_cut_regions
+    flat = np.full((HEIGHT, WIDTH, 3), 128.0, np.float32)  # no image edge: the cells alone
+    fused, kept = two_planes(36), np.ones((HEIGHT, WIDTH), bool)  # 35 near columns of 47
+    labels = edge_regions(flat, 48)
+    flattened = surfaces_taken(labels, fused, kept)
+    assert np.allclose(flattened[1:47, 36:48], 30.0)  # the near plane took the whole cell
+    cut = jump_cut_regions(labels, fused, 48, 6)
+    assert (cut[1:47, 35:37] == 0).all() and cut[10, 20] != cut[10, 42] > 0
+    taken = surfaces_taken(cut, fused, kept)
+    assert np.allclose(taken, fused)  # each side keeps its own surface
+
+
+def test_a_jump_beside_an_image_edge_is_no_cut_and_its_band_goes_back():
+    from bench.surfaces import jump_cut_regions
+    left = np.where(COLUMNS[..., None] < 26, 200.0, 50.0).repeat(3, -1).astype(np.float32)
+    fused, kept = two_planes(28), np.ones((HEIGHT, WIDTH), bool)  # fattened 2 px past it
+    labels = edge_regions(left, 48)
+    assert np.array_equal(jump_cut_regions(labels, fused, 48, 3) > 0, labels > 0)
+    taken = surfaces_taken(jump_cut_regions(labels, fused, 48, 3), fused, kept)
+    assert np.allclose(taken[1:47, 27:28], 10.0)  # the band took the background's plane
