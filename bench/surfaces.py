@@ -87,6 +87,15 @@ while a fattened band beside an image edge still is; at 16 and 24 px, and 32 px 
 Rules 1 and 2 as above, against the first row, the time being what a candidate adds to the
 default's own step.  A winner changes the default and ships with the confidence refit it
 needs (this session's one model ship).
+
+The tenth A/B's rule (2026-12-22, seventh session, written before it was scored), over fresh
+validation scenes 488..519 (`--first-scene 488 --baseline 16`): `quad`, a quadric instead of
+a plane in each region (bench/surface_quadrics.py), at 16, 24 and 32 px, so that larger
+regions can follow curved surfaces.  Rules 1 and 2 as above.  As written it takes about
+100 ms at 375x1242 against the plane's 25, over the budget, so no candidate can win; the A/B
+asks whether a curved surface breaks the trade-off the first nine showed (the synthetic
+error against the OAK-D proxy).  One that qualifies on accuracy alone is recorded for a
+faster implementation, not shipped.
 """
 from __future__ import annotations
 
@@ -101,6 +110,7 @@ from bench.accuracy import (VALIDATION_CROP, motorcycle, oakd_pairs, photometric
 from bench.speed import sample_pair_rgb, time_it
 from bench.surface_boundaries import merged_planes_taken, occlusions_filled
 from bench.surface_gates import GATE_COSTS, gated_planes_taken
+from bench.surface_quadrics import quadrics_taken
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
 from stereo_cli.methods.edges import JUMP_PX
@@ -119,7 +129,7 @@ HOLE_CELLS = {"holes24": 24, "holes32": 32, "holes48": 48}  # the eighth A/B's c
 # the sixth A/B's shares, then the seventh's
 HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "holds40": 0.4}
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
-                *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS, *JUMP_CUTS)
+                *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS, *JUMP_CUTS, "quad")
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 
 
@@ -159,6 +169,8 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     if rule in HOLE_CELLS:
         return holes_filled(left_rgb, fused_px, kept, cell_px, HOLE_CELLS[rule])
     labels = edge_regions(left_rgb, cell_px)
+    if rule == "quad":
+        return quadrics_taken(labels, fused_px, kept, cell_px)
     if rule in JUMP_CUTS:
         return surfaces_taken(jump_cut_regions(labels, fused_px, cell_px, JUMP_CUTS[rule]),
                               fused_px, kept)

@@ -331,3 +331,25 @@ def test_a_jump_beside_an_image_edge_is_no_cut_and_its_band_goes_back():
     assert np.array_equal(jump_cut_regions(labels, fused, 48, 3) > 0, labels > 0)
     taken = surfaces_taken(jump_cut_regions(labels, fused, 48, 3), fused, kept)
     assert np.allclose(taken[1:47, 27:28], 10.0)  # the band took the background's plane
+
+
+def test_a_quadric_follows_a_curved_surface_and_a_thin_region_takes_its_plane():
+    from bench.surface_quadrics import quadrics_taken
+    flat = np.full((HEIGHT, WIDTH, 3), 128.0, np.float32)
+    labels = edge_regions(flat, 48)  # two 47x47 cells
+    u, v = COLUMNS % 48, ROWS % 48
+    curved = (40 + 0.3 * u - 0.2 * v + 0.01 * u * u + 0.004 * u * v - 0.006 * v * v)
+    curved = curved.astype(np.float32)
+    kept = np.ones((HEIGHT, WIDTH), bool)
+    fused = curved.copy()
+    fused[10:16, 10:16] += 10.0  # a blob 10 px off the surface
+    assert np.allclose(quadrics_taken(labels, fused, kept, 48)[labels > 0],
+                       curved[labels > 0], atol=1e-3)  # recovered in each cell, blob and all
+    flattened = surfaces_taken(labels, fused, kept)
+    assert np.array_equal(flattened, fused)  # no plane holds half of either cell
+    thin = np.zeros_like(labels)
+    thin[5:7, 10:40] = 1  # two rows: no quadric, the plane of its 60 pixels
+    plane = (0.5 * COLUMNS + 0.25 * ROWS + 3).astype(np.float32)
+    assert np.allclose(quadrics_taken(thin, plane + 0.5, kept, 48)[5:7, 10:40],
+                       plane[5:7, 10:40] + 0.5, atol=1e-4)
+    assert np.array_equal(quadrics_taken(thin, plane, kept, 48)[thin == 0], plane[thin == 0])
