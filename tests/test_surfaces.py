@@ -2,6 +2,7 @@
 put back onto the image's edge, regions too small or too mixed left as they were, and the
 A/B's choice reproduced from its recorded table (docs/experiments.md)."""
 import numpy as np
+import pytest
 
 from bench.surface_boundaries import occlusions_filled, row_neighbours
 from bench.surfaces import planes_taken, winner
@@ -353,3 +354,23 @@ def test_a_quadric_follows_a_curved_surface_and_a_thin_region_takes_its_plane():
     assert np.allclose(quadrics_taken(thin, plane + 0.5, kept, 48)[5:7, 10:40],
                        plane[5:7, 10:40] + 0.5, atol=1e-4)
     assert np.array_equal(quadrics_taken(thin, plane, kept, 48)[thin == 0], plane[thin == 0])
+
+
+def test_bent_planes_meet_at_their_border_and_a_depth_edge_is_no_coupling():
+    from bench.surface_boundaries import bent_planes_taken
+    flat = np.full((HEIGHT, WIDTH, 3), 128.0, np.float32)
+    labels = edge_regions(flat, 48)  # two cells side by side, the grid line at column 48
+    kept = np.ones((HEIGHT, WIDTH), bool)
+    plane = (0.1 * COLUMNS + 20).astype(np.float32)
+    offset = np.where(COLUMNS < 48, 0.3, -0.3).astype(np.float32)  # 0.6 px apart at 48
+
+    def seam(stiffness):
+        out = bent_planes_taken(labels, plane + offset, kept, 48, stiffness)
+        return float(np.abs(out[1:, 47] + 0.1 - out[1:, 49] + 0.1).max())  # both at column 48
+    assert np.array_equal(bent_planes_taken(labels, plane + offset, kept, 48, 0.0),
+                          surfaces_taken(labels, plane + offset, kept))
+    assert seam(0.0) == pytest.approx(0.6, abs=1e-4)
+    assert seam(10.0) < seam(1.0) < 0.55
+    jump = np.where(COLUMNS < 48, 30.0, 10.0).astype(np.float32)  # planes 20 px apart
+    assert np.array_equal(bent_planes_taken(labels, jump, kept, 48, 10.0),
+                          surfaces_taken(labels, jump, kept))
