@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, inlier_sums, plane_disparity,
+from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, MIN_BORDER_PIXELS,
+                                         border_pairs, inlier_sums, plane_disparity,
                                          regions_held, solved_planes)
 
-MIN_BORDER_PIXELS = 4  # of a shared border across a grid line, for two regions to merge
 OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
 
 
@@ -49,24 +49,6 @@ def occlusions_filled(labels: np.ndarray, planes: np.ndarray, taken: np.ndarray,
     occluded = (~kept & ~taken & (left_x >= 0) & (right_x < width) & (jump_px > INLIER_PX)
                 & (run_px <= jump_px + OCCLUSION_MARGIN_PX))
     return np.where(occluded, background_px, surfaced_px).astype(np.float32)
-
-
-def border_pairs(labels: np.ndarray, cell_px: int) -> tuple[np.ndarray, np.ndarray, tuple]:
-    """(a, b, where): for each pixel of the grid's lines with a region on both sides across
-    it (left and right of a column line, above and below a row line), the two labels, and
-    the pixel's (rows, columns)."""
-    height, width = labels.shape
-    firsts, seconds, rows, columns = [], [], [], []
-    for line in range(cell_px, width - 1, cell_px):
-        firsts.append(labels[:, line - 1]), seconds.append(labels[:, line + 1])
-        rows.append(np.arange(height)), columns.append(np.full(height, line))
-    for line in range(cell_px, height - 1, cell_px):
-        firsts.append(labels[line - 1]), seconds.append(labels[line + 1])
-        rows.append(np.full(width, line)), columns.append(np.arange(width))
-    a, b = np.concatenate(firsts), np.concatenate(seconds)
-    y, x = np.concatenate(rows), np.concatenate(columns)
-    both = (a > 0) & (b > 0) & (a != b) & (labels[y, x] == 0)
-    return a[both], b[both], (y[both], x[both])
 
 
 def merged_components(count: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -117,77 +99,3 @@ def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarr
     line = (component[a] == component[b]) & joint_held[a] & joint_held[b]
     out[y[line], x[line]] = at(joint_planes[component], a[line], line)
     return np.maximum(out, 0).astype(np.float32)
-
-
-def coupled_borders(labels: np.ndarray, planes: np.ndarray, held: np.ndarray, cell_px: int
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(a, b, x, y) of each grid-line pixel between two held regions whose planes agree
-    within INLIER_PX on at least HOLDS_SHARE of their shared border (MIN_BORDER_PIXELS or
-    more): the pairs `merged` would join, pixel by pixel."""
-    count = len(held)
-    a, b, (y, x) = border_pairs(labels, cell_px)
-    on_a = planes[a, 0] * x + planes[a, 1] * y + planes[a, 2]
-    on_b = planes[b, 0] * x + planes[b, 1] * y + planes[b, 2]
-    agree = held[a] & held[b] & (np.abs(on_a - on_b) <= INLIER_PX)
-    keys, inverse = np.unique(np.minimum(a, b) * count + np.maximum(a, b), return_inverse=True)
-    shared = np.bincount(inverse, minlength=len(keys))
-    joined = ((shared >= MIN_BORDER_PIXELS)
-              & (np.bincount(inverse, agree, len(keys)) >= HOLDS_SHARE * shared))[inverse]
-    joined &= held[a] & held[b]
-    return a[joined], b[joined], x[joined].astype(np.float64), y[joined].astype(np.float64)
-
-
-BEND_SWEEPS = 30  # block-Jacobi sweeps of the bent planes' joint least squares
-
-
-def bent_planes(sums: np.ndarray, planes: np.ndarray, borders: tuple, stiffness: float
-                ) -> np.ndarray:
-    """(R, 3) planes minimising each region's least squares over its inlier sums (R, 9) plus
-    stiffness x the squared difference of two coupled regions' planes at each border pixel
-    between them (borders: coupled_borders'), from `planes`, by BEND_SWEEPS block-Jacobi
-    sweeps.  A region with no coupled border keeps its plane."""
-    n, sx, sy, sxx, sxy, syy, sxd, syd, sd = sums.T
-    a, b, x, y = borders
-    count = len(sums)
-    keys, pair = np.unique(a * count + b, return_inverse=True)
-    first, second = keys // count, keys % count  # each pair's two regions
-
-    def per_pair(values):
-        return np.bincount(pair, values, len(keys))
-    p1, px, py = per_pair(np.ones_like(x)), per_pair(x), per_pair(y)
-    pxx, pxy, pyy = per_pair(x * x), per_pair(x * y), per_pair(y * y)
-    border = stiffness * np.stack([np.stack([pxx, pxy, px], -1), np.stack([pxy, pyy, py], -1),
-                                   np.stack([px, py, p1], -1)], -2)  # (P, 3, 3)
-    data = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1),
-                     np.stack([sx, sy, n], -1)], -2)
-    ends = np.concatenate([first, second])
-    coupling = np.zeros_like(data)
-    np.add.at(coupling, ends, np.concatenate([border, border]))
-    coupled = np.bincount(ends, None, count) > 0
-    inverse = np.linalg.inv(data[coupled] + coupling[coupled])
-    moments = np.stack([sxd, syd, sd], -1)
-    others = np.concatenate([second, first])  # each end's neighbour across the pair
-    bent = planes.copy()
-    for _ in range(BEND_SWEEPS):
-        pull = np.einsum("pij,pj->pi", np.concatenate([border, border]), bent[others])
-        pulled = moments + np.stack([np.bincount(ends, pull[:, k], count) for k in range(3)],
-                                    -1)
-        bent[coupled] = np.einsum("rij,rj->ri", inverse, pulled[coupled])
-    return bent
-
-
-def bent_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                      cell_px: int, stiffness: float) -> np.ndarray:
-    """The `bend` rule: the shipped step's held regions, their planes refitted jointly with
-    their agreeing neighbours' (bent_planes: each cell's own plane, pulled towards meeting its
-    neighbours at their shared border, instead of `merged`'s one plane); a region takes its
-    bent plane where that still holds it, else its own."""
-    sums = inlier_sums(labels, fused_px, kept)
-    planes, fitted = solved_planes(sums)
-    own_px = plane_disparity(labels, planes)
-    held = regions_held(labels, own_px, fitted, fused_px)
-    bent = bent_planes(sums, planes, coupled_borders(labels, planes, held, cell_px), stiffness)
-    bent_px = plane_disparity(labels, bent)
-    bent_held = regions_held(labels, bent_px, fitted, fused_px) & held
-    out = np.where(held[labels], own_px, fused_px)
-    return np.maximum(np.where(bent_held[labels], bent_px, out), 0).astype(np.float32)

@@ -101,7 +101,7 @@ The eleventh A/B's rule (2026-12-22, seventh session, written before it was scor
 fresh validation scenes 520..551 (`--first-scene 520 --baseline 16`): `bend1`, `bend10`,
 each cell's plane refitted jointly with the agreeing neighbours `merged` would join, pulled
 towards meeting them at their shared border with a stiffness of 1 or 10 (a border pixel
-weighs as 1 or 10 fitted pixels; bench.surface_boundaries.bent_planes), so that a surface can
+weighs as 1 or 10 fitted pixels; bent_planes, now in stereo_cli/methods/surfaces.py), so that a surface can
 bend from cell to cell where `merged` forced one plane, as SPS-Stereo's planes do; at 12, 16
 and 24 px (12 and 24 with 10).  Rules 1 and 2 as above, against the first row, the time
 being what a candidate adds to the default's own step.  A winner changes the default and
@@ -118,14 +118,15 @@ import numpy as np
 from bench.accuracy import (VALIDATION_CROP, motorcycle, oakd_pairs, photometric_proxy,
                             pooled, scores)
 from bench.speed import sample_pair_rgb, time_it
-from bench.surface_boundaries import bent_planes_taken, merged_planes_taken, occlusions_filled
+from bench.surface_boundaries import merged_planes_taken, occlusions_filled
 from bench.surface_gates import GATE_COSTS, gated_planes_taken
 from bench.surface_quadrics import quadrics_taken
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
 from stereo_cli.methods.edges import JUMP_PX
-from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions, plane_disparity,
-                                         plane_fits, regions_held, surfaces_taken)
+from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, bent_surfaces_taken,
+                                         edge_regions, plane_disparity, plane_fits,
+                                         regions_held, surfaces_taken)
 from stereo_cli.network.session import StereoModel
 
 BAD1_GAIN_POINTS = 0.2
@@ -134,14 +135,14 @@ TIME_BUDGET = 0.10
 # The second A/B's scenes: never scored before (the first A/B took 0..31, the confidence fit
 # takes 32 on), so that a candidate seen to do well there is scored afresh.
 FRESH_FIRST_SCENE = 200
-BEND_STIFFNESS = {"bend1": 1.0, "bend10": 10.0}  # the eleventh A/B's
+BEND_RULES = {"bend1": 1.0, "bend10": 10.0}  # the eleventh A/B's stiffnesses
 JUMP_CUTS = {"jumps3": 3, "jumps6": 6}  # the ninth A/B's: how far from an image edge, px
 HOLE_CELLS = {"holes24": 24, "holes32": 32, "holes48": 48}  # the eighth A/B's coarser grids
 # the sixth A/B's shares, then the seventh's
 HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "holds40": 0.4}
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
                 *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS, *JUMP_CUTS, "quad",
-                *BEND_STIFFNESS)
+                *BEND_RULES)
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 
 
@@ -181,8 +182,8 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     if rule in HOLE_CELLS:
         return holes_filled(left_rgb, fused_px, kept, cell_px, HOLE_CELLS[rule])
     labels = edge_regions(left_rgb, cell_px)
-    if rule in BEND_STIFFNESS:
-        return bent_planes_taken(labels, fused_px, kept, cell_px, BEND_STIFFNESS[rule])
+    if rule in BEND_RULES:
+        return bent_surfaces_taken(labels, fused_px, kept, cell_px, BEND_RULES[rule])
     if rule == "quad":
         return quadrics_taken(labels, fused_px, kept, cell_px)
     if rule in JUMP_CUTS:

@@ -357,7 +357,6 @@ def test_a_quadric_follows_a_curved_surface_and_a_thin_region_takes_its_plane():
 
 
 def test_bent_planes_meet_at_their_border_and_a_depth_edge_is_no_coupling():
-    from bench.surface_boundaries import bent_planes_taken
     flat = np.full((HEIGHT, WIDTH, 3), 128.0, np.float32)
     labels = edge_regions(flat, 48)  # two cells side by side, the grid line at column 48
     kept = np.ones((HEIGHT, WIDTH), bool)
@@ -365,12 +364,12 @@ def test_bent_planes_meet_at_their_border_and_a_depth_edge_is_no_coupling():
     offset = np.where(COLUMNS < 48, 0.3, -0.3).astype(np.float32)  # 0.6 px apart at 48
 
     def seam(stiffness):
-        out = bent_planes_taken(labels, plane + offset, kept, 48, stiffness)
+        out = surfaces.bent_surfaces_taken(labels, plane + offset, kept, 48, stiffness)
         return float(np.abs(out[1:, 47] + 0.1 - out[1:, 49] + 0.1).max())  # both at column 48
-    assert np.array_equal(bent_planes_taken(labels, plane + offset, kept, 48, 0.0),
+    assert np.array_equal(surfaces.bent_surfaces_taken(labels, plane + offset, kept, 48, 0.0),
                           surfaces_taken(labels, plane + offset, kept))
     assert seam(0.0) == pytest.approx(0.6, abs=1e-4)
     assert seam(10.0) < seam(1.0) < 0.55
     jump = np.where(COLUMNS < 48, 30.0, 10.0).astype(np.float32)  # planes 20 px apart
-    assert np.array_equal(bent_planes_taken(labels, jump, kept, 48, 10.0),
+    assert np.array_equal(surfaces.bent_surfaces_taken(labels, jump, kept, 48, 10.0),
                           surfaces_taken(labels, jump, kept))
