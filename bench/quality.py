@@ -195,13 +195,17 @@ def desk_sgbm_128():
 
 
 SGBM_128 = "OpenCV SGBM 3-way, 128 disparities"
+NETWORK_ALONE = "the network alone (iresnet, i2)"
 
 
 def print_preset_timing(rounds: int, threads: int) -> None:
-    """--timing: SGBM-128 and each distinct shipped preset, one run of each per round."""
+    """--timing: SGBM-128, the network alone (i2: docs/methods.md's budget for the default is
+    1.5x its time) and each distinct shipped preset, one run of each per round."""
     desk_left, desk_right = sample_pair_rgb(375, 1242)
     graphs = Graphs(threads)
-    runs = {SGBM_128: desk_sgbm_128()}
+    network = graphs(2, 1.0)
+    runs = {SGBM_128: desk_sgbm_128(),
+            NETWORK_ALONE: lambda: network.predict(desk_left, desk_right)}
     timed_settings = set()
     for name, setting in QUALITIES.items():
         if setting in timed_settings:  # best is the default for now: timed once
