@@ -373,3 +373,51 @@ def test_bent_planes_meet_at_their_border_and_a_depth_edge_is_no_coupling():
     jump = np.where(COLUMNS < 48, 30.0, 10.0).astype(np.float32)  # planes 20 px apart
     assert np.array_equal(surfaces.bent_surfaces_taken(labels, jump, kept, 48, 10.0),
                           surfaces_taken(labels, jump, kept))
+
+
+def test_border_pairs_read_the_pixels_next_to_each_grid_line():
+    labels = np.arange(1, 82, dtype=np.int32).reshape(9, 9)  # every pixel its own label
+    labels[::4, :] = 0  # the grid of 4 px cells: lines at rows and columns 0, 4, 8
+    labels[:, ::4] = 0
+    a, b, (y, x) = surfaces.border_pairs(labels, 4)
+    sides = [1, 2, 3, 5, 6, 7]
+    assert a.tolist() == [r * 9 + 4 for r in sides] + [3 * 9 + c + 1 for c in sides]
+    assert b.tolist() == [r * 9 + 6 for r in sides] + [5 * 9 + c + 1 for c in sides]
+    assert y.tolist() == sides + [4] * 6 and x.tolist() == [4] * 6 + sides
+
+
+def test_two_held_regions_couple_where_their_planes_agree_on_half_their_border():
+    labels = np.zeros((6, 9), np.int32)  # 4 px cells: the column line 4 and the row line 4
+    labels[[1, 2, 3, 5], 1:4], labels[[1, 2, 3, 5], 5:8] = 1, 2  # a border of 4 pixels
+    held = np.array([False, True, True])
+    agreeing = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.0, 10.5]])
+    a, b, x, y = surfaces.coupled_borders(labels, agreeing, held, 4)
+    assert a.tolist() == [1] * 4 and b.tolist() == [2] * 4  # 4 is enough
+    assert y.tolist() == [1, 2, 3, 5] and x.tolist() == [4] * 4
+    one_row = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.75, 10.0]])
+    assert len(surfaces.coupled_borders(labels, one_row, held, 4)[0]) == 0  # 1 of 4 agree
+    assert len(surfaces.coupled_borders(labels, agreeing, np.array([False, True, False]),
+                                        4)[0]) == 0  # a region not held couples with none
+
+
+def test_the_bent_planes_are_the_joint_least_squares_at_a_border_pixel_s_weight_of_one():
+    flat = np.full((HEIGHT, WIDTH, 3), 128.0, np.float32)
+    labels = edge_regions(flat, 48)
+    fused = (0.1 * COLUMNS + 20 + np.where(COLUMNS < 48, 0.3, -0.3)).astype(np.float32)
+    bent = surfaces.bent_surfaces_taken(labels, fused, np.ones((HEIGHT, WIDTH), bool), 48)
+    # the same least squares, dense: each region's pixels, then each border pixel's
+    # difference of the two planes at weight 1 (the rows 1..47 of the column line 48)
+    rows = []
+    for region, sign in ((1, 0), (2, 3)):
+        ys, xs = np.nonzero(labels == region)
+        block = np.zeros((len(xs), 6))
+        block[:, sign:sign + 3] = np.stack([xs, ys, np.ones_like(xs)], -1)
+        rows.append((block, fused[ys, xs]))
+    border_y = np.arange(1, HEIGHT, dtype=np.float64)
+    f = np.stack([np.full_like(border_y, 48.0), border_y, np.ones_like(border_y)], -1)
+    rows.append((np.concatenate([f, -f], -1), np.zeros_like(border_y)))
+    system = np.concatenate([r[0] for r in rows])
+    target = np.concatenate([r[1] for r in rows])
+    theta = np.linalg.lstsq(system, target, rcond=None)[0]
+    reference = plane_disparity(labels, np.array([[0.0, 0.0, 0.0], theta[:3], theta[3:]]))
+    assert np.allclose(bent[labels > 0], reference[labels > 0], atol=1e-3)
