@@ -421,3 +421,13 @@ def test_the_bent_planes_are_the_joint_least_squares_at_a_border_pixel_s_weight_
     theta = np.linalg.lstsq(system, target, rcond=None)[0]
     reference = plane_disparity(labels, np.array([[0.0, 0.0, 0.0], theta[:3], theta[3:]]))
     assert np.allclose(bent[labels > 0], reference[labels > 0], atol=1e-3)
+
+
+def test_a_map_with_no_inner_grid_line_has_no_pairs_and_no_bend():
+    left = np.random.default_rng(2).uniform(0, 255, (17, 17, 3)).astype(np.float32)
+    fused = (0.2 * COLUMNS[:17, :17] + 9).astype(np.float32)
+    kept = np.ones((17, 17), bool)
+    a, b, (y, x) = surfaces.border_pairs(edge_regions(left), 16)
+    assert len(a) == len(b) == len(y) == len(x) == 0
+    assert np.array_equal(surfaces_fitted(left, fused, kept),
+                          surfaces_taken(edge_regions(left), fused, kept))

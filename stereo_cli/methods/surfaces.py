@@ -147,7 +147,8 @@ def border_pairs(labels: np.ndarray, cell_px: int) -> tuple[np.ndarray, np.ndarr
     it (left and right of a column line, above and below a row line), the two labels, and
     the pixel's (rows, columns)."""
     height, width = labels.shape
-    firsts, seconds, rows, columns = [], [], [], []
+    none = np.zeros(0, np.int64)  # a map with no inner grid line has no pairs
+    firsts, seconds, rows, columns = [none], [none], [none], [none]
     for line in range(cell_px, width - 1, cell_px):
         firsts.append(labels[:, line - 1]), seconds.append(labels[:, line + 1])
         rows.append(np.arange(height)), columns.append(np.full(height, line))
