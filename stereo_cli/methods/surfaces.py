@@ -200,15 +200,16 @@ def bent_planes(sums: np.ndarray, planes: np.ndarray, borders: tuple, stiffness:
     data = np.stack([np.stack([sxx, sxy, sx], -1), np.stack([sxy, syy, sy], -1),
                      np.stack([sx, sy, n], -1)], -2)
     ends = np.concatenate([first, second])
+    both_borders = np.concatenate([border, border])  # each pair's, once for each end
     coupling = np.zeros_like(data)
-    np.add.at(coupling, ends, np.concatenate([border, border]))
+    np.add.at(coupling, ends, both_borders)
     coupled = np.bincount(ends, None, count) > 0
     inverse = np.linalg.inv(data[coupled] + coupling[coupled])
     moments = np.stack([sxd, syd, sd], -1)
     others = np.concatenate([second, first])  # each end's neighbour across the pair
     bent = planes.copy()
     for _ in range(BEND_SWEEPS):
-        pull = np.einsum("pij,pj->pi", np.concatenate([border, border]), bent[others])
+        pull = np.einsum("pij,pj->pi", both_borders, bent[others])
         pulled = moments + np.stack([np.bincount(ends, pull[:, k], count) for k in range(3)],
                                     -1)
         bent[coupled] = np.einsum("rij,rj->ri", inverse, pulled[coupled])
@@ -216,8 +217,7 @@ def bent_planes(sums: np.ndarray, planes: np.ndarray, borders: tuple, stiffness:
 
 
 def bent_surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                      cell_px: int, stiffness: float = BEND_STIFFNESS
-                        ) -> np.ndarray:
+                        cell_px: int, stiffness: float = BEND_STIFFNESS) -> np.ndarray:
     """surfaces_taken with its planes bent: the held regions' planes refitted jointly with
     their agreeing neighbours' across the grid's lines (coupled_borders, bent_planes: each
     cell's own plane, pulled towards meeting its neighbours at their shared border); a region
