@@ -4,10 +4,10 @@
     python -m bench.quality [--scenes 32] [--repeats 5] [--json OUT]
     python -m bench.quality --timing 30
 
---timing N times only the presets as they ship (stereo_cli.methods.quality.QUALITIES) and
-SGBM-128, in N interleaved rounds, and prints each one's median and fastest time and their
-ratios to SGBM-128's: the README's time column (the grid's per-setting ratios are too
-noisy on a shared machine for a table of record).
+--timing N times only the presets as they ship (stereo_cli.methods.quality.QUALITIES),
+SGBM-128 and the network alone, in N interleaved rounds, and prints each one's median and
+fastest time and their ratios to SGBM-128's: the README's time column (the grid's
+per-setting ratios are too noisy on a shared machine for a table of record).
 
 The grid: the network's resolution (0.5, 0.625, 0.75, 1 of the pair's size), its refinements
 (i1, i2, i3), the edge step's passes (0, 1, 2) and the surface step's grid (none, 12, 16,
@@ -138,16 +138,10 @@ def setting_method(graphs: Graphs, setting: QualitySetting) -> FusedMethod:
 
 
 def interleaved_seconds(run, sgbm_run, repeats: int) -> tuple[float, float]:
-    """(the median time of run(), the median time of sgbm_run()), s: each of `repeats` runs
-    of one beside one of the other, after a warm-up of each."""
-    run(), sgbm_run()
-    times, sgbm_times = [], []
-    for _ in range(repeats):
-        for timed, function in ((times, run), (sgbm_times, sgbm_run)):
-            started = time.perf_counter()
-            function()
-            timed.append(time.perf_counter() - started)
-    return statistics.median(times), statistics.median(sgbm_times)
+    """(the median time of run(), the median time of sgbm_run()), s: interleaved_rounds of
+    the two."""
+    times = interleaved_rounds({"run": run, "sgbm": sgbm_run}, repeats)
+    return statistics.median(times["run"]), statistics.median(times["sgbm"])
 
 
 def scored_row(name: str, run, synthetic, pairs, timed_s: float, sgbm_s: float) -> dict:
@@ -262,7 +256,8 @@ def main() -> None:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--json", metavar="OUT", help="also write the rows as JSON")
     parser.add_argument("--timing", type=int, metavar="ROUNDS",
-                        help="time only the shipped presets and SGBM-128, interleaved")
+                        help="time only SGBM-128, the network alone and the shipped "
+                             "presets, interleaved")
     parser.add_argument("--retime", metavar="JSON",
                         help="a scoring's --json file: time the settings that clear fast's "
                              "bars again, in --timing rounds (default 30), and choose fast")

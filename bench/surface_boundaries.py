@@ -7,9 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, MIN_BORDER_PIXELS,
-                                         border_pairs, inlier_sums, plane_disparity,
-                                         regions_held, solved_planes)
+from stereo_cli.methods.surfaces import (INLIER_PX, border_pairs, coupled_borders, inlier_sums,
+                                         plane_disparity, regions_held, solved_planes)
 
 OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
 
@@ -68,27 +67,18 @@ def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarr
                         cell_px: int) -> np.ndarray:
     """The `merged` rule: the regions' planes as surfaces.plane_fits makes them; then held
     regions on the two sides of a grid line whose planes agree within INLIER_PX on at least
-    HOLDS_SHARE of their shared border (MIN_BORDER_PIXELS or more) are joined, and each
-    joined set gets one plane from all its members' inlier sums; a region takes the joined
-    plane where that holds it (else its own), and a grid-line pixel between two members of
-    one set takes the set's plane."""
+    HOLDS_SHARE of their shared border (MIN_BORDER_PIXELS or more: coupled_borders) are
+    joined, and each joined set gets one plane from all its members' inlier sums; a region
+    takes the joined plane where that holds it (else its own), and a grid-line pixel between
+    two members of one set takes the set's plane."""
     count = int(labels.max()) + 1
     sums = inlier_sums(labels, fused_px, kept)
     planes, fitted = solved_planes(sums)
     own_px = plane_disparity(labels, planes)
     held = regions_held(labels, own_px, fitted, fused_px)
+    joined = coupled_borders(labels, planes, held, cell_px)  # the bent planes' pairs
+    component = merged_components(count, joined.first, joined.second)
     a, b, (y, x) = border_pairs(labels, cell_px)
-
-    def at(plane_table, which, on=slice(None)):
-        return (plane_table[which, 0] * x[on] + plane_table[which, 1] * y[on]
-                + plane_table[which, 2])
-    agree = held[a] & held[b] & (np.abs(at(planes, a) - at(planes, b)) <= INLIER_PX)
-    pair = np.minimum(a, b) * count + np.maximum(a, b)
-    keys, inverse = np.unique(pair, return_inverse=True)
-    shared = np.bincount(inverse, minlength=len(keys))
-    agreeing = np.bincount(inverse, agree, len(keys))
-    joined = (shared >= MIN_BORDER_PIXELS) & (agreeing >= HOLDS_SHARE * shared)
-    component = merged_components(count, keys[joined] // count, keys[joined] % count)
     joint = np.zeros_like(sums)
     np.add.at(joint, component, np.where(held[:, None], sums, 0))
     joint_planes, joint_fitted = solved_planes(joint)
@@ -97,5 +87,7 @@ def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarr
     out = np.where(held[labels], own_px, fused_px)
     out = np.where(joint_held[labels], joint_px, out)
     line = (component[a] == component[b]) & joint_held[a] & joint_held[b]
-    out[y[line], x[line]] = at(joint_planes[component], a[line], line)
+    line_planes = joint_planes[component][a[line]]
+    out[y[line], x[line]] = (line_planes[:, 0] * x[line] + line_planes[:, 1] * y[line]
+                             + line_planes[:, 2])
     return np.maximum(out, 0).astype(np.float32)

@@ -2,7 +2,7 @@
 the pixels the plane would move by more than INLIER_PX take it only where, over those
 pixels, the plane rebuilds the left view from the right one at least as well as the fused
 map does (a data term, as SPS-Stereo's energy has beside its planes); the rest of the region
-takes the plane as the shipped step does.  bench/surfaces.py has the rule and runs them.
+takes the plane as the `all` step does.  bench/surfaces.py has the rule and runs them.
 
 The matching costs are the confidence's own (stereo_cli/confidence/features.py), each
 averaged over its small window: `photo`, the grey-level reconstruction error (log, less the

@@ -6,7 +6,7 @@ which keeps the normal equations well conditioned.
 Fitted as stereo_cli/methods/surfaces.py fits its planes: least squares over SGBM's kept
 pixels, then again over those within INLIER_PX of that fit; a region takes its quadric where
 it holds HOLDS_SHARE of the region's pixels.  A region whose quadric is not determined (its
-pixels on too few rows or columns) takes its plane instead, as the shipped step would.
+pixels on too few rows or columns) takes its plane instead, as the `all` step would.
 bench/surfaces.py has the rule and runs it.
 """
 from __future__ import annotations

@@ -6,11 +6,14 @@ map, the regions cut from a grid by the left view's own edges (OpenCV core only)
 
 Each candidate: the grid's cell size (px) and the switch rule (SWITCH_RULES: planes_taken's;
 `occluded` and `merged` in bench/surface_boundaries.py, the gates in bench/surface_gates.py).
-In each cell, the connected pieces of the left view that no Canny edge crosses are the regions; each region gets a plane d = a x + b y +
-c, fitted by least squares to its pixels that SGBM's left-right check kept, then once again
-to those within 1 px of the first fit; where the plane holds at least half of the region's
-fused pixels within 1 px (and the fit had at least MIN_FIT_PIXELS pixels), the whole region
-takes the plane.  Edge pixels and regions that fail keep the fused map.
+In each cell, the connected pieces of the left view that no Canny edge crosses are the
+regions; each region gets a plane d = a x + b y + c, fitted by least squares to its pixels
+that SGBM's left-right check kept, then once again to those within 1 px of the first fit;
+where the plane holds at least half of the region's fused pixels within 1 px (and the fit had
+at least MIN_FIT_PIXELS pixels), the whole region takes the plane (`all`).  Edge pixels and
+regions that fail keep the fused map.  Since the eleventh A/B the step ships with its planes
+bent (`bend1`, stereo_cli.methods.surfaces.bent_surfaces_taken): `all` is the step as it
+shipped before, and the next A/B's default row is `--baseline 16:bend1`.
 
 The rule, fixed before any candidate was scored (the motorcycle is only reported, never
 used to choose).  The second A/B's (2026-12-22, fifth session), over validation scenes
@@ -150,10 +153,10 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
                  rule: str = "all") -> np.ndarray:
     """stereo_cli.methods.surfaces' fit and switch over given regions (labels, 0: none).
     Which pixels of a region its plane holds take the plane: `all` of them (the step as it
-    ships, surfaces_taken); the `far` ones (no more than 1 px nearer than the fused map: a
-    fattened foreground goes back, the background is not pulled forward); the `untrusted`
-    ones (those SGBM's check did not keep); `occluded`: all, then the occluded runs
-    given the background's plane (occlusions_filled).  `allfit` and `weighted` switch as
+    shipped until the bend, surfaces_taken); the `far` ones (no more than 1 px nearer than the
+    fused map: a fattened foreground goes back, the background is not pulled forward); the
+    `untrusted` ones (those SGBM's check did not keep); `occluded`: all, then the occluded
+    runs given the background's plane (occlusions_filled).  `allfit` and `weighted` switch as
     `all` does, with planes fitted to every pixel, or to the kept ones at weight 1 and the
     rest at HOLE_WEIGHT.  The HOLDS_RULES switch as `all` with the share of a region its plane
     must hold at 0.3 .. 0.8 instead of HOLDS_SHARE."""
@@ -219,7 +222,7 @@ def jump_cut_regions(labels: np.ndarray, fused_px: np.ndarray, cell_px: int,
 
 def holes_filled(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell_px: int,
                  coarse_px: int) -> np.ndarray:
-    """The shipped step at cell_px (surfaces_taken's `all`), then the pixels that SGBM's check
+    """The step at cell_px as it shipped then (`all`), then the pixels that SGBM's check
     did not keep and no held cell_px region covers take the plane of their coarse_px region,
     where that plane holds."""
     surfaced = np.asarray(fused_px, np.float32)

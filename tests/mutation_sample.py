@@ -249,16 +249,16 @@ EQUIVALENT: dict[str, str] = {
     "stereo_cli/viewer/recording.py:32:18:(False)": "frozen only forbids assignment; nothing assigns",
     "stereo_cli/viewer/recording.py:169:49:(False)": "the temporary was just made: it is there "
                                                      "to unlink",
-    "stereo_cli/methods/surfaces.py:90:73:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:98:48:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:98:78:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:99:45:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:100:39:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:36:24:(41)": EVEN_CANNY,
-    "stereo_cli/methods/surfaces.py:36:28:(121)": EVEN_CANNY,
-    "stereo_cli/methods/surfaces.py:76:10:(np.abs(fitted_px - ds) >= INLIER_PX)":
+    "stereo_cli/methods/surfaces.py:92:73:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:100:48:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:100:78:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:101:45:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:102:39:(1)": STACKED_1D,
+    "stereo_cli/methods/surfaces.py:38:24:(41)": EVEN_CANNY,
+    "stereo_cli/methods/surfaces.py:38:28:(121)": EVEN_CANNY,
+    "stereo_cli/methods/surfaces.py:78:10:(np.abs(fitted_px - ds) >= INLIER_PX)":
         "a pixel exactly INLIER_PX from a plane solved in float64 has probability 0",
-    "stereo_cli/methods/surfaces.py:127:61:(2)": "a region of fewer than 2 pixels has fewer "
+    "stereo_cli/methods/surfaces.py:129:61:(2)": "a region of fewer than 2 pixels has fewer "
                                                  "than MIN_FIT_PIXELS fitted: never held",
     "export/data/augment.py:14:18:(False)": "frozen only forbids assignment; nothing assigns",
     "export/data/synthetic.py:109:7:(scale <= 1.0)": "a scale of exactly 1.0 has probability 0",

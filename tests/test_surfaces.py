@@ -391,13 +391,15 @@ def test_two_held_regions_couple_where_their_planes_agree_on_half_their_border()
     labels[[1, 2, 3, 5], 1:4], labels[[1, 2, 3, 5], 5:8] = 1, 2  # a border of 4 pixels
     held = np.array([False, True, True])
     agreeing = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.0, 10.5]])
-    a, b, x, y = surfaces.coupled_borders(labels, agreeing, held, 4)
+    borders = surfaces.coupled_borders(labels, agreeing, held, 4)
+    a, b = borders.first[borders.pair], borders.second[borders.pair]
+    x, y = borders.x, borders.y
     assert a.tolist() == [1] * 4 and b.tolist() == [2] * 4  # 4 is enough
     assert y.tolist() == [1, 2, 3, 5] and x.tolist() == [4] * 4
     one_row = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.75, 10.0]])
-    assert len(surfaces.coupled_borders(labels, one_row, held, 4)[0]) == 0  # 1 of 4 agree
+    assert len(surfaces.coupled_borders(labels, one_row, held, 4).x) == 0  # 1 of 4 agree
     assert len(surfaces.coupled_borders(labels, agreeing, np.array([False, True, False]),
-                                        4)[0]) == 0  # a region not held couples with none
+                                        4).x) == 0  # a region not held couples with none
 
 
 def test_the_bent_planes_are_the_joint_least_squares_at_a_border_pixel_s_weight_of_one():

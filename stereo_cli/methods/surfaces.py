@@ -23,6 +23,8 @@ is to be chosen", has the rule and its A/B.
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import cv2
 import numpy as np
 
@@ -161,11 +163,20 @@ def border_pairs(labels: np.ndarray, cell_px: int) -> tuple[np.ndarray, np.ndarr
     return a[both], b[both], (y[both], x[both])
 
 
+class CoupledBorders(NamedTuple):
+    """The pairs of held regions that bend towards each other, and their border pixels."""
+    first: np.ndarray  # (P,) each pair's smaller label
+    second: np.ndarray  # (P,) and its larger
+    pair: np.ndarray  # (N,) each border pixel's pair (an index into first, second)
+    x: np.ndarray  # (N,) float64: the pixel's column
+    y: np.ndarray  # (N,) float64: and row
+
+
 def coupled_borders(labels: np.ndarray, planes: np.ndarray, held: np.ndarray, cell_px: int
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(a, b, x, y) of each grid-line pixel between two held regions whose planes agree
-    within INLIER_PX on at least HOLDS_SHARE of their shared border (MIN_BORDER_PIXELS or
-    more): the pairs `merged` would join, pixel by pixel."""
+                    ) -> CoupledBorders:
+    """The pairs of held regions across a grid line whose planes agree within INLIER_PX on at
+    least HOLDS_SHARE of their shared border (MIN_BORDER_PIXELS or more), and the pixels of
+    those borders (border_pairs)."""
     count = len(held)
     a, b, (y, x) = border_pairs(labels, cell_px)
     on_a = planes[a, 0] * x + planes[a, 1] * y + planes[a, 2]
@@ -173,26 +184,26 @@ def coupled_borders(labels: np.ndarray, planes: np.ndarray, held: np.ndarray, ce
     agree = held[a] & held[b] & (np.abs(on_a - on_b) <= INLIER_PX)
     keys, inverse = np.unique(np.minimum(a, b) * count + np.maximum(a, b), return_inverse=True)
     shared = np.bincount(inverse, minlength=len(keys))
-    joined = ((shared >= MIN_BORDER_PIXELS)
-              & (np.bincount(inverse, agree, len(keys)) >= HOLDS_SHARE * shared))[inverse]
-    joined &= held[a] & held[b]
-    return a[joined], b[joined], x[joined].astype(np.float64), y[joined].astype(np.float64)
+    joined = (shared >= MIN_BORDER_PIXELS) & \
+        (np.bincount(inverse, agree, len(keys)) >= HOLDS_SHARE * shared)
+    on_joined = joined[inverse]  # (a pair with any agreeing pixel has both regions held)
+    return CoupledBorders(keys[joined] // count, keys[joined] % count,
+                          (np.cumsum(joined) - 1)[inverse[on_joined]],
+                          x[on_joined].astype(np.float64), y[on_joined].astype(np.float64))
 
 
-def bent_planes(sums: np.ndarray, planes: np.ndarray, borders: tuple, stiffness: float
-                ) -> np.ndarray:
+def bent_planes(sums: np.ndarray, planes: np.ndarray, borders: CoupledBorders,
+                stiffness: float) -> np.ndarray:
     """(R, 3) planes minimising each region's least squares over its inlier sums (R, 9) plus
     stiffness x the squared difference of two coupled regions' planes at each border pixel
     between them (borders: coupled_borders'), from `planes`, by BEND_SWEEPS block-Jacobi
     sweeps.  A region with no coupled border keeps its plane."""
     n, sx, sy, sxx, sxy, syy, sxd, syd, sd = sums.T
-    a, b, x, y = borders
+    first, second, pair, x, y = borders
     count = len(sums)
-    keys, pair = np.unique(a * count + b, return_inverse=True)
-    first, second = keys // count, keys % count  # each pair's two regions
 
     def per_pair(values):
-        return np.bincount(pair, values, len(keys))
+        return np.bincount(pair, values, len(first))
     p1, px, py = per_pair(np.ones_like(x)), per_pair(x), per_pair(y)
     pxx, pxy, pyy = per_pair(x * x), per_pair(x * y), per_pair(y * y)
     border = stiffness * np.stack([np.stack([pxx, pxy, px], -1), np.stack([pxy, pyy, py], -1),
