@@ -398,6 +398,8 @@ def test_two_held_regions_couple_where_their_planes_agree_on_half_their_border()
     assert y.tolist() == [1, 2, 3, 5] and x.tolist() == [4] * 4
     one_row = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.75, 10.0]])
     assert len(surfaces.coupled_borders(labels, one_row, held, 4).x) == 0  # 1 of 4 agree
+    half = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.5, 10.0]])  # rows 1, 2 agree
+    assert len(surfaces.coupled_borders(labels, half, held, 4).x) == 4  # half is enough
     assert len(surfaces.coupled_borders(labels, agreeing, np.array([False, True, False]),
                                         4).x) == 0  # a region not held couples with none
 
