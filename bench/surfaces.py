@@ -5,15 +5,10 @@ map, the regions cut from a grid by the left view's own edges (OpenCV core only)
                              [--repeats 5] [--labels NPZ]
 
 Each candidate: the grid's cell size (px) and the switch rule (SWITCH_RULES: planes_taken's;
-`occluded` and `merged` in bench/surface_boundaries.py, the gates in bench/surface_gates.py).
-In each cell, the connected pieces of the left view that no Canny edge crosses are the
-regions; each region gets a plane d = a x + b y + c, fitted by least squares to its pixels
-that SGBM's left-right check kept, then once again to those within 1 px of the first fit;
-where the plane holds at least half of the region's fused pixels within 1 px (and the fit had
-at least MIN_FIT_PIXELS pixels), the whole region takes the plane (`all`).  Edge pixels and
-regions that fail keep the fused map.  Since the eleventh A/B the step ships with its planes
-bent (`bend1`, stereo_cli.methods.surfaces.bent_surfaces_taken): `all` is the step as it
-shipped before, and the next A/B's default row is `--baseline 16:bend1`.
+the others' modules are named where they are imported).  The step itself is
+stereo_cli/methods/surfaces.py's: `all` is the step as it shipped before the eleventh A/B
+bent its planes (`bend1`, bent_surfaces_taken), and the default's row since then is
+`--baseline 16:bend1`.
 
 The rule, fixed before any candidate was scored (the motorcycle is only reported, never
 used to choose).  The second A/B's (2026-12-22, fifth session), over validation scenes
@@ -109,10 +104,12 @@ bend from cell to cell where `merged` forced one plane, as SPS-Stereo's planes d
 and 24 px (12 and 24 with 10).  Rules 1 and 2 as above, against the first row, the time
 being what a candidate adds to the default's own step.  A winner changes the default and
 ships with the confidence refit it needs (this session's one model ship).
+The twelfth A/B's rule and candidates (`seams`, `twogrids`): bench/surface_seams.py.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import statistics
 
 import cv2
@@ -124,6 +121,7 @@ from bench.speed import sample_pair_rgb, time_it
 from bench.surface_boundaries import merged_planes_taken, occlusions_filled
 from bench.surface_gates import GATE_COSTS, gated_planes_taken
 from bench.surface_quadrics import quadrics_taken
+from bench.surface_seams import seams_taken, two_grids_taken
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
 from stereo_cli.methods.edges import JUMP_PX
@@ -145,7 +143,7 @@ HOLE_CELLS = {"holes24": 24, "holes32": 32, "holes48": 48}  # the eighth A/B's c
 HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "holds40": 0.4}
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
                 *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS, *JUMP_CUTS, "quad",
-                *BEND_RULES)
+                *BEND_RULES, "seams", "twogrids")
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 
 
@@ -184,7 +182,11 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     view)."""
     if rule in HOLE_CELLS:
         return holes_filled(left_rgb, fused_px, kept, cell_px, HOLE_CELLS[rule])
+    if rule == "twogrids":
+        return two_grids_taken(left_rgb, fused_px, kept, cell_px)
     labels = edge_regions(left_rgb, cell_px)
+    if rule == "seams":
+        return seams_taken(labels, fused_px, kept, cell_px)[0]
     if rule in BEND_RULES:
         return bent_surfaces_taken(labels, fused_px, kept, cell_px, BEND_RULES[rule])
     if rule == "quad":
@@ -240,7 +242,6 @@ def holes_filled(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, c
 
 
 def image_key(left_rgb: np.ndarray) -> str:
-    import hashlib
     return hashlib.sha1(np.clip(left_rgb, 0, 255).astype(np.uint8).tobytes()).hexdigest()
 
 

@@ -227,21 +227,44 @@ def bent_planes(sums: np.ndarray, planes: np.ndarray, borders: CoupledBorders,
     return bent
 
 
-def bent_surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                        cell_px: int, stiffness: float = BEND_STIFFNESS) -> np.ndarray:
-    """surfaces_taken with its planes bent: the held regions' planes refitted jointly with
-    their agreeing neighbours' across the grid's lines (coupled_borders, bent_planes: each
-    cell's own plane, pulled towards meeting its neighbours at their shared border); a region
-    takes its bent plane where that still holds it, else its own plane."""
+class BentFit(NamedTuple):
+    """The bent step's planes over given regions (bent_fit)."""
+    own_px: np.ndarray  # (H, W) float32: each pixel on its region's own plane
+    bent_px: np.ndarray  # (H, W) float32: and on its region's bent plane
+    held: np.ndarray  # (R,) bool: the regions their own plane holds (regions_held)
+    bent_held: np.ndarray  # (R,) bool: of those, the ones their bent plane holds too
+    bent: np.ndarray  # (R, 3): the bent planes (bent_planes)
+    borders: CoupledBorders  # the coupled pairs they were bent over
+
+
+def bent_fit(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell_px: int,
+             stiffness: float = BEND_STIFFNESS) -> BentFit:
+    """The held regions' planes refitted jointly with their agreeing neighbours' across the
+    grid's lines (coupled_borders, bent_planes: each cell's own plane, pulled towards meeting
+    its neighbours at their shared border), and which regions each holds."""
     sums = inlier_sums(labels, fused_px, kept)
     planes, fitted = solved_planes(sums)
     own_px = plane_disparity(labels, planes)
     held = regions_held(labels, own_px, fitted, fused_px)
-    bent = bent_planes(sums, planes, coupled_borders(labels, planes, held, cell_px), stiffness)
+    borders = coupled_borders(labels, planes, held, cell_px)
+    bent = bent_planes(sums, planes, borders, stiffness)
     bent_px = plane_disparity(labels, bent)
     bent_held = regions_held(labels, bent_px, fitted, fused_px) & held
-    out = np.where(held[labels], own_px, fused_px)
-    return np.maximum(np.where(bent_held[labels], bent_px, out), 0).astype(np.float32)
+    return BentFit(own_px, bent_px, held, bent_held, bent, borders)
+
+
+def bent_surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
+                        cell_px: int, stiffness: float = BEND_STIFFNESS) -> np.ndarray:
+    """surfaces_taken with its planes bent (bent_fit): a region takes its bent plane where
+    that still holds it, else its own plane."""
+    return bent_map(bent_fit(labels, fused_px, kept, cell_px, stiffness), labels, fused_px)
+
+
+def bent_map(fit: BentFit, labels: np.ndarray, fused_px: np.ndarray) -> np.ndarray:
+    """The fused map (H, W) float32 px with each held region on its bent plane where that
+    holds it, else on its own plane (at 0 px at the least)."""
+    out = np.where(fit.held[labels], fit.own_px, fused_px)
+    return np.maximum(np.where(fit.bent_held[labels], fit.bent_px, out), 0).astype(np.float32)
 
 
 def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
