@@ -7,7 +7,7 @@ fused map even where the planes on both sides of a line were bent to meet there.
 - `twogrids`: the bent step on the grid and again on the grid shifted by half a cell down
   and right (its lines through the first grid's cells, its cells over the first's lines);
   a pixel that both took a plane in takes their mean, one that only one did takes that
-  one's (two_grids_taken).
+  one's (two_grids_taken); `twoplain` the same without the bend.
 
 The rule (2026-12-22, eighth session, written before it was scored), over fresh validation
 scenes 552..583 (`--first-scene 552 --baseline 16:bend1`): `seams` at 12 and 16 px,
@@ -18,12 +18,22 @@ default with it stays within 1.5x the network alone's time, medians of
 `python -m bench.quality --timing 30`; else it is recorded for a faster form, not shipped.
 A winner that ships changes the default, with the confidence refit it needs (this session's
 one model ship).
+
+The thirteenth A/B's rule (2026-12-22, eighth session, written before it was scored, after
+the twelfth: `twogrids` gained on every measure but took 44 ms over the default's step
+against a budget of 37), over fresh validation scenes 584..615 (`--first-scene 584
+--baseline 16:bend1`): `twogrids` now over one Canny pass, its second grid's lines at an
+offset instead of on a cropped pair, with the step's fit made quicker (the same maps), at 12
+and 16 px; `twoplain`, the two grids with each region's own plane (no bend, so cheaper), at
+16 and 24 px.  The same rules as the twelfth's, the 1.5x check included.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from stereo_cli.methods.surfaces import BEND_STIFFNESS, bent_fit, bent_map, edge_regions
+from stereo_cli.methods.surfaces import (BEND_STIFFNESS, bent_fit, bent_map, grid_regions,
+                                         image_edges, plane_disparity, plane_fits,
+                                         regions_held)
 
 
 def plane_at(planes: np.ndarray, label: np.ndarray, x: np.ndarray, y: np.ndarray
@@ -52,26 +62,25 @@ def seams_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell
 
 
 def two_grids_taken(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                    cell_px: int) -> np.ndarray:
-    """The bent step on the grid and on the grid shifted by cell_px // 2 down and right (the
-    pair cropped by that much: its lines fall through the first grid's cells), averaged where
-    both took a plane; the shifted grid's plane where only it did."""
+                    cell_px: int, bend: bool = True) -> np.ndarray:
+    """The step on the grid and on the grid shifted by cell_px // 2 down and right (its lines
+    through the first grid's cells), over the same image edges, averaged where both took a
+    plane, the one plane where only one did: the planes bent (bent_fit) or, bend False, each
+    region's own (`twoplain`)."""
+    edges = image_edges(left_rgb)
     fused_px = np.asarray(fused_px, np.float32)
-    step = bent_step(left_rgb, fused_px, kept, cell_px)
-    shift = cell_px // 2
-    shifted, shifted_took = bent_step(left_rgb[shift:, shift:], fused_px[shift:, shift:],
-                                      kept[shift:, shift:], cell_px)
-    out, took = step
-    corner = out[shift:, shift:]  # a view: written in place
-    corner[:] = np.where(shifted_took & took[shift:, shift:], 0.5 * (corner + shifted),
-                         np.where(shifted_took, shifted, corner))
-    return out
-
-
-def bent_step(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell_px: int
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """(the bent step's map (H, W) float32, which pixels took a plane) over the left view's
-    edge_regions."""
-    labels = edge_regions(left_rgb, cell_px)
-    fit = bent_fit(labels, fused_px, kept, cell_px, BEND_STIFFNESS)
-    return bent_map(fit, labels, fused_px), fit.held[labels]
+    maps, took = [], []
+    for offset_px in (0, cell_px // 2):
+        labels = grid_regions(edges, cell_px, offset_px)
+        if bend:
+            fit = bent_fit(labels, fused_px, kept, cell_px, BEND_STIFFNESS, offset_px)
+            maps.append(bent_map(fit, labels, fused_px))
+            took.append(fit.held[labels])
+        else:  # surfaces_taken's step, which took
+            planes, fitted = plane_fits(labels, fused_px, kept)
+            plane_px = plane_disparity(labels, planes)
+            took.append(regions_held(labels, plane_px, fitted, fused_px)[labels])
+            maps.append(np.where(took[-1], np.maximum(plane_px, 0), fused_px))
+    (first, second), (first_took, second_took) = maps, took
+    return np.where(first_took & second_took, 0.5 * (first + second),
+                    np.where(second_took, second, first)).astype(np.float32)

@@ -104,7 +104,7 @@ bend from cell to cell where `merged` forced one plane, as SPS-Stereo's planes d
 and 24 px (12 and 24 with 10).  Rules 1 and 2 as above, against the first row, the time
 being what a candidate adds to the default's own step.  A winner changes the default and
 ships with the confidence refit it needs (this session's one model ship).
-The twelfth A/B's rule and candidates (`seams`, `twogrids`): bench/surface_seams.py.
+The twelfth and thirteenth A/Bs' rules and candidates: bench/surface_seams.py.
 """
 from __future__ import annotations
 
@@ -143,7 +143,7 @@ HOLE_CELLS = {"holes24": 24, "holes32": 32, "holes48": 48}  # the eighth A/B's c
 HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "holds40": 0.4}
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
                 *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS, *JUMP_CUTS, "quad",
-                *BEND_RULES, "seams", "twogrids")
+                *BEND_RULES, "seams", "twogrids", "twoplain")
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 
 
@@ -182,8 +182,8 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     view)."""
     if rule in HOLE_CELLS:
         return holes_filled(left_rgb, fused_px, kept, cell_px, HOLE_CELLS[rule])
-    if rule == "twogrids":
-        return two_grids_taken(left_rgb, fused_px, kept, cell_px)
+    if rule in ("twogrids", "twoplain"):
+        return two_grids_taken(left_rgb, fused_px, kept, cell_px, rule == "twogrids")
     labels = edge_regions(left_rgb, cell_px)
     if rule == "seams":
         return seams_taken(labels, fused_px, kept, cell_px)[0]

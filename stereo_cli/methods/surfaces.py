@@ -43,10 +43,21 @@ def edge_regions(left_rgb: np.ndarray, cell_px: int = CELL_PX) -> np.ndarray:
     cell_px-th row and column), else the index (from 1) of the connected piece of a cell the
     pixel lies in.  (Regions that also took the grid's lines, as the parts of the image's
     pieces in each cell, did worse on the real pairs: docs/experiments.md.)"""
+    return grid_regions(image_edges(left_rgb), cell_px)
+
+
+def image_edges(left_rgb: np.ndarray) -> np.ndarray:
+    """(H, W) bool: the left view's Canny edges (of its grey, slightly blurred)."""
     grey = cv2.cvtColor(np.clip(left_rgb, 0, 255).astype(np.uint8), cv2.COLOR_RGB2GRAY)
-    free = cv2.Canny(cv2.GaussianBlur(grey, (3, 3), 0), CANNY_LOW, CANNY_HIGH) == 0
-    free[::cell_px, :] = False
-    free[:, ::cell_px] = False
+    return cv2.Canny(cv2.GaussianBlur(grey, (3, 3), 0), CANNY_LOW, CANNY_HIGH) > 0
+
+
+def grid_regions(edges: np.ndarray, cell_px: int, offset_px: int = 0) -> np.ndarray:
+    """edge_regions' labels from given edges (H, W) bool, the grid's lines at offset_px and
+    every cell_px-th row and column on from it."""
+    free = ~edges
+    free[offset_px::cell_px, :] = False
+    free[:, offset_px::cell_px] = False
     _, labels = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
     return labels.astype(np.int32)
 
@@ -68,14 +79,15 @@ def inlier_sums(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarra
     count = int(labels.max()) + 1
     width = labels.shape[1]
     index = np.flatnonzero((trusted > 0) & (labels > 0) & np.isfinite(disparity_px))
-    label = labels.ravel()[index]
+    label = labels.ravel()[index].astype(np.intp)  # bincount's own index type
     weight = None if trusted.dtype == bool else trusted.ravel()[index].astype(np.float64)
-    xs, ys = (index % width).astype(np.float64), (index // width).astype(np.float64)
+    ys, xs = np.divmod(index, width)
+    xs, ys = xs.astype(np.float64), ys.astype(np.float64)
     ds = disparity_px.ravel()[index].astype(np.float64)
     sums = normal_sums(label, xs, ys, ds, count, weight)
     planes, _ = solved_planes(sums)
-    fitted_px = planes[:, 0][label] * xs + planes[:, 1][label] * ys + planes[:, 2][label]
-    far = np.abs(fitted_px - ds) > INLIER_PX
+    fitted_px = planes[label, 0] * xs + planes[label, 1] * ys + planes[label, 2]
+    far = np.flatnonzero(np.abs(fitted_px - ds) > INLIER_PX)
     return sums - normal_sums(label[far], xs[far], ys[far], ds[far], count,
                               None if weight is None else weight[far])
 
@@ -144,17 +156,19 @@ def surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
     return np.where(takes, np.maximum(plane_px, 0), fused_px).astype(np.float32)
 
 
-def border_pairs(labels: np.ndarray, cell_px: int) -> tuple[np.ndarray, np.ndarray, tuple]:
-    """(a, b, where): for each pixel of the grid's lines with a region on both sides across
-    it (left and right of a column line, above and below a row line), the two labels, and
-    the pixel's (rows, columns)."""
+def border_pairs(labels: np.ndarray, cell_px: int, offset_px: int = 0
+                 ) -> tuple[np.ndarray, np.ndarray, tuple]:
+    """(a, b, where): for each pixel of the grid's lines (grid_regions') with a region on both
+    sides across it (left and right of a column line, above and below a row line), the two
+    labels, and the pixel's (rows, columns)."""
     height, width = labels.shape
     none = np.zeros(0, np.int64)  # a map with no inner grid line has no pairs
     firsts, seconds, rows, columns = [none], [none], [none], [none]
-    for line in range(cell_px, width - 1, cell_px):
+    first_line = offset_px or cell_px  # a line at 0 has no side before it
+    for line in range(first_line, width - 1, cell_px):
         firsts.append(labels[:, line - 1]), seconds.append(labels[:, line + 1])
         rows.append(np.arange(height)), columns.append(np.full(height, line))
-    for line in range(cell_px, height - 1, cell_px):
+    for line in range(first_line, height - 1, cell_px):
         firsts.append(labels[line - 1]), seconds.append(labels[line + 1])
         rows.append(np.full(width, line)), columns.append(np.arange(width))
     a, b = np.concatenate(firsts), np.concatenate(seconds)
@@ -172,13 +186,13 @@ class CoupledBorders(NamedTuple):
     y: np.ndarray  # (N,) float64: and row
 
 
-def coupled_borders(labels: np.ndarray, planes: np.ndarray, held: np.ndarray, cell_px: int
-                    ) -> CoupledBorders:
+def coupled_borders(labels: np.ndarray, planes: np.ndarray, held: np.ndarray, cell_px: int,
+                    offset_px: int = 0) -> CoupledBorders:
     """The pairs of held regions across a grid line whose planes agree within INLIER_PX on at
     least HOLDS_SHARE of their shared border (MIN_BORDER_PIXELS or more), and the pixels of
     those borders (border_pairs)."""
     count = len(held)
-    a, b, (y, x) = border_pairs(labels, cell_px)
+    a, b, (y, x) = border_pairs(labels, cell_px, offset_px)
     on_a = planes[a, 0] * x + planes[a, 1] * y + planes[a, 2]
     on_b = planes[b, 0] * x + planes[b, 1] * y + planes[b, 2]
     agree = held[a] & held[b] & (np.abs(on_a - on_b) <= INLIER_PX)
@@ -238,7 +252,7 @@ class BentFit(NamedTuple):
 
 
 def bent_fit(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell_px: int,
-             stiffness: float = BEND_STIFFNESS) -> BentFit:
+             stiffness: float = BEND_STIFFNESS, offset_px: int = 0) -> BentFit:
     """The held regions' planes refitted jointly with their agreeing neighbours' across the
     grid's lines (coupled_borders, bent_planes: each cell's own plane, pulled towards meeting
     its neighbours at their shared border), and which regions each holds."""
@@ -246,7 +260,7 @@ def bent_fit(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell_px
     planes, fitted = solved_planes(sums)
     own_px = plane_disparity(labels, planes)
     held = regions_held(labels, own_px, fitted, fused_px)
-    borders = coupled_borders(labels, planes, held, cell_px)
+    borders = coupled_borders(labels, planes, held, cell_px, offset_px)
     bent = bent_planes(sums, planes, borders, stiffness)
     bent_px = plane_disparity(labels, bent)
     bent_held = regions_held(labels, bent_px, fitted, fused_px) & held
