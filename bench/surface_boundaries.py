@@ -7,8 +7,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from stereo_cli.methods.surfaces import (INLIER_PX, border_pairs, coupled_borders, inlier_sums,
-                                         plane_disparity, regions_held, solved_planes)
+from bench.surface_bends import border_pairs, coupled_borders
+from stereo_cli.methods.surfaces import (INLIER_PX, inlier_sums, plane_disparity, regions_held,
+                                         solved_planes)
 
 OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
 

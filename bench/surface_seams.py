@@ -31,9 +31,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from stereo_cli.methods.surfaces import (BEND_STIFFNESS, bent_fit, bent_map, grid_regions,
-                                         image_edges, plane_disparity, plane_fits,
-                                         regions_held)
+from bench.surface_bends import BEND_STIFFNESS, bent_fit, bent_map
+from stereo_cli.methods.surfaces import averaged, grid_regions, image_edges, planes_held
 
 
 def plane_at(planes: np.ndarray, label: np.ndarray, x: np.ndarray, y: np.ndarray
@@ -65,22 +64,17 @@ def two_grids_taken(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
                     cell_px: int, bend: bool = True) -> np.ndarray:
     """The step on the grid and on the grid shifted by cell_px // 2 down and right (its lines
     through the first grid's cells), over the same image edges, averaged where both took a
-    plane, the one plane where only one did: the planes bent (bent_fit) or, bend False, each
-    region's own (`twoplain`)."""
+    plane, the one plane where only one did (surfaces.averaged): the planes bent (bent_fit)
+    or, bend False, each region's own (`twoplain`: the step as it ships since the thirteenth
+    A/B, stereo_cli.methods.surfaces.surfaces_fitted)."""
     edges = image_edges(left_rgb)
     fused_px = np.asarray(fused_px, np.float32)
-    maps, took = [], []
+    steps = []
     for offset_px in (0, cell_px // 2):
         labels = grid_regions(edges, cell_px, offset_px)
         if bend:
             fit = bent_fit(labels, fused_px, kept, cell_px, BEND_STIFFNESS, offset_px)
-            maps.append(bent_map(fit, labels, fused_px))
-            took.append(fit.held[labels])
-        else:  # surfaces_taken's step, which took
-            planes, fitted = plane_fits(labels, fused_px, kept)
-            plane_px = plane_disparity(labels, planes)
-            took.append(regions_held(labels, plane_px, fitted, fused_px)[labels])
-            maps.append(np.where(took[-1], np.maximum(plane_px, 0), fused_px))
-    (first, second), (first_took, second_took) = maps, took
-    return np.where(first_took & second_took, 0.5 * (first + second),
-                    np.where(second_took, second, first)).astype(np.float32)
+            steps.append((bent_map(fit, labels, fused_px), fit.held[labels]))
+        else:
+            steps.append(planes_held(labels, fused_px, kept))
+    return averaged(fused_px, *steps)

@@ -5,10 +5,9 @@ map, the regions cut from a grid by the left view's own edges (OpenCV core only)
                              [--repeats 5] [--labels NPZ]
 
 Each candidate: the grid's cell size (px) and the switch rule (SWITCH_RULES: planes_taken's;
-the others' modules are named where they are imported).  The step itself is
-stereo_cli/methods/surfaces.py's: `all` is the step as it shipped before the eleventh A/B
-bent its planes (`bend1`, bent_surfaces_taken), and the default's row since then is
-`--baseline 16:bend1`.
+the others' modules are named where they are imported).  `all` is the step as it shipped
+before the eleventh A/B bent its planes (`bend1`, bench/surface_bends.py); `24:twoplain` is
+the step as it ships since the thirteenth (stereo_cli/methods/surfaces.py).
 
 The rule, fixed before any candidate was scored (the motorcycle is only reported, never
 used to choose).  The second A/B's (2026-12-22, fifth session), over validation scenes
@@ -125,9 +124,10 @@ from bench.surface_seams import seams_taken, two_grids_taken
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
 from stereo_cli.methods.edges import JUMP_PX
-from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, bent_surfaces_taken,
-                                         edge_regions, plane_disparity, plane_fits,
-                                         regions_held, surfaces_taken)
+from bench.surface_bends import bent_surfaces_taken
+from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions,
+                                         plane_disparity, plane_fits, regions_held,
+                                         surfaces_taken)
 from stereo_cli.network.session import StereoModel
 
 BAD1_GAIN_POINTS = 0.2

@@ -4,11 +4,13 @@ A/B's choice reproduced from its recorded table (docs/experiments.md)."""
 import numpy as np
 import pytest
 
+from bench import surface_bends
 from bench.surface_boundaries import occlusions_filled, row_neighbours
 from bench.surfaces import planes_taken, winner
 from stereo_cli.methods import surfaces
-from stereo_cli.methods.surfaces import (edge_regions, plane_disparity, plane_fits,
-                                         regions_held, surfaces_fitted, surfaces_taken)
+from stereo_cli.methods.surfaces import (edge_regions, grid_regions, image_edges,
+                                         plane_disparity, plane_fits, regions_held,
+                                         surfaces_fitted, surfaces_taken)
 
 HEIGHT, WIDTH = 48, 96
 ROWS, COLUMNS = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
@@ -55,14 +57,17 @@ def test_a_fattened_band_goes_back_onto_the_image_edge_and_each_plane_is_true():
     kept = ~band  # where SGBM's left-right check fails: the occluded band
     stepped = surfaces_fitted(left, fused, kept, cell_px=24)
     on_near = np.abs(stepped - near_plane()) < np.abs(stepped - far_plane())
-    # the depth edge on each row is the image edge, within 1 px; the grid's lines (rows 0
-    # and 24, columns 72 ...) are no region's and keep the fused map
-    lines = np.arange(HEIGHT) % 24 == 0
-    last_near = np.array([np.flatnonzero(row).max() for row in on_near[~lines]])
+    # the depth edge on each row is the image edge, within 1 px, on the grid's lines too
+    # (rows 0 and 24, columns 24, 48, 72 lie in the shifted grid's cells)
+    last_near = np.array([np.flatnonzero(row).max() for row in on_near])
     assert np.abs(last_near - (EDGE_COLUMN - 1)).max() <= 1
-    assert not on_near[~lines, EDGE_COLUMN + 1:].any()
-    assert np.array_equal(stepped[lines], fused[lines])
-    inside = (np.abs(COLUMNS - EDGE_COLUMN) > 1) & (edge_regions(left, 24) > 0)
+    assert not on_near[:, EDGE_COLUMN + 1:].any()
+    on_both_grids_lines = ((ROWS % 24 == 0) | (COLUMNS % 24 == 0)) & \
+        ((ROWS % 24 == 12) | (COLUMNS % 24 == 12))
+    assert np.array_equal(stepped[on_both_grids_lines], fused[on_both_grids_lines])
+    in_a_region = (edge_regions(left, 24) > 0) | \
+        (grid_regions(image_edges(left), 24, 12) > 0)
+    inside = (np.abs(COLUMNS - EDGE_COLUMN) > 1) & in_a_region
     assert np.abs(stepped - truth)[inside].max() <= 0.1  # each plane within 0.1 px
     assert np.abs(fused - truth)[band].min() > 10  # (and the band was far off before)
 
@@ -142,9 +147,28 @@ def test_the_rule_s_winner_is_reproduced_from_its_recorded_rows():
     assert winner(rows[:4] + [row(32, "all", 30.0, 5.5, 41)])["cell"] == 16
     assert winner([rows[0], row(8, "all", 31.71, 5.4, 10)])["cell"] is None  # < 0.2 points
     assert winner([rows[0], row(8, "all", 31.70, 5.4, 10)])["cell"] == 8
-    # the winner is what sgbm-fused runs
+
+
+def test_the_twelfth_and_thirteenth_a_b_s_choices_are_reproduced_from_their_rows():
+    def row(cell, rule, bad1, error, step_ms, default_s):
+        return {"cell": cell, "rule": rule, "synthetic": {"bad1": bad1},
+                "oakd": {"error": error}, "step_s": step_ms / 1000, "default_s": default_s}
+    # bench.surfaces, 2026-12-22, eighth session (docs/experiments.md)
+    twelfth = [row(16, "bend1", 44.51, 5.502, 44, 0.33), row(16, "seams", 44.42, 5.499, 45, 0.33),
+               row(12, "seams", 44.69, 5.491, 54, 0.33),
+               row(16, "twogrids", 44.12, 5.478, 88, 0.33)]
+    # seams gain under 0.2 points; twogrids adds 44 ms against 10 % of 0.33 + 0.044 s
+    assert winner(twelfth) is twelfth[0]
+    thirteenth = [row(16, "bend1", 42.18, 5.502, 45, 0.32),
+                  row(16, "twogrids", 41.69, 5.478, 117, 0.32),
+                  row(12, "twogrids", 42.30, 5.463, 101, 0.32),
+                  row(16, "twoplain", 41.97, 5.477, 47, 0.32),
+                  row(24, "twoplain", 41.52, 5.493, 48, 0.32)]
+    assert winner(thirteenth) is thirteenth[4]
+    assert winner(thirteenth[:4]) is thirteenth[3]  # 16 px plain gains 0.21 points
+    # the winner is what sgbm-fused runs: two plain grids at 24 px
     from stereo_cli.methods.sgbm_fused import SURFACE_CELL_PX
-    assert SURFACE_CELL_PX == 16
+    assert SURFACE_CELL_PX == 24
 
 
 def test_an_occluded_run_takes_the_background_plane_on_its_left():
@@ -364,14 +388,14 @@ def test_bent_planes_meet_at_their_border_and_a_depth_edge_is_no_coupling():
     offset = np.where(COLUMNS < 48, 0.3, -0.3).astype(np.float32)  # 0.6 px apart at 48
 
     def seam(stiffness):
-        out = surfaces.bent_surfaces_taken(labels, plane + offset, kept, 48, stiffness)
+        out = surface_bends.bent_surfaces_taken(labels, plane + offset, kept, 48, stiffness)
         return float(np.abs(out[1:, 47] + 0.1 - out[1:, 49] + 0.1).max())  # both at column 48
-    assert np.array_equal(surfaces.bent_surfaces_taken(labels, plane + offset, kept, 48, 0.0),
+    assert np.array_equal(surface_bends.bent_surfaces_taken(labels, plane + offset, kept, 48, 0.0),
                           surfaces_taken(labels, plane + offset, kept))
     assert seam(0.0) == pytest.approx(0.6, abs=1e-4)
     assert seam(10.0) < seam(1.0) < 0.55
     jump = np.where(COLUMNS < 48, 30.0, 10.0).astype(np.float32)  # planes 20 px apart
-    assert np.array_equal(surfaces.bent_surfaces_taken(labels, jump, kept, 48, 10.0),
+    assert np.array_equal(surface_bends.bent_surfaces_taken(labels, jump, kept, 48, 10.0),
                           surfaces_taken(labels, jump, kept))
 
 
@@ -379,7 +403,7 @@ def test_border_pairs_read_the_pixels_next_to_each_grid_line():
     labels = np.arange(1, 82, dtype=np.int32).reshape(9, 9)  # every pixel its own label
     labels[::4, :] = 0  # the grid of 4 px cells: lines at rows and columns 0, 4, 8
     labels[:, ::4] = 0
-    a, b, (y, x) = surfaces.border_pairs(labels, 4)
+    a, b, (y, x) = surface_bends.border_pairs(labels, 4)
     sides = [1, 2, 3, 5, 6, 7]
     assert a.tolist() == [r * 9 + 4 for r in sides] + [3 * 9 + c + 1 for c in sides]
     assert b.tolist() == [r * 9 + 6 for r in sides] + [5 * 9 + c + 1 for c in sides]
@@ -391,16 +415,16 @@ def test_two_held_regions_couple_where_their_planes_agree_on_half_their_border()
     labels[[1, 2, 3, 5], 1:4], labels[[1, 2, 3, 5], 5:8] = 1, 2  # a border of 4 pixels
     held = np.array([False, True, True])
     agreeing = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.0, 10.5]])
-    borders = surfaces.coupled_borders(labels, agreeing, held, 4)
+    borders = surface_bends.coupled_borders(labels, agreeing, held, 4)
     a, b = borders.first[borders.pair], borders.second[borders.pair]
     x, y = borders.x, borders.y
     assert a.tolist() == [1] * 4 and b.tolist() == [2] * 4  # 4 is enough
     assert y.tolist() == [1, 2, 3, 5] and x.tolist() == [4] * 4
     one_row = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.75, 10.0]])
-    assert len(surfaces.coupled_borders(labels, one_row, held, 4).x) == 0  # 1 of 4 agree
+    assert len(surface_bends.coupled_borders(labels, one_row, held, 4).x) == 0  # 1 of 4 agree
     half = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 10.0], [0.0, 0.5, 10.0]])  # rows 1, 2 agree
-    assert len(surfaces.coupled_borders(labels, half, held, 4).x) == 4  # half is enough
-    assert len(surfaces.coupled_borders(labels, agreeing, np.array([False, True, False]),
+    assert len(surface_bends.coupled_borders(labels, half, held, 4).x) == 4  # half is enough
+    assert len(surface_bends.coupled_borders(labels, agreeing, np.array([False, True, False]),
                                         4).x) == 0  # a region not held couples with none
 
 
@@ -408,7 +432,7 @@ def test_the_bent_planes_are_the_joint_least_squares_at_a_border_pixel_s_weight_
     flat = np.full((HEIGHT, WIDTH, 3), 128.0, np.float32)
     labels = edge_regions(flat, 48)
     fused = (0.1 * COLUMNS + 20 + np.where(COLUMNS < 48, 0.3, -0.3)).astype(np.float32)
-    bent = surfaces.bent_surfaces_taken(labels, fused, np.ones((HEIGHT, WIDTH), bool), 48)
+    bent = surface_bends.bent_surfaces_taken(labels, fused, np.ones((HEIGHT, WIDTH), bool), 48)
     # the same least squares, dense: each region's pixels, then each border pixel's
     # difference of the two planes at weight 1 (the rows 1..47 of the column line 48)
     rows = []
@@ -431,7 +455,11 @@ def test_a_map_with_no_inner_grid_line_has_no_pairs_and_no_bend():
     left = np.random.default_rng(2).uniform(0, 255, (17, 17, 3)).astype(np.float32)
     fused = (0.2 * COLUMNS[:17, :17] + 9).astype(np.float32)
     kept = np.ones((17, 17), bool)
-    a, b, (y, x) = surfaces.border_pairs(edge_regions(left), 16)
+    a, b, (y, x) = surface_bends.border_pairs(edge_regions(left, 16), 16)
     assert len(a) == len(b) == len(y) == len(x) == 0
-    assert np.array_equal(surfaces_fitted(left, fused, kept),
-                          surfaces_taken(edge_regions(left), fused, kept))
+    assert np.array_equal(surface_bends.bent_surfaces_taken(edge_regions(left, 16), fused,
+                                                            kept, 16),
+                          surfaces_taken(edge_regions(left, 16), fused, kept))
+    for size in (17, 5, 1):  # the shipped step on maps smaller than its cells
+        assert np.allclose(surfaces_fitted(left[:size, :size], fused[:size, :size],
+                                           kept[:size, :size]), fused[:size, :size], atol=1e-4)

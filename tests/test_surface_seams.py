@@ -1,0 +1,84 @@
+"""bench.surface_seams (the twelfth and thirteenth surface A/Bs) and the grid at an offset it
+needs from stereo_cli.methods.surfaces, on hand-made maps: the grid's lines between two
+coupled planes take their mean, a depth edge across a line does not, and a second grid
+shifted by half a cell gives the first grid's lines their surface."""
+import numpy as np
+import pytest
+
+from bench import surface_bends
+from bench.surface_bends import border_pairs
+from bench.surface_seams import seams_taken, two_grids_taken
+from stereo_cli.methods import surfaces
+from stereo_cli.methods.surfaces import edge_regions, grid_regions
+
+HEIGHT, WIDTH = 48, 96
+ROWS, COLUMNS = np.mgrid[0:HEIGHT, 0:WIDTH].astype(np.float32)
+FLAT = np.full((HEIGHT, WIDTH, 3), 128.0, np.float32)  # no image edge: the regions are cells
+
+
+def test_the_grid_s_lines_start_at_the_offset_and_its_border_pairs_read_them():
+    labels = grid_regions(np.zeros((12, 12), bool), 4, 2)
+    assert (labels[[2, 6, 10], :] == 0).all() and (labels[:, [2, 6, 10]] == 0).all()
+    assert (labels[0:2, 0:2] > 0).all() and labels[0, 0] != labels[0, 3]  # the part cells
+    assert np.array_equal(grid_regions(np.zeros((12, 12), bool), 4), edge_regions(
+        np.full((12, 12, 3), 128.0, np.float32), 4))  # offset 0: edge_regions' grid
+    a, b, (y, x) = border_pairs(labels, 4, 2)
+    on_columns = ~np.isin(y, [2, 6, 10])  # a column line's pixels between two cells
+    assert set(x[on_columns]) == {2, 6, 10}
+    assert np.array_equal(a[on_columns], labels[y[on_columns], x[on_columns] - 1])
+    assert np.array_equal(b[on_columns], labels[y[on_columns], x[on_columns] + 1])
+    assert len(border_pairs(labels, 4)[0]) == 0  # at offset 0 its lines lie in regions
+    assert len(x) == 2 * 3 * 9  # 3 lines each way, 9 pixels of each between cells
+
+
+def test_a_seam_between_two_coupled_planes_takes_their_mean():
+    labels = edge_regions(FLAT, 48)  # two cells, the grid line at column 48
+    kept = np.ones((HEIGHT, WIDTH), bool)
+    plane = (0.1 * COLUMNS + 20).astype(np.float32)
+    fused = plane + np.where(COLUMNS < 48, 0.3, -0.3).astype(np.float32)  # 0.6 px apart
+    fused[:, 48] = 99.0  # the line's own pixels: fitted by neither cell
+    bent = surface_bends.bent_surfaces_taken(labels, fused, kept, 48)
+    seamed, took = seams_taken(labels, fused, kept, 48)
+    assert (bent[:, 48] == 99.0).all()  # the shipped step leaves the line as it was
+    # the two bent planes lie symmetrically about the true one: their mean is on it
+    assert np.allclose(seamed[1:, 48], 0.1 * 48 + 20, atol=1e-4)
+    assert seamed[0, 48] == 99.0 and not took[0, 48]  # the row line: no cell above it
+    off_line = COLUMNS != 48
+    assert np.array_equal(seamed[off_line], bent[off_line]) and took[1:, 48].all()
+
+
+def test_a_depth_edge_on_a_grid_line_is_no_seam():
+    labels = edge_regions(FLAT, 48)
+    kept = np.ones((HEIGHT, WIDTH), bool)
+    fused = np.where(COLUMNS < 48, 30.0, 10.0).astype(np.float32)  # planes 20 px apart
+    fused[:, 48] = 30.0
+    seamed, took = seams_taken(labels, fused, kept, 48)
+    assert np.array_equal(seamed, fused) and not took[:, 48].any()
+
+
+@pytest.mark.parametrize("bend", [True, False])
+def test_the_shifted_grid_gives_the_first_grid_s_lines_their_surface(bend):
+    plane = (0.1 * COLUMNS + 0.05 * ROWS + 20).astype(np.float32)
+    first_lines = (ROWS % 16 == 0) | (COLUMNS % 16 == 0)
+    second_lines = (ROWS % 16 == 8) | (COLUMNS % 16 == 8)
+    fused = np.where(first_lines, plane + 5.0, plane).astype(np.float32)
+    kept = ~first_lines  # the wrong pixels are SGBM's holes: fitted by no grid
+    out = two_grids_taken(FLAT, fused, kept, 16, bend)
+    covered = ~(first_lines & second_lines)  # on neither grid's lines, or on one only
+    assert np.allclose(out[covered], plane[covered], atol=1e-3)
+    assert np.array_equal(out[~covered], fused[~covered])  # on both: no region takes them
+
+
+def test_two_grids_average_where_both_took_a_plane_and_keep_one_where_only_one_did():
+    truth = (0.2 * COLUMNS + 30).astype(np.float32)
+    kept = np.ones((HEIGHT, WIDTH), bool)
+    fused = truth.copy()
+    fused[:, 40:] += 0.6  # right of column 40, 0.6 px off: both grids' planes hold either
+    out = two_grids_taken(FLAT, fused, kept, 16, False)
+    first = surfaces.surfaces_taken(edge_regions(FLAT, 16), fused, kept)
+    second_labels = grid_regions(np.zeros((HEIGHT, WIDTH), bool), 16, 8)
+    second = surfaces.surfaces_taken(second_labels, fused, kept)
+    both = (edge_regions(FLAT, 16) > 0) & (second_labels > 0)
+    assert np.allclose(out[both], 0.5 * (first[both] + second[both]), atol=1e-6)
+    only_second = (edge_regions(FLAT, 16) == 0) & (second_labels > 0)
+    assert np.array_equal(out[only_second], second[only_second])
