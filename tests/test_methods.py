@@ -49,14 +49,14 @@ def test_the_fused_method_is_the_rule_over_the_networks_own_range(network, desk)
     np.testing.assert_array_equal(fused[kept], classical.disparity_px[kept])
     # the default then moves the map's depth edges onto the image's (EDGE_PASSES passes),
     # then fits its surfaces (over cells of SURFACE_CELL_PX)
-    assert EDGE_PASSES == 1 and SURFACE_CELL_PX == 16
+    assert EDGE_PASSES == 1 and SURFACE_CELL_PX == 24
     snapped = snapped_to_image_edges(left, fused)
     np.testing.assert_array_equal(FusedMethod(network, surface_cell_px=None).predict(
         left, right), snapped)
     np.testing.assert_array_equal(FusedMethod(network).predict(left, right),
-                                  surfaces_fitted(left, snapped, kept, 16))
-    np.testing.assert_array_equal(FusedMethod(network, surface_cell_px=24).predict(
-        left, right), surfaces_fitted(left, snapped, kept, 24))
+                                  surfaces_fitted(left, snapped, kept, 24))
+    np.testing.assert_array_equal(FusedMethod(network, surface_cell_px=16).predict(
+        left, right), surfaces_fitted(left, snapped, kept, 16))
 
 
 def test_the_fused_method_runs_sgbm_in_the_setting_it_is_given(network, desk):
