@@ -12,7 +12,7 @@ from plyfile import PlyData
 from stereo_cli import predict
 from stereo_cli.cli import main
 from stereo_cli.confidence.model import METADATA_KEY
-from stereo_cli.confidence.sparsification import sparsification
+from stereo_cli.confidence.sparsification import sparsification, threshold_oracle
 from stereo_cli.io.files import read_confidence, read_disparity, read_pfm, write_confidence
 from stereo_cli.methods import METHODS
 from stereo_cli.network.session import bundled_models_dir
@@ -61,7 +61,9 @@ def test_the_confidence_follows_the_error_on_a_pair_with_ground_truth():
     # this pair's errors are nearly all a third of a pixel; about 1 % are off by more than
     # 1 px: a right pixel outranks a wrong one nine times in ten or more (the ROC area), the
     # least sure 5 % hold the wrong ones at five times their share, and the sparsification
-    # area is below the mean error
+    # area gains over no ranking at all (the mean error) at least half of what a perfect
+    # detector of the wrong pixels gains (threshold_oracle; within the right ones the order
+    # is noise, so how much any ranking can gain depends on how many are wrong)
     wrong = error > 1.0
     assert 0.002 < wrong.mean() < 0.05
     ranks = np.argsort(np.argsort(sure)) + 1.0
@@ -69,7 +71,9 @@ def test_the_confidence_follows_the_error_on_a_pair_with_ground_truth():
     assert roc_area > 0.9
     least_sure = np.argsort(sure, kind="stable")[:int(0.05 * sure.size)]
     assert wrong[least_sure].mean() > 5 * wrong.mean()
-    assert sparsification(error, sure)["auc"] < 0.95 * error.mean()
+    detector = threshold_oracle(error, 1.0, np.random.default_rng(0))
+    detector_gain = error.mean() - sparsification(error, detector)["auc"]
+    assert error.mean() - sparsification(error, sure)["auc"] > 0.5 * detector_gain > 0
 
 
 @pytest.mark.parametrize("method", METHODS)

@@ -20,6 +20,7 @@ docs/methods.md, "How a surface step is to be chosen", has the rule and its A/Bs
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 
 import cv2
 import numpy as np
@@ -174,6 +175,10 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     planes are fitted to), on the grid and on the grid shifted by cell_px // 2 (averaged)."""
     edges = image_edges(left_rgb)
     fused_px = np.asarray(fused_px, np.float32)
-    first, second = (planes_held(grid_regions(edges, cell_px, offset_px), fused_px, kept)
-                     for offset_px in (0, cell_px // 2))
+
+    def step(offset_px: int) -> tuple[np.ndarray, np.ndarray]:
+        return planes_held(grid_regions(edges, cell_px, offset_px), fused_px, kept)
+    with ThreadPoolExecutor(2) as pool:  # the two grids at once (numpy and OpenCV let go of
+        # the GIL): about 0.6 of the time on two cores
+        first, second = pool.map(step, (0, cell_px // 2))
     return averaged(fused_px, first, second)
