@@ -103,7 +103,7 @@ bend from cell to cell where `merged` forced one plane, as SPS-Stereo's planes d
 and 24 px (12 and 24 with 10).  Rules 1 and 2 as above, against the first row, the time
 being what a candidate adds to the default's own step.  A winner changes the default and
 ships with the confidence refit it needs (this session's one model ship).
-The twelfth and thirteenth A/Bs' rules and candidates: bench/surface_seams.py.
+The twelfth to fourteenth A/Bs' rules: bench/surface_seams.py, bench/surface_grids.py.
 """
 from __future__ import annotations
 
@@ -120,6 +120,7 @@ from bench.speed import sample_pair_rgb, time_it
 from bench.surface_boundaries import merged_planes_taken, occlusions_filled
 from bench.surface_gates import GATE_COSTS, gated_planes_taken
 from bench.surface_quadrics import quadrics_taken
+from bench.surface_grids import GRID_COUNTS, TENT_RULES, grids_taken, holes_filled
 from bench.surface_seams import seams_taken, two_grids_taken
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
@@ -143,7 +144,7 @@ HOLE_CELLS = {"holes24": 24, "holes32": 32, "holes48": 48}  # the eighth A/B's c
 HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "holds40": 0.4}
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
                 *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS, *JUMP_CUTS, "quad",
-                *BEND_RULES, "seams", "twogrids", "twoplain")
+                *BEND_RULES, "seams", "twogrids", "twoplain", *GRID_COUNTS)
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 
 
@@ -154,10 +155,9 @@ def planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
     shipped until the bend, surfaces_taken); the `far` ones (no more than 1 px nearer than the
     fused map: a fattened foreground goes back, the background is not pulled forward); the
     `untrusted` ones (those SGBM's check did not keep); `occluded`: all, then the occluded
-    runs given the background's plane (occlusions_filled).  `allfit` and `weighted` switch as
-    `all` does, with planes fitted to every pixel, or to the kept ones at weight 1 and the
-    rest at HOLE_WEIGHT.  The HOLDS_RULES switch as `all` with the share of a region its plane
-    must hold at 0.3 .. 0.8 instead of HOLDS_SHARE."""
+    runs given the background's plane (occlusions_filled).  `allfit`, `weighted`: as `all`,
+    the planes fitted to every pixel, or to the kept ones at 1 and the rest at HOLE_WEIGHT;
+    HOLDS_RULES: as `all` with the share a plane must hold at 0.3 .. 0.8."""
     if rule == "all" or rule in HOLDS_RULES:
         return surfaces_taken(labels, fused_px, kept, HOLDS_RULES.get(rule, HOLDS_SHARE))
     if rule == "allfit":
@@ -184,6 +184,9 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
         return holes_filled(left_rgb, fused_px, kept, cell_px, HOLE_CELLS[rule])
     if rule in ("twogrids", "twoplain"):
         return two_grids_taken(left_rgb, fused_px, kept, cell_px, rule == "twogrids")
+    if rule in GRID_COUNTS:
+        return grids_taken(left_rgb, fused_px, kept, cell_px, GRID_COUNTS[rule],
+                           rule in TENT_RULES)
     labels = edge_regions(left_rgb, cell_px)
     if rule == "seams":
         return seams_taken(labels, fused_px, kept, cell_px)[0]
@@ -220,25 +223,6 @@ def jump_cut_regions(labels: np.ndarray, fused_px: np.ndarray, cell_px: int,
     free = (labels > 0) & ~(jumps & (edge_distance_px > far_px))
     _, cut = cv2.connectedComponents(free.astype(np.uint8), connectivity=4)
     return cut.astype(np.int32)
-
-
-def holes_filled(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell_px: int,
-                 coarse_px: int) -> np.ndarray:
-    """The step at cell_px as it shipped then (`all`), then the pixels that SGBM's check
-    did not keep and no held cell_px region covers take the plane of their coarse_px region,
-    where that plane holds."""
-    surfaced = np.asarray(fused_px, np.float32)
-    covered = np.zeros(fused_px.shape, bool)
-    for cell, holes_only in ((cell_px, False), (coarse_px, True)):
-        labels = edge_regions(left_rgb, cell)
-        planes, fitted = plane_fits(labels, fused_px, kept)
-        plane_px = plane_disparity(labels, planes)
-        takes = regions_held(labels, plane_px, fitted, fused_px)[labels] & ~covered
-        if holes_only:
-            takes &= ~kept
-        surfaced = np.where(takes, np.maximum(plane_px, 0), surfaced)
-        covered |= takes
-    return surfaced.astype(np.float32)
 
 
 def image_key(left_rgb: np.ndarray) -> str:

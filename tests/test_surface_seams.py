@@ -82,3 +82,35 @@ def test_two_grids_average_where_both_took_a_plane_and_keep_one_where_only_one_d
     assert np.allclose(out[both], 0.5 * (first[both] + second[both]), atol=1e-6)
     only_second = (edge_regions(FLAT, 16) == 0) & (second_labels > 0)
     assert np.array_equal(out[only_second], second[only_second])
+
+
+def test_a_cell_s_tent_is_the_product_of_the_distances_from_its_lines():
+    from bench.surface_grids import cell_tent
+    tent = cell_tent(6, 8, 4, 1)  # lines at rows and columns 1, 5
+    assert tent[1].max() == 0 and tent[:, 5].max() == 0
+    assert tent[3, 3] == 2 * 2  # the middle of a cell: 2 px from each line
+    assert tent[0, 0] == 1 * 1 and tent[2, 4] == 1 * 1  # one px from a row and a column line
+    assert tent[3, 7] == 2 * 2  # column 7: 2 px from line 5 (and from line 9 beyond)
+
+
+def test_grids_with_equal_weights_are_the_step_and_tents_lean_to_the_cell_s_middle():
+    from bench.surface_grids import grids_taken
+    truth = (0.2 * COLUMNS + 30).astype(np.float32)
+    kept = np.ones((HEIGHT, WIDTH), bool)
+    fused = truth.copy()
+    fused[:, 40:] += 0.6  # right of column 40, 0.6 px off: each cell's plane holds
+    shipped = surfaces.surfaces_fitted(FLAT, fused, kept, 16)
+    assert np.allclose(grids_taken(FLAT, fused, kept, 16, 2, False), shipped, atol=1e-5)
+    tented = grids_taken(FLAT, fused, kept, 16, 2, True)
+    first = surfaces.surfaces_taken(edge_regions(FLAT, 16), fused, kept)
+    second = surfaces.surfaces_taken(grid_regions(np.zeros((HEIGHT, WIDTH), bool), 16, 8),
+                                     fused, kept)
+    # row 20, column 31: 1 px from the first grid's line at 32 (its tent 4 x 1 = 4), 7 px
+    # from the second's at 24 and 4 from its row line at 24 (7 x 4 = 28)
+    assert tented[20, 31] == pytest.approx((4 * first[20, 31] + 28 * second[20, 31]) / 32,
+                                           abs=1e-5)
+    # on the first grid's line only the second's plane counts; no grid takes both lines' cross
+    assert tented[20, 32] == pytest.approx(second[20, 32], abs=1e-6)
+    assert tented[24, 32] == fused[24, 32]
+    three = grids_taken(FLAT, truth, kept, 16, 3, True)  # offsets 0, 5, 10
+    assert np.allclose(three[1:, 1:], truth[1:, 1:], atol=1e-3)  # exact planes everywhere

@@ -314,7 +314,7 @@ def test_weighted_sums_and_a_faint_pixel_off_a_row_still_fix_a_plane():
 
 
 def test_holes_no_held_cell_covers_take_the_coarser_grid_s_plane():
-    from bench.surfaces import holes_filled
+    from bench.surface_grids import holes_filled
     flat = np.full((HEIGHT, WIDTH, 3), 128.0, np.float32)  # no edges: the regions are cells
     truth = (0.1 * COLUMNS + 0.05 * ROWS + 20).astype(np.float32)
     fused, kept = truth.copy(), np.ones((HEIGHT, WIDTH), bool)
