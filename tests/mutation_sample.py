@@ -73,7 +73,8 @@ MODULES = {
     "stereo_cli/confidence/features.py": "tests/test_confidence.py",
     "stereo_cli/confidence/model.py": "tests/test_confidence.py",
     "stereo_cli/confidence/sparsification.py": "tests/test_confidence.py",
-    "stereo_cli/methods/surfaces.py": "tests/test_surfaces.py tests/test_methods.py",
+    "stereo_cli/methods/surfaces.py": "tests/test_surfaces.py tests/test_surface_seams.py "
+                                      "tests/test_methods.py",
     "stereo_cli/methods/quality.py": "tests/test_quality.py tests/test_options.py",
     "stereo_cli/viewer/layout.py": "tests/test_viewer.py",
     "stereo_cli/viewer/recording.py": "tests/test_viewer.py",
@@ -95,7 +96,9 @@ SWAPPED_NAMES = {"min": "max", "max": "min", "fmin": "fmax", "fmax": "fmin",
 
 @dataclass(frozen=True)
 class Mutant:
-    """One changed expression: its span in the file and the text put there."""
+    """One changed expression: its span in the file and the text put there, the function or
+    class it lies in (its qualified name, '' at the module's level), and how many mutants
+    of the same text to the same replacement come before it there."""
     module: str
     line: int
     col: int
@@ -103,10 +106,16 @@ class Mutant:
     end_col: int
     original: str
     replacement: str
+    scope: str = ""
+    occurrence: int = 0
 
     @property
     def key(self) -> str:
-        return f"{self.module}:{self.line}:{self.col}:{self.replacement}"
+        """Where the mutant is by what it changes, not by its line: code moved within its
+        module, or lines added above it, leave the key (and EQUIVALENT's) as it was."""
+        original = " ".join(self.original.split())
+        return (f"{self.module}:{self.scope or '<module>'}:{original}->{self.replacement}"
+                f"#{self.occurrence}")
 
 
 def variants(node: ast.AST) -> list[ast.AST]:
@@ -150,23 +159,47 @@ def skipped_nodes(tree: ast.AST) -> set[int]:
     return skipped
 
 
+def scopes(tree: ast.AST) -> dict[int, str]:
+    """id(node) -> the qualified name of the function or class the node lies in ('' at the
+    module's level; a def's decorators and defaults lie in it)."""
+    found: dict[int, str] = {}
+
+    def visit(node: ast.AST, name: str) -> None:
+        for child in ast.iter_child_nodes(node):
+            inner = name
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                inner = f"{name}.{child.name}" if name else child.name
+            found[id(child)] = inner
+            visit(child, inner)
+    visit(tree, "")
+    return found
+
+
 def mutants_of(module: str, root: Path = ROOT) -> list[Mutant]:
     """Every mutant of a file (as it is under root), in the file's order."""
     text = (root / module).read_text()
     lines = text.split("\n")
     tree = ast.parse(text)
     skipped = skipped_nodes(tree)
-    out = []
+    scope = scopes(tree)
+    spans = []
     for node in ast.walk(tree):
         if id(node) in skipped or not hasattr(node, "lineno"):
             continue
         if "pragma: no mutate" in lines[node.lineno - 1]:
             continue
         for mutant in variants(node):
-            out.append(Mutant(module, node.lineno, node.col_offset, node.end_lineno,
-                              node.end_col_offset, ast.get_source_segment(text, node),
-                              f"({ast.unparse(mutant)})"))
-    return sorted(out, key=lambda m: (m.line, m.col, m.replacement))
+            spans.append((node.lineno, node.col_offset, node.end_lineno, node.end_col_offset,
+                          ast.get_source_segment(text, node), f"({ast.unparse(mutant)})",
+                          scope.get(id(node), "")))
+    out, seen = [], {}
+    for line, col, end_line, end_col, original, replacement, where in sorted(
+            spans, key=lambda span: (span[0], span[1], span[5])):
+        occurrence = seen.get((where, original, replacement), 0)
+        seen[(where, original, replacement)] = occurrence + 1
+        out.append(Mutant(module, line, col, end_line, end_col, original, replacement, where,
+                          occurrence))
+    return out
 
 
 def mutated_text(text: str, mutant: Mutant) -> str:
@@ -244,78 +277,167 @@ NOT_BELOW_ZERO = "disparities are clipped at 0, so x_l >= x >= 0 and x - d <= W 
 STACKED_1D = "np.stack of 1-D arrays: axis -1 is axis 1"
 EVEN_CANNY = ("Canny's L1 magnitude of a 3x3 Sobel on 8-bit pixels is always even (its "
               "corner terms cancel mod 2), so > 40 is > 41 and > 120 is > 121")
-EQUIVALENT: dict[str, str] = {
-    "stereo_cli/viewer/layout.py:35:18:(False)": "frozen only forbids assignment; nothing assigns",
-    "stereo_cli/viewer/recording.py:32:18:(False)": "frozen only forbids assignment; nothing assigns",
-    "stereo_cli/viewer/recording.py:169:49:(False)": "the temporary was just made: it is there "
-                                                     "to unlink",
-    "stereo_cli/methods/surfaces.py:92:73:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:100:48:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:100:78:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:101:45:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:102:39:(1)": STACKED_1D,
-    "stereo_cli/methods/surfaces.py:38:24:(41)": EVEN_CANNY,
-    "stereo_cli/methods/surfaces.py:38:28:(121)": EVEN_CANNY,
-    "stereo_cli/methods/surfaces.py:78:10:(np.abs(fitted_px - ds) >= INLIER_PX)":
-        "a pixel exactly INLIER_PX from a plane solved in float64 has probability 0",
-    "stereo_cli/methods/surfaces.py:129:61:(2)": "a region of fewer than 2 pixels has fewer "
-                                                 "than MIN_FIT_PIXELS fitted: never held",
-    "export/data/augment.py:14:18:(False)": "frozen only forbids assignment; nothing assigns",
-    "export/data/synthetic.py:109:7:(scale <= 1.0)": "a scale of exactly 1.0 has probability 0",
-    "export/data/synthetic.py:243:22:(self.mask != self.label)": BOX_ONLY,
-    "export/data/synthetic.py:243:77:(self.mask >= 0)": BOX_ONLY,
-    "export/data/synthetic.py:256:14:(4.0)": BOX_ONLY,
-    "export/data/synthetic.py:268:45:(x1 > x0 or y1 > y0)": "an empty window has no pixel to win",
-    "export/data/synthetic.py:292:24:(x_source > -0.5)": NOT_BELOW_ZERO,
-    "export/data/synthetic.py:292:37:(1.5)": NOT_BELOW_ZERO,
-    "export/data/synthetic.py:371:42:(width + 1)": NOT_BELOW_ZERO,
-    "export/data/classical.py:54:88:(2)": "the network's thread count changes only its speed",
-    "export/onnx_export.py:168:25:(2)": "the example only traces the graph, whose axes are dynamic",
-    "export/onnx_export.py:168:42:(256)": "the example's values only trace the graph",
-    "export/onnx_export.py:208:28:(8 - torch.rand(1, 1, height, width, generator=generator))":
-        "a parity check's input: any initial estimate compares the two forms alike",
-    "export/onnx_export.py:241:65:(65)": "the sizes --check compares at: any size checks it",
-    "export/confidence_fit.py:163:11:(trial_ratio <= ratio * (1 - ELIMINATION_GAIN))":
-        "a ratio exactly at the threshold has probability 0",
-    "export/confidence_fit.py:147:11:(model_ratio <= ratio)":
-        "two targets' ratios tie with probability 0",
-    "stereo_cli/confidence/features.py:81:48:(2)":
-        "a wider right border is never read: the neighbours' slices start at the top left",
-    "stereo_cli/confidence/model.py:18:18:(False)": "frozen only forbids assignment; nothing assigns",
-    "stereo_cli/confidence/model.py:38:25:(1)": "the confidence is set to 0 there after",
-    "export/ship.py:57:44:(1)": "the first graph's table compared with itself changes nothing",
-    "export/ship.py:29:46:(65)": "a size of the parity check: any size checks the graph",
-    "stereo_cli/cameras/boards.py:44:18:(False)": "frozen only forbids assignment; nothing assigns",
-    "stereo_cli/cameras/boards.py:135:52:(3)":
-        "reshaped to the board's grid at once: the same values in the same order",
-    "stereo_cli/cameras/rig_calibration.py:105:18:(False)":
-        "frozen only forbids assignment; nothing assigns",
-    "stereo_cli/runs/calibration_inputs.py:21:18:(False)":
-        "frozen only forbids assignment; nothing assigns",
-    "export/adapt/rounds.py:213:36:(False)": "the gradients are zero before the next step either way",
-    "export/adapt/command.py:198:70:(3)": "the report's JSON indentation: the same values",
-    "stereo_cli/methods/classical.py:167:38:(1)":
-        "equality is transitive: channels 0 = 1 = 2 either way",
-    "stereo_cli/methods/classical.py:107:33:(1.0)":
-        "a top under 1 px gives the 16 px floor either way (1 x 1.1 + 4 px)",
-    "stereo_cli/methods/classical.py:248:51:(2)":
-        "a side under 2 px is under the 7 px a block needs either way: no coarse pass",
-    "stereo_cli/cameras/rig_files.py:63:80:(2)": "numpy reads any negative size as the unknown one",
-    "export/ship.py:29:17:(376)": "a size of the parity check: any size checks the graph",
-    "stereo_cli/methods/sgbm.py:58:34:(True)": "SGBM's estimate does not read lr_check",
-    "stereo_cli/methods/sgbm_fused.py:80:34:(True)": "every caller passes lr_check",
-    "stereo_cli/methods/sgbm_refined.py:86:48:(True)":
-        "every caller passes lr_check (export.adapt's call without it is SGBM's)",
-    "stereo_cli/methods/signals.py:24:33:(True)":
-        "every caller passes lr_check but export.adapt, whose method (SGBM) does not read it",
-    "stereo_cli/methods/edges.py:69:38:(1.001)":
-        "a count under MIN_SIDE_PIXELS is never decided on: the floor only avoids 1/0",
-    "stereo_cli/methods/edges.py:109:28:(3)": "the pool's size changes only the speed",
-    "stereo_cli/methods/edges.py:117:41:(near_score + SWITCH_MARGIN <= far_score)":
-        "float scores exactly a margin apart have probability 0",
-    "export/confidence_fit.py:58:41:(1.000000001)":
-        "the ridge only guards the solve: Newton's steps reach the same optimum (gradient 0)",
+# module -> {where a mutant is (its Mutant.key after the module's path): why it is
+# equivalent}
+EQUIVALENT_BY_MODULE: dict[str, dict[str, str]] = {
+    "stereo_cli/viewer/layout.py": {
+        "PairView:True->(False)#0":
+            "frozen only forbids assignment; nothing assigns",
+    },
+    "stereo_cli/viewer/recording.py": {
+        "RecordingTarget:True->(False)#0":
+            "frozen only forbids assignment; nothing assigns",
+        "Recording.__init__:True->(False)#0":
+            "the temporary was just made: it is there to unlink",
+    },
+    "stereo_cli/methods/surfaces.py": {
+        "normal_sums:-1->(1)#0":
+            STACKED_1D,
+        "solved_planes:-1->(1)#0":
+            STACKED_1D,
+        "solved_planes:-1->(1)#1":
+            STACKED_1D,
+        "solved_planes:-1->(1)#2":
+            STACKED_1D,
+        "solved_planes:-1->(1)#3":
+            STACKED_1D,
+        "<module>:40->(41)#0":
+            EVEN_CANNY,
+        "<module>:120->(121)#0":
+            EVEN_CANNY,
+        "inlier_sums:np.abs(fitted_px - ds) > INLIER_PX->(np.abs(fitted_px - ds) >= INLIER_PX)#0":
+            "a pixel exactly INLIER_PX from a plane solved in float64 has probability 0",
+        "regions_held:1->(2)#0":
+            ("a region of fewer than 2 pixels has fewer than MIN_FIT_PIXELS fitted: never "
+             "held"),
+    },
+    "export/data/augment.py": {
+        "AugmentConfig:True->(False)#0":
+            "frozen only forbids assignment; nothing assigns",
+    },
+    "export/data/synthetic.py": {
+        "photo_texture:scale < 1.0->(scale <= 1.0)#0":
+            "a scale of exactly 1.0 has probability 0",
+        "Layer.bounding_box:self.mask == self.label->(self.mask != self.label)#0":
+            BOX_ONLY,
+        "Layer.bounding_box:self.mask > 0->(self.mask >= 0)#0":
+            BOX_ONLY,
+        "Layer.disparity_bounds:3.0->(4.0)#0":
+            BOX_ONLY,
+        "layer_window:x1 > x0 and y1 > y0->(x1 > x0 or y1 > y0)#0":
+            "an empty window has no pixel to win",
+        "render_views:x_source >= -0.5->(x_source > -0.5)#0":
+            NOT_BELOW_ZERO,
+        "render_views:0.5->(1.5)#0":
+            NOT_BELOW_ZERO,
+        "visible_in_right:width - 1->(width + 1)#0":
+            NOT_BELOW_ZERO,
+    },
+    "export/data/classical.py": {
+        "WithClassicalEstimate.__getitem__:1->(2)#0":
+            "the network's thread count changes only its speed",
+    },
+    "export/onnx_export.py": {
+        "export_graph:1->(2)#0":
+            "the example only traces the graph, whose axes are dynamic",
+        "export_graph:255->(256)#0":
+            "the example's values only trace the graph",
+        "max_parity_error:8 + torch.rand(1, 1, height, width, generator=generator)->(8 - torch.rand(1, 1, height, width, generator=generator))#0":
+            "a parity check's input: any initial estimate compares the two forms alike",
+        "main:64->(65)#1":
+            "the sizes --check compares at: any size checks it",
+    },
+    "export/confidence_fit.py": {
+        "backward_elimination:trial_ratio < ratio * (1 - ELIMINATION_GAIN)->(trial_ratio <= ratio * (1 - ELIMINATION_GAIN))#0":
+            "a ratio exactly at the threshold has probability 0",
+        "fitted_model:model_ratio < ratio->(model_ratio <= ratio)#0":
+            "two targets' ratios tie with probability 0",
+        "fit_logistic:1e-9->(1.000000001)#0":
+            ("the ridge only guards the solve: Newton's steps reach the same optimum "
+             "(gradient 0)"),
+    },
+    "stereo_cli/confidence/features.py": {
+        "census:1->(2)#3":
+            ("a wider right border is never read: the neighbours' slices start at the top "
+             "left"),
+    },
+    "stereo_cli/confidence/model.py": {
+        "ConfidenceModel:True->(False)#0":
+            "frozen only forbids assignment; nothing assigns",
+        "ConfidenceModel.__call__:0->(1)#1":
+            "the confidence is set to 0 there after",
+    },
+    "export/ship.py": {
+        "share_weights:0->(1)#0":
+            "the first graph's table compared with itself changes nothing",
+        "<module>:64->(65)#1":
+            "a size of the parity check: any size checks the graph",
+        "<module>:375->(376)#0":
+            "a size of the parity check: any size checks the graph",
+    },
+    "stereo_cli/cameras/boards.py": {
+        "Board:True->(False)#0":
+            "frozen only forbids assignment; nothing assigns",
+        "find_chessboard:2->(3)#1":
+            "reshaped to the board's grid at once: the same values in the same order",
+    },
+    "stereo_cli/cameras/rig_calibration.py": {
+        "StereoSolution:True->(False)#0":
+            "frozen only forbids assignment; nothing assigns",
+    },
+    "stereo_cli/runs/calibration_inputs.py": {
+        "CalibrationInput:True->(False)#0":
+            "frozen only forbids assignment; nothing assigns",
+    },
+    "export/adapt/rounds.py": {
+        "training_step:True->(False)#1":
+            "the gradients are zero before the next step either way",
+    },
+    "export/adapt/command.py": {
+        "finish:2->(3)#1":
+            "the report's JSON indentation: the same values",
+    },
+    "stereo_cli/methods/classical.py": {
+        "to_sgbm_image:0->(1)#1":
+            "equality is transitive: channels 0 = 1 = 2 either way",
+        "disparity_range:0.0->(1.0)#1":
+            "a top under 1 px gives the 16 px floor either way (1 x 1.1 + 4 px)",
+        "shrunk_matches:1->(2)#1":
+            "a side under 2 px is under the 7 px a block needs either way: no coarse pass",
+    },
+    "stereo_cli/cameras/rig_files.py": {
+        "ros_camera_info_text:1->(2)#1":
+            "numpy reads any negative size as the unknown one",
+    },
+    "stereo_cli/methods/sgbm.py": {
+        "ClassicalMethod.estimate:False->(True)#0":
+            "SGBM's estimate does not read lr_check",
+    },
+    "stereo_cli/methods/sgbm_fused.py": {
+        "FusedMethod.estimate:False->(True)#0":
+            "every caller passes lr_check",
+    },
+    "stereo_cli/methods/sgbm_refined.py": {
+        "RefinedMethod.confidence_model:False->(True)#0":
+            "every caller passes lr_check (export.adapt's call without it is SGBM's)",
+    },
+    "stereo_cli/methods/signals.py": {
+        "all_signals:False->(True)#0":
+            ("every caller passes lr_check but export.adapt, whose method (SGBM) does not "
+             "read it"),
+    },
+    "stereo_cli/methods/edges.py": {
+        "side_model:1e-3->(1.001)#0":
+            "a count under MIN_SIDE_PIXELS is never decided on: the floor only avoids 1/0",
+        "snapped_to_image_edges:2->(3)#2":
+            "the pool's size changes only the speed",
+        "snapped_to_image_edges:near_score + SWITCH_MARGIN < far_score->(near_score + SWITCH_MARGIN <= far_score)#0":
+            "float scores exactly a margin apart have probability 0",
+    },
 }
+EQUIVALENT: dict[str, str] = {f"{module}:{where}": why
+                              for module, mutants in EQUIVALENT_BY_MODULE.items()
+                              for where, why in mutants.items()}
 
 
 def latest_rows(path: Path) -> dict[str, dict]:
