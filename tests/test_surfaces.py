@@ -94,6 +94,27 @@ def test_regions_too_small_or_too_mixed_keep_the_fused_map():
     assert regions_held(labels, plane_disparity(labels, planes), fitted, fused)[2]
     assert np.abs(taken[10:30, 10:40] - 20.0).max() < 1e-3
     assert np.array_equal(taken[:3, :3], fused[:3, :3])
+    # exactly MIN_FIT_PIXELS pixels are enough for a plane (3 x 4: 12)
+    labels[:3, 3] = 1
+    assert surfaces.MIN_FIT_PIXELS == 12 and (labels == 1).sum() == 12
+    fused[:3, :4] = 7.0 + 0.1 * COLUMNS[:3, :4] + 0.3 * ROWS[:3, :4]
+    planes, fitted = plane_fits(labels, fused, kept)
+    assert fitted[1] == 12 and np.allclose(planes[1], [0.1, 0.3, 7.0], atol=1e-5)
+
+
+def test_the_refit_s_sums_weigh_each_pixel_by_its_trust():
+    labels = np.zeros((4, 10), np.int32)
+    labels[1:3, 1:9] = 1  # two rows of 8
+    plane = (2.0 + 0.5 * COLUMNS[:4, :10] - 0.25 * ROWS[:4, :10]).astype(np.float32)
+    trust = np.zeros((4, 10), np.float32)
+    trust[1, 1:9], trust[2, 1:9] = 1.0, 0.5  # the second row at half the weight
+    sums = surfaces.inlier_sums(labels, plane, trust)  # (weighing 12: enough for a plane)
+    assert sums[1, 0] == pytest.approx(8 * 1.0 + 8 * 0.5)  # the sum of the weights
+    xs = np.arange(1, 9, dtype=np.float64)
+    assert sums[1, 1] == pytest.approx(1.5 * xs.sum())  # the sum of w x
+    assert sums[1, 2] == pytest.approx(1.0 * 8 * 1 + 0.5 * 8 * 2)  # the sum of w y
+    assert np.array_equal(surfaces.inlier_sums(labels, plane, trust > 0)[1, :3],
+                          [16, 2 * xs.sum(), 8 + 16])  # as booleans: every weight 1
 
 
 def test_a_plane_holds_the_pixels_within_one_pixel_of_it_and_half_a_region_is_enough():
