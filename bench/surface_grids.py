@@ -8,6 +8,10 @@ cells, the second shifted by half a cell, with equal weights.
   to nothing at the grid's lines, so the map has no seam where one grid's region ends.
 - `threegrids`, `threetent`: three grids, shifted by a third of a cell each (0, cell/3,
   2 cell/3 down and right), equal weights or the tents.
+The fifteenth A/B's candidates: the shipped two grids with the share of its region a plane
+must hold lowered to 0.4 or raised to 0.6 (`share40`, `share60`: the seventh and sixth A/Bs
+tried these on one grid), and `reedge`, the edge step (stereo_cli.methods.edges) run again
+after the surface step, so that the depth edges the planes moved go back onto the image's.
 (And the eighth A/B's candidate, which lost: holes_filled, a coarser grid's planes in SGBM's
 holes that no held region of the grid covers.)
 
@@ -18,6 +22,12 @@ row (the default as it ships), the time being what a candidate adds to the defau
 step; and a winner must keep the default within 1.5x the network alone's time (medians of
 `python -m bench.quality --timing 30`).  This session's one model ship being spent (the
 thirteenth's winner), a winner is recorded for the next session to ship, not shipped.
+
+The fifteenth A/B's rule (the same session, written before it was scored, after the
+fourteenth had no winner), over fresh validation scenes 648..679 (`--first-scene 648
+--baseline 24:twoplain`, the baseline's row now the shipped code itself): `share40`,
+`share60` and `reedge` at 24 px; the same rules as the fourteenth's, a winner recorded for
+the next session.
 """
 from __future__ import annotations
 
@@ -30,6 +40,7 @@ from stereo_cli.methods.surfaces import (edge_regions, grid_regions, image_edges
                                          regions_held)
 
 GRID_COUNTS = {"tent": 2, "threegrids": 3, "threetent": 3}
+GRID_SHARES = {"share40": 0.4, "share60": 0.6}  # the fifteenth A/B's
 TENT_RULES = ("tent", "threetent")
 
 

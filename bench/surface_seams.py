@@ -32,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 
 from bench.surface_bends import BEND_STIFFNESS, bent_fit, bent_map
-from stereo_cli.methods.surfaces import averaged, grid_regions, image_edges, planes_held
+from stereo_cli.methods.surfaces import averaged, grid_regions, image_edges, surfaces_fitted
 
 
 def plane_at(planes: np.ndarray, label: np.ndarray, x: np.ndarray, y: np.ndarray
@@ -66,15 +66,14 @@ def two_grids_taken(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     through the first grid's cells), over the same image edges, averaged where both took a
     plane, the one plane where only one did (surfaces.averaged): the planes bent (bent_fit)
     or, bend False, each region's own (`twoplain`: the step as it ships since the thirteenth
-    A/B, stereo_cli.methods.surfaces.surfaces_fitted)."""
+    A/B, stereo_cli.methods.surfaces.surfaces_fitted, which it calls)."""
+    if not bend:
+        return surfaces_fitted(left_rgb, fused_px, kept, cell_px)
     edges = image_edges(left_rgb)
     fused_px = np.asarray(fused_px, np.float32)
     steps = []
     for offset_px in (0, cell_px // 2):
         labels = grid_regions(edges, cell_px, offset_px)
-        if bend:
-            fit = bent_fit(labels, fused_px, kept, cell_px, BEND_STIFFNESS, offset_px)
-            steps.append((bent_map(fit, labels, fused_px), fit.held[labels]))
-        else:
-            steps.append(planes_held(labels, fused_px, kept))
+        fit = bent_fit(labels, fused_px, kept, cell_px, BEND_STIFFNESS, offset_px)
+        steps.append((bent_map(fit, labels, fused_px), fit.held[labels]))
     return averaged(fused_px, *steps)

@@ -117,18 +117,20 @@ import numpy as np
 from bench.accuracy import (VALIDATION_CROP, motorcycle, oakd_pairs, photometric_proxy,
                             pooled, scores)
 from bench.speed import sample_pair_rgb, time_it
+from bench.surface_bends import bent_surfaces_taken
 from bench.surface_boundaries import merged_planes_taken, occlusions_filled
 from bench.surface_gates import GATE_COSTS, gated_planes_taken
+from bench.surface_grids import (GRID_COUNTS, GRID_SHARES, TENT_RULES, grids_taken,
+                                 holes_filled)
 from bench.surface_quadrics import quadrics_taken
-from bench.surface_grids import GRID_COUNTS, TENT_RULES, grids_taken, holes_filled
 from bench.surface_seams import seams_taken, two_grids_taken
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.methods import FusedMethod
-from stereo_cli.methods.edges import JUMP_PX
-from bench.surface_bends import bent_surfaces_taken
+from stereo_cli.methods.edges import JUMP_PX, snapped_to_image_edges
 from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, edge_regions,
                                          plane_disparity, plane_fits, regions_held,
                                          surfaces_taken)
+from stereo_cli.methods.surfaces import surfaces_fitted as shipped_surfaces
 from stereo_cli.network.session import StereoModel
 
 BAD1_GAIN_POINTS = 0.2
@@ -144,7 +146,8 @@ HOLE_CELLS = {"holes24": 24, "holes32": 32, "holes48": 48}  # the eighth A/B's c
 HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "holds40": 0.4}
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
                 *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS, *JUMP_CUTS, "quad",
-                *BEND_RULES, "seams", "twogrids", "twoplain", *GRID_COUNTS)
+                *BEND_RULES, "seams", "twogrids", "twoplain", *GRID_COUNTS,
+                *GRID_SHARES, "reedge")
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 
 
@@ -184,6 +187,11 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
         return holes_filled(left_rgb, fused_px, kept, cell_px, HOLE_CELLS[rule])
     if rule in ("twogrids", "twoplain"):
         return two_grids_taken(left_rgb, fused_px, kept, cell_px, rule == "twogrids")
+    if rule in GRID_SHARES:
+        return shipped_surfaces(left_rgb, fused_px, kept, cell_px, GRID_SHARES[rule])
+    if rule == "reedge":
+        return snapped_to_image_edges(left_rgb,
+                                      shipped_surfaces(left_rgb, fused_px, kept, cell_px))
     if rule in GRID_COUNTS:
         return grids_taken(left_rgb, fused_px, kept, cell_px, GRID_COUNTS[rule],
                            rule in TENT_RULES)

@@ -114,3 +114,17 @@ def test_grids_with_equal_weights_are_the_step_and_tents_lean_to_the_cell_s_midd
     assert tented[24, 32] == fused[24, 32]
     three = grids_taken(FLAT, truth, kept, 16, 3, True)  # offsets 0, 5, 10
     assert np.allclose(three[1:, 1:], truth[1:, 1:], atol=1e-3)  # exact planes everywhere
+
+
+def test_the_share_a_plane_must_hold_is_the_step_s_to_set():
+    plane = (0.1 * COLUMNS + 20).astype(np.float32)
+    off = COLUMNS % 24 < 7  # 6 or 7 of each cell's 23 columns: 26-30 % of it
+    fused = np.where(off, plane + 5.0, plane).astype(np.float32)
+    kept = ~off  # not fitted: each plane holds 70-74 % of its region
+    middle = off & (COLUMNS >= 24) & (COLUMNS < 72) & (ROWS % 12 != 0)  # off both grids' lines
+    strict = surfaces.surfaces_fitted(FLAT, fused, kept, 24, 0.8)
+    assert np.array_equal(strict[middle], fused[middle])
+    loose = surfaces.surfaces_fitted(FLAT, fused, kept, 24, 0.6)
+    assert np.allclose(loose[middle], plane[middle], atol=1e-3)
+    assert np.array_equal(surfaces.surfaces_fitted(FLAT, fused, kept, 24),
+                          surfaces.surfaces_fitted(FLAT, fused, kept, 24, 0.5))

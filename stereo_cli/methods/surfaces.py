@@ -169,15 +169,17 @@ def averaged(fused_px: np.ndarray, first: tuple[np.ndarray, np.ndarray],
 
 
 def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                    cell_px: int = CELL_PX) -> np.ndarray:
+                    cell_px: int = CELL_PX, holds_share: float = HOLDS_SHARE) -> np.ndarray:
     """The surface step: the fused map (H, W) px of the left view (H, W, 3) 0..255 with its
-    regions' planes where they hold (`kept`: SGBM's left-right-consistent pixels, which the
-    planes are fitted to), on the grid and on the grid shifted by cell_px // 2 (averaged)."""
+    regions' planes where they hold (at least holds_share of the region; `kept`: SGBM's
+    left-right-consistent pixels, which the planes are fitted to), on the grid and on the
+    grid shifted by cell_px // 2 (averaged)."""
     edges = image_edges(left_rgb)
     fused_px = np.asarray(fused_px, np.float32)
 
     def step(offset_px: int) -> tuple[np.ndarray, np.ndarray]:
-        return planes_held(grid_regions(edges, cell_px, offset_px), fused_px, kept)
+        return planes_held(grid_regions(edges, cell_px, offset_px), fused_px, kept,
+                           holds_share)
     with ThreadPoolExecutor(2) as pool:  # the two grids at once (numpy and OpenCV let go of
         # the GIL): about 0.6 of the time on two cores
         first, second = pool.map(step, (0, cell_px // 2))
