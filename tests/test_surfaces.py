@@ -190,6 +190,18 @@ def test_the_twelfth_and_thirteenth_a_b_s_choices_are_reproduced_from_their_rows
     # the winner is what sgbm-fused runs: two plain grids at 24 px
     from stereo_cli.methods.sgbm_fused import SURFACE_CELL_PX
     assert SURFACE_CELL_PX == 24
+    # the fourteenth and fifteenth: no winner (three grids 0.15-0.18 points, 32 px's error)
+    fourteenth = [row(24, "twoplain", 30.54, 5.493, 54, 0.36),
+                  row(24, "tent", 30.49, 5.493, 39, 0.36),
+                  row(32, "tent", 30.13, 5.531, 42, 0.36),
+                  row(24, "threegrids", 30.39, 5.475, 57, 0.36),
+                  row(24, "threetent", 30.36, 5.477, 59, 0.36)]
+    assert winner(fourteenth) is fourteenth[0]
+    fifteenth = [row(24, "twoplain", 36.66, 5.493, 31, 0.30),
+                 row(24, "share40", 36.90, 5.488, 33, 0.30),
+                 row(24, "share60", 36.60, 5.508, 33, 0.30),
+                 row(24, "reedge", 36.52, 5.513, 53, 0.30)]
+    assert winner(fifteenth) is fifteenth[0]
 
 
 def test_an_occluded_run_takes_the_background_plane_on_its_left():
