@@ -28,6 +28,13 @@ fourteenth had no winner), over fresh validation scenes 648..679 (`--first-scene
 --baseline 24:twoplain`, the baseline's row now the shipped code itself): `share40`,
 `share60` and `reedge` at 24 px; the same rules as the fourteenth's, a winner recorded for
 the next session.
+
+The sixteenth A/B's rule (the same session, written before it was scored): the shipped two
+grids with each plane refitted twice or three times to the pixels within INLIER_PX of the
+last fit (`refit2`, `refit3`: surfaces_fitted's `refits`), so that a region whose first fit
+a fattened band or a wrong blob pulled off its surface settles on the surface, at 24 px;
+over fresh scenes 680..711, the same rules as the fourteenth's, a winner recorded for the
+next session.
 """
 from __future__ import annotations
 
@@ -41,6 +48,7 @@ from stereo_cli.methods.surfaces import (edge_regions, grid_regions, image_edges
 
 GRID_COUNTS = {"tent": 2, "threegrids": 3, "threetent": 3}
 GRID_SHARES = {"share40": 0.4, "share60": 0.6}  # the fifteenth A/B's
+GRID_REFITS = {"refit2": 2, "refit3": 3}  # the sixteenth's
 TENT_RULES = ("tent", "threetent")
 
 

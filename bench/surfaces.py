@@ -120,8 +120,8 @@ from bench.speed import sample_pair_rgb, time_it
 from bench.surface_bends import bent_surfaces_taken
 from bench.surface_boundaries import merged_planes_taken, occlusions_filled
 from bench.surface_gates import GATE_COSTS, gated_planes_taken
-from bench.surface_grids import (GRID_COUNTS, GRID_SHARES, TENT_RULES, grids_taken,
-                                 holes_filled)
+from bench.surface_grids import (GRID_COUNTS, GRID_REFITS, GRID_SHARES, TENT_RULES,
+                                 grids_taken, holes_filled)
 from bench.surface_quadrics import quadrics_taken
 from bench.surface_seams import seams_taken, two_grids_taken
 from export.data.synthetic import SceneConfig, validation_scene
@@ -147,7 +147,7 @@ HOLDS_RULES = {"holds60": 0.6, "holds70": 0.7, "holds80": 0.8, "holds30": 0.3, "
 SWITCH_RULES = ("all", "far", "untrusted", "occluded", "merged", "allfit", "weighted",
                 *GATE_COSTS, *HOLDS_RULES, *HOLE_CELLS, *JUMP_CUTS, "quad",
                 *BEND_RULES, "seams", "twogrids", "twoplain", *GRID_COUNTS,
-                *GRID_SHARES, "reedge")
+                *GRID_SHARES, "reedge", *GRID_REFITS)
 HOLE_WEIGHT = 0.25  # the `weighted` fit's weight of a pixel SGBM's check did not keep
 
 
@@ -189,6 +189,8 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
         return two_grids_taken(left_rgb, fused_px, kept, cell_px, rule == "twogrids")
     if rule in GRID_SHARES:
         return shipped_surfaces(left_rgb, fused_px, kept, cell_px, GRID_SHARES[rule])
+    if rule in GRID_REFITS:
+        return shipped_surfaces(left_rgb, fused_px, kept, cell_px, refits=GRID_REFITS[rule])
     if rule == "reedge":
         return snapped_to_image_edges(left_rgb,
                                       shipped_surfaces(left_rgb, fused_px, kept, cell_px))

@@ -128,3 +128,24 @@ def test_the_share_a_plane_must_hold_is_the_step_s_to_set():
     assert np.allclose(loose[middle], plane[middle], atol=1e-3)
     assert np.array_equal(surfaces.surfaces_fitted(FLAT, fused, kept, 24),
                           surfaces.surfaces_fitted(FLAT, fused, kept, 24, 0.5))
+
+
+def test_a_second_refit_settles_a_plane_a_first_one_left_between_two_surfaces():
+    labels = np.zeros((HEIGHT, WIDTH), np.int32)
+    labels[5:45, 10:60] = 1  # 2,000 pixels
+    plane = (0.05 * COLUMNS - 0.02 * ROWS + 15).astype(np.float32)
+    phase = (COLUMNS + ROWS) % 5
+    # a fifth 3 px off, a fifth 1.4 px off: the first fit lies about 0.9 px off, within 1 px
+    # of the truth and of the 1.4 px fifth; the refit over those about 0.35 px off, beyond
+    # 1 px of that fifth, so a second refit is over the true pixels alone
+    off_px = np.where(phase == 0, 3.0, np.where(phase == 1, 1.4, 0.0))
+    fused = (plane + off_px).astype(np.float32)
+    kept = np.ones((HEIGHT, WIDTH), bool)
+    once, _ = surfaces.plane_fits(labels, fused, kept)
+    twice, fitted = surfaces.plane_fits(labels, fused, kept, 2)
+    inside = labels == 1
+    once_px = surfaces.plane_disparity(labels, once)[inside]
+    assert np.abs(once_px - plane[inside]).mean() > 0.25
+    assert np.allclose(twice[1], [0.05, -0.02, 15.0], atol=1e-4)
+    assert fitted[1] == (inside & (phase >= 2)).sum()  # the true three fifths
+    assert np.array_equal(surfaces.plane_fits(labels, fused, kept, 1)[0], once)

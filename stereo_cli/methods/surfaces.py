@@ -56,20 +56,22 @@ def grid_regions(edges: np.ndarray, cell_px: int, offset_px: int = 0) -> np.ndar
     return labels.astype(np.int32)
 
 
-def plane_fits(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
+def plane_fits(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray,
+               refits: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(planes (R, 3): a, b, c of d = a x + b y + c for each label, the number of pixels each
     was fitted to (0: none)): least squares over the trusted pixels of each region, then
-    again over those within INLIER_PX of that fit (inlier_sums).  Label 0 is never fitted."""
-    return solved_planes(inlier_sums(labels, disparity_px, trusted))
+    again over those within INLIER_PX of that fit, `refits` times (inlier_sums).  Label 0 is
+    never fitted."""
+    return solved_planes(inlier_sums(labels, disparity_px, trusted, refits))
 
 
-def inlier_sums(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray
-                ) -> np.ndarray:
+def inlier_sums(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarray,
+                refits: int = 1) -> np.ndarray:
     """(R, 9) float64, R = labels.max() + 1: normal_sums over each region's trusted pixels
     within INLIER_PX of the plane fitted to all of them (the first fit's sums less those of
-    the pixels beyond it).  trusted: (H, W) bool, or each pixel's weight in the fit (float,
-    0: left out).  Label 0 is never summed."""
+    the pixels beyond it); with refits > 1, within INLIER_PX of the plane fitted to the last
+    such pixels, so many times.  trusted: (H, W) bool, or each pixel's weight in the fit
+    (float, 0: left out).  Label 0 is never summed."""
     count = int(labels.max()) + 1
     width = labels.shape[1]
     index = np.flatnonzero((trusted > 0) & (labels > 0) & np.isfinite(disparity_px))
@@ -78,12 +80,14 @@ def inlier_sums(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarra
     ys, xs = np.divmod(index, width)
     xs, ys = xs.astype(np.float64), ys.astype(np.float64)
     ds = disparity_px.ravel()[index].astype(np.float64)
-    sums = normal_sums(label, xs, ys, ds, count, weight)
-    planes, _ = solved_planes(sums)
-    fitted_px = planes[label, 0] * xs + planes[label, 1] * ys + planes[label, 2]
-    far = np.flatnonzero(np.abs(fitted_px - ds) > INLIER_PX)
-    return sums - normal_sums(label[far], xs[far], ys[far], ds[far], count,
-                              None if weight is None else weight[far])
+    every = inliers = normal_sums(label, xs, ys, ds, count, weight)
+    for _ in range(refits):
+        planes, _ = solved_planes(inliers)
+        fitted_px = planes[label, 0] * xs + planes[label, 1] * ys + planes[label, 2]
+        far = np.flatnonzero(np.abs(fitted_px - ds) > INLIER_PX)
+        inliers = every - normal_sums(label[far], xs[far], ys[far], ds[far], count,
+                                      None if weight is None else weight[far])
+    return inliers
 
 
 def normal_sums(label: np.ndarray, xs: np.ndarray, ys: np.ndarray, ds: np.ndarray,
@@ -148,10 +152,11 @@ def surfaces_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
 
 
 def planes_held(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                holds_share: float = HOLDS_SHARE) -> tuple[np.ndarray, np.ndarray]:
+                holds_share: float = HOLDS_SHARE, refits: int = 1
+                ) -> tuple[np.ndarray, np.ndarray]:
     """(each pixel on its region's plane (H, W) float32 px, at 0 px at the least; which pixels
     take it (H, W) bool: those of the regions it holds, regions_held) over given regions."""
-    planes, fitted = plane_fits(labels, fused_px, kept)
+    planes, fitted = plane_fits(labels, fused_px, kept, refits)
     plane_px = plane_disparity(labels, planes)
     takes = regions_held(labels, plane_px, fitted, fused_px, holds_share)[labels]
     # no disparity below 0 (a plane fitted to a far surface's noise can reach under it)
@@ -169,17 +174,19 @@ def averaged(fused_px: np.ndarray, first: tuple[np.ndarray, np.ndarray],
 
 
 def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                    cell_px: int = CELL_PX, holds_share: float = HOLDS_SHARE) -> np.ndarray:
+                    cell_px: int = CELL_PX, holds_share: float = HOLDS_SHARE,
+                    refits: int = 1) -> np.ndarray:
     """The surface step: the fused map (H, W) px of the left view (H, W, 3) 0..255 with its
     regions' planes where they hold (at least holds_share of the region; `kept`: SGBM's
-    left-right-consistent pixels, which the planes are fitted to), on the grid and on the
-    grid shifted by cell_px // 2 (averaged)."""
+    left-right-consistent pixels, which the planes are fitted to, refitted `refits` times to
+    those within INLIER_PX: plane_fits), on the grid and on the grid shifted by cell_px // 2
+    (averaged)."""
     edges = image_edges(left_rgb)
     fused_px = np.asarray(fused_px, np.float32)
 
     def step(offset_px: int) -> tuple[np.ndarray, np.ndarray]:
         return planes_held(grid_regions(edges, cell_px, offset_px), fused_px, kept,
-                           holds_share)
+                           holds_share, refits)
     with ThreadPoolExecutor(2) as pool:  # the two grids at once (numpy and OpenCV let go of
         # the GIL): about 0.6 of the time on two cores
         first, second = pool.map(step, (0, cell_px // 2))
