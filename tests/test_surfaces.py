@@ -202,6 +202,11 @@ def test_the_twelfth_and_thirteenth_a_b_s_choices_are_reproduced_from_their_rows
                  row(24, "share60", 36.60, 5.508, 33, 0.30),
                  row(24, "reedge", 36.52, 5.513, 53, 0.30)]
     assert winner(fifteenth) is fifteenth[0]
+    # the sixteenth: refit3 (recorded for the next session; refit2 qualifies too)
+    sixteenth = [row(24, "twoplain", 35.90, 5.493, 35, 0.33),
+                 row(24, "refit2", 35.61, 5.489, 36, 0.33),
+                 row(24, "refit3", 35.50, 5.491, 48, 0.33)]
+    assert winner(sixteenth) is sixteenth[2] and winner(sixteenth[:2]) is sixteenth[1]
 
 
 def test_an_occluded_run_takes_the_background_plane_on_its_left():
