@@ -149,3 +149,6 @@ def test_a_second_refit_settles_a_plane_a_first_one_left_between_two_surfaces():
     assert np.allclose(twice[1], [0.05, -0.02, 15.0], atol=1e-4)
     assert fitted[1] == (inside & (phase >= 2)).sum()  # the true three fifths
     assert np.array_equal(surfaces.plane_fits(labels, fused, kept, 1)[0], once)
+    # one refit unless asked (what the bench's bent planes and boundaries sum)
+    assert np.array_equal(surfaces.solved_planes(surfaces.inlier_sums(labels, fused, kept))[0],
+                          once)
