@@ -15,8 +15,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, inlier_sums, plane_disparity,
-                                         regions_held, solved_planes)
+from stereo_cli.methods.surfaces import (HOLDS_SHARE, INLIER_PX, inlier_sums, plane_at,
+                                         plane_disparity, regions_held, solved_planes)
 
 MIN_BORDER_PIXELS = 4  # of a shared border across a grid line, for two regions to couple
 BEND_STIFFNESS = 1.0  # a coupled border pixel's weight against a fitted pixel's (the rule's)
@@ -60,8 +60,7 @@ def coupled_borders(labels: np.ndarray, planes: np.ndarray, held: np.ndarray, ce
     those borders (border_pairs)."""
     count = len(held)
     a, b, (y, x) = border_pairs(labels, cell_px, offset_px)
-    on_a = planes[a, 0] * x + planes[a, 1] * y + planes[a, 2]
-    on_b = planes[b, 0] * x + planes[b, 1] * y + planes[b, 2]
+    on_a, on_b = plane_at(planes, a, x, y), plane_at(planes, b, x, y)
     agree = held[a] & held[b] & (np.abs(on_a - on_b) <= INLIER_PX)
     keys, inverse = np.unique(np.minimum(a, b) * count + np.maximum(a, b), return_inverse=True)
     shared = np.bincount(inverse, minlength=len(keys))

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 
 from bench.surface_bends import border_pairs, coupled_borders
-from stereo_cli.methods.surfaces import (INLIER_PX, inlier_sums, plane_disparity, regions_held,
-                                         solved_planes)
+from stereo_cli.methods.surfaces import (INLIER_PX, inlier_sums, plane_at, plane_disparity,
+                                         regions_held, solved_planes)
 
 OCCLUSION_MARGIN_PX = 2.0  # how much wider than its two sides' jump an occluded run may be
 
@@ -88,7 +88,5 @@ def merged_planes_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarr
     out = np.where(held[labels], own_px, fused_px)
     out = np.where(joint_held[labels], joint_px, out)
     line = (component[a] == component[b]) & joint_held[a] & joint_held[b]
-    line_planes = joint_planes[component][a[line]]
-    out[y[line], x[line]] = (line_planes[:, 0] * x[line] + line_planes[:, 1] * y[line]
-                             + line_planes[:, 2])
+    out[y[line], x[line]] = plane_at(joint_planes[component], a[line], x[line], y[line])
     return np.maximum(out, 0).astype(np.float32)

@@ -42,9 +42,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from stereo_cli.methods.surfaces import (edge_regions, grid_regions, image_edges,
-                                         plane_disparity, plane_fits, planes_held,
-                                         regions_held)
+from stereo_cli.methods.surfaces import edge_regions, grid_regions, image_edges, planes_held
 
 GRID_COUNTS = {"tent": 2, "threegrids": 3, "threetent": 3}
 GRID_SHARES = {"share40": 0.4, "share60": 0.6}  # the fifteenth A/B's
@@ -94,12 +92,10 @@ def holes_filled(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, c
     surfaced = np.asarray(fused_px, np.float32)
     covered = np.zeros(fused_px.shape, bool)
     for cell, holes_only in ((cell_px, False), (coarse_px, True)):
-        labels = edge_regions(left_rgb, cell)
-        planes, fitted = plane_fits(labels, fused_px, kept)
-        plane_px = plane_disparity(labels, planes)
-        takes = regions_held(labels, plane_px, fitted, fused_px)[labels] & ~covered
+        plane_px, takes = planes_held(edge_regions(left_rgb, cell), fused_px, kept)
+        takes &= ~covered
         if holes_only:
             takes &= ~kept
-        surfaced = np.where(takes, np.maximum(plane_px, 0), surfaced)
+        surfaced = np.where(takes, plane_px, surfaced)
         covered |= takes
     return surfaced.astype(np.float32)

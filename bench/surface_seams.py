@@ -7,7 +7,8 @@ fused map even where the planes on both sides of a line were bent to meet there.
 - `twogrids`: the bent step on the grid and again on the grid shifted by half a cell down
   and right (its lines through the first grid's cells, its cells over the first's lines);
   a pixel that both took a plane in takes their mean, one that only one did takes that
-  one's (two_grids_taken); `twoplain` the same without the bend.
+  one's (two_grids_taken); `twoplain` the same without the bend (the shipped step since
+  the thirteenth A/B, surfaces.surfaces_fitted).
 
 The rule (2026-12-22, eighth session, written before it was scored), over fresh validation
 scenes 552..583 (`--first-scene 552 --baseline 16:bend1`): `seams` at 12 and 16 px,
@@ -32,13 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from bench.surface_bends import BEND_STIFFNESS, bent_fit, bent_map
-from stereo_cli.methods.surfaces import averaged, grid_regions, image_edges, surfaces_fitted
-
-
-def plane_at(planes: np.ndarray, label: np.ndarray, x: np.ndarray, y: np.ndarray
-             ) -> np.ndarray:
-    """Each (label, x, y)'s disparity on its label's plane (a, b, c of d = a x + b y + c)."""
-    return planes[label, 0] * x + planes[label, 1] * y + planes[label, 2]
+from stereo_cli.methods.surfaces import averaged, grid_regions, image_edges, plane_at
 
 
 def seams_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell_px: int
@@ -61,14 +56,12 @@ def seams_taken(labels: np.ndarray, fused_px: np.ndarray, kept: np.ndarray, cell
 
 
 def two_grids_taken(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray,
-                    cell_px: int, bend: bool = True) -> np.ndarray:
-    """The step on the grid and on the grid shifted by cell_px // 2 down and right (its lines
-    through the first grid's cells), over the same image edges, averaged where both took a
-    plane, the one plane where only one did (surfaces.averaged): the planes bent (bent_fit)
-    or, bend False, each region's own (`twoplain`: the step as it ships since the thirteenth
-    A/B, stereo_cli.methods.surfaces.surfaces_fitted, which it calls)."""
-    if not bend:
-        return surfaces_fitted(left_rgb, fused_px, kept, cell_px)
+                    cell_px: int) -> np.ndarray:
+    """The bent step on the grid and on the grid shifted by cell_px // 2 down and right (its
+    lines through the first grid's cells), over the same image edges, averaged where both took
+    a plane, the one plane where only one did (surfaces.averaged).  Without the bend
+    (`twoplain`) it is the step as it ships since the thirteenth A/B,
+    stereo_cli.methods.surfaces.surfaces_fitted."""
     edges = image_edges(left_rgb)
     fused_px = np.asarray(fused_px, np.float32)
     steps = []

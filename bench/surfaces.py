@@ -185,8 +185,10 @@ def surfaces_fitted(left_rgb: np.ndarray, fused_px: np.ndarray, kept: np.ndarray
     view)."""
     if rule in HOLE_CELLS:
         return holes_filled(left_rgb, fused_px, kept, cell_px, HOLE_CELLS[rule])
-    if rule in ("twogrids", "twoplain"):
-        return two_grids_taken(left_rgb, fused_px, kept, cell_px, rule == "twogrids")
+    if rule == "twogrids":
+        return two_grids_taken(left_rgb, fused_px, kept, cell_px)
+    if rule == "twoplain":  # the step as it ships
+        return shipped_surfaces(left_rgb, fused_px, kept, cell_px)
     if rule in GRID_SHARES:
         return shipped_surfaces(left_rgb, fused_px, kept, cell_px, GRID_SHARES[rule])
     if rule in GRID_REFITS:

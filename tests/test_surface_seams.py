@@ -56,28 +56,36 @@ def test_a_depth_edge_on_a_grid_line_is_no_seam():
     assert np.array_equal(seamed, fused) and not took[:, 48].any()
 
 
-@pytest.mark.parametrize("bend", [True, False])
-def test_the_shifted_grid_gives_the_first_grid_s_lines_their_surface(bend):
+@pytest.mark.parametrize("two_grids", [
+    lambda *args: two_grids_taken(*args),  # bent
+    lambda *args: surfaces.surfaces_fitted(*args)])  # plain: the step as it ships
+def test_the_shifted_grid_gives_the_first_grid_s_lines_their_surface(two_grids):
     plane = (0.1 * COLUMNS + 0.05 * ROWS + 20).astype(np.float32)
     first_lines = (ROWS % 16 == 0) | (COLUMNS % 16 == 0)
     second_lines = (ROWS % 16 == 8) | (COLUMNS % 16 == 8)
     fused = np.where(first_lines, plane + 5.0, plane).astype(np.float32)
     kept = ~first_lines  # the wrong pixels are SGBM's holes: fitted by no grid
-    out = two_grids_taken(FLAT, fused, kept, 16, bend)
+    out = two_grids(FLAT, fused, kept, 16)
     covered = ~(first_lines & second_lines)  # on neither grid's lines, or on one only
     assert np.allclose(out[covered], plane[covered], atol=1e-3)
     assert np.array_equal(out[~covered], fused[~covered])  # on both: no region takes them
 
 
-def test_two_grids_average_where_both_took_a_plane_and_keep_one_where_only_one_did():
-    truth = (0.2 * COLUMNS + 30).astype(np.float32)
+def a_plane_partly_off():
+    """(fused, kept, each 16 px grid's step alone over it: the grid at 0, shifted by 8, and the
+    shifted grid's labels): a plane, 0.6 px off right of column 40, so that every cell's plane
+    holds on either side."""
+    fused = (0.2 * COLUMNS + 30).astype(np.float32)
+    fused[:, 40:] += 0.6
     kept = np.ones((HEIGHT, WIDTH), bool)
-    fused = truth.copy()
-    fused[:, 40:] += 0.6  # right of column 40, 0.6 px off: both grids' planes hold either
-    out = two_grids_taken(FLAT, fused, kept, 16, False)
-    first = surfaces.surfaces_taken(edge_regions(FLAT, 16), fused, kept)
     second_labels = grid_regions(np.zeros((HEIGHT, WIDTH), bool), 16, 8)
-    second = surfaces.surfaces_taken(second_labels, fused, kept)
+    return (fused, kept, surfaces.surfaces_taken(edge_regions(FLAT, 16), fused, kept),
+            surfaces.surfaces_taken(second_labels, fused, kept), second_labels)
+
+
+def test_two_grids_average_where_both_took_a_plane_and_keep_one_where_only_one_did():
+    fused, kept, first, second, second_labels = a_plane_partly_off()
+    out = surfaces.surfaces_fitted(FLAT, fused, kept, 16)
     both = (edge_regions(FLAT, 16) > 0) & (second_labels > 0)
     assert np.allclose(out[both], 0.5 * (first[both] + second[both]), atol=1e-6)
     only_second = (edge_regions(FLAT, 16) == 0) & (second_labels > 0)
@@ -95,16 +103,10 @@ def test_a_cell_s_tent_is_the_product_of_the_distances_from_its_lines():
 
 def test_grids_with_equal_weights_are_the_step_and_tents_lean_to_the_cell_s_middle():
     from bench.surface_grids import grids_taken
-    truth = (0.2 * COLUMNS + 30).astype(np.float32)
-    kept = np.ones((HEIGHT, WIDTH), bool)
-    fused = truth.copy()
-    fused[:, 40:] += 0.6  # right of column 40, 0.6 px off: each cell's plane holds
+    fused, kept, first, second, _ = a_plane_partly_off()
     shipped = surfaces.surfaces_fitted(FLAT, fused, kept, 16)
     assert np.allclose(grids_taken(FLAT, fused, kept, 16, 2, False), shipped, atol=1e-5)
     tented = grids_taken(FLAT, fused, kept, 16, 2, True)
-    first = surfaces.surfaces_taken(edge_regions(FLAT, 16), fused, kept)
-    second = surfaces.surfaces_taken(grid_regions(np.zeros((HEIGHT, WIDTH), bool), 16, 8),
-                                     fused, kept)
     # row 20, column 31: 1 px from the first grid's line at 32 (its tent 4 x 1 = 4), 7 px
     # from the second's at 24 and 4 from its row line at 24 (7 x 4 = 28)
     assert tented[20, 31] == pytest.approx((4 * first[20, 31] + 28 * second[20, 31]) / 32,
@@ -112,6 +114,7 @@ def test_grids_with_equal_weights_are_the_step_and_tents_lean_to_the_cell_s_midd
     # on the first grid's line only the second's plane counts; no grid takes both lines' cross
     assert tented[20, 32] == pytest.approx(second[20, 32], abs=1e-6)
     assert tented[24, 32] == fused[24, 32]
+    truth = (0.2 * COLUMNS + 30).astype(np.float32)
     three = grids_taken(FLAT, truth, kept, 16, 3, True)  # offsets 0, 5, 10
     assert np.allclose(three[1:, 1:], truth[1:, 1:], atol=1e-3)  # exact planes everywhere
 

@@ -170,43 +170,48 @@ def test_the_rule_s_winner_is_reproduced_from_its_recorded_rows():
     assert winner([rows[0], row(8, "all", 31.70, 5.4, 10)])["cell"] == 8
 
 
-def test_the_twelfth_and_thirteenth_a_b_s_choices_are_reproduced_from_their_rows():
-    def row(cell, rule, bad1, error, step_ms, default_s):
-        return {"cell": cell, "rule": rule, "synthetic": {"bad1": bad1},
-                "oakd": {"error": error}, "step_s": step_ms / 1000, "default_s": default_s}
-    # bench.surfaces, 2026-12-22, eighth session (docs/experiments.md)
-    twelfth = [row(16, "bend1", 44.51, 5.502, 44, 0.33), row(16, "seams", 44.42, 5.499, 45, 0.33),
-               row(12, "seams", 44.69, 5.491, 54, 0.33),
-               row(16, "twogrids", 44.12, 5.478, 88, 0.33)]
+def ab_row(cell, rule, bad1, error, step_ms, default_s):
+    """A recorded bench.surfaces row, as winner() reads it."""
+    return {"cell": cell, "rule": rule, "synthetic": {"bad1": bad1},
+            "oakd": {"error": error}, "step_s": step_ms / 1000, "default_s": default_s}
+
+
+# bench.surfaces' twelfth to sixteenth A/Bs, 2026-12-22, eighth session (docs/experiments.md):
+# (cell, rule, synthetic bad-1, OAK-D error, step ms), the default's time, and the rows that
+# win (of the whole table, then of its first rows only where a second check says so)
+LATER_A_BS = {
     # seams gain under 0.2 points; twogrids adds 44 ms against 10 % of 0.33 + 0.044 s
-    assert winner(twelfth) is twelfth[0]
-    thirteenth = [row(16, "bend1", 42.18, 5.502, 45, 0.32),
-                  row(16, "twogrids", 41.69, 5.478, 117, 0.32),
-                  row(12, "twogrids", 42.30, 5.463, 101, 0.32),
-                  row(16, "twoplain", 41.97, 5.477, 47, 0.32),
-                  row(24, "twoplain", 41.52, 5.493, 48, 0.32)]
-    assert winner(thirteenth) is thirteenth[4]
-    assert winner(thirteenth[:4]) is thirteenth[3]  # 16 px plain gains 0.21 points
-    # the winner is what sgbm-fused runs: two plain grids at 24 px
+    "twelfth": ([(16, "bend1", 44.51, 5.502, 44), (16, "seams", 44.42, 5.499, 45),
+                 (12, "seams", 44.69, 5.491, 54), (16, "twogrids", 44.12, 5.478, 88)],
+                0.33, [(4, 0)]),
+    # 24 px twoplain wins; without it, 16 px plain (0.21 points)
+    "thirteenth": ([(16, "bend1", 42.18, 5.502, 45), (16, "twogrids", 41.69, 5.478, 117),
+                    (12, "twogrids", 42.30, 5.463, 101), (16, "twoplain", 41.97, 5.477, 47),
+                    (24, "twoplain", 41.52, 5.493, 48)], 0.32, [(5, 4), (4, 3)]),
+    # no winner: three grids gain 0.15-0.18 points, 32 px raises the error
+    "fourteenth": ([(24, "twoplain", 30.54, 5.493, 54), (24, "tent", 30.49, 5.493, 39),
+                    (32, "tent", 30.13, 5.531, 42), (24, "threegrids", 30.39, 5.475, 57),
+                    (24, "threetent", 30.36, 5.477, 59)], 0.36, [(5, 0)]),
+    "fifteenth": ([(24, "twoplain", 36.66, 5.493, 31), (24, "share40", 36.90, 5.488, 33),
+                   (24, "share60", 36.60, 5.508, 33), (24, "reedge", 36.52, 5.513, 53)],
+                  0.30, [(4, 0)]),
+    # refit3 (recorded for the next session); refit2 qualifies too
+    "sixteenth": ([(24, "twoplain", 35.90, 5.493, 35), (24, "refit2", 35.61, 5.489, 36),
+                   (24, "refit3", 35.50, 5.491, 48)], 0.33, [(3, 2), (2, 1)]),
+}
+
+
+@pytest.mark.parametrize("name", LATER_A_BS)
+def test_the_later_a_b_s_choices_are_reproduced_from_their_rows(name):
+    table, default_s, wins = LATER_A_BS[name]
+    rows = [ab_row(*row, default_s) for row in table]
+    for first_rows, winning in wins:
+        assert winner(rows[:first_rows]) is rows[winning]
+
+
+def test_the_thirteenth_a_b_s_winner_is_what_sgbm_fused_runs():
     from stereo_cli.methods.sgbm_fused import SURFACE_CELL_PX
-    assert SURFACE_CELL_PX == 24
-    # the fourteenth and fifteenth: no winner (three grids 0.15-0.18 points, 32 px's error)
-    fourteenth = [row(24, "twoplain", 30.54, 5.493, 54, 0.36),
-                  row(24, "tent", 30.49, 5.493, 39, 0.36),
-                  row(32, "tent", 30.13, 5.531, 42, 0.36),
-                  row(24, "threegrids", 30.39, 5.475, 57, 0.36),
-                  row(24, "threetent", 30.36, 5.477, 59, 0.36)]
-    assert winner(fourteenth) is fourteenth[0]
-    fifteenth = [row(24, "twoplain", 36.66, 5.493, 31, 0.30),
-                 row(24, "share40", 36.90, 5.488, 33, 0.30),
-                 row(24, "share60", 36.60, 5.508, 33, 0.30),
-                 row(24, "reedge", 36.52, 5.513, 53, 0.30)]
-    assert winner(fifteenth) is fifteenth[0]
-    # the sixteenth: refit3 (recorded for the next session; refit2 qualifies too)
-    sixteenth = [row(24, "twoplain", 35.90, 5.493, 35, 0.33),
-                 row(24, "refit2", 35.61, 5.489, 36, 0.33),
-                 row(24, "refit3", 35.50, 5.491, 48, 0.33)]
-    assert winner(sixteenth) is sixteenth[2] and winner(sixteenth[:2]) is sixteenth[1]
+    assert SURFACE_CELL_PX == 24  # two plain grids at 24 px
 
 
 def test_an_occluded_run_takes_the_background_plane_on_its_left():

@@ -83,7 +83,7 @@ def inlier_sums(labels: np.ndarray, disparity_px: np.ndarray, trusted: np.ndarra
     every = inliers = normal_sums(label, xs, ys, ds, count, weight)
     for _ in range(refits):
         planes, _ = solved_planes(inliers)
-        fitted_px = planes[label, 0] * xs + planes[label, 1] * ys + planes[label, 2]
+        fitted_px = plane_at(planes, label, xs, ys)
         far = np.flatnonzero(np.abs(fitted_px - ds) > INLIER_PX)
         inliers = every - normal_sums(label[far], xs[far], ys[far], ds[far], count,
                                       None if weight is None else weight[far])
@@ -114,6 +114,12 @@ def solved_planes(sums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     planes = np.zeros((len(sums), 3))
     planes[solvable] = np.linalg.solve(normal[solvable], moments[solvable][..., None])[..., 0]
     return planes, np.where(solvable, np.rint(n), 0)
+
+
+def plane_at(planes: np.ndarray, label: np.ndarray, x: np.ndarray, y: np.ndarray
+             ) -> np.ndarray:
+    """Each (label, x, y)'s disparity on its label's plane (a, b, c of d = a x + b y + c)."""
+    return planes[label, 0] * x + planes[label, 1] * y + planes[label, 2]
 
 
 def plane_disparity(labels: np.ndarray, planes: np.ndarray) -> np.ndarray:
