@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from bench.sgbm import reference_kept, sgbm_filled
-from bench.variants import (REAL_CALIBRATION, graph_runtimes, served_method,
+from bench.variants import (BOARD_PAIRS, REAL_CALIBRATION, graph_runtimes, served_method,
                             installed_runtimes, int8_graphs, shipped_graphs)
 from export.data.synthetic import SceneConfig, validation_scene
 from stereo_cli.consistency import (disagreement, left_right_checked,
@@ -57,13 +57,25 @@ def motorcycle():
 @lru_cache(maxsize=1)
 def oakd_pairs() -> tuple:
     """The OAK-D pairs beside the checkout as (left, right) RGB float32, () when absent."""
-    if not REAL_CALIBRATION.is_dir():
+    return folder_pairs(REAL_CALIBRATION)
+
+
+@lru_cache(maxsize=1)
+def board_pairs() -> tuple:
+    """bench.board_pairs' rectified OpenCV board pairs (runs/boards) as (left, right) RGB
+    float32, () until it has made them."""
+    return folder_pairs(BOARD_PAIRS)
+
+
+def folder_pairs(folder) -> tuple:
+    """Every pair in `folder` as (left, right) RGB float32; () when it is absent."""
+    if not folder.is_dir():
         return ()
     from stereo_cli.io.files import read_image_rgb
     from stereo_cli.runs.pairs import find_pairs
 
     return tuple((read_image_rgb(p.left), read_image_rgb(p.right))
-                 for p in find_pairs(REAL_CALIBRATION))
+                 for p in find_pairs(folder))
 
 
 def photometric_proxy(pairs, method, tolerance_px: float = 1.0) -> dict[str, float]:

@@ -35,6 +35,18 @@ last fit (`refit2`, `refit3`: surfaces_fitted's `refits`), so that a region whos
 a fattened band or a wrong blob pulled off its surface settles on the surface, at 24 px;
 over fresh scenes 680..711, the same rules as the fourteenth's, a winner recorded for the
 next session.
+
+The seventeenth A/B's rule (2026-12-22, ninth session, written before it was scored), over
+fresh validation scenes 712..743 (`--first-scene 712 --baseline 24:twoplain`): the
+sixteenth's winner `refit3` scored again, since the motorcycle (reported only) went the
+other way, now beside a second real set without ground truth, OpenCV's board pairs
+(bench/board_pairs.py, never scored before); with it `refit2`, `threegrids` (the
+fourteenth's lowest OAK-D error) and the shipped two grids at 16 px (`16:twoplain`: both
+photometric proxies favoured smaller cells in a first look at the board pairs, which put
+all four below the default: like the OAK-D pairs', their proxy is known before the scoring,
+and the fresh synthetic scenes decide).  The fourteenth's rules, and the board pairs'
+photometric error no higher than the default's (bench/surfaces.py, winner()).  A winner ships with the confidence refit it needs (this session's one model
+ship); none winning, refit3 is no longer a recorded winner.
 """
 from __future__ import annotations
 

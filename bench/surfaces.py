@@ -114,8 +114,8 @@ import statistics
 import cv2
 import numpy as np
 
-from bench.accuracy import (VALIDATION_CROP, motorcycle, oakd_pairs, photometric_proxy,
-                            pooled, scores)
+from bench.accuracy import (VALIDATION_CROP, board_pairs, motorcycle, oakd_pairs,
+                            photometric_proxy, pooled, proxy_cells, scores)
 from bench.speed import sample_pair_rgb, time_it
 from bench.surface_bends import bent_surfaces_taken
 from bench.surface_boundaries import merged_planes_taken, occlusions_filled
@@ -293,7 +293,7 @@ def candidate_rows(model: StereoModel, cells: list[str], scene_count: int,
     synthetic = [(s.left, s.right, s.disparity_px)
                  for s in (validation_scene(i, config) for i in range(first_scene, first_scene + scene_count))]
     moto_left, moto_right, moto_truth = motorcycle()
-    pairs = oakd_pairs()
+    pairs, boards = oakd_pairs(), board_pairs()
     desk_left, desk_right = sample_pair_rgb(375, 1242)
     plain = FusedMethod(model, surface_cell_px=None)
     default_s = statistics.median(time_it(lambda: plain.fused(desk_left, desk_right),
@@ -316,6 +316,7 @@ def candidate_rows(model: StereoModel, cells: list[str], scene_count: int,
                 repeats)) if cell else 0.0
         rows.append({"cell": cell, "rule": rule, "synthetic": pooled(synthetic, method.predict),
                      "oakd": photometric_proxy(pairs, method.predict) if pairs else None,
+                     "boards": photometric_proxy(boards, method.predict) if boards else None,
                      "motorcycle": scores(method.predict(moto_left, moto_right), moto_truth),
                      "default_s": default_s, "step_s": step_s})
         print(row_line(rows[-1]), flush=True)
@@ -340,17 +341,19 @@ def winner(rows: list[dict]) -> dict:
             row["oakd"]["error"] <= plain["oakd"]["error"] * (1 + PROXY_SLACK)
             and (row["rule"] not in GATE_COSTS  # the fifth A/B's added condition
                  or row["oakd"]["consistent"] >= plain["oakd"]["consistent"]))
+        # the seventeenth A/B's added condition: the second real set's proxy no worse too
+        boards_ok = not plain.get("boards") or row["boards"]["error"] <= plain["boards"]["error"]
         added_s = row["step_s"] - plain["step_s"]  # over the default's own step, if any
         return (row["synthetic"]["bad1"] <= plain["synthetic"]["bad1"] - BAD1_GAIN_POINTS
-                and proxy_ok
+                and proxy_ok and boards_ok
                 and added_s <= TIME_BUDGET * (row["default_s"] + plain["step_s"]))
     qualified = [row for row in rows[1:] if qualifies(row)]
     return min(qualified, key=lambda row: row["synthetic"]["bad1"]) if qualified else plain
 
 
 def row_line(row: dict) -> str:
-    s, m, o = row["synthetic"], row["motorcycle"], row["oakd"]
-    proxy = f"{o['error']:.3f} | {o['consistent']:.1f}" if o else "- | -"
+    s, m = row["synthetic"], row["motorcycle"]
+    proxy = f"{proxy_cells(row['oakd'])} | {proxy_cells(row.get('boards'))}"
     cell = row["cell"]
     name = "sgbm-fused as it is" if cell is None else \
         (f"cells {cell} px, {row['rule']}" if isinstance(cell, int)
@@ -381,9 +384,9 @@ def main() -> None:
         return
     cv2.setNumThreads(args.threads)
     model = StereoModel(None, threads=args.threads, runtime="onnxruntime")
-    print("| candidate | synthetic EPE | bad-1 | OAK-D error | consistent % | motorcycle EPE "
-          "(reported only) | bad-2 | step time at 375x1242 |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| candidate | synthetic EPE | bad-1 | OAK-D error | consistent % | board error | "
+          "consistent % | motorcycle EPE (reported only) | bad-2 | step time at 375x1242 |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     label_sets = stored_label_sets(args.labels, images) if args.labels else None
     rows = candidate_rows(model, args.cells, args.scenes, args.repeats, label_sets,
                           args.first_scene, args.baseline)

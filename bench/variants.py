@@ -9,6 +9,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 # Real pairs for calibration where this checkout has them beside it (not in the repository).
 REAL_CALIBRATION = ROOT.parent / "shared" / "data" / "oakd"
+# The rectified OpenCV board pairs, where `python -m bench.board_pairs` has made them.
+BOARD_PAIRS = ROOT / "runs" / "boards"
 
 
 def shipped_graphs() -> list[str]:

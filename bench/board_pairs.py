@@ -1,0 +1,102 @@
+"""A second set of real pairs without ground truth, for the selection rules' photometric
+proxy beside the OAK-D pairs: OpenCV's own stereo-calibration views (a person holding a
+chessboard in an office, 13 raw pairs at 640x480, grey), from Debian's `opencv-doc` package
+(examples/data, listed in its stereo_calib.xml), calibrated by our `calibrate` (a 9x6
+chessboard) and rectified by our Rectifier.
+
+    python -m bench.board_pairs [--deb FILE] [--out runs/boards]
+
+Without --deb it fetches the package with `apt-get download` (Debian's registry), so the
+pairs can be made again on any machine; the package's copyright file goes beside them.  No
+choice has seen these pairs before the seventeenth surface A/B (docs/experiments.md); no
+model is trained on them.
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from bench.variants import BOARD_PAIRS
+from stereo_cli.cameras.boards import Board
+from stereo_cli.cameras.rectify import Rectifier
+from stereo_cli.cameras.rig_calibration import calibrate
+
+PACKAGE = "opencv-doc"
+EXAMPLES = Path("usr/share/doc/opencv-doc/examples/data")
+COPYRIGHT = Path("usr/share/doc/opencv-doc/copyright")
+BOARD = Board(cols=9, rows=6)  # the sample's chessboard: 9x6 inner corners
+
+
+def listed_views(examples: Path) -> list[tuple[str, Path, Path]]:
+    """(name, left file, right file) of each pair stereo_calib.xml lists, in its order (the
+    list alternates left, right)."""
+    storage = cv2.FileStorage(str(examples / "stereo_calib.xml"), cv2.FILE_STORAGE_READ)
+    node = storage.getNode("imagelist")
+    names = [node.at(i).string() for i in range(node.size())]
+    storage.release()
+    if not names or len(names) % 2:
+        raise SystemExit(f"{examples / 'stereo_calib.xml'}: no list of left, right pairs")
+    return [(Path(left).stem.removeprefix("left"), examples / left, examples / right)
+            for left, right in zip(names[::2], names[1::2])]
+
+
+def rectified_pairs(views: list[tuple[str, np.ndarray, np.ndarray]]
+                    ) -> tuple[list[tuple[str, np.ndarray, np.ndarray]], object]:
+    """([(name, rectified left, rectified right) grey uint8], the report) of raw board
+    views (name, left, right) grey uint8: the rig calibrated from all of them, each pair
+    rectified by it (pixels no raw pixel reaches are 0)."""
+    rig, report = calibrate(views, BOARD)
+    rectifier = Rectifier(rig)
+    pairs = []
+    for name, left, right in views:
+        left_rgb, right_rgb = (np.repeat(view[..., None].astype(np.float32), 3, -1)
+                               for view in (left, right))
+        left_r, right_r = rectifier.rectify(left_rgb, right_rgb)
+        pairs.append((name, *(np.clip(np.rint(v[..., 0]), 0, 255).astype(np.uint8)
+                              for v in (left_r, right_r))))
+    return pairs, report
+
+
+def write_pairs(pairs, out: Path) -> None:
+    """boardNAME_left.png / _right.png in `out` (the layout stereo_cli.runs.pairs finds)."""
+    out.mkdir(parents=True, exist_ok=True)
+    for name, left, right in pairs:
+        for side, view in (("left", left), ("right", right)):
+            if not cv2.imwrite(str(out / f"board{name}_{side}.png"), view):
+                raise SystemExit(f"{out}: cannot write board{name}_{side}.png")
+
+
+def unpacked(deb: Path | None, folder: Path) -> Path:
+    """The package's files unpacked under `folder` (fetched into it first without `deb`)."""
+    if deb is None:
+        subprocess.run(["apt-get", "download", PACKAGE], cwd=folder, check=True,
+                       capture_output=True)
+        deb = next(folder.glob(f"{PACKAGE}_*.deb"))
+    subprocess.run(["dpkg-deb", "-x", str(deb), str(folder / "root")], check=True)
+    return folder / "root"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--deb", type=Path, help="opencv-doc's .deb (default: fetch it)")
+    parser.add_argument("--out", type=Path, default=BOARD_PAIRS)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as folder:
+        root = unpacked(args.deb, Path(folder))
+        views = [(name, cv2.imread(str(left), cv2.IMREAD_GRAYSCALE),
+                  cv2.imread(str(right), cv2.IMREAD_GRAYSCALE))
+                 for name, left, right in listed_views(root / EXAMPLES)]
+        pairs, report = rectified_pairs(views)
+        write_pairs(pairs, args.out)
+        (args.out / "copyright").write_bytes((root / COPYRIGHT).read_bytes())
+    print(f"{len(pairs)} rectified pairs -> {args.out} (rms reprojection "
+          f"{report.rms_px:.3f} px)")
+
+
+if __name__ == "__main__":
+    main()
