@@ -17,6 +17,7 @@ import argparse
 import subprocess
 import tempfile
 from pathlib import Path
+from xml.etree import ElementTree
 
 import cv2
 import numpy as np
@@ -35,10 +36,8 @@ BOARD = Board(cols=9, rows=6)  # the sample's chessboard: 9x6 inner corners
 def listed_views(examples: Path) -> list[tuple[str, Path, Path]]:
     """(name, left file, right file) of each pair stereo_calib.xml lists, in its order (the
     list alternates left, right)."""
-    storage = cv2.FileStorage(str(examples / "stereo_calib.xml"), cv2.FILE_STORAGE_READ)
-    node = storage.getNode("imagelist")
-    names = [node.at(i).string() for i in range(node.size())]
-    storage.release()
+    listed = ElementTree.parse(examples / "stereo_calib.xml").find("imagelist")
+    names = [] if listed is None else [name.strip('"') for name in (listed.text or "").split()]
     if not names or len(names) % 2:
         raise SystemExit(f"{examples / 'stereo_calib.xml'}: no list of left, right pairs")
     return [(Path(left).stem.removeprefix("left"), examples / left, examples / right)

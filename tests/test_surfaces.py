@@ -201,6 +201,21 @@ LATER_A_BS = {
 }
 
 
+def test_the_seventeenth_a_b_gates_on_the_board_pairs_too():
+    # bench.surfaces' seventeenth A/B, 2026-12-22, ninth session: (cell, rule, synthetic
+    # bad-1, OAK-D error, step ms, the board pairs' error), the default's time 0.34 s
+    table = [(24, "twoplain", 43.80, 5.493, 32, 9.033), (24, "refit3", 43.61, 5.491, 41, 9.007),
+             (24, "refit2", 43.61, 5.489, 36, 9.008), (24, "threegrids", 43.52, 5.475, 55, 9.003),
+             (16, "twoplain", 44.15, 5.477, 30, 8.956)]
+    rows = [dict(ab_row(*row[:5], 0.34), boards={"error": row[5]}) for row in table]
+    assert winner(rows) is rows[3]  # 0.28 points; refit3 and refit2 gain 0.19
+    assert winner(rows[:3]) is rows[0]
+    rows[3]["boards"]["error"] = 9.034  # the second real set's proxy worse: out
+    assert winner(rows) is rows[0]
+    rows[0]["boards"] = None  # no board pairs (a clone without them): no gate
+    assert winner(rows) is rows[3]
+
+
 @pytest.mark.parametrize("name", LATER_A_BS)
 def test_the_later_a_b_s_choices_are_reproduced_from_their_rows(name):
     table, default_s, wins = LATER_A_BS[name]
