@@ -3,6 +3,7 @@
 
     python -m bench.quality [--scenes 32] [--repeats 5] [--json OUT]
     python -m bench.quality --timing 30
+    python -m bench.quality --best-only --first-scene 744
 
 --timing N times only the presets as they ship (stereo_cli.methods.quality.QUALITIES),
 SGBM-128 and the network alone, in N interleaved rounds, and prints each one's median and
@@ -36,6 +37,13 @@ The rule (the second scoring's, 2026-12-22; docs/methods.md has why the first wa
   of SGBM-128's) and have an OAK-D error no higher than the default's, the lowest synthetic
   bad-2, if at least BEST_GAIN_POINTS below the default's; else best is the default.  The
   motorcycle is reported, never used to choose it.
+
+The third scoring's rule (2026-12-22, ninth session, written before it was scored): `best`
+again, the default now running the two-grid surface step (and the grid's surface settings
+with it), over fresh scenes 744..775 (`--best-only --first-scene 744`: the default and
+BEST_GRID, never the fast settings, whose choice nothing has changed), by the rule above,
+and with the board pairs' photometric error (bench/board_pairs.py, where made) no higher
+than the default's too.
 """
 from __future__ import annotations
 
@@ -48,7 +56,7 @@ from dataclasses import asdict
 import cv2
 import numpy as np
 
-from bench.accuracy import (motorcycle, oakd_pairs, photometric_proxy, scores,
+from bench.accuracy import (board_pairs, motorcycle, oakd_pairs, photometric_proxy, scores,
                             sgbm_at_its_best)
 from bench.sgbm import sgbm_filled, sgbm_matcher
 from bench.speed import sample_pair, sample_pair_rgb
@@ -72,11 +80,11 @@ BEST_GRID = [QualitySetting(1.0, iterations, edges, cell)
              for iterations in (2, 3) for edges in (1, 2) for cell in (12, 16, 24)]
 
 
-def grid() -> list[QualitySetting]:
-    """The default first, then FAST_GRID and BEST_GRID without repeats."""
+def grid(best_only: bool = False) -> list[QualitySetting]:
+    """The default first, then FAST_GRID (unless best_only) and BEST_GRID without repeats."""
     default = QUALITIES[DEFAULT_QUALITY]
     settings = [default]
-    for setting in FAST_GRID + BEST_GRID:
+    for setting in ([] if best_only else FAST_GRID) + BEST_GRID:
         if setting not in settings:
             settings.append(setting)
     return settings
@@ -110,6 +118,8 @@ def best_choice(rows: list[dict]) -> dict:
 
     def qualifies(row):
         proxy_ok = default["oakd"] is None or row["oakd"] <= default["oakd"]
+        # the third scoring's added condition: the board pairs' proxy no worse either
+        proxy_ok &= default.get("boards") is None or row["boards"] <= default["boards"]
         return row["times_sgbm"] <= BEST_CEILING * default["times_sgbm"] and proxy_ok
     qualified = [row for row in rows[1:] if qualifies(row)]
     if not qualified:
@@ -153,15 +163,18 @@ def scored_row(name: str, run, synthetic, pairs, timed_s: float, sgbm_s: float) 
     estimates = np.concatenate([predict(left, right).ravel() for left, right, _ in synthetic])
     truths = np.concatenate([truth.ravel() for _, _, truth in synthetic])
     metrics = endpoint_metrics(estimates, truths, (2,))
+    boards = board_pairs()
     return {"setting": name, "epe": metrics["epe"], "bad2": metrics["bad2"],
             "oakd": photometric_proxy(pairs, predict)["error"] if pairs else None,
+            "boards": photometric_proxy(boards, predict)["error"] if boards else None,
             "moto_epe": moto["epe"], "moto_bad2": moto["bad2"], "seconds": timed_s,
             "sgbm_s": sgbm_s, "times_sgbm": timed_s / sgbm_s}
 
 
 def row_line(row: dict) -> str:
-    oakd = f"{row['oakd']:.3f}" if row["oakd"] is not None else "-"
-    return (f"| {row['setting']} | {row['epe']:.3f} | {row['bad2']:.2f} | {oakd} | "
+    oakd, boards = (f"{row[k]:.3f}" if row.get(k) is not None else "-"
+                    for k in ("oakd", "boards"))
+    return (f"| {row['setting']} | {row['epe']:.3f} | {row['bad2']:.2f} | {oakd} | {boards} | "
             f"{row['moto_epe']:.3f} | {row['moto_bad2']:.2f} | {row['seconds']:.3f} s | "
             f"{row['times_sgbm']:.2f}x |")
 
@@ -252,6 +265,9 @@ def retimed_fast(recorded: dict, rounds: int, threads: int) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--scenes", type=int, default=32)
+    parser.add_argument("--first-scene", type=int, default=FIRST_SCENE)
+    parser.add_argument("--best-only", action="store_true",
+                        help="score the default and BEST_GRID only, and choose best")
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--json", metavar="OUT", help="also write the rows as JSON")
@@ -276,7 +292,7 @@ def main() -> None:
                          max_disparity_px=SCENE_DISPARITIES, photometric=False)
     synthetic = [(s.left, s.right, s.disparity_px) for s in
                  (validation_scene(i, config)
-                  for i in range(FIRST_SCENE, FIRST_SCENE + args.scenes))]
+                  for i in range(args.first_scene, args.first_scene + args.scenes))]
     pairs = oakd_pairs()
     desk_left, desk_right = sample_pair_rgb(375, 1242)
     sgbm_128 = desk_sgbm_128()
@@ -286,9 +302,9 @@ def main() -> None:
     sgbm_best = sgbm_at_its_best(*motorcycle())["motorcycle"]
     print(f"SGBM at its best on the motorcycle (fast's bar): EPE {sgbm_best['epe']:.3f}, "
           f"bad-2 {sgbm_best['bad2']:.2f} %\n")
-    print("| setting | synthetic EPE | bad-2 | OAK-D error | motorcycle EPE | "
+    print("| setting | synthetic EPE | bad-2 | OAK-D error | board error | motorcycle EPE | "
           "bad-2 | time at 375x1242 | x SGBM-128 beside it |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     classical = ClassicalMethod()
     sgbm = scored_row("sgbm", classical.predict, synthetic, pairs, *timed(classical.predict))
     print(row_line(sgbm), flush=True)
@@ -296,7 +312,7 @@ def main() -> None:
                            synthetic, pairs, *timed(sgbm_filled))
     print(row_line(reference), flush=True)
     graphs, rows = Graphs(args.threads), []
-    for setting in grid():
+    for setting in grid(args.best_only):
         method = setting_method(graphs, setting)
         rows.append(scored_row(setting.describe(), method.predict, synthetic, pairs,
                                *timed(method.predict)) | {"quality": asdict(setting)})
@@ -304,9 +320,11 @@ def main() -> None:
     sgbm_s = statistics.median(row["sgbm_s"] for row in rows)
     print(f"\nOpenCV SGBM 3-way, 128 disparities, at 375x1242: {sgbm_s:.3f} s (the median "
           "beside the settings)")
-    fast, best = fast_choice(rows, sgbm_best, reference), best_choice(rows)
-    print(f"the rule's fast: {fast['setting']} ({fast['times_sgbm']:.2f}x SGBM-128; the "
-          f"target: at most {FAST_TARGET:g}x)\nthe rule's best: {best['setting']}")
+    if not args.best_only:
+        fast = fast_choice(rows, sgbm_best, reference)
+        print(f"the rule's fast: {fast['setting']} ({fast['times_sgbm']:.2f}x SGBM-128; the "
+              f"target: at most {FAST_TARGET:g}x)")
+    print(f"the rule's best: {best_choice(rows)['setting']}")
     if args.json:
         with open(args.json, "w") as out:
             json.dump({"sgbm_at_its_best": sgbm_best, "sgbm": sgbm, "reference": reference,
