@@ -20,6 +20,8 @@ from stereo_cli.methods.sgbm_fused import EDGE_PASSES, SURFACE_CELL_PX
 from stereo_cli.network.session import DEFAULT_ITERATIONS, StereoModel
 from tests.conftest import SAMPLE_LEFT, SAMPLE_RIGHT
 
+RECORDS = Path(__file__).parents[1] / "bench" / "records"  # bench.quality's recorded rows
+
 
 @pytest.fixture(scope="module")
 def desk():
@@ -75,6 +77,26 @@ def test_the_presets_are_the_rule_s_choices_from_the_recorded_table():
     assert best_choice(rows)["setting"] == QUALITIES["best"] == QUALITIES[DEFAULT_QUALITY]
     assert QUALITIES["fast"].network_resolution < 1
     assert "network at 0.625x" in QUALITIES["fast"].describe()
+
+
+def test_best_is_the_third_scoring_s_choice_from_its_recorded_rows():
+    # bench.quality --best-only --first-scene 744, ninth session (docs/experiments.md, "best
+    # scored again"): the default with its two-grid step and BEST_GRID, as recorded
+    with open(RECORDS / "quality-best-2026-12-22-ninth.json") as recorded:
+        rows = json.load(recorded)["rows"]
+    assert QualitySetting(**rows[0]["quality"]) == QUALITIES[DEFAULT_QUALITY]
+    assert best_choice(rows) is rows[0]
+    assert QUALITIES["best"] == QUALITIES[DEFAULT_QUALITY]
+    # the lowest bad-2 that keeps both proxies: i2, 2 edge passes, 16 px, 0.15 points lower
+    closest = next(row for row in rows if QualitySetting(**row["quality"]) ==
+                   QualitySetting(1.0, 2, 2, 16))
+    assert rows[0]["bad2"] - 0.2 < closest["bad2"] < rows[0]["bad2"]
+    assert closest["oakd"] <= rows[0]["oakd"] and closest["boards"] <= rows[0]["boards"]
+    # 0.05 points more and it would have been best; a board error above the default's, not
+    closest["bad2"] = rows[0]["bad2"] - 0.2
+    assert best_choice(rows) is closest
+    closest["boards"] = rows[0]["boards"] + 0.001
+    assert best_choice(rows) is not closest
 
 
 def test_a_preset_is_no_setting_of_another_method():
@@ -170,7 +192,7 @@ def test_the_grid_starts_at_the_default_and_holds_each_setting_once():
 
 
 def test_the_retime_takes_the_recorded_settings_that_clear_fast_s_bars():
-    with open(Path(__file__).parents[1] / "bench" / "records" / "quality-scoring-2026-12-22.json") as recorded:
+    with open(RECORDS / "quality-scoring-2026-12-22.json") as recorded:
         scoring = json.load(recorded)
     candidates = retime_candidates(scoring)
     assert candidates[0] is scoring["rows"][0]  # the default, timed beside them

@@ -35,7 +35,7 @@ QUALITIES = {
     "fast": QualitySetting(0.625, 2, 1, None),
     DEFAULT_QUALITY: _DEFAULT_SETTING,
     # the default: no setting of the grid lowered the synthetic bad-2 by 0.2 points without
-    # raising the OAK-D error (docs/experiments.md, "The quality presets")
+    # raising a photometric proxy (docs/experiments.md, "best scored again")
     "best": _DEFAULT_SETTING,
 }
 QUALITY_METHOD = "sgbm-fused"  # the method the presets are settings of
