@@ -6,6 +6,10 @@ chessboard) and rectified by our Rectifier.
 
     python -m bench.board_pairs [--deb FILE] [--out runs/boards]
 
+The board itself, held close, lies at 100-200 px of disparity and its squares repeat: every
+method mismatches most of it, so most of it fails the proxy's left-right check, and the
+proxy measures the rest of the office scene (docs/experiments.md, the seventeenth A/B).
+
 Without --deb it fetches the package with `apt-get download` (Debian's registry), so the
 pairs can be made again on any machine; the package's copyright file goes beside them.  No
 choice has seen these pairs before the seventeenth surface A/B (docs/experiments.md); no
