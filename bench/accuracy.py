@@ -67,6 +67,16 @@ def board_pairs() -> tuple:
     return folder_pairs(BOARD_PAIRS)
 
 
+# The real sets without ground truth that the selection rules score by photometric_proxy,
+# by the key of their rows' column: the OAK-D pairs, then bench.board_pairs'.
+PROXY_SETS = ("oakd", "boards")
+
+
+def proxy_sets() -> dict[str, tuple]:
+    """{PROXY_SETS' key: its pairs (oakd_pairs, board_pairs; () where absent)}."""
+    return {"oakd": oakd_pairs(), "boards": board_pairs()}
+
+
 def folder_pairs(folder) -> tuple:
     """Every pair in `folder` as (left, right) RGB float32; () when it is absent."""
     if not folder.is_dir():

@@ -56,12 +56,10 @@ def rectified_pairs(views: list[tuple[str, np.ndarray, np.ndarray]]
     rig, report = calibrate(views, BOARD)
     rectifier = Rectifier(rig)
     pairs = []
-    for name, left, right in views:
-        left_rgb, right_rgb = (np.repeat(view[..., None].astype(np.float32), 3, -1)
-                               for view in (left, right))
-        left_r, right_r = rectifier.rectify(left_rgb, right_rgb)
-        pairs.append((name, *(np.clip(np.rint(v[..., 0]), 0, 255).astype(np.uint8)
-                              for v in (left_r, right_r))))
+    for name, left, right in views:  # the grey views as they are (remap is per channel)
+        rectified = rectifier.rectify(left.astype(np.float32), right.astype(np.float32))
+        pairs.append((name, *(np.clip(np.rint(view), 0, 255).astype(np.uint8)
+                              for view in rectified)))
     return pairs, report
 
 
@@ -77,11 +75,17 @@ def write_pairs(pairs, out: Path) -> None:
 def unpacked(deb: Path | None, folder: Path) -> Path:
     """The package's files unpacked under `folder` (fetched into it first without `deb`)."""
     if deb is None:
-        subprocess.run(["apt-get", "download", PACKAGE], cwd=folder, check=True,
-                       capture_output=True)
+        run_in(folder, ["apt-get", "download", PACKAGE])
         deb = next(folder.glob(f"{PACKAGE}_*.deb"))
-    subprocess.run(["dpkg-deb", "-x", str(deb), str(folder / "root")], check=True)
+    run_in(folder, ["dpkg-deb", "-x", str(deb.resolve()), "root"])
     return folder / "root"
+
+
+def run_in(folder: Path, command: list[str]) -> None:
+    """`command` run in `folder`; where it fails, its error in one line and exit."""
+    done = subprocess.run(command, cwd=folder, capture_output=True, text=True)
+    if done.returncode:
+        raise SystemExit(f"{command[0]}: {done.stderr.strip() or 'failed'}")
 
 
 def main() -> None:

@@ -56,7 +56,7 @@ from dataclasses import asdict
 import cv2
 import numpy as np
 
-from bench.accuracy import (board_pairs, motorcycle, oakd_pairs, photometric_proxy, scores,
+from bench.accuracy import (PROXY_SETS, motorcycle, photometric_proxy, proxy_sets, scores,
                             sgbm_at_its_best)
 from bench.sgbm import sgbm_filled, sgbm_matcher
 from bench.speed import sample_pair, sample_pair_rgb
@@ -117,9 +117,9 @@ def best_choice(rows: list[dict]) -> dict:
     default = rows[0]
 
     def qualifies(row):
-        proxy_ok = default["oakd"] is None or row["oakd"] <= default["oakd"]
-        # the third scoring's added condition: the board pairs' proxy no worse either
-        proxy_ok &= default.get("boards") is None or row["boards"] <= default["boards"]
+        # each real set's proxy no worse (the board pairs' since the third scoring)
+        proxy_ok = all(default.get(name) is None or row[name] <= default[name]
+                       for name in PROXY_SETS)
         return row["times_sgbm"] <= BEST_CEILING * default["times_sgbm"] and proxy_ok
     qualified = [row for row in rows[1:] if qualifies(row)]
     if not qualified:
@@ -154,8 +154,10 @@ def interleaved_seconds(run, sgbm_run, repeats: int) -> tuple[float, float]:
     return statistics.median(times["run"]), statistics.median(times["sgbm"])
 
 
-def scored_row(name: str, run, synthetic, pairs, timed_s: float, sgbm_s: float) -> dict:
-    """A row of the table: `run` (left, right) -> disparity scored as the docstring says."""
+def scored_row(name: str, run, synthetic, real_sets: dict, timed_s: float, sgbm_s: float
+               ) -> dict:
+    """A row of the table: `run` (left, right) -> disparity scored as the docstring says
+    (real_sets: bench.accuracy.proxy_sets())."""
     def predict(left, right):
         return run(left.astype(np.float32), right.astype(np.float32))
     moto_left, moto_right, moto_truth = motorcycle()
@@ -163,17 +165,15 @@ def scored_row(name: str, run, synthetic, pairs, timed_s: float, sgbm_s: float) 
     estimates = np.concatenate([predict(left, right).ravel() for left, right, _ in synthetic])
     truths = np.concatenate([truth.ravel() for _, _, truth in synthetic])
     metrics = endpoint_metrics(estimates, truths, (2,))
-    boards = board_pairs()
     return {"setting": name, "epe": metrics["epe"], "bad2": metrics["bad2"],
-            "oakd": photometric_proxy(pairs, predict)["error"] if pairs else None,
-            "boards": photometric_proxy(boards, predict)["error"] if boards else None,
+            **{set_name: photometric_proxy(pairs, predict)["error"] if pairs else None
+               for set_name, pairs in real_sets.items()},
             "moto_epe": moto["epe"], "moto_bad2": moto["bad2"], "seconds": timed_s,
             "sgbm_s": sgbm_s, "times_sgbm": timed_s / sgbm_s}
 
 
 def row_line(row: dict) -> str:
-    oakd, boards = (f"{row[k]:.3f}" if row.get(k) is not None else "-"
-                    for k in ("oakd", "boards"))
+    oakd, boards = (f"{row[k]:.3f}" if row.get(k) is not None else "-" for k in PROXY_SETS)
     return (f"| {row['setting']} | {row['epe']:.3f} | {row['bad2']:.2f} | {oakd} | {boards} | "
             f"{row['moto_epe']:.3f} | {row['moto_bad2']:.2f} | {row['seconds']:.3f} s | "
             f"{row['times_sgbm']:.2f}x |")
@@ -293,7 +293,7 @@ def main() -> None:
     synthetic = [(s.left, s.right, s.disparity_px) for s in
                  (validation_scene(i, config)
                   for i in range(args.first_scene, args.first_scene + args.scenes))]
-    pairs = oakd_pairs()
+    real_sets = proxy_sets()
     desk_left, desk_right = sample_pair_rgb(375, 1242)
     sgbm_128 = desk_sgbm_128()
 
@@ -306,15 +306,16 @@ def main() -> None:
           "bad-2 | time at 375x1242 | x SGBM-128 beside it |")
     print("|---|---|---|---|---|---|---|---|---|")
     classical = ClassicalMethod()
-    sgbm = scored_row("sgbm", classical.predict, synthetic, pairs, *timed(classical.predict))
+    sgbm = scored_row("sgbm", classical.predict, synthetic, real_sets,
+                      *timed(classical.predict))
     print(row_line(sgbm), flush=True)
     reference = scored_row("reference SGBM, 80 disparities (fast's OAK-D bar)", sgbm_filled,
-                           synthetic, pairs, *timed(sgbm_filled))
+                           synthetic, real_sets, *timed(sgbm_filled))
     print(row_line(reference), flush=True)
     graphs, rows = Graphs(args.threads), []
     for setting in grid(args.best_only):
         method = setting_method(graphs, setting)
-        rows.append(scored_row(setting.describe(), method.predict, synthetic, pairs,
+        rows.append(scored_row(setting.describe(), method.predict, synthetic, real_sets,
                                *timed(method.predict)) | {"quality": asdict(setting)})
         print(row_line(rows[-1]), flush=True)
     sgbm_s = statistics.median(row["sgbm_s"] for row in rows)

@@ -45,8 +45,9 @@ fourteenth's lowest OAK-D error) and the shipped two grids at 16 px (`16:twoplai
 photometric proxies favoured smaller cells in a first look at the board pairs, which put
 all four below the default: like the OAK-D pairs', their proxy is known before the scoring,
 and the fresh synthetic scenes decide).  The fourteenth's rules, and the board pairs'
-photometric error no higher than the default's (bench/surfaces.py, winner()).  A winner ships with the confidence refit it needs (this session's one model
-ship); none winning, refit3 is no longer a recorded winner.
+photometric error no higher than the default's (bench/surfaces.py, winner()).  A winner
+ships with the confidence refit it needs (this session's one model ship); none winning,
+refit3 is no longer a recorded winner.
 """
 from __future__ import annotations
 

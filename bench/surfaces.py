@@ -114,8 +114,8 @@ import statistics
 import cv2
 import numpy as np
 
-from bench.accuracy import (VALIDATION_CROP, board_pairs, motorcycle, oakd_pairs,
-                            photometric_proxy, pooled, proxy_cells, scores)
+from bench.accuracy import (PROXY_SETS, VALIDATION_CROP, motorcycle, photometric_proxy,
+                            pooled, proxy_cells, proxy_sets, scores)
 from bench.speed import sample_pair_rgb, time_it
 from bench.surface_bends import bent_surfaces_taken
 from bench.surface_boundaries import merged_planes_taken, occlusions_filled
@@ -264,13 +264,14 @@ class SurfaceMethod:
 
 def scored_images(scene_count: int, first_scene: int = 0) -> dict[str, np.ndarray]:
     """Every left view a candidate's regions are made of, by name: the synthetic scenes, the
-    motorcycle, the OAK-D pairs' left views and mirrored right views (the photometric proxy
-    runs both), and the desk pair at 375x1242 (the timing)."""
+    motorcycle, each real set's (proxy_sets) left views and mirrored right views (the
+    photometric proxy runs both), and the desk pair at 375x1242 (the timing)."""
     config = SceneConfig(height=VALIDATION_CROP[0], width=VALIDATION_CROP[1])
     images = {f"syn{i}": validation_scene(i, config).left for i in range(first_scene, first_scene + scene_count)}
     images["moto"] = motorcycle()[0]
-    for index, (left, right) in enumerate(oakd_pairs()):
-        images[f"oakd{index}L"], images[f"oakd{index}R"] = left, right[:, ::-1]
+    for set_name, pairs in proxy_sets().items():
+        for index, (left, right) in enumerate(pairs):
+            images[f"{set_name}{index}L"], images[f"{set_name}{index}R"] = left, right[:, ::-1]
     images["desk"] = sample_pair_rgb(375, 1242)[0]
     return {name: np.ascontiguousarray(np.clip(image, 0, 255).astype(np.uint8))
             for name, image in images.items()}
@@ -293,7 +294,7 @@ def candidate_rows(model: StereoModel, cells: list[str], scene_count: int,
     synthetic = [(s.left, s.right, s.disparity_px)
                  for s in (validation_scene(i, config) for i in range(first_scene, first_scene + scene_count))]
     moto_left, moto_right, moto_truth = motorcycle()
-    pairs, boards = oakd_pairs(), board_pairs()
+    real_sets = proxy_sets()
     desk_left, desk_right = sample_pair_rgb(375, 1242)
     plain = FusedMethod(model, surface_cell_px=None)
     default_s = statistics.median(time_it(lambda: plain.fused(desk_left, desk_right),
@@ -315,8 +316,8 @@ def candidate_rows(model: StereoModel, cells: list[str], scene_count: int,
                                         desk_right),
                 repeats)) if cell else 0.0
         rows.append({"cell": cell, "rule": rule, "synthetic": pooled(synthetic, method.predict),
-                     "oakd": photometric_proxy(pairs, method.predict) if pairs else None,
-                     "boards": photometric_proxy(boards, method.predict) if boards else None,
+                     **{name: photometric_proxy(pairs, method.predict) if pairs else None
+                        for name, pairs in real_sets.items()},
                      "motorcycle": scores(method.predict(moto_left, moto_right), moto_truth),
                      "default_s": default_s, "step_s": step_s})
         print(row_line(rows[-1]), flush=True)
@@ -337,15 +338,14 @@ def winner(rows: list[dict]) -> dict:
     plain = rows[0]
 
     def qualifies(row):
-        proxy_ok = plain["oakd"] is None or (
-            row["oakd"]["error"] <= plain["oakd"]["error"] * (1 + PROXY_SLACK)
-            and (row["rule"] not in GATE_COSTS  # the fifth A/B's added condition
-                 or row["oakd"]["consistent"] >= plain["oakd"]["consistent"]))
-        # the seventeenth A/B's added condition: the second real set's proxy no worse too
-        boards_ok = not plain.get("boards") or row["boards"]["error"] <= plain["boards"]["error"]
+        # each real set's proxy no worse (the board pairs' since the seventeenth A/B)
+        proxy_ok = all(not plain.get(name) or row[name]["error"] <= plain[name]["error"]
+                       * (1 + PROXY_SLACK) for name in PROXY_SETS) and (
+            row["rule"] not in GATE_COSTS or not plain["oakd"]  # the fifth A/B's condition
+            or row["oakd"]["consistent"] >= plain["oakd"]["consistent"])
         added_s = row["step_s"] - plain["step_s"]  # over the default's own step, if any
         return (row["synthetic"]["bad1"] <= plain["synthetic"]["bad1"] - BAD1_GAIN_POINTS
-                and proxy_ok and boards_ok
+                and proxy_ok
                 and added_s <= TIME_BUDGET * (row["default_s"] + plain["step_s"]))
     qualified = [row for row in rows[1:] if qualifies(row)]
     return min(qualified, key=lambda row: row["synthetic"]["bad1"]) if qualified else plain

@@ -97,8 +97,8 @@ class Rectifier:
         return self.made[width, height]
 
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The rectified views (H', W', 3) float32 of a raw pair (H, W, 3) float32; pixels
-        that no raw pixel reaches are 0."""
+        """The rectified views (H', W'[, 3]) float32 of a raw pair (H, W[, 3]) float32 (grey
+        or colour); pixels that no raw pixel reaches are 0."""
         if left.shape != right.shape:
             raise CalibrationError(f"the raw views differ in size: {left.shape[1]}x"
                                    f"{left.shape[0]} and {right.shape[1]}x{right.shape[0]}")
